@@ -1,0 +1,48 @@
+"""gxprob: a probabilistic knowledge base for task-oriented grasp transfer.
+
+Teach it a few demonstrations, then ask, for any object seen by a depth camera, whether it affords a
+task and where to grasp it for that task. ``import gxprob`` is light: the public names below are
+imported on first use, and open3d / pybullet only when a function needs them.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+from typing import Any
+
+__version__ = "0.1.0"
+
+# public name -> module that defines it
+_EXPORTS: dict[str, str] = {
+    "AffordanceBelief": "gxprob.models.affordance",
+    "DEFAULT_GRIPPER": "gxprob.constants",
+    "Demonstration": "gxprob.knowledge.records",
+    "GripperSpec": "gxprob.constants",
+    "KnowledgeBase": "gxprob.knowledge.base",
+    "ObjectFrame": "gxprob.geometry.frame",
+    "ObjectRecord": "gxprob.knowledge.records",
+    "PointCloud": "gxprob.geometry.pointcloud",
+    "TaskConstraint": "gxprob.models.task_constraint",
+    "errors": "gxprob.errors",
+    "se3": "gxprob.geometry.se3",
+    "tol": "gxprob.constants",
+}
+
+__all__ = sorted([*_EXPORTS, "__version__"])
+
+logging.getLogger(__name__).addHandler(logging.NullHandler())
+
+
+def __getattr__(name: str) -> Any:
+    module_name = _EXPORTS.get(name)
+    if module_name is None:
+        raise AttributeError(f"module 'gxprob' has no attribute {name!r}")
+    module = importlib.import_module(module_name)
+    value = module if module_name.endswith("." + name) else getattr(module, name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__

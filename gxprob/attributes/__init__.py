@@ -1,0 +1,5 @@
+"""Attribute functions A_k : PointCloud -> X_k and their registry (paper 000, sec. III-A, IV-A)."""
+
+from gxprob.attributes.registry import Attribute, euclidean, get, names, register, registered
+
+__all__ = ["Attribute", "euclidean", "get", "names", "register", "registered"]

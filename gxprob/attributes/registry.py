@@ -1,0 +1,122 @@
+"""The attribute registry: attribute functions A_k : PointCloud -> X_k (paper 000, eq. 1).
+
+Each :class:`Attribute` is a named feature-extraction function with its dimension, range, distance
+and the noise and spread figures the probabilistic models need. Attributes are registered once at
+import of their module (``gxprob.attributes.shape`` registers the built-in ones).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gxprob.errors import ValidationError
+
+if TYPE_CHECKING:
+    from gxprob.constants import GripperSpec
+    from gxprob.geometry.frame import ObjectFrame
+    from gxprob.geometry.pointcloud import PointCloud
+
+__all__ = ["Attribute", "euclidean", "get", "names", "register", "registered"]
+
+FloatArray = NDArray[np.float64]
+AttributeFn = Callable[["PointCloud", "ObjectFrame", "GripperSpec"], FloatArray]
+
+
+def euclidean(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Euclidean distance over the last axis, broadcasting: ``(..., d), (..., d) -> (...)``."""
+    return np.linalg.norm(np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64), axis=-1)
+
+
+@dataclass(frozen=True)
+class Attribute:
+    """One attribute function A_k and what the models need to know about it.
+
+    Attributes
+    ----------
+    name : str
+        Registry key, e.g. ``"elongation"``.
+    dim : int
+        Length of the attribute vector.
+    fn : callable
+        ``fn(cloud, frame, gripper) -> (dim,) float64``.
+    low, high : (dim,) float64
+        Range of the attribute (values are clipped into it).
+    noise : (dim,) float64
+        Standard deviation of one view's measurement around the object's latent value; the
+        attribute belief uses it as the measurement noise.
+    scale : (dim,) float64
+        Typical spread of the attribute among objects of one class; the affordance model's class
+        densities use it.
+    distance : callable
+        ``distance(a (..., dim), b (..., dim)) -> (...)``; the induction rule compares these.
+    epsilon : float
+        Distance below which a positive example counts as coinciding with a negative one
+        (the epsilon-irrelevance of paper 000, sec. III-B).
+    doc : str
+        What it measures.
+    """
+
+    name: str
+    dim: int
+    fn: AttributeFn = field(repr=False)
+    low: tuple[float, ...]
+    high: tuple[float, ...]
+    noise: tuple[float, ...]
+    scale: tuple[float, ...]
+    epsilon: float
+    doc: str = ""
+    distance: Callable[[FloatArray, FloatArray], FloatArray] = field(default=euclidean, repr=False)
+
+    def __post_init__(self) -> None:
+        for key in ("low", "high", "noise", "scale"):
+            if len(getattr(self, key)) != self.dim:
+                raise ValidationError(f"attribute {self.name!r}: {key} must have {self.dim} entries")
+        if any(s <= 0 for s in (*self.noise, *self.scale)) or self.epsilon < 0:
+            raise ValidationError(f"attribute {self.name!r}: noise and scale must be > 0, epsilon >= 0")
+
+    def __call__(self, cloud: PointCloud, frame: ObjectFrame, gripper: GripperSpec) -> FloatArray:
+        value = np.asarray(self.fn(cloud, frame, gripper), dtype=np.float64).reshape(-1)
+        if value.shape != (self.dim,):
+            raise ValidationError(f"attribute {self.name!r} returned shape {value.shape}, not ({self.dim},)")
+        return np.clip(value, self.low, self.high)
+
+
+_REGISTRY: dict[str, Attribute] = {}
+
+
+def register(attribute: Attribute, *, replace: bool = False) -> Attribute:
+    """Add an attribute to the registry; re-registering a name needs ``replace=True``."""
+    if attribute.name in _REGISTRY and not replace:
+        raise ValidationError(f"attribute {attribute.name!r} is already registered; pass replace=True")
+    _REGISTRY[attribute.name] = attribute
+    return attribute
+
+
+def _ensure_builtins() -> None:
+    if not _REGISTRY:
+        import gxprob.attributes.shape  # noqa: F401  (registers the built-in attributes)
+
+
+def get(name: str) -> Attribute:
+    """The registered attribute ``name``; an unknown name raises ValidationError listing the known ones."""
+    _ensure_builtins()
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise ValidationError(f"unknown attribute {name!r}; registered: {sorted(_REGISTRY)}") from None
+
+
+def names() -> list[str]:
+    """Names of the registered attributes, in registration order."""
+    _ensure_builtins()
+    return list(_REGISTRY)
+
+
+def registered(selection: Iterable[str] | None = None) -> list[Attribute]:
+    """The attributes named in ``selection`` (all registered ones when None), in that order."""
+    return [get(n) for n in (names() if selection is None else selection)]

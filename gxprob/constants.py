@@ -1,0 +1,118 @@
+"""Named tolerances and the gripper geometry: no magic numbers scattered through the code.
+
+``tol`` holds the numeric tolerances (a frozen dataclass, used as ``tol.zero``); :class:`GripperSpec`
+the dimensions of the parallel-jaw gripper that the task constraints (palm height ``l_g``), the planner
+and the simulation share. All lengths in metres, angles in radians, forces in newtons.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+from gxprob.errors import ValidationError
+
+__all__ = ["DEFAULT_GRIPPER", "GripperSpec", "Tolerances", "tol"]
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """Numeric tolerances shared by the library.
+
+    Attributes
+    ----------
+    zero : float
+        Below this a float is treated as zero.
+    rotation : float
+        Maximal deviation of ``R^T R`` from identity (and of ``det R`` from 1) for a valid rotation.
+    min_frame_points : int
+        Fewest points from which an object frame (PCA) is computed.
+    extent_quantile : float
+        Extents are the spread between this quantile and its complement along each axis, which
+        makes them robust to that fraction of outliers at each end.
+    degenerate_ratio : float
+        A cloud whose second or third extent is below this fraction of the first is collinear or
+        planar: no object frame exists.
+    upright_cos : float
+        A main axis whose cosine with "up" exceeds this is treated as upright and oriented upwards.
+    """
+
+    zero: float = 1e-12
+    rotation: float = 1e-5
+    min_frame_points: int = 10
+    extent_quantile: float = 0.005
+    degenerate_ratio: float = 1e-3
+    upright_cos: float = 0.5
+
+
+tol = Tolerances()
+
+
+@dataclass(frozen=True)
+class GripperSpec:
+    """Dimensions of a parallel-jaw gripper (defaults: a Franka Emika hand).
+
+    The grasp frame (see ``docs/architecture.md``) has its origin midway between the finger pads,
+    +z the approach direction (palm towards fingertips), +x the closing axis and +y = z x x.
+
+    Attributes
+    ----------
+    stroke : float
+        Largest opening between the finger pads (m).
+    palm_height : float
+        Extent of the palm along the grasp frame's y axis (m): the height ``l_g`` a side grasp covers
+        on an upright object's main axis, used by the task constraints (paper 000, eq. 5).
+    palm_width : float
+        Extent of the palm along the closing axis x (m).
+    palm_depth : float
+        Extent of the palm along the approach axis z (m).
+    finger_length : float
+        Length of a finger from the palm to its tip along z (m).
+    finger_width : float
+        Width of a finger pad along y (m).
+    finger_thickness : float
+        Thickness of a finger along x (m).
+    pad_depth : float
+        Length of the contact pad along z, measured back from the fingertip (m).
+    max_force : float
+        Closing force limit per finger (N).
+    mass : float
+        Mass of the hand with its fingers (kg).
+    """
+
+    stroke: float = 0.08
+    palm_height: float = 0.07
+    palm_width: float = 0.20
+    palm_depth: float = 0.06
+    finger_length: float = 0.054
+    finger_width: float = 0.02
+    finger_thickness: float = 0.012
+    pad_depth: float = 0.02
+    max_force: float = 70.0
+    mass: float = 0.73
+    name: str = field(default="franka-hand")
+
+    def __post_init__(self) -> None:
+        for key, value in asdict(self).items():
+            if key == "name":
+                continue
+            if not (isinstance(value, int | float) and value > 0.0):
+                raise ValidationError(
+                    f"GripperSpec.{key} must be a positive number, got {value!r}; "
+                    "give lengths in metres and forces in newtons."
+                )
+
+    def to_dict(self) -> dict[str, float | str]:
+        """Return the spec as a JSON-serialisable dict."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, float | str]) -> GripperSpec:
+        """Build a spec from :meth:`to_dict` output (unknown keys are an error)."""
+        known = set(cls.__dataclass_fields__)
+        unknown = set(data) - known
+        if unknown:
+            raise ValidationError(f"unknown GripperSpec fields {sorted(unknown)}; known: {sorted(known)}")
+        return cls(**data)  # type: ignore[arg-type]
+
+
+DEFAULT_GRIPPER = GripperSpec()

@@ -1,0 +1,235 @@
+"""Rigid transforms in SE(3): functions on plain arrays, batched over leading dimensions.
+
+Poses are ``(..., 4, 4)`` homogeneous matrices or a position ``(..., 3)`` with a unit quaternion
+``(..., 4)`` in **xyzw** order (as PyBullet and scipy use). Public functions validate their input and
+raise :class:`~gxprob.errors.PoseError`; internal callers pass ``check=False`` on hot paths.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial.transform import Rotation
+
+from gxprob.constants import tol
+from gxprob.errors import PoseError, ShapeError
+
+__all__ = [
+    "apply",
+    "compose",
+    "identity",
+    "invert",
+    "look_at",
+    "matrix_from_pos_quat",
+    "matrix_from_rotation_translation",
+    "pos_quat_from_matrix",
+    "quat_from_rotation",
+    "rotate",
+    "rotation_about_axis",
+    "rotation_from_quat",
+    "validate_pose",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+def _as_float(x: ArrayLike, name: str) -> FloatArray:
+    try:
+        arr = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise PoseError(f"{name} must be a numeric array, got {type(x).__name__}: {exc}") from exc
+    return arr
+
+
+def validate_pose(T: ArrayLike, *, atol: float = tol.rotation) -> FloatArray:
+    """Check that ``T`` is a (batch of) rigid transform(s) and return it as float64.
+
+    Parameters
+    ----------
+    T : (..., 4, 4) array_like
+        Homogeneous matrices.
+    atol : float
+        Tolerance on ``R^T R = I``, ``det R = 1`` and the last row ``[0, 0, 0, 1]``.
+
+    Returns
+    -------
+    (..., 4, 4) float64 ndarray
+
+    Raises
+    ------
+    PoseError
+        Wrong shape, non-finite entries, or a block that is not a rotation.
+    """
+    arr = _as_float(T, "pose")
+    if arr.ndim < 2 or arr.shape[-2:] != (4, 4):
+        raise PoseError(f"expected a pose of shape (..., 4, 4), actual shape = {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise PoseError("pose contains NaN or inf; give a finite 4x4 homogeneous matrix")
+    R = arr[..., :3, :3]
+    err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(initial=0.0)
+    det = np.linalg.det(R)
+    if err > atol or np.any(np.abs(det - 1.0) > atol):
+        raise PoseError(
+            "the 3x3 block of the pose is not a rotation (R^T R != I or det R != 1, "
+            f"max error {max(err, float(np.abs(det - 1.0).max(initial=0.0))):.2e}); orthonormalise it, "
+            "for example with scipy.spatial.transform.Rotation.from_matrix"
+        )
+    bottom = np.abs(arr[..., 3, :] - np.array([0.0, 0.0, 0.0, 1.0])).max(initial=0.0)
+    if bottom > atol:
+        raise PoseError(f"the last row of a pose must be [0, 0, 0, 1], got deviation {bottom:.2e}")
+    return arr
+
+
+def identity(batch: tuple[int, ...] | int = ()) -> FloatArray:
+    """Identity pose(s) of shape ``batch + (4, 4)``."""
+    shape = (batch,) if isinstance(batch, int) else tuple(batch)
+    return np.broadcast_to(np.eye(4), (*shape, 4, 4)).copy()
+
+
+def matrix_from_rotation_translation(R: ArrayLike, t: ArrayLike, *, check: bool = True) -> FloatArray:
+    """Assemble ``(..., 4, 4)`` poses from rotations ``(..., 3, 3)`` and translations ``(..., 3)``."""
+    R = _as_float(R, "rotation")
+    t = _as_float(t, "translation")
+    if R.shape[-2:] != (3, 3) or t.shape[-1:] != (3,):
+        raise ShapeError(f"expected R (..., 3, 3) and t (..., 3), actual shapes = {R.shape}, {t.shape}")
+    batch = np.broadcast_shapes(R.shape[:-2], t.shape[:-1])
+    T = identity(batch)
+    T[..., :3, :3] = R
+    T[..., :3, 3] = t
+    return validate_pose(T) if check else T
+
+
+def rotation_from_quat(q: ArrayLike) -> FloatArray:
+    """Rotation matrices ``(..., 3, 3)`` from unit quaternions ``(..., 4)``, xyzw order.
+
+    Raises
+    ------
+    PoseError
+        A quaternion that is not finite or has norm far from 1 (more than 1e-3 off).
+    """
+    q = _as_float(q, "quaternion")
+    if q.shape[-1:] != (4,):
+        raise PoseError(f"expected quaternions of shape (..., 4) in xyzw order, actual shape = {q.shape}")
+    if not np.all(np.isfinite(q)):
+        raise PoseError("quaternion contains NaN or inf")
+    norm = np.linalg.norm(q, axis=-1)
+    if np.any(np.abs(norm - 1.0) > 1e-3):
+        raise PoseError(
+            f"quaternions must have unit norm (got norms in [{norm.min():.4g}, {norm.max():.4g}]); "
+            "normalise them, and give them in xyzw order"
+        )
+    flat = q.reshape(-1, 4)
+    return Rotation.from_quat(flat).as_matrix().reshape(*q.shape[:-1], 3, 3)
+
+
+def quat_from_rotation(R: ArrayLike) -> FloatArray:
+    """Unit quaternions ``(..., 4)`` (xyzw, w >= 0) of rotation matrices ``(..., 3, 3)``."""
+    R = _as_float(R, "rotation")
+    flat = R.reshape(-1, 3, 3)
+    q = Rotation.from_matrix(flat).as_quat()
+    q = np.where(q[:, 3:4] < 0.0, -q, q)
+    return q.reshape(*R.shape[:-2], 4)
+
+
+def matrix_from_pos_quat(position: ArrayLike, quaternion: ArrayLike) -> FloatArray:
+    """Poses ``(..., 4, 4)`` from positions ``(..., 3)`` and xyzw quaternions ``(..., 4)``."""
+    pos = _as_float(position, "position")
+    if pos.shape[-1:] != (3,):
+        raise PoseError(f"expected positions of shape (..., 3), actual shape = {pos.shape}")
+    if not np.all(np.isfinite(pos)):
+        raise PoseError("position contains NaN or inf")
+    return matrix_from_rotation_translation(rotation_from_quat(quaternion), pos, check=False)
+
+
+def pos_quat_from_matrix(T: ArrayLike, *, check: bool = True) -> tuple[FloatArray, FloatArray]:
+    """Split poses ``(..., 4, 4)`` into positions ``(..., 3)`` and xyzw quaternions ``(..., 4)``."""
+    T = validate_pose(T) if check else np.asarray(T, dtype=np.float64)
+    return T[..., :3, 3].copy(), quat_from_rotation(T[..., :3, :3])
+
+
+def compose(a: ArrayLike, b: ArrayLike, *, check: bool = True) -> FloatArray:
+    """Composition ``a @ b`` (apply ``b`` first, then ``a``), broadcast over leading dimensions."""
+    if check:
+        a, b = validate_pose(a), validate_pose(b)
+    return np.matmul(np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64))
+
+
+def invert(T: ArrayLike, *, check: bool = True) -> FloatArray:
+    """Inverse of rigid transforms in closed form: ``[R^T, -R^T t]``."""
+    T = validate_pose(T) if check else np.asarray(T, dtype=np.float64)
+    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
+    t = T[..., :3, 3]
+    return matrix_from_rotation_translation(Rt, -np.einsum("...ij,...j->...i", Rt, t), check=False)
+
+
+def apply(T: ArrayLike, points: ArrayLike, *, check: bool = True) -> FloatArray:
+    """Transform points: ``R p + t``.
+
+    Parameters
+    ----------
+    T : (4, 4) or (..., 4, 4) array_like
+        Pose(s); a batch of poses broadcasts against a batch of point sets.
+    points : (..., N, 3) or (N, 3) array_like
+
+    Returns
+    -------
+    (..., N, 3) float64 ndarray
+    """
+    T = validate_pose(T) if check else np.asarray(T, dtype=np.float64)
+    p = np.asarray(points, dtype=np.float64)
+    if p.shape[-1:] != (3,):
+        raise ShapeError(f"expected points of shape (..., 3), actual shape = {p.shape}")
+    R = T[..., :3, :3]
+    t = T[..., None, :3, 3]
+    return np.matmul(p, np.swapaxes(R, -1, -2)) + t
+
+
+def rotate(T: ArrayLike, vectors: ArrayLike, *, check: bool = True) -> FloatArray:
+    """Rotate direction vectors ``(..., N, 3)`` by the rotation part of ``T`` (no translation)."""
+    T = validate_pose(T) if check else np.asarray(T, dtype=np.float64)
+    v = np.asarray(vectors, dtype=np.float64)
+    if v.shape[-1:] != (3,):
+        raise ShapeError(f"expected vectors of shape (..., 3), actual shape = {v.shape}")
+    return np.matmul(v, np.swapaxes(T[..., :3, :3], -1, -2))
+
+
+def rotation_about_axis(axis: ArrayLike, angle: ArrayLike) -> FloatArray:
+    """Rotation matrices ``(..., 3, 3)`` of ``angle`` (rad) about unit ``axis`` ``(..., 3)`` (Rodrigues)."""
+    axis = _as_float(axis, "axis")
+    angle = _as_float(angle, "angle")
+    norm = np.linalg.norm(axis, axis=-1, keepdims=True)
+    if np.any(norm < tol.zero) or not np.all(np.isfinite(axis)):
+        raise PoseError("rotation axis must be a finite non-zero vector")
+    k = axis / norm
+    rotvec = k * angle[..., None]
+    shape = rotvec.shape[:-1]
+    return Rotation.from_rotvec(rotvec.reshape(-1, 3)).as_matrix().reshape(*shape, 3, 3)
+
+
+def look_at(eye: ArrayLike, target: ArrayLike, up: ArrayLike = (0.0, 0.0, 1.0)) -> FloatArray:
+    """Camera pose (camera-to-world) at ``eye`` looking at ``target``, OpenCV convention.
+
+    The camera's +z points at the target, +x to the right of the image and +y down the image.
+
+    Parameters
+    ----------
+    eye, target : (3,) array_like
+        Camera position and the point it looks at (m).
+    up : (3,) array_like
+        World direction that appears upwards in the image.
+
+    Returns
+    -------
+    (4, 4) float64 ndarray
+    """
+    eye, target, up = (_as_float(v, "vector") for v in (eye, target, up))
+    z = target - eye
+    if np.linalg.norm(z) < tol.zero:
+        raise PoseError("look_at needs eye and target at different positions")
+    z = z / np.linalg.norm(z)
+    x = np.cross(z, up)
+    if np.linalg.norm(x) < 1e-9:
+        raise PoseError("look_at: the viewing direction is parallel to 'up'; choose another up vector")
+    x = x / np.linalg.norm(x)
+    y = np.cross(z, x)
+    return matrix_from_rotation_translation(np.stack([x, y, z], axis=-1), eye, check=False)

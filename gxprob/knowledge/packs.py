@@ -1,0 +1,260 @@
+"""Knowledge packs: folders of objects (views as arrays), tasks and demonstrations to import.
+
+A pack is a folder with ``pack.yaml`` (read with ``yaml.safe_load``) and the ``.npz`` views it names
+(read with ``allow_pickle=False``); no file in a pack can run code, and no path in it may leave the
+pack's folder. Packs shipped with gxprob live in ``kb/`` and are installed as ``gxprob._kb``.
+
+``pack.yaml``::
+
+    format: gxprob-pack/1
+    name: paper2014
+    objects:
+      - name: salt cylinder
+        views: [views/salt_cylinder.npz]
+        shape: {kind: cylinder, radius: 0.033, height: 0.141}   # optional, for simulation
+    scenarios:                      # named sets of demonstrations
+      fig6:
+        demonstrations:
+          - {task: shake, object: salt cylinder, fraction: 0.46}
+          - {task: pour, object: mashed potato cuboid, afforded: false}
+    default_scenario: fig6
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import yaml
+
+from gxprob.errors import FileFormatError, GxprobError, PackError
+from gxprob.geometry.pointcloud import PointCloud
+from gxprob.knowledge.records import Demonstration, validate_name
+
+if TYPE_CHECKING:
+    from gxprob.knowledge.base import KnowledgeBase
+
+__all__ = ["Pack", "PackObject", "available_packs", "load_pack", "read_pack"]
+
+log = logging.getLogger(__name__)
+
+PACK_FORMAT = "gxprob-pack/1"
+#: Largest pack.yaml read (bytes); a pack description is small.
+MAX_PACK_YAML = 1 << 20
+
+
+@dataclass(frozen=True)
+class PackObject:
+    """One object of a pack: its name, view files and optional shape description."""
+
+    name: str
+    views: tuple[Path, ...]
+    shape: dict[str, Any] = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Pack:
+    """A parsed, validated pack (nothing imported yet)."""
+
+    name: str
+    root: Path
+    objects: tuple[PackObject, ...]
+    scenarios: dict[str, tuple[dict[str, Any], ...]]
+    default_scenario: str | None
+    description: str = ""
+
+    def object(self, name: str) -> PackObject:
+        for obj in self.objects:
+            if obj.name == name:
+                return obj
+        raise PackError(f"pack {self.name!r} has no object {name!r}")
+
+
+def _shipped_root() -> Path:
+    return Path(str(importlib.resources.files("gxprob._kb")))
+
+
+def available_packs() -> list[str]:
+    """Names of the packs shipped with gxprob."""
+    root = _shipped_root()
+    return sorted(p.name for p in root.iterdir() if (p / "pack.yaml").is_file())
+
+
+def _resolve_root(name: str | Path) -> Path:
+    if isinstance(name, Path) or (isinstance(name, str) and ("/" in name or "\\" in name)):
+        root = Path(name).expanduser()
+    elif isinstance(name, str) and name and name not in {".", ".."}:
+        root = _shipped_root() / name
+    else:
+        raise PackError(f"a pack is named by a shipped pack name or a folder path, got {name!r}")
+    if not (root / "pack.yaml").is_file():
+        raise PackError(
+            f"no pack at {root} (no pack.yaml); shipped packs: {available_packs()}, or give a folder"
+        )
+    return root.resolve()
+
+
+def _inside(root: Path, relative: object, what: str) -> Path:
+    if not isinstance(relative, str) or not relative:
+        raise PackError(f"{what} must be a relative path string, got {relative!r}")
+    path = (root / relative).resolve()
+    if not path.is_relative_to(root):
+        raise PackError(f"{what} {relative!r} leaves the pack's folder; packs may only name their own files")
+    if path.suffix != ".npz":
+        raise PackError(f"{what} {relative!r} must be an .npz array file")
+    if not path.is_file():
+        raise PackError(f"{what} {relative!r} does not exist in the pack")
+    return path
+
+
+def _mapping(value: object, what: str) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise PackError(f"{what} must be a mapping, got {type(value).__name__}")
+    return value
+
+
+def read_pack(name: str | Path) -> Pack:
+    """Parse and validate a pack without importing it.
+
+    Raises
+    ------
+    PackError
+        Malformed YAML, a wrong format tag, paths that leave the pack, unknown objects in a
+        scenario, or bad demonstration fields.
+    """
+    root = _resolve_root(name)
+    raw = (root / "pack.yaml").read_bytes()
+    if len(raw) > MAX_PACK_YAML:
+        raise PackError(f"{root / 'pack.yaml'} is larger than {MAX_PACK_YAML} bytes; is it a pack?")
+    try:
+        doc = yaml.safe_load(raw)
+    except yaml.YAMLError as exc:
+        raise PackError(f"{root / 'pack.yaml'} is not valid YAML: {exc}") from exc
+    doc = _mapping(doc, "pack.yaml")
+    if doc.get("format") != PACK_FORMAT:
+        raise PackError(f"pack.yaml must declare format: {PACK_FORMAT}, got {doc.get('format')!r}")
+    pack_name = validate_name(doc.get("name", root.name), "pack")
+    objects: list[PackObject] = []
+    raw_objects = doc.get("objects", [])
+    if not isinstance(raw_objects, list):
+        raise PackError("objects must be a list")
+    for i, entry in enumerate(raw_objects):
+        entry = _mapping(entry, f"objects[{i}]")
+        try:
+            obj_name = validate_name(entry.get("name"), "object")
+        except GxprobError as exc:
+            raise PackError(f"objects[{i}]: {exc}") from exc
+        views = entry.get("views", [])
+        if not isinstance(views, list) or not views:
+            raise PackError(f"object {obj_name!r} needs a non-empty list of views")
+        paths = tuple(_inside(root, v, f"view of {obj_name!r}") for v in views)
+        objects.append(
+            PackObject(
+                name=obj_name,
+                views=paths,
+                shape=_mapping(entry.get("shape", {}), f"shape of {obj_name!r}"),
+                info=_mapping(entry.get("info", {}), f"info of {obj_name!r}"),
+            )
+        )
+    names = {o.name for o in objects}
+    if len(names) != len(objects):
+        raise PackError("object names in a pack must be unique")
+    scenarios: dict[str, tuple[dict[str, Any], ...]] = {}
+    for key, body in _mapping(doc.get("scenarios", {}), "scenarios").items():
+        body = _mapping(body, f"scenario {key!r}")
+        demos = body.get("demonstrations", [])
+        if not isinstance(demos, list):
+            raise PackError(f"scenario {key!r}: demonstrations must be a list")
+        checked = []
+        for j, demo in enumerate(demos):
+            demo = _mapping(demo, f"scenario {key!r} demonstration {j}")
+            unknown = set(demo) - {"task", "object", "fraction", "afforded"}
+            if unknown:
+                raise PackError(f"scenario {key!r} demonstration {j}: unknown fields {sorted(unknown)}")
+            if demo.get("object") not in names:
+                raise PackError(f"scenario {key!r} demonstration {j}: unknown object {demo.get('object')!r}")
+            try:
+                Demonstration(
+                    task=demo.get("task"),
+                    object=demo["object"],
+                    grasp=demo.get("fraction"),
+                    afforded=demo.get("afforded", True),
+                )
+            except GxprobError as exc:
+                raise PackError(f"scenario {key!r} demonstration {j}: {exc}") from exc
+            checked.append(demo)
+        scenarios[str(key)] = tuple(checked)
+    default = doc.get("default_scenario")
+    if default is not None and default not in scenarios:
+        raise PackError(f"default_scenario {default!r} is not one of {sorted(scenarios)}")
+    return Pack(
+        name=pack_name,
+        root=root,
+        objects=tuple(objects),
+        scenarios=scenarios,
+        default_scenario=default,
+        description=str(doc.get("description", "")),
+    )
+
+
+def load_pack(kb: KnowledgeBase, name: str | Path, scenario: str | None = None) -> dict[str, int]:
+    """Import a pack into ``kb``: its objects' views, then one scenario's demonstrations.
+
+    Idempotent: objects already in the knowledge base are not observed again, and demonstrations
+    carry a source key (``pack:<name>/<scenario>/<index>``) so that a second import adds nothing.
+    Everything is read and validated before the first write.
+
+    Parameters
+    ----------
+    kb : KnowledgeBase
+    name : str or Path
+        A shipped pack name (see :func:`available_packs`) or a pack folder.
+    scenario : str, optional
+        Which demonstrations to teach (the pack's ``default_scenario`` when None; ``"none"`` for
+        objects only).
+
+    Returns
+    -------
+    dict
+        ``{"objects": new objects, "views": new views, "demonstrations": new demonstrations}``.
+    """
+    pack = read_pack(name)
+    if scenario is None:
+        scenario = pack.default_scenario
+    if scenario not in (None, "none") and scenario not in pack.scenarios:
+        raise PackError(f"pack {pack.name!r} has no scenario {scenario!r}; it has {sorted(pack.scenarios)}")
+    known = {o.name for o in kb.objects()}
+    clouds: dict[str, list[PointCloud]] = {}
+    for obj in pack.objects:
+        if obj.name in known:
+            continue
+        try:
+            clouds[obj.name] = [PointCloud.from_file(p) for p in obj.views]
+        except (FileFormatError, GxprobError) as exc:
+            raise PackError(f"pack {pack.name!r}, object {obj.name!r}: {exc}") from exc
+    counts = {"objects": 0, "views": 0, "demonstrations": 0}
+    for obj in pack.objects:
+        for cloud in clouds.get(obj.name, []):
+            kb.observe(cloud, obj.name)
+            counts["views"] += 1
+        counts["objects"] += obj.name in clouds
+    if scenario in (None, "none"):
+        return counts
+    before = len(kb.demonstrations(current=False))
+    for j, demo in enumerate(pack.scenarios[scenario]):
+        kb.teach(
+            Demonstration(
+                task=demo["task"],
+                object=demo["object"],
+                grasp=demo.get("fraction"),
+                afforded=demo.get("afforded", True),
+                source=f"pack:{pack.name}/{scenario}/{j}",
+            )
+        )
+    counts["demonstrations"] = len(kb.demonstrations(current=False)) - before
+    log.info("loaded pack %s (scenario %s): %s", pack.name, scenario, counts)
+    return counts

@@ -1,0 +1,168 @@
+"""Plain records that cross the knowledge-base API: demonstrations in, objects and history out."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from gxprob.constants import GripperSpec
+from gxprob.errors import ValidationError
+from gxprob.geometry import se3
+from gxprob.geometry.frame import ObjectFrame
+from gxprob.planning.grasp import Grasp
+
+__all__ = ["Demonstration", "Event", "ObjectRecord", "validate_name"]
+
+#: Longest object or task name accepted (characters).
+MAX_NAME_LENGTH = 256
+
+
+def validate_name(name: object, what: str) -> str:
+    """Check an object or task name: a non-empty printable string of at most 256 characters."""
+    if not isinstance(name, str):
+        raise ValidationError(f"{what} name must be a string, got {type(name).__name__}")
+    stripped = name.strip()
+    if not stripped:
+        raise ValidationError(f"{what} name must not be empty or blank")
+    if len(stripped) > MAX_NAME_LENGTH:
+        raise ValidationError(f"{what} name is {len(stripped)} characters long; at most {MAX_NAME_LENGTH}")
+    if not stripped.isprintable():
+        raise ValidationError(f"{what} name {stripped!r} holds control characters; use printable text")
+    return stripped
+
+
+@dataclass(frozen=True)
+class ObjectRecord:
+    """An object the knowledge base has observed.
+
+    Attributes
+    ----------
+    id : int
+        Database id.
+    name : str
+        Unique name.
+    n_views : int
+        Number of views observed.
+    frame : ObjectFrame
+        PCA frame of the most recent view (world frame of that view).
+    attributes : dict of str to (d,) ndarray
+        Posterior mean of each attribute (the attribute belief).
+    attribute_std : dict of str to (d,) ndarray
+        Posterior standard deviation of each attribute.
+    """
+
+    id: int
+    name: str
+    n_views: int
+    frame: ObjectFrame
+    attributes: dict[str, NDArray[np.float64]] = field(repr=False)
+    attribute_std: dict[str, NDArray[np.float64]] = field(repr=False)
+
+    @property
+    def length(self) -> float:
+        """Main-axis length a of the latest view (m)."""
+        return float(self.frame.extents[0])
+
+    def admissible_fractions(self, gripper: GripperSpec) -> tuple[float, float]:
+        """Fractions of the main axis where a palm of height ``l_g`` stays on the object.
+
+        The palm's centre must sit at least ``l_g / 2`` from either end: ``[l_g / (2 a), 1 - l_g / (2 a)]``;
+        an object shorter than the palm admits only its middle, ``(0.5, 0.5)``.
+        """
+        half = 0.5 * gripper.palm_height / self.length
+        if half >= 0.5:
+            return (0.5, 0.5)
+        return (half, 1.0 - half)
+
+
+def _fraction_or_pose(grasp: object) -> tuple[float | None, NDArray[np.float64] | None]:
+    if grasp is None:
+        return None, None
+    if isinstance(grasp, Grasp):
+        return None, grasp.pose
+    if isinstance(grasp, bool):
+        raise ValidationError("grasp must be a fraction in [0, 1], a (4, 4) pose or a Grasp, not a bool")
+    if isinstance(grasp, int | float | np.floating | np.integer):
+        value = float(grasp)
+        if not math.isfinite(value) or not 0.0 <= value <= 1.0:
+            raise ValidationError(
+                f"a grasp fraction must lie in [0, 1] (0 at the bottom of the main axis), got {value}"
+            )
+        return value, None
+    pose = se3.validate_pose(np.asarray(grasp, dtype=np.float64))
+    if pose.shape != (4, 4):
+        raise ValidationError(f"a demonstrated grasp is one (4, 4) pose, actual shape = {pose.shape}")
+    return None, pose
+
+
+@dataclass(frozen=True, init=False)
+class Demonstration:
+    """One thing the teacher shows: an object used (or not) for a task, maybe with its grasp.
+
+    Parameters
+    ----------
+    task : str
+        Task name, e.g. ``"pour"``.
+    object : ObjectRecord, str or int
+        The object (a record, its name or its id).
+    grasp : float, (4, 4) array_like, Grasp or None
+        Where it was grasped: a fraction of the main axis in [0, 1] (0 at the bottom), or a grasp
+        pose in the world frame of the object's latest view (its fraction is computed with g(x, O)),
+        or None for a label without a grasp.
+    afforded : bool
+        False for a negative example (the object does not afford the task); a negative example
+        carries no grasp.
+    source : str, optional
+        A unique key for idempotent imports (packs use it); teaching a key twice is a no-op.
+    """
+
+    task: str
+    object: ObjectRecord | str | int
+    fraction: float | None
+    pose: NDArray[np.float64] | None
+    afforded: bool
+    source: str | None
+
+    def __init__(
+        self,
+        task: str,
+        object: ObjectRecord | str | int,  # noqa: A002 - the public API names it so
+        grasp: float | ArrayLike | Grasp | None = None,
+        afforded: bool = True,
+        source: str | None = None,
+    ) -> None:
+        if not isinstance(afforded, bool | np.bool_):
+            raise ValidationError(f"afforded must be True or False, got {afforded!r}")
+        fraction, pose = _fraction_or_pose(grasp)
+        if not afforded and (fraction is not None or pose is not None):
+            raise ValidationError(
+                "a negative example (afforded=False) cannot carry a grasp; drop the grasp or set "
+                "afforded=True"
+            )
+        if not isinstance(object, ObjectRecord | str | int) or isinstance(object, bool):
+            raise ValidationError(
+                f"object must be an ObjectRecord, an object name or an id, got {type(object).__name__}"
+            )
+        if source is not None and (not isinstance(source, str) or not source):
+            raise ValidationError("source must be a non-empty string or None")
+        _set = super().__setattr__  # frozen dataclass; `object` is shadowed by the parameter
+        _set("task", validate_name(task, "task"))
+        _set("object", object)
+        _set("fraction", fraction)
+        _set("pose", pose)
+        _set("afforded", bool(afforded))
+        _set("source", source)
+
+
+@dataclass(frozen=True)
+class Event:
+    """One row of the append-only event log, as :meth:`KnowledgeBase.history` returns it."""
+
+    id: int
+    kind: str
+    payload: dict[str, Any]
+    created_at: float

@@ -1,0 +1,191 @@
+"""The in-memory models of a knowledge base: a materialised view of its event log.
+
+:class:`KnowledgeState` applies events in log order; the knowledge base applies each new event
+inside the transaction that writes it (to compute the snapshots it stores beside the event) and
+replays the events other processes wrote before every query. Replaying the whole log into an empty
+state is the rebuild that must reproduce the stored snapshots.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gxprob.attributes import Attribute
+from gxprob.geometry.frame import ObjectFrame
+from gxprob.models.affordance import AffordanceModel
+from gxprob.models.attribute_belief import AttributeBelief
+from gxprob.models.task_constraint import TaskConstraintModel
+
+__all__ = ["KnowledgeState", "ObjectState", "TaskState", "snapshot_close"]
+
+
+@dataclass
+class ObjectState:
+    """What the state keeps of one object."""
+
+    id: int
+    name: str
+    belief: AttributeBelief
+    frame: ObjectFrame | None = None
+    n_views: int = 0
+    #: task name -> demonstration id of the current label
+    labels: dict[str, int] = field(default_factory=dict)
+
+
+@dataclass
+class TaskState:
+    """The models of one task and its current demonstrations."""
+
+    name: str
+    affordance: AffordanceModel
+    constraint: TaskConstraintModel
+    #: demonstration id -> (object id, afforded, fraction or None, length ratio or None)
+    demos: dict[int, tuple[int, bool, float | None, float | None]] = field(default_factory=dict)
+    #: running sums over the current grasp components (O(1) snapshot of the mixture)
+    n_components: int = 0
+    weight_total: float = 0.0
+    weighted_fraction_total: float = 0.0
+
+    def summary(self) -> dict[str, float]:
+        return {
+            "n_components": self.n_components,
+            "weight_total": self.weight_total,
+            "weighted_fraction_total": self.weighted_fraction_total,
+            "n_current": len(self.demos),
+        }
+
+
+class KnowledgeState:
+    """Models of every object and task, built by applying events.
+
+    Parameters
+    ----------
+    attributes : sequence of Attribute
+        The attributes the knowledge base measures, in order.
+    """
+
+    def __init__(self, attributes: Sequence[Attribute]) -> None:
+        self.attributes = list(attributes)
+        self.objects: dict[int, ObjectState] = {}
+        self.names: dict[str, int] = {}
+        self.tasks: dict[str, TaskState] = {}
+        self.head = 0
+
+    # -- events -----------------------------------------------------------------------------------
+    def apply(self, event_id: int, kind: str, payload: Mapping[str, Any]) -> set[str]:
+        """Apply one event; return the snapshot keys it changed."""
+        if event_id <= self.head:
+            return set()
+        handler = {"observe": self._observe, "teach": self._teach, "trial": self._trial}.get(kind)
+        changed = handler(payload) if handler is not None else set()
+        self.head = event_id
+        return changed
+
+    def replay(self, events: Iterable[tuple[int, str, Mapping[str, Any]]]) -> set[str]:
+        """Apply events in order; return every snapshot key they changed."""
+        changed: set[str] = set()
+        for event_id, kind, payload in events:
+            changed |= self.apply(event_id, kind, payload)
+        return changed
+
+    def _observe(self, p: Mapping[str, Any]) -> set[str]:
+        oid = int(p["object_id"])
+        obj = self.objects.get(oid)
+        if obj is None:
+            obj = ObjectState(id=oid, name=str(p["name"]), belief=AttributeBelief(self.attributes))
+            self.objects[oid] = obj
+            self.names[obj.name] = oid
+        measurement = {k: np.asarray(v, dtype=np.float64) for k, v in p["measurement"].items()}
+        obj.belief.update(measurement)
+        obj.frame = ObjectFrame.from_dict(p["frame"])
+        obj.n_views += 1
+        changed = {f"belief/{oid}"}
+        mean = obj.belief.mean
+        for task_name, demo_id in obj.labels.items():
+            task = self.tasks[task_name]
+            afforded = task.demos[demo_id][1]
+            task.affordance.remove(str(oid))
+            task.affordance.update(str(oid), mean, afforded)
+            changed.add(f"relevance/{task_name}")
+        return changed
+
+    def _teach(self, p: Mapping[str, Any]) -> set[str]:
+        name = str(p["task"])
+        task = self.tasks.get(name)
+        if task is None:
+            task = TaskState(
+                name=name,
+                affordance=AffordanceModel(self.attributes),
+                constraint=TaskConstraintModel(),
+            )
+            self.tasks[name] = task
+        oid = int(p["object_id"])
+        obj = self.objects[oid]
+        key = str(oid)
+        previous = obj.labels.get(name)
+        if previous is not None:
+            _, _, old_fraction, old_ratio = task.demos.pop(previous)
+            task.affordance.remove(key)
+            if old_fraction is not None:
+                task.constraint.remove(key)
+                self._count(task, old_fraction, old_ratio, -1)
+        demo_id = int(p["demo_id"])
+        afforded = bool(p["afforded"])
+        fraction = None if p.get("fraction") is None else float(p["fraction"])
+        ratio = None if p.get("length_ratio") is None else float(p["length_ratio"])
+        task.demos[demo_id] = (oid, afforded, fraction, ratio)
+        obj.labels[name] = demo_id
+        task.affordance.update(key, obj.belief.mean, afforded)
+        if fraction is not None:
+            task.constraint.update(key, fraction, ratio)
+            self._count(task, fraction, ratio, +1)
+        return {f"relevance/{name}", f"task/{name}"}
+
+    @staticmethod
+    def _count(task: TaskState, fraction: float, ratio: float | None, sign: int) -> None:
+        weight = float(ratio)
+        task.n_components += sign
+        task.weight_total += sign * weight
+        task.weighted_fraction_total += sign * weight * fraction
+
+    def _trial(self, p: Mapping[str, Any]) -> set[str]:
+        return set()
+
+    # -- snapshots --------------------------------------------------------------------------------
+    def snapshot(self, keys: Iterable[str]) -> dict[str, Any]:
+        """The JSON state of each snapshot key (``belief/<id>``, ``relevance/<task>``, ``task/<task>``)."""
+        out: dict[str, Any] = {}
+        for key in keys:
+            kind, _, ident = key.partition("/")
+            if kind == "belief":
+                out[key] = self.objects[int(ident)].belief.to_dict()
+            elif kind == "relevance":
+                out[key] = self.tasks[ident].affordance.stats_to_dict()
+            elif kind == "task":
+                out[key] = self.tasks[ident].summary()
+        return out
+
+    def all_snapshot_keys(self) -> list[str]:
+        keys = [f"belief/{oid}" for oid in self.objects]
+        for name in self.tasks:
+            keys += [f"relevance/{name}", f"task/{name}"]
+        return keys
+
+
+def snapshot_close(a: Any, b: Any, rtol: float = 1e-9, atol: float = 1e-9) -> bool:
+    """Compare two JSON snapshot states, numbers within tolerance."""
+    if isinstance(a, Mapping) and isinstance(b, Mapping):
+        return a.keys() == b.keys() and all(snapshot_close(a[k], b[k], rtol, atol) for k in a)
+    if isinstance(a, list | tuple) and isinstance(b, list | tuple):
+        return len(a) == len(b) and all(snapshot_close(x, y, rtol, atol) for x, y in zip(a, b, strict=True))
+    if isinstance(a, bool) or isinstance(b, bool):
+        return a == b
+    if isinstance(a, int | float) and isinstance(b, int | float):
+        if a == b:
+            return True
+        return bool(np.isclose(float(a), float(b), rtol=rtol, atol=atol))
+    return a == b
