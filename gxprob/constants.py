@@ -111,7 +111,9 @@ class GripperSpec:
         known = set(cls.__dataclass_fields__)
         unknown = set(data) - known
         if unknown:
-            raise ValidationError(f"unknown GripperSpec fields {sorted(unknown)}; known: {sorted(known)}")
+            raise ValidationError(
+                f"unknown GripperSpec fields {sorted(unknown)}; known: {sorted(known)}"
+            )
         return cls(**data)  # type: ignore[arg-type]
 
 

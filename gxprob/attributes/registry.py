@@ -29,7 +29,9 @@ AttributeFn = Callable[["PointCloud", "ObjectFrame", "GripperSpec"], FloatArray]
 
 def euclidean(a: FloatArray, b: FloatArray) -> FloatArray:
     """Euclidean distance over the last axis, broadcasting: ``(..., d), (..., d) -> (...)``."""
-    return np.linalg.norm(np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64), axis=-1)
+    return np.linalg.norm(
+        np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64), axis=-1
+    )
 
 
 @dataclass(frozen=True)
@@ -57,6 +59,10 @@ class Attribute:
     epsilon : float
         Distance below which a positive example counts as coinciding with a negative one
         (the epsilon-irrelevance of paper 000, sec. III-B).
+    population_mean, population_std : (dim,) float64, optional
+        Mean and spread of the attribute over household objects in general (not one class); the
+        affordance model's "irrelevant" hypothesis and its prior on class means use them.
+        Default: the centre of the range and the std of a uniform distribution on it.
     doc : str
         What it measures.
     """
@@ -69,20 +75,39 @@ class Attribute:
     noise: tuple[float, ...]
     scale: tuple[float, ...]
     epsilon: float
+    population_mean: tuple[float, ...] | None = None
+    population_std: tuple[float, ...] | None = None
     doc: str = ""
     distance: Callable[[FloatArray, FloatArray], FloatArray] = field(default=euclidean, repr=False)
 
     def __post_init__(self) -> None:
-        for key in ("low", "high", "noise", "scale"):
+        if self.population_mean is None:
+            mid = tuple((lo + hi) / 2.0 for lo, hi in zip(self.low, self.high, strict=True))
+            object.__setattr__(self, "population_mean", mid)
+        if self.population_std is None:
+            spread = tuple(
+                (hi - lo) / 12.0**0.5 for lo, hi in zip(self.low, self.high, strict=True)
+            )
+            object.__setattr__(self, "population_std", spread)
+        for key in ("low", "high", "noise", "scale", "population_mean", "population_std"):
             if len(getattr(self, key)) != self.dim:
-                raise ValidationError(f"attribute {self.name!r}: {key} must have {self.dim} entries")
-        if any(s <= 0 for s in (*self.noise, *self.scale)) or self.epsilon < 0:
-            raise ValidationError(f"attribute {self.name!r}: noise and scale must be > 0, epsilon >= 0")
+                raise ValidationError(
+                    f"attribute {self.name!r}: {key} must have {self.dim} entries"
+                )
+        if (
+            any(s <= 0 for s in (*self.noise, *self.scale, *self.population_std))
+            or self.epsilon < 0
+        ):
+            raise ValidationError(
+                f"attribute {self.name!r}: noise, scale and population_std must be > 0, epsilon >= 0"
+            )
 
     def __call__(self, cloud: PointCloud, frame: ObjectFrame, gripper: GripperSpec) -> FloatArray:
         value = np.asarray(self.fn(cloud, frame, gripper), dtype=np.float64).reshape(-1)
         if value.shape != (self.dim,):
-            raise ValidationError(f"attribute {self.name!r} returned shape {value.shape}, not ({self.dim},)")
+            raise ValidationError(
+                f"attribute {self.name!r} returned shape {value.shape}, not ({self.dim},)"
+            )
         return np.clip(value, self.low, self.high)
 
 
@@ -92,7 +117,9 @@ _REGISTRY: dict[str, Attribute] = {}
 def register(attribute: Attribute, *, replace: bool = False) -> Attribute:
     """Add an attribute to the registry; re-registering a name needs ``replace=True``."""
     if attribute.name in _REGISTRY and not replace:
-        raise ValidationError(f"attribute {attribute.name!r} is already registered; pass replace=True")
+        raise ValidationError(
+            f"attribute {attribute.name!r} is already registered; pass replace=True"
+        )
     _REGISTRY[attribute.name] = attribute
     return attribute
 
@@ -108,7 +135,9 @@ def get(name: str) -> Attribute:
     try:
         return _REGISTRY[name]
     except KeyError:
-        raise ValidationError(f"unknown attribute {name!r}; registered: {sorted(_REGISTRY)}") from None
+        raise ValidationError(
+            f"unknown attribute {name!r}; registered: {sorted(_REGISTRY)}"
+        ) from None
 
 
 def names() -> list[str]:

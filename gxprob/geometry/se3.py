@@ -86,12 +86,16 @@ def identity(batch: tuple[int, ...] | int = ()) -> FloatArray:
     return np.broadcast_to(np.eye(4), (*shape, 4, 4)).copy()
 
 
-def matrix_from_rotation_translation(R: ArrayLike, t: ArrayLike, *, check: bool = True) -> FloatArray:
+def matrix_from_rotation_translation(
+    R: ArrayLike, t: ArrayLike, *, check: bool = True
+) -> FloatArray:
     """Assemble ``(..., 4, 4)`` poses from rotations ``(..., 3, 3)`` and translations ``(..., 3)``."""
     R = _as_float(R, "rotation")
     t = _as_float(t, "translation")
     if R.shape[-2:] != (3, 3) or t.shape[-1:] != (3,):
-        raise ShapeError(f"expected R (..., 3, 3) and t (..., 3), actual shapes = {R.shape}, {t.shape}")
+        raise ShapeError(
+            f"expected R (..., 3, 3) and t (..., 3), actual shapes = {R.shape}, {t.shape}"
+        )
     batch = np.broadcast_shapes(R.shape[:-2], t.shape[:-1])
     T = identity(batch)
     T[..., :3, :3] = R
@@ -109,7 +113,9 @@ def rotation_from_quat(q: ArrayLike) -> FloatArray:
     """
     q = _as_float(q, "quaternion")
     if q.shape[-1:] != (4,):
-        raise PoseError(f"expected quaternions of shape (..., 4) in xyzw order, actual shape = {q.shape}")
+        raise PoseError(
+            f"expected quaternions of shape (..., 4) in xyzw order, actual shape = {q.shape}"
+        )
     if not np.all(np.isfinite(q)):
         raise PoseError("quaternion contains NaN or inf")
     norm = np.linalg.norm(q, axis=-1)
@@ -229,7 +235,9 @@ def look_at(eye: ArrayLike, target: ArrayLike, up: ArrayLike = (0.0, 0.0, 1.0)) 
     z = z / np.linalg.norm(z)
     x = np.cross(z, up)
     if np.linalg.norm(x) < 1e-9:
-        raise PoseError("look_at: the viewing direction is parallel to 'up'; choose another up vector")
+        raise PoseError(
+            "look_at: the viewing direction is parallel to 'up'; choose another up vector"
+        )
     x = x / np.linalg.norm(x)
     y = np.cross(z, x)
     return matrix_from_rotation_translation(np.stack([x, y, z], axis=-1), eye, check=False)

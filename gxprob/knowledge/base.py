@@ -18,7 +18,6 @@ from typing import Any
 
 import numpy as np
 import sqlalchemy as sa
-from numpy.typing import ArrayLike
 
 from gxprob import attributes as attribute_registry
 from gxprob.attributes.shape import measure
@@ -177,7 +176,9 @@ class KnowledgeBase:
 
     def _check_open(self) -> None:
         if self._closed:
-            raise KnowledgeBaseError("this knowledge base is closed; open it again with KnowledgeBase.open")
+            raise KnowledgeBaseError(
+                "this knowledge base is closed; open it again with KnowledgeBase.open"
+            )
 
     def _reading(self) -> _Reading:
         return _Reading(self)
@@ -222,7 +223,9 @@ class KnowledgeBase:
             oid = state.names.get(name)
             if oid is None:
                 oid = int(
-                    conn.execute(schema.objects.insert().values(name=name, created_at=now)).inserted_primary_key[0]
+                    conn.execute(
+                        schema.objects.insert().values(name=name, created_at=now)
+                    ).inserted_primary_key[0]
                 )
             view_id = int(
                 conn.execute(
@@ -248,7 +251,9 @@ class KnowledgeBase:
 
     def _prepare_view(self, cloud: PointCloud, segment: bool) -> PointCloud:
         if len(cloud) == 0:
-            raise CloudError("the cloud is empty; capture the object again or check the segmentation")
+            raise CloudError(
+                "the cloud is empty; capture the object again or check the segmentation"
+            )
         if segment:
             from gxprob.geometry.segmentation import segment_objects
 
@@ -292,7 +297,9 @@ class KnowledgeBase:
         with self._writing() as (conn, state):
             if d.source is not None:
                 existing = conn.execute(
-                    sa.select(schema.demonstrations.c.id).where(schema.demonstrations.c.source == d.source)
+                    sa.select(schema.demonstrations.c.id).where(
+                        schema.demonstrations.c.source == d.source
+                    )
                 ).scalar()
                 if existing is not None:
                     return int(existing)
@@ -306,7 +313,9 @@ class KnowledgeBase:
                 sa.select(schema.tasks.c.id).where(schema.tasks.c.name == d.task)
             ).scalar()
             if task_id is None:
-                task_id = conn.execute(schema.tasks.insert().values(name=d.task)).inserted_primary_key[0]
+                task_id = conn.execute(
+                    schema.tasks.insert().values(name=d.task)
+                ).inserted_primary_key[0]
             previous = obj.labels.get(d.task)
             demo_id = int(
                 conn.execute(
@@ -360,7 +369,9 @@ class KnowledgeBase:
         self._check_open()
         to_dict = getattr(result, "to_dict", None)
         if to_dict is None or not hasattr(result, "success"):
-            raise ValidationError("record_trial() takes a TrialResult (gxprob.sim), got " + type(result).__name__)
+            raise ValidationError(
+                "record_trial() takes a TrialResult (gxprob.sim), got " + type(result).__name__
+            )
         data = to_dict()
         try:
             json.dumps(data, allow_nan=False)
@@ -385,7 +396,12 @@ class KnowledgeBase:
                 conn,
                 state,
                 "trial",
-                {"trial_id": trial_id, "object_id": oid, "task": task, "success": bool(result.success)},
+                {
+                    "trial_id": trial_id,
+                    "object_id": oid,
+                    "task": task,
+                    "success": bool(result.success),
+                },
             )
             return trial_id
 
@@ -409,7 +425,9 @@ class KnowledgeBase:
         elif isinstance(obj, str):
             oid = state.names.get(obj.strip())
         else:
-            raise ValidationError(f"an object is named by an ObjectRecord, a name or an id, got {type(obj).__name__}")
+            raise ValidationError(
+                f"an object is named by an ObjectRecord, a name or an id, got {type(obj).__name__}"
+            )
         if oid is None:
             known = sorted(state.names)[:10]
             raise UnknownObjectError(
@@ -465,7 +483,7 @@ class KnowledgeBase:
         with self._reading() as state:
             oid = self._object_id(state, obj)
             model = self._task(state, task).affordance
-            return model.predict(state.objects[oid].belief.mean, task=task)
+            return model.predict(state.objects[oid].belief.mean)
 
     def task_constraint(self, task: str) -> TaskConstraint:
         """The task constraint t(y) on the main axis learned from the task's grasp demonstrations."""
@@ -496,12 +514,16 @@ class KnowledgeBase:
             oid = self._object_id(state, obj)
         with self._store.read() as conn:
             blobs = conn.execute(
-                sa.select(schema.views.c.cloud).where(schema.views.c.object_id == oid).order_by(schema.views.c.id)
+                sa.select(schema.views.c.cloud)
+                .where(schema.views.c.object_id == oid)
+                .order_by(schema.views.c.id)
             ).all()
         try:
             blob = blobs[index][0]
         except IndexError:
-            raise ValidationError(f"object has {len(blobs)} views; index {index} is out of range") from None
+            raise ValidationError(
+                f"object has {len(blobs)} views; index {index} is out of range"
+            ) from None
         return PointCloud.from_bytes(blob)
 
     def history(self, *, kind: str | None = None, limit: int | None = None) -> list[Event]:
@@ -514,15 +536,28 @@ class KnowledgeBase:
             query = query.limit(int(limit))
         with self._store.read() as conn:
             rows = conn.execute(query).all()
-        return [Event(id=int(r.id), kind=r.kind, payload=r.payload, created_at=float(r.created_at)) for r in reversed(rows)]
+        return [
+            Event(id=int(r.id), kind=r.kind, payload=r.payload, created_at=float(r.created_at))
+            for r in reversed(rows)
+        ]
 
-    def demonstrations(self, task: str | None = None, *, current: bool = True) -> list[dict[str, Any]]:
+    def demonstrations(
+        self, task: str | None = None, *, current: bool = True
+    ) -> list[dict[str, Any]]:
         """Demonstrations as dicts (task, object, afforded, fraction, ...); superseded ones too when ``current=False``."""
         self._check_open()
         d, t, o = schema.demonstrations, schema.tasks, schema.objects
         query = (
-            sa.select(d.c.id, t.c.name.label("task"), o.c.name.label("object"), d.c.afforded, d.c.fraction,
-                      d.c.length_ratio, d.c.superseded_by, d.c.source)
+            sa.select(
+                d.c.id,
+                t.c.name.label("task"),
+                o.c.name.label("object"),
+                d.c.afforded,
+                d.c.fraction,
+                d.c.length_ratio,
+                d.c.superseded_by,
+                d.c.source,
+            )
             .join(t, t.c.id == d.c.task_id)
             .join(o, o.c.id == d.c.object_id)
             .order_by(d.c.id)
@@ -541,7 +576,9 @@ class KnowledgeBase:
         fresh = KnowledgeState(self._attributes)
         with self._store.read() as conn:
             rows = conn.execute(
-                sa.select(schema.events.c.id, schema.events.c.kind, schema.events.c.payload).order_by(schema.events.c.id)
+                sa.select(
+                    schema.events.c.id, schema.events.c.kind, schema.events.c.payload
+                ).order_by(schema.events.c.id)
             ).all()
         fresh.replay((int(r[0]), r[1], r[2]) for r in rows)
         return fresh.snapshot(fresh.all_snapshot_keys())
@@ -550,7 +587,12 @@ class KnowledgeBase:
         """The snapshot states stored in the database."""
         self._check_open()
         with self._store.read() as conn:
-            return {k: s for k, s in conn.execute(sa.select(schema.snapshots.c.key, schema.snapshots.c.state)).all()}
+            return {
+                k: s
+                for k, s in conn.execute(
+                    sa.select(schema.snapshots.c.key, schema.snapshots.c.state)
+                ).all()
+            }
 
     def verify(self) -> list[str]:
         """Keys whose stored snapshot differs from a rebuild from the event log (empty when sound)."""

@@ -103,7 +103,9 @@ def _inside(root: Path, relative: object, what: str) -> Path:
         raise PackError(f"{what} must be a relative path string, got {relative!r}")
     path = (root / relative).resolve()
     if not path.is_relative_to(root):
-        raise PackError(f"{what} {relative!r} leaves the pack's folder; packs may only name their own files")
+        raise PackError(
+            f"{what} {relative!r} leaves the pack's folder; packs may only name their own files"
+        )
     if path.suffix != ".npz":
         raise PackError(f"{what} {relative!r} must be an .npz array file")
     if not path.is_file():
@@ -174,9 +176,13 @@ def read_pack(name: str | Path) -> Pack:
             demo = _mapping(demo, f"scenario {key!r} demonstration {j}")
             unknown = set(demo) - {"task", "object", "fraction", "afforded"}
             if unknown:
-                raise PackError(f"scenario {key!r} demonstration {j}: unknown fields {sorted(unknown)}")
+                raise PackError(
+                    f"scenario {key!r} demonstration {j}: unknown fields {sorted(unknown)}"
+                )
             if demo.get("object") not in names:
-                raise PackError(f"scenario {key!r} demonstration {j}: unknown object {demo.get('object')!r}")
+                raise PackError(
+                    f"scenario {key!r} demonstration {j}: unknown object {demo.get('object')!r}"
+                )
             try:
                 Demonstration(
                     task=demo.get("task"),
@@ -226,7 +232,9 @@ def load_pack(kb: KnowledgeBase, name: str | Path, scenario: str | None = None) 
     if scenario is None:
         scenario = pack.default_scenario
     if scenario not in (None, "none") and scenario not in pack.scenarios:
-        raise PackError(f"pack {pack.name!r} has no scenario {scenario!r}; it has {sorted(pack.scenarios)}")
+        raise PackError(
+            f"pack {pack.name!r} has no scenario {scenario!r}; it has {sorted(pack.scenarios)}"
+        )
     known = {o.name for o in kb.objects()}
     clouds: dict[str, list[PointCloud]] = {}
     for obj in pack.objects:

@@ -29,9 +29,13 @@ def validate_name(name: object, what: str) -> str:
     if not stripped:
         raise ValidationError(f"{what} name must not be empty or blank")
     if len(stripped) > MAX_NAME_LENGTH:
-        raise ValidationError(f"{what} name is {len(stripped)} characters long; at most {MAX_NAME_LENGTH}")
+        raise ValidationError(
+            f"{what} name is {len(stripped)} characters long; at most {MAX_NAME_LENGTH}"
+        )
     if not stripped.isprintable():
-        raise ValidationError(f"{what} name {stripped!r} holds control characters; use printable text")
+        raise ValidationError(
+            f"{what} name {stripped!r} holds control characters; use printable text"
+        )
     return stripped
 
 
@@ -85,7 +89,9 @@ def _fraction_or_pose(grasp: object) -> tuple[float | None, NDArray[np.float64] 
     if isinstance(grasp, Grasp):
         return None, grasp.pose
     if isinstance(grasp, bool):
-        raise ValidationError("grasp must be a fraction in [0, 1], a (4, 4) pose or a Grasp, not a bool")
+        raise ValidationError(
+            "grasp must be a fraction in [0, 1], a (4, 4) pose or a Grasp, not a bool"
+        )
     if isinstance(grasp, int | float | np.floating | np.integer):
         value = float(grasp)
         if not math.isfinite(value) or not 0.0 <= value <= 1.0:
@@ -95,7 +101,9 @@ def _fraction_or_pose(grasp: object) -> tuple[float | None, NDArray[np.float64] 
         return value, None
     pose = se3.validate_pose(np.asarray(grasp, dtype=np.float64))
     if pose.shape != (4, 4):
-        raise ValidationError(f"a demonstrated grasp is one (4, 4) pose, actual shape = {pose.shape}")
+        raise ValidationError(
+            f"a demonstrated grasp is one (4, 4) pose, actual shape = {pose.shape}"
+        )
     return None, pose
 
 
@@ -130,7 +138,7 @@ class Demonstration:
     def __init__(
         self,
         task: str,
-        object: ObjectRecord | str | int,  # noqa: A002 - the public API names it so
+        object: ObjectRecord | str | int,
         grasp: float | ArrayLike | Grasp | None = None,
         afforded: bool = True,
         source: str | None = None,

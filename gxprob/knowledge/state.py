@@ -108,8 +108,7 @@ class KnowledgeState:
         for task_name, demo_id in obj.labels.items():
             task = self.tasks[task_name]
             afforded = task.demos[demo_id][1]
-            task.affordance.remove(str(oid))
-            task.affordance.update(str(oid), mean, afforded)
+            task.affordance.update(str(oid), mean, afforded)  # supersedes, keeps "ever negative"
             changed.add(f"relevance/{task_name}")
         return changed
 
@@ -119,7 +118,7 @@ class KnowledgeState:
         if task is None:
             task = TaskState(
                 name=name,
-                affordance=AffordanceModel(self.attributes),
+                affordance=AffordanceModel(self.attributes, task=name),
                 constraint=TaskConstraintModel(),
             )
             self.tasks[name] = task
@@ -129,7 +128,6 @@ class KnowledgeState:
         previous = obj.labels.get(name)
         if previous is not None:
             _, _, old_fraction, old_ratio = task.demos.pop(previous)
-            task.affordance.remove(key)
             if old_fraction is not None:
                 task.constraint.remove(key)
                 self._count(task, old_fraction, old_ratio, -1)
@@ -139,6 +137,7 @@ class KnowledgeState:
         ratio = None if p.get("length_ratio") is None else float(p["length_ratio"])
         task.demos[demo_id] = (oid, afforded, fraction, ratio)
         obj.labels[name] = demo_id
+        # update() supersedes an earlier label of the key and remembers it was ever a negative
         task.affordance.update(key, obj.belief.mean, afforded)
         if fraction is not None:
             task.constraint.update(key, fraction, ratio)
@@ -181,7 +180,9 @@ def snapshot_close(a: Any, b: Any, rtol: float = 1e-9, atol: float = 1e-9) -> bo
     if isinstance(a, Mapping) and isinstance(b, Mapping):
         return a.keys() == b.keys() and all(snapshot_close(a[k], b[k], rtol, atol) for k in a)
     if isinstance(a, list | tuple) and isinstance(b, list | tuple):
-        return len(a) == len(b) and all(snapshot_close(x, y, rtol, atol) for x, y in zip(a, b, strict=True))
+        return len(a) == len(b) and all(
+            snapshot_close(x, y, rtol, atol) for x, y in zip(a, b, strict=True)
+        )
     if isinstance(a, bool) or isinstance(b, bool):
         return a == b
     if isinstance(a, int | float) and isinstance(b, int | float):

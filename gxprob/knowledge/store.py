@@ -50,7 +50,6 @@ def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
     cur = dbapi_connection.cursor()
     cur.execute(f"PRAGMA busy_timeout = {int(BUSY_TIMEOUT_S * 1000)}")
     cur.execute("PRAGMA foreign_keys = ON")
-    cur.execute("PRAGMA journal_mode = WAL")
     # NORMAL is durable against a crash of the process (the WAL is fsynced at checkpoints); only a
     # power loss may drop the newest transactions. FULL costs an fsync per commit.
     cur.execute("PRAGMA synchronous = NORMAL")
@@ -84,6 +83,14 @@ class Store:
         self.engine = self._make_engine()
         try:
             self._check_or_create_schema()
+            if self.is_sqlite and self.url != "sqlite://":
+                # WAL is a property of the file: set only once the file is known to be ours, so
+                # that a foreign database handed to open() is not rewritten.
+                raw = self.engine.raw_connection()
+                try:
+                    raw.driver_connection.execute("PRAGMA journal_mode = WAL")
+                finally:
+                    raw.close()
         except KnowledgeBaseError:
             self.engine.dispose()
             raise
@@ -103,7 +110,9 @@ class Store:
             else:
                 path = Path(self.url.removeprefix("sqlite:///"))
                 if path.is_dir():
-                    raise KnowledgeBaseError(f"{path} is a folder; give the path of a knowledge-base file")
+                    raise KnowledgeBaseError(
+                        f"{path} is a folder; give the path of a knowledge-base file"
+                    )
                 if not path.parent.exists():
                     raise KnowledgeBaseError(
                         f"the folder {path.parent} does not exist; create it first"
@@ -146,7 +155,9 @@ class Store:
             rows = dict(conn.execute(sa.select(schema.meta.c.key, schema.meta.c.value)).all())
         version = int(rows.get("schema_version", "0"))
         if rows.get("application") != "gxprob":
-            raise KnowledgeBaseError(f"{self.url} is not a gxprob knowledge base (no application tag)")
+            raise KnowledgeBaseError(
+                f"{self.url} is not a gxprob knowledge base (no application tag)"
+            )
         if version > schema.SCHEMA_VERSION:
             raise KnowledgeBaseError(
                 f"{self.url} was written by a newer gxprob (schema {version}, this one reads up to "

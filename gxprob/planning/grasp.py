@@ -49,7 +49,9 @@ class Grasp:
         object.__setattr__(self, "pose", T)
         width = float(self.width)
         if not np.isfinite(width) or width <= 0.0:
-            raise ValidationError(f"grasp width must be a positive finite opening in metres, got {width}")
+            raise ValidationError(
+                f"grasp width must be a positive finite opening in metres, got {width}"
+            )
         object.__setattr__(self, "width", width)
 
     @property

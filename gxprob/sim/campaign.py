@@ -1,0 +1,297 @@
+"""Trial campaigns: many :class:`~gxprob.sim.jobs.TrialJob` values run in parallel, results in job order.
+
+Backends:
+
+- ``"process"`` (default): a pool of local worker processes (``spawn``), each with its own
+  :class:`~gxprob.sim.jobs.SceneCache`. A worker that dies (a segfault in the simulator, an
+  ``os._exit``, the OOM killer) or overruns ``timeout`` turns its job into an error result; a new
+  worker takes its place and the campaign goes on.
+- ``"ray"``: Ray actors, one per worker; joins the cluster at ``RAY_ADDRESS`` when it is set and
+  starts a local one otherwise (``pip install gxprob[ray]``). A dead actor is replaced likewise.
+- ``"local"``: the calling process, one job after the other (no parallelism; the baseline).
+
+A job that raises (bad mesh path, unknown task) becomes an error result too; :func:`run_trials`
+itself raises only for bad arguments. Results go to a knowledge base in job order when one is given
+(``kb.record_trial(result)``).
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing as mp
+import os
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from multiprocessing.connection import Connection, wait
+from typing import Any, Protocol
+
+from gxprob.errors import DependencyError, ValidationError
+from gxprob.sim.jobs import SceneCache, TrialJob
+from gxprob.sim.trial import TrialResult
+
+__all__ = ["BACKENDS", "TrialRecorder", "run_trials"]
+
+log = logging.getLogger(__name__)
+
+BACKENDS = ("process", "ray", "local")
+
+
+class TrialRecorder(Protocol):
+    """Anything with ``record_trial(result)``, such as a ``KnowledgeBase``."""
+
+    def record_trial(self, result: TrialResult) -> Any: ...
+
+
+def _run_one(job: TrialJob, cache: SceneCache) -> TrialResult:
+    try:
+        return job.run(cache)
+    except Exception as exc:  # a job must never take its worker down
+        log.warning("trial job failed: %s", exc)
+        return job.error_result(f"{type(exc).__name__}: {exc}")
+
+
+def _worker(conn: Connection) -> None:  # pragma: no cover - runs in the child process
+    cache = SceneCache()
+    try:
+        while True:
+            try:
+                message = conn.recv()
+            except EOFError:
+                break
+            if message is None:
+                break
+            index, job = message
+            conn.send((index, _run_one(job, cache)))
+    finally:
+        cache.close()
+
+
+class _Process:
+    """One worker process and the job it is running."""
+
+    def __init__(self, ctx: Any) -> None:
+        parent, child = ctx.Pipe(duplex=True)
+        self.conn: Connection = parent
+        self.proc = ctx.Process(target=_worker, args=(child,), daemon=True)
+        self.proc.start()
+        child.close()
+        self.index: int | None = None
+        self.started = 0.0
+
+    def submit(self, index: int, job: TrialJob) -> None:
+        self.index, self.started = index, time.monotonic()
+        self.conn.send((index, job))
+
+    def stop(self, kill: bool = False) -> None:
+        if kill:
+            self.proc.kill()
+        else:
+            try:
+                self.conn.send(None)
+            except (BrokenPipeError, OSError):
+                pass
+        self.proc.join(timeout=5.0)
+        if self.proc.is_alive():
+            self.proc.kill()
+            self.proc.join()
+        self.conn.close()
+
+
+def _process_backend(
+    jobs: Sequence[TrialJob], workers: int, timeout: float | None, done: Callable[[int, TrialResult], None]
+) -> None:
+    ctx = mp.get_context("spawn")
+    pending = list(range(len(jobs)))[::-1]
+    pool = [_Process(ctx) for _ in range(min(workers, len(jobs)))]
+    try:
+        for w in pool:
+            if pending:
+                i = pending.pop()
+                w.submit(i, jobs[i])
+        while any(w.index is not None for w in pool):
+            busy = [w for w in pool if w.index is not None]
+            wait_for: float | None = None
+            if timeout is not None:
+                wait_for = max(0.0, min(w.started + timeout for w in busy) - time.monotonic())
+            ready = wait([w.conn for w in busy] + [w.proc.sentinel for w in busy], timeout=wait_for)
+            for k, w in enumerate(pool):
+                if w.index is None:
+                    continue
+                failure = None
+                if w.conn in ready:
+                    try:
+                        index, result = w.conn.recv()
+                    except (EOFError, OSError):
+                        failure = f"worker process died (exit code {w.proc.exitcode})"
+                    else:
+                        w.index = None
+                        done(index, result)
+                elif w.proc.sentinel in ready:
+                    w.proc.join()
+                    failure = f"worker process died (exit code {w.proc.exitcode})"
+                elif timeout is not None and time.monotonic() - w.started > timeout:
+                    failure = f"trial exceeded the {timeout} s timeout; its worker was killed"
+                if failure is not None:
+                    index = w.index
+                    assert index is not None
+                    log.warning("job %d: %s", index, failure)
+                    w.stop(kill=True)
+                    done(index, jobs[index].error_result(failure))
+                    pool[k] = w = _Process(ctx)
+                if w.index is None and pending:
+                    i = pending.pop()
+                    w.submit(i, jobs[i])
+    finally:
+        for w in pool:
+            w.stop(kill=w.index is not None)
+
+
+def _ray_backend(
+    jobs: Sequence[TrialJob], workers: int, timeout: float | None, done: Callable[[int, TrialResult], None]
+) -> None:
+    try:
+        import ray
+    except ImportError as exc:
+        raise DependencyError("the ray backend needs ray: pip install 'gxprob[ray]'") from exc
+    if not ray.is_initialized():
+        address = os.environ.get("RAY_ADDRESS")
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+    actor_cls = ray.remote(num_cpus=1)(_RayWorker)
+    pending = list(range(len(jobs)))[::-1]
+    running: dict[Any, tuple[int, Any, float]] = {}  # future -> (index, actor, started)
+
+    def submit(actor: Any) -> None:
+        if pending:
+            i = pending.pop()
+            running[actor.run.remote(jobs[i])] = (i, actor, time.monotonic())
+
+    for _ in range(min(workers, len(jobs))):
+        submit(actor_cls.remote())
+    while running:
+        wait_for = None
+        if timeout is not None:
+            wait_for = max(0.0, min(s for _, _, s in running.values()) + timeout - time.monotonic())
+        ready, _ = ray.wait(list(running), num_returns=1, timeout=wait_for)
+        if not ready:  # timed out: kill the oldest actor
+            future = min(running, key=lambda f: running[f][2])
+            index, actor, _ = running.pop(future)
+            ray.kill(actor)
+            done(index, jobs[index].error_result(f"trial exceeded the {timeout} s timeout; its worker was killed"))
+            submit(actor_cls.remote())
+            continue
+        future = ready[0]
+        index, actor, _ = running.pop(future)
+        try:
+            result = ray.get(future)
+        except ray.exceptions.RayActorError as exc:
+            log.warning("job %d: ray worker died: %s", index, exc)
+            done(index, jobs[index].error_result(f"ray worker died: {type(exc).__name__}"))
+            actor = actor_cls.remote()
+        except ray.exceptions.RayError as exc:
+            done(index, jobs[index].error_result(f"ray task failed: {type(exc).__name__}: {exc}"))
+        else:
+            done(index, result)
+        submit(actor)
+
+
+class _RayWorker:
+    """A Ray actor: a scene cache and trials."""
+
+    def __init__(self) -> None:
+        self.cache = SceneCache()
+
+    def run(self, job: TrialJob) -> TrialResult:
+        return _run_one(job, self.cache)
+
+
+@contextmanager
+def _progress(total: int, enabled: bool, backend: str) -> Iterator[Callable[[], None]]:
+    if not enabled:
+        yield lambda: None
+        return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
+
+    with Progress(
+        "[progress.description]{task.description}",
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        transient=False,
+    ) as bar:
+        task = bar.add_task(f"trials ({backend})", total=total)
+        yield lambda: bar.advance(task)
+
+
+def run_trials(
+    jobs: Sequence[TrialJob],
+    backend: str = "process",
+    workers: int | None = None,
+    *,
+    kb: TrialRecorder | None = None,
+    progress: bool = True,
+    timeout: float | None = None,
+) -> list[TrialResult]:
+    """Run a campaign of trials; results come back in job order.
+
+    Parameters
+    ----------
+    jobs : sequence of TrialJob
+    backend : {"process", "ray", "local"}
+    workers : int, optional
+        Parallel workers; ``os.cpu_count()`` by default (ignored by ``"local"``).
+    kb : KnowledgeBase, optional
+        Receives ``kb.record_trial(result)`` for every result, in job order.
+    progress : bool
+        Show a rich progress bar.
+    timeout : float, optional
+        Longest a single trial may run (s) before its worker is killed and it becomes an error.
+
+    Returns
+    -------
+    list of TrialResult
+        One per job, in order; failed jobs and crashed workers give ``stage == "error"`` results.
+    """
+    jobs = list(jobs)
+    if backend not in BACKENDS:
+        raise ValidationError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    bad = [i for i, j in enumerate(jobs) if not isinstance(j, TrialJob)]
+    if bad:
+        raise ValidationError(f"jobs must be TrialJob values; entries {bad[:5]} are not")
+    if workers is None:
+        workers = os.cpu_count() or 1
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValidationError(f"workers must be a positive integer, got {workers!r}")
+    if timeout is not None and not timeout > 0:
+        raise ValidationError(f"timeout must be a positive number of seconds, got {timeout!r}")
+    results: list[TrialResult | None] = [None] * len(jobs)
+    recorded = 0
+    with _progress(len(jobs), progress and bool(jobs), backend) as advance:
+
+        def done(index: int, result: TrialResult) -> None:
+            nonlocal recorded
+            results[index] = result
+            advance()
+            while kb is not None and recorded < len(jobs) and results[recorded] is not None:
+                kb.record_trial(results[recorded])  # type: ignore[arg-type]
+                recorded += 1
+
+        if backend == "local":
+            cache = SceneCache()
+            try:
+                for i, job in enumerate(jobs):
+                    done(i, _run_one(job, cache))
+            finally:
+                cache.close()
+        elif backend == "process":
+            _process_backend(jobs, workers, timeout, done)
+        else:
+            _ray_backend(jobs, workers, timeout, done)
+    missing = [i for i, r in enumerate(results) if r is None]
+    if missing:  # pragma: no cover - every path above fills every slot
+        raise RuntimeError(f"the campaign lost the results of jobs {missing[:10]}")
+    return results  # type: ignore[return-value]

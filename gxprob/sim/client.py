@@ -1,0 +1,78 @@
+"""A private PyBullet physics client: one per scene, never the global default client.
+
+Every call into PyBullet goes through :meth:`Client.call`, which passes this client's id and turns
+PyBullet's bare ``pybullet.error`` into a :class:`~gxprob.errors.SimulationError` that names the call.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from typing import Any
+
+from gxprob import _lazy
+from gxprob.errors import SimulationError
+
+__all__ = ["Client"]
+
+log = logging.getLogger(__name__)
+
+
+class Client:
+    """One PyBullet physics server, connected in DIRECT mode (or GUI when asked).
+
+    Parameters
+    ----------
+    gui : bool
+        Open the PyBullet GUI instead of a headless DIRECT server (only one GUI per process).
+
+    Attributes
+    ----------
+    p : module
+        The pybullet module.
+    id : int
+        This client's ``physicsClientId``.
+    """
+
+    def __init__(self, gui: bool = False) -> None:
+        self.p = _lazy.pybullet()
+        mode = self.p.GUI if gui else self.p.DIRECT
+        cid = self.p.connect(mode)
+        if cid < 0:
+            raise SimulationError(
+                "could not connect to a PyBullet physics server"
+                + (" in GUI mode (is a display available? only one GUI per process)" if gui else "")
+            )
+        self.id: int = cid
+        log.debug("connected PyBullet client %d (gui=%s)", cid, gui)
+
+    @property
+    def connected(self) -> bool:
+        """Whether the server is still connected."""
+        return self.id >= 0 and bool(self.p.isConnected(physicsClientId=self.id))
+
+    def call(self, name: str, *args: Any, **kwargs: Any) -> Any:
+        """Call ``pybullet.<name>(*args, **kwargs)`` on this client.
+
+        Raises
+        ------
+        SimulationError
+            The client is closed, or PyBullet reported an error.
+        """
+        if self.id < 0:
+            raise SimulationError(f"pybullet.{name} called on a closed scene; open a new Scene")
+        fn: Callable[..., Any] = getattr(self.p, name)
+        try:
+            return fn(*args, physicsClientId=self.id, **kwargs)
+        except self.p.error as exc:
+            raise SimulationError(f"pybullet.{name} failed: {exc}") from exc
+
+    def disconnect(self) -> None:
+        """Disconnect from the server (idempotent)."""
+        if self.id >= 0:
+            try:
+                self.p.disconnect(physicsClientId=self.id)
+            except self.p.error:  # pragma: no cover - server already gone
+                pass
+            log.debug("disconnected PyBullet client %d", self.id)
+            self.id = -1

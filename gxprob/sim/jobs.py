@@ -1,0 +1,203 @@
+"""Trial jobs: small picklable descriptions of a trial (scene, object, grasp, task, seed).
+
+A campaign sends :class:`TrialJob` values to its workers; each worker keeps a :class:`SceneCache`, so
+the scene of a (scene, object) description is built once and then reused through
+``restoreState``. Trials are deterministic, so a job gives the same :class:`TrialResult` whichever
+worker (or backend) runs it, and whether its scene is fresh or reused.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
+from gxprob.errors import GxprobError, ValidationError
+from gxprob.planning.grasp import Grasp, as_grasp
+from gxprob.sim.scene import DEFAULT_FRICTION, Scene
+from gxprob.sim.trial import TASKS, GraspNoise, TrialConfig, TrialResult
+
+__all__ = ["ObjectSpec", "SceneCache", "SceneSpec", "TrialJob"]
+
+log = logging.getLogger(__name__)
+
+_KINDS = ("box", "cylinder", "mesh", "urdf")
+
+
+def _tuple(x: ArrayLike | None) -> tuple[float, ...] | None:
+    return None if x is None else tuple(float(v) for v in np.asarray(x, dtype=np.float64).reshape(-1))
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """The object of a trial, as arguments of a ``Scene.add_*`` call (hashable, picklable).
+
+    Build it with :meth:`box`, :meth:`cylinder`, :meth:`mesh` or :meth:`urdf`; ``position`` and
+    ``orientation`` as in :meth:`Scene.add_box <gxprob.sim.scene.Scene.add_box>`.
+    """
+
+    kind: str
+    size: tuple[float, ...] = ()
+    path: str | None = None
+    scale: float = 1.0
+    mass: float | None = None
+    friction: float | None = None
+    position: tuple[float, ...] | None = None
+    orientation: tuple[float, ...] | None = None
+    name: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in _KINDS:
+            raise ValidationError(f"ObjectSpec.kind must be one of {_KINDS}, got {self.kind!r}")
+
+    @classmethod
+    def box(cls, size: ArrayLike, **kw: Any) -> ObjectSpec:
+        """A box of extents ``size`` (3,) (m)."""
+        return cls("box", size=_tuple(size) or (), **_normalise(kw))
+
+    @classmethod
+    def cylinder(cls, radius: float, height: float, **kw: Any) -> ObjectSpec:
+        """A cylinder of ``radius`` and ``height`` (m)."""
+        return cls("cylinder", size=(float(radius), float(height)), **_normalise(kw))
+
+    @classmethod
+    def mesh(cls, path: str, scale: float = 1.0, **kw: Any) -> ObjectSpec:
+        """An OBJ/STL mesh (decomposed by VHACD in the worker, cached on disk)."""
+        return cls("mesh", path=str(path), scale=float(scale), **_normalise(kw))
+
+    @classmethod
+    def urdf(cls, path: str, scale: float = 1.0, **kw: Any) -> ObjectSpec:
+        """A URDF model."""
+        return cls("urdf", path=str(path), scale=float(scale), **_normalise(kw))
+
+    def add_to(self, scene: Scene) -> int:
+        """Add the object to ``scene``; returns its body id."""
+        place = {"position": self.position, "orientation": self.orientation, "name": self.name}
+        friction = DEFAULT_FRICTION if self.friction is None else self.friction
+        if self.kind == "box":
+            return scene.add_box(self.size, mass=self.mass, friction=friction, **place)
+        if self.kind == "cylinder":
+            if len(self.size) != 2:
+                raise ValidationError(f"a cylinder spec needs (radius, height), got {self.size}")
+            return scene.add_cylinder(*self.size, mass=self.mass, friction=friction, **place)
+        if self.path is None:
+            raise ValidationError(f"a {self.kind} spec needs a path")
+        if self.kind == "mesh":
+            return scene.add_mesh(self.path, self.scale, mass=self.mass, friction=friction, **place)
+        return scene.add_urdf(self.path, self.scale, friction=self.friction, **place)
+
+
+def _normalise(kw: dict[str, Any]) -> dict[str, Any]:
+    out = dict(kw)
+    for key in ("position", "orientation"):
+        if key in out:
+            out[key] = _tuple(out[key])
+    return out
+
+
+@dataclass(frozen=True)
+class SceneSpec:
+    """The world around the object: table, shelf, gripper and trial settings (hashable)."""
+
+    table: bool = False
+    shelf: bool = False
+    gripper: GripperSpec = DEFAULT_GRIPPER
+    config: TrialConfig = field(default_factory=TrialConfig)
+
+    def build(self) -> Scene:
+        """A new scene of this description (without the object)."""
+        return Scene(seed=0, table=self.table, shelf=self.shelf, gripper=self.gripper, config=self.config)
+
+
+@dataclass(frozen=True, eq=False)
+class TrialJob:
+    """One trial of a campaign.
+
+    Attributes
+    ----------
+    object : ObjectSpec
+    grasp : Grasp
+        A bare (4, 4) pose is turned into a Grasp opened to the full stroke.
+    task : str or None
+    seed : int
+        Seed of the execution noise.
+    noise : GraspNoise or None
+    scene : SceneSpec
+        ``shelf`` is switched on automatically for the ``store`` task.
+    """
+
+    object: ObjectSpec
+    grasp: Grasp
+    task: str | None = None
+    seed: int = 0
+    noise: GraspNoise | None = None
+    scene: SceneSpec = field(default_factory=SceneSpec)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.object, ObjectSpec):
+            raise ValidationError(f"TrialJob.object must be an ObjectSpec, got {type(self.object).__name__}")
+        object.__setattr__(self, "grasp", as_grasp(self.grasp))
+        if self.task is not None and self.task not in TASKS:
+            raise ValidationError(f"unknown task {self.task!r}; trials know {TASKS} (or None)")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int | np.integer):
+            raise ValidationError(f"TrialJob.seed must be an integer, got {self.seed!r}")
+        if self.task == "store" and not self.scene.shelf:
+            object.__setattr__(self, "scene", SceneSpec(self.scene.table, True, self.scene.gripper, self.scene.config))
+
+    def run(self, cache: SceneCache) -> TrialResult:
+        """Run the trial in the cached scene of this job's description."""
+        scene, body = cache.get(self.scene, self.object)
+        return scene.trial(self.grasp, self.task, target=body, seed=self.seed, noise=self.noise)
+
+    def error_result(self, message: str) -> TrialResult:
+        """The error result standing for this job when it could not run."""
+        name = self.object.name
+        if name is None and self.object.path is not None:
+            name = self.object.path
+        return TrialResult.failure(self.grasp, self.task, name, int(self.seed), message)
+
+
+class SceneCache:
+    """Scenes built from (SceneSpec, ObjectSpec) descriptions, least recently used ones closed first.
+
+    Parameters
+    ----------
+    size : int
+        Most scenes kept open at once.
+    """
+
+    def __init__(self, size: int = 8) -> None:
+        self.size = size
+        self._scenes: OrderedDict[tuple[SceneSpec, ObjectSpec], tuple[Scene, int]] = OrderedDict()
+
+    def get(self, scene: SceneSpec, obj: ObjectSpec) -> tuple[Scene, int]:
+        """The scene and object body for this description, built on first use."""
+        key = (scene, obj)
+        if key in self._scenes:
+            self._scenes.move_to_end(key)
+            return self._scenes[key]
+        built = scene.build()
+        try:
+            body = obj.add_to(built)
+        except GxprobError:
+            built.close()
+            raise
+        self._scenes[key] = (built, body)
+        while len(self._scenes) > self.size:
+            _, (old, _) = self._scenes.popitem(last=False)
+            old.close()
+        return built, body
+
+    def close(self) -> None:
+        """Close every cached scene."""
+        for scene, _ in self._scenes.values():
+            scene.close()
+        self._scenes.clear()
+
+    def __len__(self) -> int:
+        return len(self._scenes)

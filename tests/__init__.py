@@ -1,0 +1,1 @@
+"""gxprob test suite (a package so that helpers import as tests.<module>)."""

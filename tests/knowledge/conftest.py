@@ -1,0 +1,38 @@
+"""Fixtures for the knowledge-base tests: real ray-cast Kinect views of primitives (cached)."""
+
+from __future__ import annotations
+
+import math
+from functools import cache
+
+import pytest
+
+from gxprob.geometry.pointcloud import PointCloud
+from gxprob.geometry.synthetic import Primitive, primitive_view
+
+
+@cache
+def _view(kind: str, size: tuple[float, ...], elevation_deg: float, seed: int) -> PointCloud:
+    return primitive_view(Primitive(kind, size), elevation=math.radians(elevation_deg), seed=seed)
+
+
+@pytest.fixture(scope="session")
+def views():
+    """``views(kind, size, elevation_deg=20, seed=0)`` -> a cached PointCloud of that primitive."""
+
+    def get(
+        kind: str, size: tuple[float, ...], elevation_deg: float = 20.0, seed: int = 0
+    ) -> PointCloud:
+        return _view(kind, tuple(size), float(elevation_deg), int(seed))
+
+    return get
+
+
+@pytest.fixture(scope="session")
+def can(views):
+    return views("cylinder", (0.066, 0.12), 10.0)
+
+
+@pytest.fixture(scope="session")
+def carton(views):
+    return views("box", (0.06, 0.15, 0.2), 25.0)

@@ -1,0 +1,97 @@
+"""The shipped hand: its URDF matches the GripperSpec, and its fingers obey the grasp-frame convention."""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
+from gxprob.geometry import se3
+from gxprob.sim.gripper import default_urdf_path, gripper_urdf
+from gxprob.sim.scene import Scene
+
+
+def _boxes(root: ET.Element) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """link name -> (collision box size (3,), its origin (3,))."""
+    out = {}
+    for link in root.iter("link"):
+        col = link.find("collision")
+        size = np.array(col.find("geometry/box").get("size").split(), dtype=float)
+        origin = np.array(col.find("origin").get("xyz").split(), dtype=float)
+        out[link.get("name")] = (size, origin)
+    return out
+
+
+def test_shipped_urdf_is_the_one_generated_from_the_default_spec():
+    assert default_urdf_path().read_text() == gripper_urdf(DEFAULT_GRIPPER)
+
+
+def test_shipped_urdf_dimensions_match_the_spec():
+    spec = DEFAULT_GRIPPER
+    root = ET.parse(default_urdf_path()).getroot()
+    boxes = _boxes(root)
+    np.testing.assert_allclose(boxes["palm"][0], (spec.palm_width, spec.palm_height, spec.palm_depth))
+    for side in ("finger_left", "finger_right"):
+        np.testing.assert_allclose(boxes[side][0], (spec.finger_thickness, spec.finger_width, spec.finger_length))
+    joints = {j.get("name"): j for j in root.iter("joint")}
+    for name, sign in (("finger_left_joint", -1.0), ("finger_right_joint", 1.0)):
+        limit = joints[name].find("limit")
+        assert joints[name].get("type") == "prismatic"
+        assert float(limit.get("upper")) * 2 == pytest.approx(spec.stroke)  # both fingers open stroke / 2
+        assert float(limit.get("effort")) == pytest.approx(spec.max_force)
+        np.testing.assert_allclose(np.array(joints[name].find("axis").get("xyz").split(), dtype=float), [sign, 0, 0])
+    masses = [float(m.get("value")) for m in root.iter("mass")]
+    assert sum(masses) == pytest.approx(spec.mass)
+    # pads end pad_depth / 2 ahead of the grasp origin; the palm sits finger_length behind the tips
+    z_joint = float(joints["finger_left_joint"].find("origin").get("xyz").split()[2])
+    assert z_joint + spec.finger_length / 2 == pytest.approx(spec.pad_depth / 2)
+    assert boxes["palm"][1][2] + spec.palm_depth / 2 == pytest.approx(spec.pad_depth / 2 - spec.finger_length)
+
+
+def test_fingers_open_symmetrically_about_the_grasp_origin_along_x():
+    with Scene(seed=0) as scene:
+        grip = scene.gripper
+        pose = se3.matrix_from_rotation_translation(se3.rotation_about_axis([0, 0, 1], np.array(0.7)), [0.1, 0.2, 0.5])
+        grip.teleport(pose, 0.05)
+        np.testing.assert_allclose(grip.pose(), pose, atol=1e-9)
+        assert grip.opening() == pytest.approx(0.05)
+        c = scene.client
+        inner = []
+        for j, sign in zip(grip.fingers, (-1.0, 1.0), strict=True):
+            lo, hi = np.asarray(c.call("getAABB", grip.body, j))
+            centre = (lo + hi) / 2 - pose[:3, 3]
+            # the finger centre lies on the closing axis, half a finger thickness beyond the pad face
+            expected = sign * (0.025 + DEFAULT_GRIPPER.finger_thickness / 2) * pose[:3, 0]
+            np.testing.assert_allclose(centre[:2], expected[:2], atol=2e-3)  # AABB margin
+            inner.append(centre)
+        assert np.linalg.norm(inner[0] - inner[1]) == pytest.approx(0.05 + DEFAULT_GRIPPER.finger_thickness, abs=1e-6)
+
+
+def test_a_custom_spec_gets_its_own_generated_urdf(tmp_path):
+    spec = GripperSpec(stroke=0.12, palm_height=0.05, name="wide")
+    with Scene(seed=0, gripper=spec, cache=tmp_path) as scene:
+        scene.gripper.teleport(scene.park_pose, 0.12)
+        assert scene.gripper.opening() == pytest.approx(0.12)
+        assert list((tmp_path / "grippers").glob("*.urdf"))
+
+
+def test_closing_force_is_limited_by_the_spec():
+    """Squeezing a fixed block, the finger motors push with the force limit and no more."""
+    with Scene(seed=0) as scene:
+        body = scene.add_box((0.04, 0.04, 0.04), position=(0.0, 0.0, 1.0), mass=1.0)
+        c = scene.client
+        c.call("changeDynamics", body, -1, mass=0.0)  # pin the block in place
+        grip = scene.gripper
+        pose = se3.matrix_from_rotation_translation(np.eye(3), [0.0, 0.0, 1.0])
+        grip.teleport(pose, 0.07)
+        grip.close(force=25.0)
+        for _ in range(120):
+            c.call("stepSimulation")
+        motor = [abs(c.call("getJointState", grip.body, j)[3]) for j in grip.fingers]
+        squeeze = [sum(pt[9] for pt in c.call("getContactPoints", grip.body, body, j)) for j in grip.fingers]
+        assert max(motor) == pytest.approx(25.0, rel=1e-6)  # the motor saturates at the limit
+        # each pad presses on the block with about the limit: the finger coupling shares a few percent
+        np.testing.assert_allclose(squeeze, 25.0, rtol=0.1)
+        assert grip.opening() == pytest.approx(0.04, abs=2e-3)

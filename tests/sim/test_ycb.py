@@ -1,0 +1,43 @@
+"""Acceptance on real objects: centred side grasps on three YCB objects (needs ../shared)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gxprob.sim.scene import Scene
+from gxprob.sim.trial import GraspNoise
+
+from .conftest import side_grasp
+
+pytestmark = pytest.mark.shared
+
+NOISE = GraspNoise(position=0.003, rotation=math.radians(5.0))
+
+
+@pytest.mark.parametrize("name", ["YcbMustardBottle", "YcbTomatoSoupCan", "YcbCrackerBox"])
+def test_centred_side_grasp_on_ycb_objects_succeeds_in_95_percent_of_40_noisy_trials(ycb_dir, name):
+    with Scene(seed=0) as scene:
+        body = scene.add_urdf(ycb_dir / name / "model.urdf")
+        assert scene.objects[name].mass > 0.3  # the URDF's own mass (0.35 - 0.60 kg)
+        pose = side_grasp(scene, body)
+        results = [scene.trial(pose, seed=k, noise=NOISE) for k in range(40)]
+    rate = np.mean([r.success for r in results])
+    assert rate >= 0.95, [r.stage for r in results if not r.success]  # acceptance: >= 95 % of 40
+    assert all(r.object_name == name for r in results)
+    assert np.median([r.lift_height for r in results if r.success]) > 0.10  # lifted, not dragged
+
+
+def test_a_ycb_scan_loaded_as_a_mesh_is_decomposed_and_graspable(ycb_dir, tmp_path):
+    """The raw visual scan (15k triangles) through add_mesh: VHACD hulls, default mass, a grasp."""
+    mesh = ycb_dir / "YcbTomatoSoupCan" / "textured_simple_reoriented.obj"
+    with Scene(seed=0, cache=tmp_path) as scene:
+        body = scene.add_mesh(mesh, name="can")
+        lo, hi = scene.aabb(body)
+        # the README's extents 0.065 x 0.066 x 0.102 m, plus the hulls' collision margin
+        np.testing.assert_allclose(hi - lo, (0.065, 0.066, 0.102), atol=0.012)
+        assert len(list((tmp_path / "vhacd").glob("*.obj"))) == 1
+        results = [scene.trial(side_grasp(scene, body), seed=k, noise=NOISE) for k in range(5)]
+    assert sum(r.success for r in results) >= 4  # 5 seeded trials; the 40-trial rate is tested above

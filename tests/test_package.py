@@ -1,0 +1,35 @@
+"""The package itself: a light import, the public names, and the README example."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import gxprob
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_import_gxprob_loads_neither_open3d_nor_pybullet_nor_torch():
+    code = "import sys, gxprob; print(sorted(m for m in ('open3d', 'pybullet', 'torch', 'pyro') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+def test_public_names_resolve():
+    for name in gxprob.__all__:
+        assert getattr(gxprob, name) is not None, name
+    assert gxprob.__all__ == sorted(gxprob.__all__)
+
+
+def test_the_readme_example_runs():
+    text = (ROOT / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    assert blocks, "the README has a python example"
+    out = subprocess.run(
+        [sys.executable, "-c", blocks[0]], capture_output=True, text=True, cwd=ROOT, check=False
+    )
+    assert out.returncode == 0, out.stderr
+    assert "grasp at" in out.stdout
