@@ -1,0 +1,171 @@
+"""The ``gxprob`` command (typer + rich): teach and query a knowledge base from the shell.
+
+``main(argv)`` runs it in-process (the tests call it so); every command takes the knowledge base
+as ``--kb PATH`` (a SQLite file, created when missing, or a SQLAlchemy URL).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from gxprob.errors import GxprobError
+
+__all__ = ["app", "main"]
+
+app = typer.Typer(
+    add_completion=False, no_args_is_help=True, help="gxprob: task-oriented grasp transfer"
+)
+console = Console()
+
+KbOption = Annotated[
+    str, typer.Option("--kb", help="knowledge base: a SQLite file or a SQLAlchemy URL")
+]
+
+
+def _open(kb: str):  # -> KnowledgeBase, imported lazily to keep --help fast
+    from gxprob.knowledge.base import KnowledgeBase
+
+    return KnowledgeBase.open(kb)
+
+
+@app.command()
+def info(kb: KbOption = "gxprob.sqlite") -> None:
+    """Objects, tasks and demonstrations held by a knowledge base."""
+    with _open(kb) as base:
+        table = Table(title=f"objects in {base.url}")
+        for col in ("id", "name", "views", *base.attribute_names):
+            table.add_column(col)
+        for o in base.objects():
+            values = [", ".join(f"{v:.3f}" for v in o.attributes[n]) for n in base.attribute_names]
+            table.add_row(str(o.id), o.name, str(o.n_views), *values)
+        console.print(table)
+        tasks = Table(title="tasks")
+        for col in ("task", "positive", "negative", "grasps"):
+            tasks.add_column(col)
+        for task in base.tasks():
+            demos = base.demonstrations(task)
+            pos = sum(d["afforded"] for d in demos)
+            grasps = sum(d["fraction"] is not None for d in demos)
+            tasks.add_row(task, str(pos), str(len(demos) - pos), str(grasps))
+        console.print(tasks)
+
+
+@app.command()
+def observe(
+    cloud: Annotated[Path, typer.Argument(help="a .ply, .pcd, .xyz or .npz cloud")],
+    name: Annotated[str, typer.Argument(help="the object's name")],
+    kb: KbOption = "gxprob.sqlite",
+    segment: Annotated[
+        bool, typer.Option(help="remove the table plane, keep the largest cluster")
+    ] = False,
+) -> None:
+    """Add a view of an object."""
+    from gxprob.geometry.pointcloud import PointCloud
+
+    with _open(kb) as base:
+        record = base.observe(PointCloud.from_file(cloud), name, segment=segment)
+        values = {k: [round(float(x), 3) for x in v] for k, v in record.attributes.items()}
+        console.print(f"[bold]{record.name}[/] (id {record.id}, {record.n_views} views): {values}")
+
+
+@app.command()
+def teach(
+    task: Annotated[str, typer.Argument(help="task name")],
+    obj: Annotated[str, typer.Argument(metavar="OBJECT", help="object name")],
+    kb: KbOption = "gxprob.sqlite",
+    fraction: Annotated[
+        float | None, typer.Option(help="grasp fraction of the main axis, 0 = bottom")
+    ] = None,
+    negative: Annotated[
+        bool, typer.Option("--negative", help="the object does NOT afford the task")
+    ] = False,
+) -> None:
+    """Teach a demonstration (a positive example, optionally with its grasp fraction, or a negative)."""
+    from gxprob.knowledge.records import Demonstration
+
+    with _open(kb) as base:
+        demo_id = base.teach(
+            Demonstration(task=task, object=obj, grasp=fraction, afforded=not negative)
+        )
+        console.print(
+            f"demonstration {demo_id}: {task} / {obj} ({'negative' if negative else 'positive'})"
+        )
+
+
+@app.command()
+def affords(
+    obj: Annotated[str, typer.Argument(metavar="OBJECT")],
+    task: Annotated[str, typer.Argument()],
+    kb: KbOption = "gxprob.sqlite",
+) -> None:
+    """Does OBJECT afford TASK? The rule's decision, the probability and the evidence."""
+    with _open(kb) as base:
+        belief = base.affords(obj, task)
+        verdict = "[green]affords[/]" if belief.decision else "[red]does not afford[/]"
+        console.print(
+            f"{obj} {verdict} {task}: P = {belief.probability:.3f}, rule: {'yes' if belief.rule_decision else 'no'}"
+        )
+        table = Table()
+        for col in ("attribute", "nearest +", "nearest -", "relevance", "irrelevant by rule"):
+            table.add_column(col)
+        for name, ev in belief.evidence.items():
+            table.add_row(
+                name,
+                f"{ev.nearest_positive:.3f}",
+                f"{ev.nearest_negative:.3f}",
+                f"{ev.relevance:.3f}",
+                "yes" if ev.irrelevant_by_rule else "no",
+            )
+        console.print(table)
+
+
+@app.command()
+def fraction(
+    obj: Annotated[str, typer.Argument(metavar="OBJECT")],
+    task: Annotated[str, typer.Argument()],
+    kb: KbOption = "gxprob.sqlite",
+) -> None:
+    """Where along its main axis to grasp OBJECT for TASK (the task constraint's admissible mode)."""
+    with _open(kb) as base:
+        value = base.infer_fraction(obj, task)
+        console.print(f"grasp {obj} at {value:.3f} of its main axis for {task}")
+
+
+@app.command("load-pack")
+def load_pack(
+    name: Annotated[str, typer.Argument(help="a shipped pack (paper2014) or a pack folder")],
+    kb: KbOption = "gxprob.sqlite",
+    scenario: Annotated[str | None, typer.Option(help="which demonstrations to teach")] = None,
+) -> None:
+    """Import a knowledge pack (idempotent)."""
+    with _open(kb) as base:
+        counts = base.load_pack(name, scenario=scenario)
+        console.print(f"loaded {name}: {counts}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit code (2 with a message for gxprob errors)."""
+    try:
+        app(args=argv, standalone_mode=False)
+    except GxprobError as exc:
+        console.print(f"[red]error:[/] {exc}")
+        return 2
+    except typer.Exit as exc:
+        return int(exc.exit_code or 0)
+    except typer.Abort:
+        return 1
+    except typer.TyperException as exc:  # usage errors: unknown command, bad option
+        show = getattr(exc, "show", None)
+        if show is not None:
+            show()
+        return int(getattr(exc, "exit_code", 2))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

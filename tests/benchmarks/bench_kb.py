@@ -1,0 +1,138 @@
+"""Benchmarks of the foundation issue: observe, teach and affords.
+
+- ``observe`` on 5k, 20k and 100k-point scene clouds (a table plane and the object), with
+  segmentation and normal estimation included; target 30 ms at 20k. Baseline: open3d normal
+  estimation alone on the same raw cloud (what observe would cost without its voxel grid).
+- ``teach`` and ``affords`` with 10, 1,000 and 10,000 demonstrations already stored (200 objects,
+  up to 50 tasks); target 5 ms each, and teach flat: t(10,000) / t(10) at most 1.5. Baseline: the
+  same call with 10 stored.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+import gxprob as gx
+from gxprob.geometry.camera import DepthNoise, Intrinsics
+from gxprob.geometry.raycast import capture, cylinder_mesh, plane_mesh
+from gxprob.geometry.synthetic import Primitive, orbit_pose, primitive_view
+
+
+def _time(fn: Callable[[], object], repeat: int) -> float:
+    """Median wall time of ``fn`` in seconds (after one warm-up call)."""
+    fn()
+    samples = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        samples.append(time.perf_counter() - t0)
+    return statistics.median(samples)
+
+
+def _scene_cloud(n_points: int) -> gx.PointCloud:
+    """A cylinder on a table seen by a camera whose resolution gives about ``n_points`` points."""
+    scale = math.sqrt(n_points / 40_000.0)  # a 640 x 480 view of this scene holds about 40k points
+    w, h = max(32, int(640 * scale)), max(24, int(480 * scale))
+    intr = Intrinsics.from_fov(w, h, 45.6)
+    pose = orbit_pose((0.0, 0.0, 0.07), 0.9, math.radians(35.0), 0.0)
+    meshes = [cylinder_mesh(0.035, 0.14), plane_mesh((0.6, 0.6))]
+    cloud = capture(meshes, intr, pose, DepthNoise(), seed=0)
+    rng = np.random.default_rng(0)
+    idx = rng.choice(len(cloud), size=min(n_points, len(cloud)), replace=False)
+    return cloud.select(np.sort(idx))
+
+
+def bench_observe() -> list[dict[str, object]]:
+    rows = []
+    kb = gx.KnowledgeBase.open(":memory:")
+    for n in (5_000, 20_000, 100_000):
+        cloud = _scene_cloud(n)
+        t = _time(lambda cloud=cloud: kb.observe(cloud, "bench object", segment=True), repeat=7)
+        base = _time(lambda cloud=cloud: cloud.estimate_normals(), repeat=3)
+        rows.append(
+            {
+                "name": f"observe, {len(cloud) // 1000}k-point scene (segment + normals + attributes)",
+                "value": t * 1e3,
+                "unit": "ms",
+                "baseline_name": "open3d normals on the raw cloud",
+                "baseline_value": base * 1e3,
+                "target": "30 ms at 20k" if n == 20_000 else "",
+            }
+        )
+    kb.close()
+    return rows
+
+
+def _populated(path: Path, n_demos: int, n_objects: int = 200) -> gx.KnowledgeBase:
+    kb = gx.KnowledgeBase.open(path)
+    views = [
+        primitive_view(Primitive("cylinder", (0.05 + 0.0002 * i, 0.10 + 0.0005 * i)), seed=i)
+        for i in range(8)
+    ]
+    for i in range(n_objects):
+        kb.observe(views[i % len(views)], f"object {i}")
+    rng = np.random.default_rng(0)
+    n_tasks = max(1, math.ceil(n_demos / n_objects))
+    for k in range(n_demos):
+        task, obj = f"task {k // n_objects}", f"object {k % n_objects}"
+        if rng.random() < 0.7:
+            kb.teach(gx.Demonstration(task=task, object=obj, grasp=float(rng.uniform(0.1, 0.9))))
+        else:
+            kb.teach(gx.Demonstration(task=task, object=obj, afforded=False))
+    assert n_tasks == len(kb.tasks())
+    return kb
+
+
+def bench_teach_and_affords() -> list[dict[str, object]]:
+    sizes = (10, 1_000, 10_000)
+    teach, affords = {}, {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in sizes:
+            kb = _populated(Path(tmp) / f"kb{n}.sqlite", n)
+            rng = np.random.default_rng(1)
+            counter = iter(range(10**9))
+
+            def one_teach(kb=kb, rng=rng, counter=counter) -> None:
+                i = next(counter)
+                kb.teach(
+                    gx.Demonstration(
+                        task="task 0",
+                        object=f"object {i % 200}",
+                        grasp=float(rng.uniform(0.1, 0.9)),
+                    )
+                )
+
+            teach[n] = _time(one_teach, repeat=50)
+            affords[n] = _time(lambda kb=kb: kb.affords("object 3", "task 0"), repeat=50)
+            kb.close()
+    rows = []
+    for n in sizes:
+        rows.append(
+            {
+                "name": f"teach, {n} demonstrations stored",
+                "value": teach[n] * 1e3,
+                "unit": "ms",
+                "baseline_name": "teach, 10 stored",
+                "baseline_value": teach[10] * 1e3,
+                "target": "5 ms; 10,000 / 10 <= 1.5" if n == 10_000 else "5 ms",
+            }
+        )
+    for n in sizes:
+        rows.append(
+            {
+                "name": f"affords, {n} demonstrations stored",
+                "value": affords[n] * 1e3,
+                "unit": "ms",
+                "baseline_name": "affords, 10 stored",
+                "baseline_value": affords[10] * 1e3,
+                "target": "5 ms",
+            }
+        )
+    return rows

@@ -1,0 +1,49 @@
+"""The gxprob command, run in-process through main(argv) on a real SQLite file."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+from gxprob.cli import main
+
+
+def test_pack_then_queries(tmp_path, capsys):
+    kb = str(tmp_path / "kb.sqlite")
+    assert main(["load-pack", "paper2014", "--kb", kb, "--scenario", "fig4"]) == 0
+    assert main(["affords", "salt cylinder", "pour", "--kb", kb]) == 0
+    out = capsys.readouterr().out
+    assert "salt cylinder affords pour" in out and "elongation" in out
+    assert main(["affords", "mashed potato cuboid", "pour", "--kb", kb]) == 0
+    assert "does not afford" in capsys.readouterr().out
+    assert main(["teach", "pour", "mashed potato cuboid", "--kb", kb]) == 0
+    assert main(["affords", "mashed potato cuboid", "pour", "--kb", kb]) == 0
+    assert "rule: yes" in capsys.readouterr().out
+    assert main(["fraction", "salt cylinder", "pour", "--kb", kb]) == 0
+    assert "of its main axis" in capsys.readouterr().out
+    assert main(["info", "--kb", kb]) == 0
+    assert "salt cuboid" in capsys.readouterr().out
+
+
+def test_observe_a_cloud_file(tmp_path, capsys):
+    from gxprob.geometry.synthetic import Primitive, primitive_view
+
+    path = primitive_view(Primitive("box", (0.05, 0.08, 0.15))).to_file(tmp_path / "view.ply")
+    kb = str(tmp_path / "kb.sqlite")
+    assert main(["observe", str(path), "carton", "--kb", kb]) == 0
+    assert "carton" in capsys.readouterr().out
+
+
+def test_errors_are_reported_with_exit_code_2(tmp_path, capsys):
+    kb = str(tmp_path / "kb.sqlite")
+    assert main(["affords", "ghost", "pour", "--kb", kb]) == 2
+    assert "observe it first" in capsys.readouterr().out
+    assert main(["teach", "pour", "x", "--fraction", "2", "--kb", kb]) == 2
+    assert main(["no-such-command"]) == 2
+
+
+def test_console_script_is_installed():
+    out = subprocess.run(
+        [sys.executable, "-m", "gxprob.cli", "--help"], capture_output=True, text=True, check=False
+    )
+    assert out.returncode == 0 and "affords" in out.stdout
