@@ -81,6 +81,9 @@ class Attribute:
     distance: Callable[[FloatArray, FloatArray], FloatArray] = field(default=euclidean, repr=False)
 
     def __post_init__(self) -> None:
+        for key in ("low", "high", "noise", "scale"):
+            if len(getattr(self, key)) != self.dim:
+                raise ValidationError(f"attribute {self.name!r}: {key} must have {self.dim} entries")
         if self.population_mean is None:
             mid = tuple((lo + hi) / 2.0 for lo, hi in zip(self.low, self.high, strict=True))
             object.__setattr__(self, "population_mean", mid)
@@ -89,7 +92,7 @@ class Attribute:
                 (hi - lo) / 12.0**0.5 for lo, hi in zip(self.low, self.high, strict=True)
             )
             object.__setattr__(self, "population_std", spread)
-        for key in ("low", "high", "noise", "scale", "population_mean", "population_std"):
+        for key in ("population_mean", "population_std"):
             if len(getattr(self, key)) != self.dim:
                 raise ValidationError(
                     f"attribute {self.name!r}: {key} must have {self.dim} entries"
@@ -112,10 +115,13 @@ class Attribute:
 
 
 _REGISTRY: dict[str, Attribute] = {}
+_BUILTINS_LOADED = False
 
 
 def register(attribute: Attribute, *, replace: bool = False) -> Attribute:
     """Add an attribute to the registry; re-registering a name needs ``replace=True``."""
+    if attribute.fn.__module__ != "gxprob.attributes.shape":
+        _ensure_builtins()  # built-ins first, so that registration order is stable
     if attribute.name in _REGISTRY and not replace:
         raise ValidationError(
             f"attribute {attribute.name!r} is already registered; pass replace=True"
@@ -125,7 +131,9 @@ def register(attribute: Attribute, *, replace: bool = False) -> Attribute:
 
 
 def _ensure_builtins() -> None:
-    if not _REGISTRY:
+    global _BUILTINS_LOADED
+    if not _BUILTINS_LOADED:
+        _BUILTINS_LOADED = True
         import gxprob.attributes.shape  # noqa: F401  (registers the built-in attributes)
 
 

@@ -11,6 +11,12 @@ degrees of elevation) of a 6.5 x 14 cm cylinder, a 7.3 x 3.5 x 13.5 cm and a 6.5
 cuboid and a 14.7 x 5.4 x 19.3 cm box, excluding views that show a single face of a box (those
 measure a different shape: the hidden depth is not there to measure). ``tests/attributes/
 test_shape.py`` re-measures them and fails if the figures drift.
+
+The ``population_mean`` / ``population_std`` figures (household objects in general) are the mean
+and std over ten views each (0.7 m, elevations 15 and 40 degrees) of the ten YCB objects with a
+visual mesh in ``../shared/datasets/ycb`` (banana, cracker box, foam brick, gelatin box, master chef
+can, mustard bottle, potted meat can, power drill, scissors, tomato soup can): elongation
+(0.66, 0.38) +- (0.19, 0.22), roundness 0.48 +- 0.20, size 2.08 +- 0.69, rounded.
 """
 
 from __future__ import annotations
@@ -38,6 +44,9 @@ LATERAL_MIN_FRACTION = 0.05
 """A cross-section is scored only when at least this fraction of the view is lateral to its axis:
 a sliver of edge points (a box's top edge seen at a grazing angle) does not make a cross-section."""
 
+ROUNDNESS_POINTS = 4096
+"""The circle fit uses at most this many lateral points, evenly spaced in the cloud's order."""
+
 AXIS_EIGEN_RATIO = 4.0
 """The lateral normals re-estimate the cross-section axis (their null direction) only when their
 second-smallest scatter eigenvalue exceeds the smallest by this factor (a curved or two-faced
@@ -55,22 +64,26 @@ def elongation(cloud: PointCloud, frame: ObjectFrame, gripper: GripperSpec) -> F
 
 
 # -- roundness ------------------------------------------------------------------------------------
-def _roundness_about(points: FloatArray, normals: FloatArray, axis: FloatArray) -> float | None:
+def _roundness_about(
+    points: FloatArray, normals: FloatArray, along: FloatArray, axis: FloatArray
+) -> float | None:
     """Circle-fit score in [0, 1] of the cross-section about ``axis`` (3,), or None if unmeasurable.
 
-    The lateral points (normals within 30 degrees of perpendicular to the axis) are projected, with
-    their normals, on the cross-section plane. On a circular cross-section every normal line passes
-    through the centre; the centre ``c`` is fitted by linear least squares on the tangential
-    residuals ``d_i = t_i . (q_i - c)`` (``t_i`` the in-plane tangent, the normal turned by 90
-    degrees: independent of the normals' signs). The score is ``1 - sqrt(sum d_i^2 / sum |q_i|^2)``
-    with ``q_i`` centred: 1 for a circle, 0 for a flat face (no common centre at all), about 0.4
-    for the two faces of a box corner. It lies in [0, 1] because ``c = 0`` gives at most
-    ``sum |q_i|^2``.
+    ``along`` (N,) holds ``normals @ axis``. The lateral points (normals within 30 degrees of
+    perpendicular to the axis) are projected, with their normals, on the cross-section plane. On a
+    circular cross-section every normal line passes through the centre; the centre ``c`` is fitted
+    by linear least squares on the tangential residuals ``d_i = t_i . (q_i - c)`` (``t_i`` the
+    in-plane tangent, the normal turned by 90 degrees: independent of the normals' signs). The score
+    is ``1 - sqrt(sum d_i^2 / sum |q_i|^2)`` with ``q_i`` centred: 1 for a circle, 0 for a flat face
+    (no common centre at all), 1 - sqrt(0.4) = 0.37 for the two equal faces of a box corner. It
+    lies in [0, 1] because ``c = 0`` gives at most ``sum |q_i|^2``.
     """
-    lateral = np.abs(normals @ axis) < LATERAL_COS
-    if int(lateral.sum()) < max(tol.min_frame_points, LATERAL_MIN_FRACTION * len(points)):
+    index = np.flatnonzero(np.abs(along) < LATERAL_COS)
+    if len(index) < max(tol.min_frame_points, LATERAL_MIN_FRACTION * len(points)):
         return None
-    P, N = points[lateral], normals[lateral]
+    if len(index) > ROUNDNESS_POINTS:  # an even, deterministic thinning: the fit is statistical
+        index = index[np.linspace(0, len(index) - 1, ROUNDNESS_POINTS).astype(np.int64)]
+    P, N = points[index], normals[index]
     w, v = np.linalg.eigh(N.T @ N)
     a2 = v[:, 0] if v[:, 0] @ axis >= 0.0 else -v[:, 0]
     if w[1] < AXIS_EIGEN_RATIO * w[0] or a2 @ axis < AXIS_MAX_TILT_COS:
@@ -118,10 +131,12 @@ def roundness(cloud: PointCloud, frame: ObjectFrame, gripper: GripperSpec) -> Fl
         ``tol.min_frame_points``).
     """
     cloud = _with_normals(cloud)
+    along = cloud.normals @ frame.axes  # (N, 3)
     scores = [
         s
         for k in range(3)
-        if (s := _roundness_about(cloud.points, cloud.normals, frame.axes[:, k])) is not None
+        if (s := _roundness_about(cloud.points, cloud.normals, along[:, k], frame.axes[:, k]))
+        is not None
     ]
     if not scores:
         raise CloudError(
@@ -147,8 +162,10 @@ ELONGATION = register(
         low=(0.0, 0.0),
         high=(1.0, 1.0),
         noise=(0.03, 0.10),
-        scale=(0.10, 0.10),
+        scale=(0.10, 0.15),
         epsilon=0.10,
+        population_mean=(0.65, 0.40),
+        population_std=(0.20, 0.20),
         doc=(
             "Elongatedness, eq. (2) of Hjelm et al. 2014: (b/a, c/a), the two minor robust "
             "extents of the object frame over the main one, in [0, 1]^2 ((1, 1) a cube, small "
@@ -156,8 +173,9 @@ ELONGATION = register(
             "cylinder's diameter when its top is hidden, the full diameter when it shows. "
             "noise (0.03, 0.10): per-view std; b/a varies by 0.005-0.02 once two faces of a box "
             "show, c/a by up to 0.25 between a view that shows a cylinder's top and one that does "
-            "not (std 0.08-0.11 over our views, 0.01 for boxes). scale 0.1: the spread of one "
-            "class (bottles, cans, boxes of one kind) in either ratio. epsilon 0.1: a positive and "
+            "not (std 0.08-0.11 over our views, 0.01 for boxes). scale (0.1, 0.15): the spread of "
+            "one class (bottles, cans, boxes of one kind); c/a spreads more, since it also depends "
+            "on whether the view shows the top. epsilon 0.1: a positive and "
             "a negative example closer than this are within the distance of two single views of "
             "one object (sqrt(2) x |noise| = 0.15) and cannot be told apart by elongation."
         ),
@@ -171,18 +189,21 @@ ROUNDNESS = register(
         fn=roundness,
         low=(0.0,),
         high=(1.0,),
-        noise=(0.05,),
+        noise=(0.10,),
         scale=(0.15,),
         epsilon=0.10,
+        population_mean=(0.50,),
+        population_std=(0.20,),
         doc=(
             "Cross-section roundness in [0, 1]: how well the normal lines of the lateral surface "
-            "meet in one centre (a circle) about the best of the frame's axes. 1 a cylinder or "
-            "sphere, about 0.3-0.45 the two faces of a box corner, 0 a single flat face. With "
-            "Kinect noise at 0.7 m a 6.5 cm cylinder reads 0.8-0.9 and cuboids 0-0.5. "
-            "noise 0.05: per-view std on the cylinder (views differ in how much of the arc "
-            "shows and in normal noise; it falls with distance, 0.1 lower at 1 m). scale 0.15: "
-            "spread of a class (round bottles, mugs, boxes seen from several sides). epsilon "
-            "0.1: two views of one object differ by up to about this much."
+            "meet in one centre (a circle) about the best of the frame's three axes. 1 a cylinder "
+            "or sphere, about 0.37 the two equal faces of a box corner, 0 a single flat face. With "
+            "Kinect noise at 0.7 m and estimated normals, a 6.5 cm cylinder reads 0.72-0.85 and "
+            "cuboids 0.02-0.41 (lower at 1 m and beyond, where the normals are noisier). "
+            "noise 0.1: per-view std; 0.02-0.03 for a cylinder, 0.1-0.12 for a box, whose score "
+            "depends on how squarely a corner faces the camera. scale 0.15: spread of a class "
+            "(round bottles, mugs, boxes). epsilon 0.1: one view's noise; a positive and a "
+            "negative example closer than this are not told apart by roundness."
         ),
     )
 )
@@ -197,6 +218,8 @@ SIZE = register(
         noise=(0.04,),
         scale=(0.5,),
         epsilon=0.10,
+        population_mean=(2.1,),
+        population_std=(0.7,),
         doc=(
             "Size relative to the gripper, l_o / l_g: the robust main-axis length a over the palm "
             "height GripperSpec.palm_height (Fig. 3, right column), in [0, 20]; about 1 means "

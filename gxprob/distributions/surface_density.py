@@ -53,8 +53,11 @@ _CELLS_PER_RADIUS = 2.0  # grid cell side = cut * loc_h / 2 (finer cells: tighte
 _MAX_GRID_CELLS = 1 << 21  # the dense cell -> row map never exceeds this many cells (coarser cells)
 _PAIRS_PER_BLOCK = 1 << 17  # (query, kernel) pairs evaluated per torch block
 _MIN_ROWS_PER_BLOCK = 64
-_PRUNE_SLACK = 1e-9  # relative slack on the cell pruning radius (rounding of cell coordinates)
+_PRUNE_SLACK = 1e-5  # relative slack on the pruning radius (float32 gaps, rounding of cell coords)
+_PRUNE_BLOCK = 1 << 22  # (offset, kernel) pairs tested at once while building the cell list
 _FAR = 1e18  # position of the padding kernel (its squared distance stays finite in float32)
+# exp() of any value above -_SAFE_EXP is a normal number, in the dtype (margin to the limit)
+_SAFE_EXP = {torch.float32: 80.0, torch.float64: 700.0}
 _LOG_2PI = math.log(2.0 * math.pi)
 
 
@@ -73,8 +76,10 @@ class _CellIndex:
     row_of_cell: NDArray[np.int32]  # (G,) row of each grid cell, -1 when no kernel is within reach
     row_start: torch.Tensor  # (R + 1,) int64 start of each row in ``flat``; row R is empty
     row_count: NDArray[np.int64]  # (R + 1,) candidates per row
-    flat: torch.Tensor  # (P + 1,) int64 kernel ids of all rows, then the padding kernel id N
-    packed_t: torch.Tensor  # (8, N + 1): rows p - centre, n, log w, 0; column N is the padding
+    flat: torch.Tensor  # (P + 1,) int32 kernel ids of all rows, then the padding kernel id N
+    packed_t: torch.Tensor  # (8, N + 1): rows p - centre, n, log w - offset, 0; column N pads
+    offset: float  # max log w + kappa, subtracted from the stored log weights
+    shift: bool  # whether the kernel sums need the row-max shift (see _log_kernel_sum)
     centre: FloatArray  # (3,) subtracted from positions before the torch maths
 
 
@@ -126,15 +131,22 @@ def _as_weights(w: ArrayLike | torch.Tensor | None, n: int) -> FloatArray:
     return arr
 
 
-def _log_kernel_sum(e: torch.Tensor, t: torch.Tensor, kappa: float) -> torch.Tensor:
-    """``log sum_j exp(e_j) (1 + exp(-2 kappa t_j))`` over the last dim, shifted by the row max.
+def _log_kernel_sum(
+    e: torch.Tensor, t: torch.Tensor, kappa: float, shift: bool = True
+) -> torch.Tensor:
+    """``log sum_j exp(e_j) (1 + exp(-2 kappa t_j))`` over the last dim.
 
-    ``e`` holds ``log w_j - d_j^2 / (2 h^2) - kappa (1 - t_j)`` with ``t_j = |n . n_j|``; the factor is
-    the antipodal vMF term. Rows without any finite entry give ``-inf``. ``e`` and ``t`` are consumed.
+    ``e`` holds ``log w_j - d_j^2 / (2 h^2) - kappa (1 - t_j)`` (up to a constant) with
+    ``t_j = |n . n_j|``; the factor is the antipodal vMF term. With ``shift`` the exponentials are
+    taken relative to the row maximum (safe for any range); without, the caller guarantees that
+    every finite ``e_j`` lies in ``[-_SAFE_EXP, 0]`` for the dtype. Rows without a finite entry
+    give ``-inf``. ``e`` and ``t`` are consumed.
     """
-    mx = e.amax(-1, keepdim=True).nan_to_num_(neginf=0.0)
-    v = e.sub_(mx).exp_().mul_(t.mul_(-2.0 * kappa).exp_().add_(1.0))
-    return v.sum(-1).log_().add_(mx[..., 0])
+    if shift:
+        mx = e.amax(-1, keepdim=True).nan_to_num_(neginf=0.0)
+        e.sub_(mx)
+    v = e.exp_().mul_(t.mul_(-2.0 * kappa).exp_().add_(1.0)).sum(-1).log_()
+    return v.add_(mx[..., 0]) if shift else v
 
 
 class SurfaceDensity:
@@ -407,30 +419,33 @@ class SurfaceDensity:
         lo = P.min(axis=0) - (m + 1) * cell
         c = np.floor((P - lo) / cell).astype(np.int64)
         key = (c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2]
-        korder = np.argsort(key, kind="stable")  # kernels in cell-key order from here on
-        key, c = key[korder], c[korder]
-        frac = np.clip(P[korder] - lo - c * cell, 0.0, cell)  # (N, 3) position inside its cell
-
-        # Offsets o whose cells can hold a point within r of some point of the cell.
-        reach_r2 = (r * (1.0 + _PRUNE_SLACK)) ** 2
+        # Position of each kernel inside its cell, (3, N); float32 is enough for the pruning.
+        frac = np.clip(P - lo - c * cell, 0.0, cell).T.astype(np.float32)
         o = np.arange(-m, m + 1)
-        gap = np.maximum(np.abs(o) - 1, 0) * cell
-        g2 = gap[:, None, None] ** 2 + gap[None, :, None] ** 2 + gap[None, None, :] ** 2
-        ox, oy, oz = np.nonzero(g2 <= reach_r2)
-        off_key = ((ox - m) * dims[1] + (oy - m)) * dims[2] + (oz - m)
-
-        # Squared gap, per axis, between each kernel and the cell at each offset: (3, 2m+1, N);
-        # a kernel is a candidate of the cell at offset o when its gap to that cell is <= r.
-        f = frac.T[:, None, :]
-        oo = o[None, :, None]
-        ga = np.where(oo > 0, oo * cell - f, np.where(oo < 0, f - (oo + 1) * cell, 0.0))
-        ga2 = ga * ga
-        oi, ki = np.nonzero(ga2[0, ox] + ga2[1, oy] + ga2[2, oz] <= reach_r2)  # (O, N) mask
-        # Offset-major pairs: the targets of each offset form a sorted run, which the stable
-        # (merge-based) sort exploits when grouping pairs by target cell.
-        target = key[ki] + off_key[oi]
-        order = np.argsort(target, kind="stable")
-        target, kid = target[order], korder[ki[order]]
+        oc = o[:, None].astype(np.float32)
+        oo = np.stack(np.meshgrid(o, o, o, indexing="ij"), axis=-1).reshape(-1, 3)
+        off_key = (oo[:, 0] * dims[1] + oo[:, 1]) * dims[2] + oo[:, 2]  # (W**3,)
+        reach_r2 = np.float32((r * (1.0 + _PRUNE_SLACK)) ** 2)
+        width = 2 * m + 1
+        block = max(1, _PRUNE_BLOCK // width**3)
+        targets, kids = [], []
+        for k0 in range(0, N, block):  # blocks of kernels bound the (W^3, block) masks
+            f = frac[:, k0 : k0 + block]
+            # squared gap along each axis between a kernel and the cell at each offset, (W, n)
+            ga2 = [
+                np.square(
+                    np.where(oc > 0, oc * cell - fa, np.where(oc < 0, fa - (oc + 1) * cell, 0))
+                )
+                for fa in f
+            ]
+            gxy = ga2[0][:, None, :] + ga2[1][None, :, :]
+            near = np.flatnonzero(gxy[:, :, None, :] + ga2[2][None, None, :, :] <= reach_r2)
+            oi, ki = np.divmod(near, f.shape[1])
+            targets.append(key[k0 + ki] + off_key[oi])
+            kids.append((k0 + ki).astype(np.int32))
+        target, kid = np.concatenate(targets), np.concatenate(kids)
+        order = np.argsort(target)  # group the pairs by target cell (order inside a cell is free)
+        target, kid = target[order], kid[order]
 
         starts = np.flatnonzero(np.r_[True, target[1:] != target[:-1]])
         counts = np.diff(np.r_[starts, target.shape[0]])
@@ -438,11 +453,14 @@ class SurfaceDensity:
         row_of_cell[target[starts]] = np.arange(starts.shape[0], dtype=np.int32)
 
         centre = P.mean(axis=0)
+        lw, offset = self._shifted_log_weights()
+        spread = -float(
+            lw[np.isfinite(lw)].min()
+        )  # e = lw - d^2/2h^2 + kappa t in [-spread - cut^2/2, 0]
         packed = np.zeros((N + 1, 8))
         packed[:N, :3] = P - centre
         packed[:N, 3:6] = self._normals
-        with np.errstate(divide="ignore"):
-            packed[:N, 6] = np.log(self.weights)
+        packed[:N, 6] = lw
         packed[N] = (_FAR, _FAR, _FAR, 0.0, 0.0, 0.0, -np.inf, 0.0)
         return _CellIndex(
             version=self._version,
@@ -452,10 +470,19 @@ class SurfaceDensity:
             row_of_cell=row_of_cell,
             row_start=torch.from_numpy(np.r_[starts, target.shape[0]].astype(np.int64)),
             row_count=np.r_[counts, 0].astype(np.int64),
-            flat=torch.from_numpy(np.r_[kid, N].astype(np.int64)),
+            flat=torch.from_numpy(np.r_[kid, np.int32(N)].astype(np.int32)),
             packed_t=torch.tensor(packed.T, dtype=self._dtype),
+            offset=offset,
+            shift=spread + 0.5 * self._cut**2 > _SAFE_EXP[self._dtype],
             centre=centre,
         )
+
+    def _shifted_log_weights(self) -> tuple[FloatArray, float]:
+        """``log w_j - offset`` (N,) with ``offset = max_j log w_j + kappa``, and the offset."""
+        with np.errstate(divide="ignore"):
+            lw = np.log(self.weights)
+        offset = float(lw.max()) + self.concentration
+        return lw - offset, offset
 
     def _require_index(self) -> _CellIndex:
         if self._index is None or self._index.version != self._version:
@@ -493,10 +520,14 @@ class SurfaceDensity:
         return q, n, shape
 
     def _constant(self) -> float:
-        """Normalising constant shared by every kernel (Gaussian and axial vMF, minus ``kappa``)."""
+        """Log normalising constant shared by every kernel: Gaussian times axial vMF.
+
+        The kernel sums use ``log w_j - d^2 / (2 h^2) + kappa |t|``; this adds the rest,
+        ``-1.5 log(2 pi h^2) + log(2 kappa / (1 - exp(-2 kappa))) - log(8 pi) - kappa``.
+        """
         h, k = self._loc_h, self.concentration
         log_x = float(sphere._log_x_over_one_minus_exp(torch.tensor(2.0 * k, dtype=torch.float64)))
-        return -1.5 * (_LOG_2PI + 2.0 * math.log(h)) + log_x - math.log(8.0 * math.pi)
+        return -1.5 * (_LOG_2PI + 2.0 * math.log(h)) + log_x - math.log(8.0 * math.pi) - k
 
     def log_prob(
         self,
@@ -575,11 +606,11 @@ class SurfaceDensity:
             d2 += (G[2] - qa[:, 2, None]).square_()
             t = G[3] * na[:, 0, None]
             t.addcmul_(G[4], na[:, 1, None]).addcmul_(G[5], na[:, 2, None]).abs_()
-            e = torch.add(G[6], d2, alpha=-inv2h2).add_(t, alpha=kappa).sub_(kappa)
+            e = torch.add(G[6], d2, alpha=-inv2h2).add_(t, alpha=kappa)
             e.masked_fill_(d2 > r2, -math.inf)
-            res[a:b] = _log_kernel_sum(e, t, kappa)
+            res[a:b] = _log_kernel_sum(e, t, kappa, index.shift)
             a = b
-        out[order] = res.double().numpy() + self._constant()
+        out[order] = res.double().numpy() + (self._constant() + index.offset)
         return out.reshape(shape)
 
     def log_prob_dense(
@@ -598,8 +629,8 @@ class SurfaceDensity:
         centre = self._locations.mean(axis=0)
         p = torch.tensor(self._locations - centre, dtype=dt)
         nu = torch.tensor(self._normals, dtype=dt)
-        with np.errstate(divide="ignore"):
-            lw = torch.from_numpy(np.log(self.weights)).to(dt)
+        lw_np, offset = self._shifted_log_weights()
+        lw = torch.tensor(lw_np, dtype=dt)
         p2 = (p * p).sum(-1)
         qt = torch.from_numpy(q - centre).to(dt)
         nt = torch.from_numpy(n).to(dt)
@@ -611,9 +642,9 @@ class SurfaceDensity:
             qa = qt[a : a + rows]
             d2 = ((qa * qa).sum(-1, keepdim=True) + p2).addmm_(qa, p.T, alpha=-2.0).clamp_min_(0.0)
             t = (nt[a : a + rows] @ nu.T).abs_()
-            e = lw - d2 * inv2h2 + (t - 1.0) * kappa
+            e = torch.add(lw, d2, alpha=-inv2h2).add_(t, alpha=kappa)
             res[a : a + rows] = _log_kernel_sum(e, t, kappa)
-        return (res.double().numpy() + self._constant()).reshape(shape)
+        return (res.double().numpy() + (self._constant() + offset)).reshape(shape)
 
     # -- sampling -------------------------------------------------------------------------------
     def sample(

@@ -168,6 +168,21 @@ def _refine_axes(coords: FloatArray, q: float) -> FloatArray:
     return R
 
 
+def _check_not_degenerate(extents: FloatArray) -> None:
+    """Raise DegenerateGeometryError when b or c of sorted ``extents`` (3,) is negligible."""
+    a = float(extents[0])
+    limit = tol.degenerate_ratio * a
+    if a > tol.zero and extents[1] >= limit and extents[2] >= limit:
+        return
+    kind = "collinear" if a <= tol.zero or extents[1] < limit else "planar"
+    raise DegenerateGeometryError(
+        f"the cloud is {kind} (robust extents {np.round(extents, 6).tolist()} m, ratio limit "
+        f"{tol.degenerate_ratio}): no object frame exists. Check the segmentation (a lone line or "
+        "plane of points is not an object), or capture a view that shows the object's depth; the "
+        "attributes need a 3-D cloud"
+    )
+
+
 def _skew_sign(d: FloatArray) -> float:
     """+1 when the third moment of ``d`` (N,) is non-negative, else -1."""
     return 1.0 if float(np.sum(d * d * d)) >= 0.0 else -1.0
@@ -264,7 +279,7 @@ class ObjectFrame:
         refine : bool
             Rotate the PCA axes to the smallest-perimeter robust box (default); False keeps PCA.
         seed : int
-            Seed of the subsample the refinement searches on (clouds above 2048 points).
+            Seed of the subsample the refinement searches on (above ``_REFINE_POINTS`` voxels).
 
         Returns
         -------
@@ -304,37 +319,19 @@ class ObjectFrame:
             axes = axes @ R
             coords = coords @ R
         lo, hi = _robust_extent(coords, q)
-        spread = hi - lo
-        order = np.argsort(-spread, kind="stable")
-        axes, coords, spread = axes[:, order], coords[:, order], spread[order]
-        a = float(spread[0])
-        if (
-            a <= tol.zero
-            or spread[1] < tol.degenerate_ratio * a
-            or spread[2] < tol.degenerate_ratio * a
-        ):
-            kind = (
-                "collinear" if a <= tol.zero or spread[1] < tol.degenerate_ratio * a else "planar"
-            )
-            raise DegenerateGeometryError(
-                f"the cloud is {kind} (robust extents {np.round(spread, 6).tolist()} m, ratio "
-                f"limit {tol.degenerate_ratio}): no object frame exists. Check the segmentation (a "
-                "lone line or plane of points is not an object), or capture a view that shows the "
-                "object's depth; the attributes need a 3-D cloud"
-            )
+        order = np.argsort(-(hi - lo), kind="stable")
+        axes, coords, lo, hi = axes[:, order], coords[:, order], lo[order], hi[order]
+        extents = hi - lo
+        _check_not_degenerate(extents)
         main, second = axes[:, 0], axes[:, 1]
         upright = abs(float(main @ up_v)) > tol.upright_cos
         s_main = (1.0 if main @ up_v > 0.0 else -1.0) if upright else _skew_sign(coords[:, 0])
-        s_second = _skew_sign(coords[:, 1])
-        main, second = s_main * main, s_second * second
-        third = np.cross(main, second)
-        d = coords[:, 0] * s_main
-        lower, upper = _robust_extent(d, q)
-        extents = spread.copy()
-        extents[0] = float(upper - lower)
+        main, second = s_main * main, _skew_sign(coords[:, 1]) * second
+        # negating the ends is exact, so upper - lower == extents[0] bit for bit
+        lower, upper = (lo[0], hi[0]) if s_main > 0.0 else (-hi[0], -lo[0])
         return cls(
             centroid=centroid,
-            axes=np.stack([main, second, third], axis=1),
+            axes=np.stack([main, second, np.cross(main, second)], axis=1),
             extents=extents,
             lower=float(lower),
             upper=float(upper),

@@ -30,7 +30,9 @@ __all__ = ["Camera", "DepthFrame", "opengl_projection", "opengl_view"]
 
 log = logging.getLogger(__name__)
 
-_CV_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])  # OpenCV camera axes -> OpenGL camera axes (y up, -z forward)
+_CV_TO_GL = np.diag(
+    [1.0, -1.0, -1.0, 1.0]
+)  # OpenCV camera axes -> OpenGL camera axes (y up, -z forward)
 
 
 def opengl_view(pose: NDArray[np.float64]) -> list[float]:
@@ -84,7 +86,9 @@ class DepthFrame:
             raise CloudError(
                 f"body {body} is not visible from this camera; move the camera or check the body id"
             )
-        return PointCloud.from_depth(self.depth, self.intrinsics, self.pose, max_depth=max_depth, mask=mask)
+        return PointCloud.from_depth(
+            self.depth, self.intrinsics, self.pose, max_depth=max_depth, mask=mask
+        )
 
 
 class Camera:
@@ -120,7 +124,9 @@ class Camera:
         self.scene = scene
         self.intrinsics = Intrinsics.kinect() if intrinsics is None else intrinsics
         if not isinstance(self.intrinsics, Intrinsics):
-            raise ValidationError(f"intrinsics must be an Intrinsics, got {type(intrinsics).__name__}")
+            raise ValidationError(
+                f"intrinsics must be an Intrinsics, got {type(intrinsics).__name__}"
+            )
         self.noise = DepthNoise() if noise is None else noise
         if not isinstance(self.noise, DepthNoise):
             raise ValidationError(f"noise must be a DepthNoise, got {type(noise).__name__}")
@@ -266,7 +272,9 @@ class Camera:
         """
         E = np.asarray(eyes, dtype=np.float64)
         if E.ndim != 2 or E.shape[1] != 3 or len(E) == 0:
-            raise ValidationError(f"eyes must be a (V, 3) array of camera positions, actual shape = {E.shape}")
+            raise ValidationError(
+                f"eyes must be a (V, 3) array of camera positions, actual shape = {E.shape}"
+            )
         if isinstance(body, str):
             body = self.scene.body(body)
         seed = self.scene.seed if seed is None else int(seed)

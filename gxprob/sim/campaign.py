@@ -22,13 +22,13 @@ import multiprocessing as mp
 import os
 import time
 from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from multiprocessing.connection import Connection, wait
 from typing import Any, Protocol
 
 from gxprob.errors import DependencyError, ValidationError
 from gxprob.sim.jobs import SceneCache, TrialJob
-from gxprob.sim.trial import TrialResult
+from gxprob.sim.result import TrialResult
 
 __all__ = ["BACKENDS", "TrialRecorder", "run_trials"]
 
@@ -53,6 +53,7 @@ def _run_one(job: TrialJob, cache: SceneCache) -> TrialResult:
 
 def _worker(conn: Connection) -> None:  # pragma: no cover - runs in the child process
     cache = SceneCache()
+    conn.send(("ready", None))  # imports done: the parent starts the job's clock now
     try:
         while True:
             try:
@@ -87,10 +88,8 @@ class _Process:
         if kill:
             self.proc.kill()
         else:
-            try:
+            with suppress(BrokenPipeError, OSError):
                 self.conn.send(None)
-            except (BrokenPipeError, OSError):
-                pass
         self.proc.join(timeout=5.0)
         if self.proc.is_alive():
             self.proc.kill()
@@ -99,7 +98,10 @@ class _Process:
 
 
 def _process_backend(
-    jobs: Sequence[TrialJob], workers: int, timeout: float | None, done: Callable[[int, TrialResult], None]
+    jobs: Sequence[TrialJob],
+    workers: int,
+    timeout: float | None,
+    done: Callable[[int, TrialResult], None],
 ) -> None:
     ctx = mp.get_context("spawn")
     pending = list(range(len(jobs)))[::-1]
@@ -123,8 +125,12 @@ def _process_backend(
                     try:
                         index, result = w.conn.recv()
                     except (EOFError, OSError):
+                        w.proc.join(timeout=5.0)
                         failure = f"worker process died (exit code {w.proc.exitcode})"
                     else:
+                        if index == "ready":  # the worker has started; its job's clock starts now
+                            w.started = time.monotonic()
+                            continue
                         w.index = None
                         done(index, result)
                 elif w.proc.sentinel in ready:
@@ -148,7 +154,10 @@ def _process_backend(
 
 
 def _ray_backend(
-    jobs: Sequence[TrialJob], workers: int, timeout: float | None, done: Callable[[int, TrialResult], None]
+    jobs: Sequence[TrialJob],
+    workers: int,
+    timeout: float | None,
+    done: Callable[[int, TrialResult], None],
 ) -> None:
     try:
         import ray
@@ -163,39 +172,51 @@ def _ray_backend(
     actor_cls = ray.remote(num_cpus=1)(_RayWorker)
     pending = list(range(len(jobs)))[::-1]
     running: dict[Any, tuple[int, Any, float]] = {}  # future -> (index, actor, started)
+    actors: list[Any] = []
+
+    def new_actor() -> Any:
+        actors.append(actor_cls.remote())
+        return actors[-1]
 
     def submit(actor: Any) -> None:
         if pending:
             i = pending.pop()
             running[actor.run.remote(jobs[i])] = (i, actor, time.monotonic())
 
-    for _ in range(min(workers, len(jobs))):
-        submit(actor_cls.remote())
-    while running:
-        wait_for = None
-        if timeout is not None:
-            wait_for = max(0.0, min(s for _, _, s in running.values()) + timeout - time.monotonic())
-        ready, _ = ray.wait(list(running), num_returns=1, timeout=wait_for)
-        if not ready:  # timed out: kill the oldest actor
-            future = min(running, key=lambda f: running[f][2])
+    try:
+        for _ in range(min(workers, len(jobs))):
+            submit(new_actor())
+        while running:
+            wait_for = None
+            if timeout is not None:
+                oldest = min(s for _, _, s in running.values())
+                wait_for = max(0.0, oldest + timeout - time.monotonic())
+            ready, _ = ray.wait(list(running), num_returns=1, timeout=wait_for)
+            if not ready:  # the oldest trial overran: kill its actor
+                future = min(running, key=lambda f: running[f][2])
+                index, actor, _ = running.pop(future)
+                ray.kill(actor)
+                message = f"trial exceeded the {timeout} s timeout; its worker was killed"
+                done(index, jobs[index].error_result(message))
+                submit(new_actor())
+                continue
+            future = ready[0]
             index, actor, _ = running.pop(future)
+            try:
+                result = ray.get(future)
+            except ray.exceptions.RayActorError as exc:
+                log.warning("job %d: ray worker died: %s", index, exc)
+                done(index, jobs[index].error_result(f"ray worker died: {type(exc).__name__}"))
+                actor = new_actor()
+            except ray.exceptions.RayError as exc:
+                message = f"ray task failed: {type(exc).__name__}: {exc}"
+                done(index, jobs[index].error_result(message))
+            else:
+                done(index, result)
+            submit(actor)
+    finally:
+        for actor in actors:  # free the cluster's CPUs (and each actor's scenes)
             ray.kill(actor)
-            done(index, jobs[index].error_result(f"trial exceeded the {timeout} s timeout; its worker was killed"))
-            submit(actor_cls.remote())
-            continue
-        future = ready[0]
-        index, actor, _ = running.pop(future)
-        try:
-            result = ray.get(future)
-        except ray.exceptions.RayActorError as exc:
-            log.warning("job %d: ray worker died: %s", index, exc)
-            done(index, jobs[index].error_result(f"ray worker died: {type(exc).__name__}"))
-            actor = actor_cls.remote()
-        except ray.exceptions.RayError as exc:
-            done(index, jobs[index].error_result(f"ray task failed: {type(exc).__name__}: {exc}"))
-        else:
-            done(index, result)
-        submit(actor)
 
 
 class _RayWorker:
@@ -213,7 +234,13 @@ def _progress(total: int, enabled: bool, backend: str) -> Iterator[Callable[[], 
     if not enabled:
         yield lambda: None
         return
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn, TimeRemainingColumn
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
     with Progress(
         "[progress.description]{task.description}",

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
+from contextlib import suppress
 from typing import Any
 
 from gxprob import _lazy
@@ -70,9 +71,7 @@ class Client:
     def disconnect(self) -> None:
         """Disconnect from the server (idempotent)."""
         if self.id >= 0:
-            try:
+            with suppress(self.p.error):  # the server may already be gone
                 self.p.disconnect(physicsClientId=self.id)
-            except self.p.error:  # pragma: no cover - server already gone
-                pass
             log.debug("disconnected PyBullet client %d", self.id)
             self.id = -1

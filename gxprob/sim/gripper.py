@@ -45,7 +45,11 @@ _ASSET = "franka_hand.urdf"
 
 def _box_inertia(mass: float, size: tuple[float, float, float]) -> tuple[float, float, float]:
     x, y, z = size
-    return (mass * (y * y + z * z) / 12.0, mass * (x * x + z * z) / 12.0, mass * (x * x + y * y) / 12.0)
+    return (
+        mass * (y * y + z * z) / 12.0,
+        mass * (x * x + z * z) / 12.0,
+        mass * (x * x + y * y) / 12.0,
+    )
 
 
 def _link(name: str, mass: float, size: tuple[float, float, float], xyz: tuple[float, ...]) -> str:
@@ -80,7 +84,9 @@ def gripper_urdf(spec: GripperSpec = DEFAULT_GRIPPER) -> str:
     """
     palm_mass = spec.mass - 2.0 * FINGER_MASS
     if palm_mass <= 0.0:
-        raise ValidationError(f"GripperSpec.mass {spec.mass} kg is too small: each finger weighs {FINGER_MASS} kg")
+        raise ValidationError(
+            f"GripperSpec.mass {spec.mass} kg is too small: each finger weighs {FINGER_MASS} kg"
+        )
     z_tip = spec.pad_depth / 2.0  # fingertip, ahead of the grasp origin by half a pad
     z_finger = z_tip - spec.finger_length / 2.0  # finger centre
     z_palm = z_tip - spec.finger_length - spec.palm_depth / 2.0  # palm centre
@@ -156,18 +162,28 @@ class Gripper:
     _com_offset: NDArray[np.float64]  # (4, 4) base COM frame in the grasp (link) frame
 
     @classmethod
-    def load(cls, client: Client, spec: GripperSpec, urdf: Path, pose: NDArray[np.float64]) -> Gripper:
+    def load(
+        cls, client: Client, spec: GripperSpec, urdf: Path, pose: NDArray[np.float64]
+    ) -> Gripper:
         """Load the hand from ``urdf`` at ``pose`` (4, 4) and attach its carrying constraint."""
         p = client.p
         pos, quat = se3.pos_quat_from_matrix(pose, check=False)
         body = client.call("loadURDF", str(urdf), pos.tolist(), quat.tolist(), useFixedBase=False)
         info = client.call("getDynamicsInfo", body, -1)
         com = se3.matrix_from_pos_quat(np.asarray(info[3]), np.asarray(info[4]))
-        names = {client.call("getJointInfo", body, j)[1].decode(): j for j in range(client.call("getNumJoints", body))}
+        names = {
+            client.call("getJointInfo", body, j)[1].decode(): j
+            for j in range(client.call("getNumJoints", body))
+        }
         fingers = (names["finger_left_joint"], names["finger_right_joint"])
         for link in (-1, *fingers):
             client.call(
-                "changeDynamics", body, link, lateralFriction=FINGER_FRICTION, linearDamping=0.0, angularDamping=0.0
+                "changeDynamics",
+                body,
+                link,
+                lateralFriction=FINGER_FRICTION,
+                linearDamping=0.0,
+                angularDamping=0.0,
             )
         inv_com = se3.invert(com, check=False)
         ppos, pquat = se3.pos_quat_from_matrix(inv_com, check=False)

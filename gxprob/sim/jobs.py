@@ -19,8 +19,9 @@ from numpy.typing import ArrayLike
 from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
 from gxprob.errors import GxprobError, ValidationError
 from gxprob.planning.grasp import Grasp, as_grasp
+from gxprob.sim.config import GraspNoise, TrialConfig
+from gxprob.sim.result import TASKS, TrialResult
 from gxprob.sim.scene import DEFAULT_FRICTION, Scene
-from gxprob.sim.trial import TASKS, GraspNoise, TrialConfig, TrialResult
 
 __all__ = ["ObjectSpec", "SceneCache", "SceneSpec", "TrialJob"]
 
@@ -30,7 +31,9 @@ _KINDS = ("box", "cylinder", "mesh", "urdf")
 
 
 def _tuple(x: ArrayLike | None) -> tuple[float, ...] | None:
-    return None if x is None else tuple(float(v) for v in np.asarray(x, dtype=np.float64).reshape(-1))
+    return (
+        None if x is None else tuple(float(v) for v in np.asarray(x, dtype=np.float64).reshape(-1))
+    )
 
 
 @dataclass(frozen=True)
@@ -111,7 +114,9 @@ class SceneSpec:
 
     def build(self) -> Scene:
         """A new scene of this description (without the object)."""
-        return Scene(seed=0, table=self.table, shelf=self.shelf, gripper=self.gripper, config=self.config)
+        return Scene(
+            seed=0, table=self.table, shelf=self.shelf, gripper=self.gripper, config=self.config
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -140,14 +145,20 @@ class TrialJob:
 
     def __post_init__(self) -> None:
         if not isinstance(self.object, ObjectSpec):
-            raise ValidationError(f"TrialJob.object must be an ObjectSpec, got {type(self.object).__name__}")
+            raise ValidationError(
+                f"TrialJob.object must be an ObjectSpec, got {type(self.object).__name__}"
+            )
         object.__setattr__(self, "grasp", as_grasp(self.grasp))
         if self.task is not None and self.task not in TASKS:
             raise ValidationError(f"unknown task {self.task!r}; trials know {TASKS} (or None)")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int | np.integer):
             raise ValidationError(f"TrialJob.seed must be an integer, got {self.seed!r}")
         if self.task == "store" and not self.scene.shelf:
-            object.__setattr__(self, "scene", SceneSpec(self.scene.table, True, self.scene.gripper, self.scene.config))
+            object.__setattr__(
+                self,
+                "scene",
+                SceneSpec(self.scene.table, True, self.scene.gripper, self.scene.config),
+            )
 
     def run(self, cache: SceneCache) -> TrialResult:
         """Run the trial in the cached scene of this job's description."""

@@ -65,7 +65,9 @@ def read_mesh(path: str | os.PathLike[str]) -> tuple[NDArray[np.float64], NDArra
     """
     path = Path(path)
     if not path.is_file():
-        raise FileFormatError(f"mesh file {str(path)!r} does not exist; give the path of an OBJ or STL file")
+        raise FileFormatError(
+            f"mesh file {str(path)!r} does not exist; give the path of an OBJ or STL file"
+        )
     if path.suffix.lower() not in MESH_SUFFIXES:
         raise FileFormatError(
             f"mesh file {path.name!r} has extension {path.suffix!r}; add_mesh reads {MESH_SUFFIXES}, "
@@ -73,11 +75,15 @@ def read_mesh(path: str | os.PathLike[str]) -> tuple[NDArray[np.float64], NDArra
         )
     o3d = _lazy.open3d()
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):  # missing textures
-        mesh = o3d.io.read_triangle_mesh(str(path), enable_post_processing=False, print_progress=False)
+        mesh = o3d.io.read_triangle_mesh(
+            str(path), enable_post_processing=False, print_progress=False
+        )
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     triangles = np.asarray(mesh.triangles, dtype=np.int64)
     if len(vertices) == 0 or len(triangles) == 0:
-        raise FileFormatError(f"mesh file {str(path)!r} holds no triangles (empty, truncated or not a mesh)")
+        raise FileFormatError(
+            f"mesh file {str(path)!r} holds no triangles (empty, truncated or not a mesh)"
+        )
     if not np.all(np.isfinite(vertices)):
         raise FileFormatError(f"mesh file {str(path)!r} has vertices with NaN or inf")
     return vertices, triangles
@@ -173,7 +179,9 @@ def convex_decomposition(path: str | os.PathLike[str], cache: Path | None = None
         p.vhacd(str(obj_in), str(tmp), str(log_file), resolution=VHACD_RESOLUTION)
     log_file.unlink(missing_ok=True)
     if not tmp.is_file() or tmp.stat().st_size == 0:
-        raise FileFormatError(f"VHACD produced no hulls for {src.name!r}; check that it is a closed mesh")
+        raise FileFormatError(
+            f"VHACD produced no hulls for {src.name!r}; check that it is a closed mesh"
+        )
     tmp.replace(out)
     return out
 

@@ -21,13 +21,21 @@ from numpy.typing import ArrayLike, NDArray
 
 from gxprob.errors import ShapeError, ValidationError
 from gxprob.planning.grasp import Grasp, as_grasp
-from gxprob.sim.trial import GraspNoise, TrialResult
+from gxprob.sim.config import GraspNoise
+from gxprob.sim.result import TrialResult
 
 if TYPE_CHECKING:
     from gxprob.sim.campaign import TrialJob
     from gxprob.sim.scene import Scene
 
-__all__ = ["DIRECTIONS", "SweepResult", "direction_probability", "sweep", "sweep_jobs", "sweep_poses"]
+__all__ = [
+    "DIRECTIONS",
+    "SweepResult",
+    "direction_probability",
+    "sweep",
+    "sweep_jobs",
+    "sweep_poses",
+]
 
 DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
 """Direction labels: + and - along axis 0, 1 and 2 (rows of ``axes``; by default the grasp's x, y, z)."""
@@ -38,7 +46,9 @@ def _axes(grasp: Grasp, axes: ArrayLike | None) -> NDArray[np.float64]:
         return grasp.pose[:3, :3].T.copy()  # rows: the grasp's x, y, z in the world
     A = np.asarray(axes, dtype=np.float64)
     if A.shape != (3, 3):
-        raise ShapeError(f"axes must be three world directions as rows (3, 3), actual shape = {A.shape}")
+        raise ShapeError(
+            f"axes must be three world directions as rows (3, 3), actual shape = {A.shape}"
+        )
     norm = np.linalg.norm(A, axis=1, keepdims=True)
     if not np.all(np.isfinite(A)) or np.any(norm < 1e-9):
         raise ValidationError("sweep axes must be finite non-zero vectors")
@@ -74,7 +84,9 @@ def direction_probability(p_step: ArrayLike) -> NDArray[np.float64]:
     """Eq. (4) of paper 001: ``p(g | m_i) = sum_j p(g | s_j, m_i) / S`` for ``p_step`` (6, S)."""
     p = np.asarray(p_step, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] == 0:
-        raise ShapeError(f"expected per-step probabilities of shape (directions, S), actual shape = {p.shape}")
+        raise ShapeError(
+            f"expected per-step probabilities of shape (directions, S), actual shape = {p.shape}"
+        )
     return p.mean(axis=1)
 
 
@@ -137,7 +149,9 @@ class SweepResult:
             )
         ok = np.array([r.success for r in results], dtype=np.float64).reshape(6, steps, repeats)
         offsets = step * np.arange(1, steps + 1, dtype=np.float64)
-        return cls(np.asarray(axes, dtype=np.float64), step, offsets, ok.mean(axis=2), tuple(results))
+        return cls(
+            np.asarray(axes, dtype=np.float64), step, offsets, ok.mean(axis=2), tuple(results)
+        )
 
 
 def sweep(

@@ -24,12 +24,14 @@ from gxprob.errors import DependencyError, FileFormatError, PoseError, Validatio
 from gxprob.geometry import se3
 from gxprob.sim import mesh as _mesh
 from gxprob.sim.client import Client
+from gxprob.sim.config import TrialConfig
 from gxprob.sim.gripper import Gripper, urdf_path_for
 
 if TYPE_CHECKING:
     from gxprob.planning.grasp import Grasp
     from gxprob.sim.camera import Camera
-    from gxprob.sim.trial import GraspNoise, TrialConfig, TrialResult
+    from gxprob.sim.config import GraspNoise
+    from gxprob.sim.result import TrialResult
 
 __all__ = [
     "DEFAULT_DENSITY",
@@ -110,7 +112,9 @@ def _orientation(orientation: ArrayLike | None) -> NDArray[np.float64]:
     if arr.shape == (3, 3):
         se3.matrix_from_rotation_translation(arr, np.zeros(3))  # validates
         return se3.quat_from_rotation(arr)
-    raise PoseError(f"orientation must be an xyzw quaternion (4,) or a rotation (3, 3), actual shape = {arr.shape}")
+    raise PoseError(
+        f"orientation must be an xyzw quaternion (4,) or a rotation (3, 3), actual shape = {arr.shape}"
+    )
 
 
 class Scene:
@@ -130,7 +134,7 @@ class Scene:
     gripper : GripperSpec
         The hand; the shipped URDF for the default, a generated one otherwise.
     config : TrialConfig, optional
-        Timings and thresholds of trials (:class:`~gxprob.sim.trial.TrialConfig` defaults).
+        Timings and thresholds of trials (:class:`~gxprob.sim.config.TrialConfig` defaults).
     cache : path-like, optional
         Cache folder for convex decompositions and generated URDFs (:func:`~gxprob.sim.mesh.cache_dir`).
     egl : bool
@@ -156,8 +160,6 @@ class Scene:
         cache: str | os.PathLike[str] | None = None,
         egl: bool = False,
     ) -> None:
-        from gxprob.sim.trial import TrialConfig
-
         if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
             raise ValidationError(f"Scene seed must be an integer, got {seed!r}")
         if not isinstance(gripper, GripperSpec):
@@ -191,7 +193,9 @@ class Scene:
             visualFramePosition=[0.0, 0.0, -0.001],
             rgbaColor=[0.85, 0.85, 0.85, 1.0],
         )
-        plane = c.call("createMultiBody", 0, c.call("createCollisionShape", c.p.GEOM_PLANE), plane_vis)
+        plane = c.call(
+            "createMultiBody", 0, c.call("createCollisionShape", c.p.GEOM_PLANE), plane_vis
+        )
         self._add_fixture("plane", plane)
         self.support_height = 0.0
         if table:
@@ -243,21 +247,29 @@ class Scene:
         plugin = -1
         if loader is not None:
             with _mesh.quiet_stdout():
-                plugin = c.p.loadPlugin(loader.get_filename(), "_eglRendererPlugin", physicsClientId=c.id)
+                plugin = c.p.loadPlugin(
+                    loader.get_filename(), "_eglRendererPlugin", physicsClientId=c.id
+                )
         if plugin < 0:
             self.close()
-            raise DependencyError("PyBullet's EGL renderer plugin could not be loaded; use Scene(egl=False)")
+            raise DependencyError(
+                "PyBullet's EGL renderer plugin could not be loaded; use Scene(egl=False)"
+            )
 
     # -- fixtures -----------------------------------------------------------------------------------
     def _add_fixture(self, name: str, body: int) -> None:
         self.client.call("changeDynamics", body, -1, lateralFriction=SURFACE_FRICTION)
         self.fixtures[name] = SceneObject(name, body, "fixture", 0.0)
 
-    def _static_box(self, name: str, size: tuple[float, float, float], centre: tuple[float, ...]) -> None:
+    def _static_box(
+        self, name: str, size: tuple[float, float, float], centre: tuple[float, ...]
+    ) -> None:
         c = self.client
         half = [s / 2.0 for s in size]
         col = c.call("createCollisionShape", c.p.GEOM_BOX, halfExtents=half)
-        vis = c.call("createVisualShape", c.p.GEOM_BOX, halfExtents=half, rgbaColor=[0.6, 0.45, 0.3, 1.0])
+        vis = c.call(
+            "createVisualShape", c.p.GEOM_BOX, halfExtents=half, rgbaColor=[0.6, 0.45, 0.3, 1.0]
+        )
         self._add_fixture(name, c.call("createMultiBody", 0, col, vis, list(centre)))
 
     # -- objects ------------------------------------------------------------------------------------
@@ -272,7 +284,9 @@ class Scene:
         if not isinstance(name, str) or not name:
             raise ValidationError(f"object name must be a non-empty string, got {name!r}")
         if name in self.objects or name in self.fixtures:
-            raise ValidationError(f"the scene already holds an object named {name!r}; choose another name")
+            raise ValidationError(
+                f"the scene already holds an object named {name!r}; choose another name"
+            )
         return name
 
     def _place(self, body: int, position: ArrayLike | None, quat: NDArray[np.float64]) -> None:
@@ -281,9 +295,13 @@ class Scene:
         ``body`` must still be where it was created: at the origin, with orientation ``quat``.
         """
         c = self.client
-        pos = np.zeros(2) if position is None else np.asarray(position, dtype=np.float64).reshape(-1)
+        pos = (
+            np.zeros(2) if position is None else np.asarray(position, dtype=np.float64).reshape(-1)
+        )
         if pos.shape not in ((2,), (3,)) or not np.all(np.isfinite(pos)):
-            raise PoseError(f"position must be a finite (3,) point or (2,) xy, got {np.shape(position)}")
+            raise PoseError(
+                f"position must be a finite (3,) point or (2,) xy, got {np.shape(position)}"
+            )
         if pos.shape == (3,):
             c.call("resetBasePositionAndOrientation", body, pos.tolist(), quat.tolist())
             return
@@ -440,10 +458,16 @@ class Scene:
             m = DEFAULT_DENSITY * volume
         else:
             m = _check_positive(mass, "mass")
-        col = c.call("createCollisionShape", c.p.GEOM_MESH, fileName=str(hulls), meshScale=[s, s, s])
+        col = c.call(
+            "createCollisionShape", c.p.GEOM_MESH, fileName=str(hulls), meshScale=[s, s, s]
+        )
         with _mesh.quiet_stdout():  # PyBullet reports missing textures on the C stdout
             vis = c.call(
-                "createVisualShape", c.p.GEOM_MESH, fileName=str(src), meshScale=[s, s, s], rgbaColor=list(color)
+                "createVisualShape",
+                c.p.GEOM_MESH,
+                fileName=str(src),
+                meshScale=[s, s, s],
+                rgbaColor=list(color),
             )
         body = c.call("createMultiBody", m, col, vis, [0.0, 0.0, 0.0], quat.tolist())
         self._place(body, position, quat)
@@ -479,7 +503,9 @@ class Scene:
         quat = _orientation(orientation)
         try:
             with _mesh.quiet_stdout():
-                body = c.p.loadURDF(str(src), [0, 0, 0], quat.tolist(), globalScaling=s, physicsClientId=c.id)
+                body = c.p.loadURDF(
+                    str(src), [0, 0, 0], quat.tolist(), globalScaling=s, physicsClientId=c.id
+                )
         except c.p.error as exc:
             raise FileFormatError(f"PyBullet could not load URDF {str(src)!r}: {exc}") from exc
         self._place(body, position, quat)
@@ -492,7 +518,9 @@ class Scene:
         """Body id of the object or fixture called ``name``."""
         found = self.objects.get(name) or self.fixtures.get(name)
         if found is None:
-            raise ValidationError(f"no object named {name!r}; the scene holds {sorted(self.objects)}")
+            raise ValidationError(
+                f"no object named {name!r}; the scene holds {sorted(self.objects)}"
+            )
         return found.body
 
     def name_of(self, body: int) -> str | None:

@@ -1,7 +1,7 @@
 """Grasp trials: approach, close, lift, hold and a task's motion, with a typed, serialisable result.
 
 A trial (:func:`run_trial`, or :meth:`Scene.trial <gxprob.sim.scene.Scene.trial>`) goes through the
-stages of :data:`STAGES`:
+stages of :data:`~gxprob.sim.result.STAGES`:
 
 1. ``collision``: the hand, opened to the grasp width, is placed at the pre-grasp (``pregrasp_distance``
    back along the approach) and at the grasp; if it penetrates anything by more than
@@ -24,8 +24,6 @@ Physics is deterministic, so the same scene, grasp, task and seed give the same 
 from __future__ import annotations
 
 import logging
-import math
-from dataclasses import asdict, dataclass, field, fields
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -34,227 +32,18 @@ from numpy.typing import ArrayLike, NDArray
 from gxprob.errors import SimulationError, ValidationError
 from gxprob.geometry import se3
 from gxprob.planning.grasp import Grasp, as_grasp
+from gxprob.sim.config import GraspNoise
 from gxprob.sim.gripper import HOLD_FORCE
+from gxprob.sim.result import TASKS, TrialResult, nested
 from gxprob.sim.scene import SHELF_CENTRE, SHELF_SIZE, TIME_STEP
 
 if TYPE_CHECKING:
+    from gxprob.sim.config import TrialConfig
     from gxprob.sim.scene import Scene
 
-__all__ = ["STAGES", "TASKS", "GraspNoise", "TrialConfig", "TrialResult", "run_trial"]
+__all__ = ["run_trial"]
 
 log = logging.getLogger(__name__)
-
-TASKS = ("pour", "shake", "store")
-STAGES = ("collision", "approach", "close", "lift", "hold", "pour", "shake", "store", "done", "error")
-
-
-@dataclass(frozen=True)
-class TrialConfig:
-    """Timings (s), distances (m), angles (rad) and thresholds of a trial.
-
-    Attributes
-    ----------
-    pregrasp_distance : float
-        How far back along the approach the hand starts.
-    approach_speed : float
-        Speed of the approach (m/s).
-    close_timeout : float
-        Longest the fingers may take to close.
-    settle_time : float
-        Pause after the fingers stop, before lifting.
-    lift_height, lift_time : float
-        Lift distance and its duration (smooth minimum-jerk profile).
-    hold_time : float
-        Hold still after the lift.
-    pour_angle, pour_time, pour_pause : float
-        Tilt about the closing axis, the time of each way, the pause at full tilt.
-    shake_amplitude, shake_frequency, shake_duration : float
-        Vertical oscillation (m, Hz, s).
-    store_speed, release_time, store_settle : float
-        Carry speed to the shelf (m/s), finger opening time and settling time after release.
-    collision_tolerance : float
-        Penetration (m) allowed at pre-grasp and grasp before a trial is rejected.
-    track_tolerance : float
-        Largest distance (m) between the hand and its target at the end of the approach.
-    max_pour_slip : float
-        Largest rotation (rad) of the object in the hand for a pour to count.
-    grip_force : float, optional
-        Closing force per finger (N); the gripper spec's ``max_force`` by default.
-    """
-
-    pregrasp_distance: float = 0.05
-    approach_speed: float = 0.25
-    close_timeout: float = 0.6
-    settle_time: float = 0.1
-    lift_height: float = 0.15
-    lift_time: float = 0.5
-    hold_time: float = 1.0
-    pour_angle: float = math.pi / 2.0
-    pour_time: float = 1.0
-    pour_pause: float = 0.25
-    shake_amplitude: float = 0.05
-    shake_frequency: float = 2.0
-    shake_duration: float = 2.0
-    store_speed: float = 0.3
-    release_time: float = 0.3
-    store_settle: float = 0.5
-    collision_tolerance: float = 0.001
-    track_tolerance: float = 0.01
-    max_pour_slip: float = math.radians(30.0)
-    grip_force: float | None = None
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if value is None and f.name == "grip_force":
-                continue
-            if not isinstance(value, int | float) or not math.isfinite(value) or value < 0.0:
-                raise ValidationError(f"TrialConfig.{f.name} must be a finite non-negative number, got {value!r}")
-        for name in ("approach_speed", "store_speed", "lift_time", "pour_time", "shake_frequency"):
-            if getattr(self, name) <= 0.0:
-                raise ValidationError(f"TrialConfig.{name} must be positive, got {getattr(self, name)!r}")
-
-
-@dataclass(frozen=True)
-class GraspNoise:
-    """Execution noise of a grasp: a uniform offset per axis and a rotation about a random axis.
-
-    Attributes
-    ----------
-    position : float
-        Each world coordinate of the grasp centre moves by U(-position, position) (m).
-    rotation : float
-        The grasp turns by U(-rotation, rotation) (rad) about an axis uniform on the sphere.
-    """
-
-    position: float = 0.003
-    rotation: float = math.radians(5.0)
-
-    def __post_init__(self) -> None:
-        for name in ("position", "rotation"):
-            v = getattr(self, name)
-            if not isinstance(v, int | float) or not math.isfinite(v) or v < 0.0:
-                raise ValidationError(f"GraspNoise.{name} must be a finite non-negative number, got {v!r}")
-
-    def apply(self, pose: NDArray[np.float64], seed: int | np.random.Generator | None) -> NDArray[np.float64]:
-        """A perturbed copy of ``pose`` (4, 4); rotation about the grasp centre."""
-        rng = np.random.default_rng(seed)
-        offset = rng.uniform(-self.position, self.position, 3)
-        axis = rng.standard_normal(3)
-        angle = rng.uniform(-self.rotation, self.rotation)
-        out = pose.copy()
-        out[:3, :3] = se3.rotation_about_axis(axis, np.asarray(angle)) @ pose[:3, :3]
-        out[:3, 3] = pose[:3, 3] + offset
-        return out
-
-
-def _nested(pose: NDArray[np.float64]) -> tuple[tuple[float, ...], ...]:
-    return tuple(tuple(float(v) for v in row) for row in np.asarray(pose))
-
-
-@dataclass(frozen=True)
-class TrialResult:
-    """Outcome of one grasp trial (immutable, comparable, JSON-serialisable by :meth:`to_dict`).
-
-    Attributes
-    ----------
-    success : bool
-    stage : str
-        Where the trial failed (one of :data:`STAGES`), ``"done"`` on success, ``"error"`` when the
-        simulation failed.
-    task : str or None
-    object_name : str or None
-    seed : int or None
-        Seed of the execution noise.
-    grasp : tuple of 4 tuples of 4 floats
-        The requested grasp pose (world frame).
-    width : float
-        Opening before closing (m).
-    executed : tuple of 4 tuples of 4 floats, or None
-        The pose actually tried, after execution noise.
-    lift_height : float or None
-        How far the object rose by the end of the hold (m).
-    slip : float or None
-        Displacement of the object in the hand from the end of closing to the end (m).
-    slip_angle : float or None
-        Rotation of the object in the hand over the same span (rad).
-    contacts : tuple[int, int]
-        Contact points of the left and right finger with the object at the end.
-    opening : float or None
-        Distance between the finger pads at the end of closing (m).
-    collisions : tuple[str, ...]
-        Bodies the hand penetrated when the trial was rejected.
-    sim_time : float
-        Simulated time (s).
-    error : str or None
-        Message of the simulation failure, for ``stage == "error"``.
-    """
-
-    success: bool
-    stage: str
-    task: str | None
-    object_name: str | None
-    seed: int | None
-    grasp: tuple[tuple[float, ...], ...]
-    width: float
-    executed: tuple[tuple[float, ...], ...] | None = None
-    lift_height: float | None = None
-    slip: float | None = None
-    slip_angle: float | None = None
-    contacts: tuple[int, int] = (0, 0)
-    opening: float | None = None
-    collisions: tuple[str, ...] = ()
-    sim_time: float = 0.0
-    error: str | None = None
-    info: dict[str, Any] = field(default_factory=dict, compare=False)
-
-    @property
-    def grasp_pose(self) -> NDArray[np.float64]:
-        """(4, 4) requested grasp pose."""
-        return np.asarray(self.grasp, dtype=np.float64)
-
-    @property
-    def rejected(self) -> bool:
-        """True when the trial was rejected by the collision check, before any motion."""
-        return self.stage == "collision"
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-serialisable dict (tuples become lists)."""
-        out = asdict(self)
-        out["grasp"] = [list(r) for r in self.grasp]
-        out["executed"] = None if self.executed is None else [list(r) for r in self.executed]
-        out["contacts"] = list(self.contacts)
-        out["collisions"] = list(self.collisions)
-        return out
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> TrialResult:
-        """Inverse of :meth:`to_dict`."""
-        known = {f.name for f in fields(cls)}
-        unknown = set(data) - known
-        if unknown:
-            raise ValidationError(f"unknown TrialResult fields {sorted(unknown)}; known: {sorted(known)}")
-        d = dict(data)
-        d["grasp"] = _nested(np.asarray(d["grasp"], dtype=np.float64))
-        if d.get("executed") is not None:
-            d["executed"] = _nested(np.asarray(d["executed"], dtype=np.float64))
-        d["contacts"] = tuple(int(v) for v in d.get("contacts", (0, 0)))
-        d["collisions"] = tuple(d.get("collisions", ()))
-        d["info"] = dict(d.get("info") or {})
-        return cls(**d)
-
-    @classmethod
-    def failure(
-        cls,
-        grasp: Grasp,
-        task: str | None,
-        object_name: str | None,
-        seed: int | None,
-        error: str,
-        stage: str = "error",
-    ) -> TrialResult:
-        """An error result (the simulation or a worker failed), never a success."""
-        return cls(False, stage, task, object_name, seed, _nested(grasp.pose), grasp.width, error=error)
 
 
 def _min_jerk(n: int) -> NDArray[np.float64]:
@@ -312,17 +101,24 @@ class _Run:
         left, right = self.grip.finger_contacts(self.obj)
         if left == 0 or right == 0:
             return False
-        return not any(self.c.call("getContactPoints", self.obj, s) for s in self.scene.static_bodies)
+        return not any(
+            self.c.call("getContactPoints", self.obj, s) for s in self.scene.static_bodies
+        )
 
     def object_in_hand(self) -> NDArray[np.float64]:
         return se3.invert(self.grip.pose(), check=False) @ self.scene.pose(self.obj)
 
 
-def _collisions(scene: Scene, pose: NDArray[np.float64], width: float, tolerance: float) -> list[str]:
+def _collisions(
+    scene: Scene, pose: NDArray[np.float64], width: float, tolerance: float
+) -> list[str]:
     scene.gripper.teleport(pose, width)
     c = scene.client
     hit = []
-    bodies = {**{f.name: f.body for f in scene.fixtures.values()}, **{o.name: o.body for o in scene.objects.values()}}
+    bodies = {
+        **{f.name: f.body for f in scene.fixtures.values()},
+        **{o.name: o.body for o in scene.objects.values()},
+    }
     for name, body in bodies.items():
         points = c.call("getClosestPoints", scene.gripper.body, body, 0.0)
         if any(pt[8] < -tolerance for pt in points):
@@ -343,7 +139,9 @@ def _resolve_target(scene: Scene, target: str | int | None) -> tuple[int, str]:
         return scene.body(target), target
     name = scene.name_of(int(target))
     if name is None:
-        raise ValidationError(f"body {target} is not an object of the scene {sorted(scene.objects)}")
+        raise ValidationError(
+            f"body {target} is not an object of the scene {sorted(scene.objects)}"
+        )
     return int(target), name
 
 
@@ -391,9 +189,13 @@ def run_trial(
             f"open at most {spec.stroke} m"
         )
     if task is not None and task not in TASKS:
-        raise ValidationError(f"unknown task {task!r}; trials know {TASKS} (or None for lift and hold)")
+        raise ValidationError(
+            f"unknown task {task!r}; trials know {TASKS} (or None for lift and hold)"
+        )
     if task == "store" and scene.shelf_top is None:
-        raise ValidationError("the store task needs a shelf: build the scene with Scene(..., shelf=True)")
+        raise ValidationError(
+            "the store task needs a shelf: build the scene with Scene(..., shelf=True)"
+        )
     if noise is not None and not isinstance(noise, GraspNoise):
         raise ValidationError(f"noise must be a GraspNoise or None, got {type(noise).__name__}")
     seed = scene.seed if seed is None else int(seed)
@@ -425,9 +227,9 @@ def _execute(
         "task": task,
         "object_name": name,
         "seed": seed,
-        "grasp": _nested(g.pose),
+        "grasp": nested(g.pose),
         "width": g.width,
-        "executed": _nested(pose),
+        "executed": nested(pose),
     }
     hit = sorted(set(_collisions(scene, pre, g.width, cfg.collision_tolerance)))
     hit = sorted(set(hit) | set(_collisions(scene, pose, g.width, cfg.collision_tolerance)))
@@ -474,7 +276,10 @@ def _execute(
         now = run.object_in_hand()
         rel = se3.invert(in_hand, check=False) @ now
         cos = np.clip((np.trace(rel[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)
-        return {"slip": float(np.linalg.norm(now[:3, 3] - in_hand[:3, 3])), "slip_angle": float(np.arccos(cos))}
+        return {
+            "slip": float(np.linalg.norm(now[:3, 3] - in_hand[:3, 3])),
+            "slip_angle": float(np.arccos(cos)),
+        }
 
     # lift and hold
     run.translate((0.0, 0.0, cfg.lift_height), cfg.lift_time)
@@ -508,7 +313,9 @@ def _pour(run: _Run) -> None:
     start = run.target.copy()
     n = _steps(cfg.pour_time)
     angles = cfg.pour_angle * _min_jerk(n)
-    R = se3.rotation_about_axis(np.array([1.0, 0.0, 0.0]), angles)  # (n, 3, 3) about the closing axis
+    R = se3.rotation_about_axis(
+        np.array([1.0, 0.0, 0.0]), angles
+    )  # (n, 3, 3) about the closing axis
     tilt = np.repeat(start[None], n, axis=0)
     tilt[:, :3, :3] = start[:3, :3] @ R
     run.follow(tilt)

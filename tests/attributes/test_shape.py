@@ -16,9 +16,11 @@ from gxprob.attributes.shape import measure, roundness
 from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
 from gxprob.errors import CloudError, ValidationError
 from gxprob.geometry import se3
+from gxprob.geometry.camera import DepthNoise, Intrinsics
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.geometry.pointcloud import PointCloud
-from gxprob.geometry.synthetic import Primitive, primitive_view
+from gxprob.geometry.raycast import capture, plane_mesh
+from gxprob.geometry.synthetic import Primitive, orbit_pose, primitive_view
 
 UP = np.array([0.0, 0.0, 1.0])
 # the paper's salt cylinder and salt cuboid (Fig. 2), and a square cuboid of the cylinder's size
@@ -178,7 +180,7 @@ def test_attributes_are_invariant_under_rigid_motions(case, seed):
     moved = cloud.transformed(T)  # normals rotate with the points
     a = measure(cloud)
     b = measure(moved, frame=ObjectFrame.from_cloud(moved, up=T[:3, :3] @ UP))
-    for name in a:  # equivariant computation: only float rounding differs (measured < 1e-12)
+    for name in a:  # equivariant computation: only float rounding differs (measured < 1e-14)
         assert b[name] == pytest.approx(a[name], abs=1e-7), name
 
 
@@ -202,10 +204,12 @@ def test_attributes_are_invariant_under_point_density(case, keep, seed):
     cloud = kinect_view(*case)
     idx = np.random.default_rng(seed).choice(len(cloud), int(keep * len(cloud)), replace=False)
     a, b = measure(cloud), measure(cloud.select(idx))  # normals kept from the full view
-    # stated tolerances, below the per-view noise (measured worst cases: 0.03, 0.02, 0.04)
-    assert b["elongation"] == pytest.approx(a["elongation"], abs=0.05)
+    # stated tolerances; worst cases measured over 60 sub-samples of each view: elongation 0.05
+    # (c/a of the salt cuboid seen level, whose narrow side shows at 70 deg incidence with few
+    # pixels), roundness 0.03, size 0.014
+    assert b["elongation"] == pytest.approx(a["elongation"], abs=0.07)
     assert b["roundness"] == pytest.approx(a["roundness"], abs=0.05)
-    assert b["size"] == pytest.approx(a["size"], abs=0.06)
+    assert b["size"] == pytest.approx(a["size"], abs=0.03)
 
 
 # -- measure() ------------------------------------------------------------------------------------
@@ -233,3 +237,34 @@ def test_measure_rejects_bad_arguments():
         measure(cloud, gripper=0.07)
     with pytest.raises(ValidationError, match="ObjectFrame"):
         measure(cloud, frame=np.eye(4))
+
+
+# -- real household objects (YCB scans, ../shared) ------------------------------------------------
+@cache
+def ycb_view(ycb_dir, name: str, azimuth: float, elevation: float) -> PointCloud:
+    o3d = pytest.importorskip("open3d")
+    mesh = o3d.io.read_triangle_mesh(str(ycb_dir / name / "textured_simple_reoriented.obj"))
+    V, F = np.asarray(mesh.vertices), np.asarray(mesh.triangles)
+    V = V - [0.0, 0.0, V[:, 2].min()]  # stand it on the table
+    pose = orbit_pose(
+        (0.0, 0.0, V[:, 2].max() / 2), 0.7, math.radians(elevation), math.radians(azimuth)
+    )
+    cloud = capture(
+        [(V, F), plane_mesh((3.0, 3.0))], Intrinsics.kinect(), pose, DepthNoise(), 0, target=0
+    )
+    return cloud.estimate_normals()
+
+
+@pytest.mark.shared
+def test_ycb_cans_read_round_and_ycb_boxes_do_not(ycb_dir):
+    views = [(20.0, 15.0), (150.0, 40.0), (230.0, 15.0)]
+    score = {
+        name: [
+            measure(ycb_view(ycb_dir, name, *v), names=["roundness"])["roundness"][0] for v in views
+        ]
+        for name in ("YcbMasterChefCan", "YcbTomatoSoupCan", "YcbCrackerBox", "YcbGelatinBox")
+    }
+    # scanned meshes, never used to choose a threshold: measured cans 0.77-0.86, boxes 0.09-0.43
+    cans = score["YcbMasterChefCan"] + score["YcbTomatoSoupCan"]
+    boxes = score["YcbCrackerBox"] + score["YcbGelatinBox"]
+    assert min(cans) > 0.7 and max(boxes) < 0.5, score

@@ -132,8 +132,8 @@ def test_tilted_box_stays_upright_and_a_lying_box_does_not():
 def test_non_upright_main_axis_points_to_the_positive_skew_and_moves_with_the_cloud():
     # a lying "hammer": a long thin handle along +x and a heavy head at x < 0; most points sit in the
     # head, so the projections on the main axis have their long tail towards +x (positive skew)
-    handle = box_surface((0.25, 0.02, 0.02), 3000, seed=1) + [0.125, 0.0, 0.0]
-    head = box_surface((0.04, 0.08, 0.04), 6000, seed=2) + [-0.02, 0.0, 0.0]
+    handle = box_surface((0.25, 0.02, 0.02), 3000, seed=1) + np.array([0.125, 0.0, 0.0])
+    head = box_surface((0.04, 0.08, 0.04), 6000, seed=2) + np.array([-0.02, 0.0, 0.0])
     pts = np.concatenate([handle, head])
     f = ObjectFrame.from_cloud(pts)
     assert not f.upright
@@ -202,7 +202,7 @@ def test_frame_and_fractions_move_with_the_cloud(which, seed):
     T = random_pose(rng)
     g = ObjectFrame.from_cloud(cloud.transformed(T), up=T[:3, :3] @ UP)
     expected = f.transformed(T)
-    # the pipeline is equivariant; only float rounding differs (measured < 1e-12)
+    # the pipeline is equivariant; only float rounding differs (measured < 1e-13)
     assert g.extents == pytest.approx(f.extents, abs=1e-7)
     assert g.upright == f.upright
     assert g.axes[:, 0] == pytest.approx(expected.axes[:, 0], abs=1e-6)
@@ -223,11 +223,12 @@ def test_frame_and_fractions_do_not_depend_on_point_density(which, keep, seed):
     rng = np.random.default_rng(seed)
     idx = rng.choice(len(cloud), int(keep * len(cloud)), replace=False)
     g = ObjectFrame.from_cloud(cloud.select(idx))
-    # stated tolerances (measured worst case on these views: 4 mm, 0.02, 1.5 deg)
-    assert g.extents == pytest.approx(f.extents, abs=6e-3)
+    # stated tolerances; worst cases measured over 60 sub-samples of each view: 3.2 mm, 0.012,
+    # 2.6 deg (the cylinder seen from 35 deg above, whose tilt the perimeter barely constrains)
+    assert g.extents == pytest.approx(f.extents, abs=5e-3)
     probes = f.position_at(np.linspace(0.0, 1.0, 7))
-    assert g.fraction(probes) == pytest.approx(f.fraction(probes), abs=0.03)
-    assert g.axes[:, 0] @ f.axes[:, 0] > np.cos(np.deg2rad(3.0))
+    assert g.fraction(probes) == pytest.approx(f.fraction(probes), abs=0.02)
+    assert g.axes[:, 0] @ f.axes[:, 0] > np.cos(np.deg2rad(4.0))
 
 
 # -- serialisation, moves, validation -------------------------------------------------------------
@@ -290,11 +291,11 @@ def test_too_few_points_is_a_cloud_error():
 def test_collinear_and_planar_clouds_are_degenerate():
     t = np.linspace(0.0, 1.0, 200)[:, None]
     line = t * [0.1, 0.2, 0.3] + [1.0, 0.0, 0.0]
-    with pytest.raises(DegenerateGeometryError, match="collinear.*segmentation"):
+    with pytest.raises(DegenerateGeometryError, match=r"collinear.*segmentation"):
         ObjectFrame.from_cloud(line)
     rng = np.random.default_rng(7)
     plane = rng.uniform(-0.1, 0.1, size=(500, 2)) @ np.array([[1.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
-    with pytest.raises(DegenerateGeometryError, match="planar.*depth"):
+    with pytest.raises(DegenerateGeometryError, match=r"planar.*depth"):
         ObjectFrame.from_cloud(plane)
     with pytest.raises(DegenerateGeometryError, match="collinear"):
         ObjectFrame.from_cloud(np.ones((50, 3)))

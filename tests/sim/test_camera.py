@@ -19,20 +19,28 @@ EXACT = DepthNoise.off()
 def test_view_matrix_matches_pybullets_own():
     with Scene(seed=0) as scene:
         cam = Camera(scene, K).look_at((0.3, -0.2, 0.9), (0.0, 0.1, 0.05), up=(0.0, 0.0, 1.0))
-        expected = scene.client.p.computeViewMatrix([0.3, -0.2, 0.9], [0.0, 0.1, 0.05], [0.0, 0.0, 1.0])
+        expected = scene.client.p.computeViewMatrix(
+            [0.3, -0.2, 0.9], [0.0, 0.1, 0.05], [0.0, 0.0, 1.0]
+        )
         np.testing.assert_allclose(opengl_view(cam.pose), expected, atol=1e-6)
 
 
 def test_depth_of_a_known_plane_and_a_box_top_within_2_mm():
     with Scene(seed=0) as scene:
         box = scene.add_box((0.1, 0.1, 0.12), position=(0.0, 0.0))
-        cam = Camera(scene, K, noise=EXACT).look_at((0.0, 0.0, 1.0), (0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0))
+        cam = Camera(scene, K, noise=EXACT).look_at(
+            (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0)
+        )
         frame = cam.render()
         plane = frame.depth[frame.segmentation == scene.body("plane")]
         top = frame.depth[frame.segmentation == box]
         assert plane.size > 10_000 and top.size > 1_000
-        np.testing.assert_allclose(plane, 1.0, atol=0.002)  # camera 1 m above the plane, looking down
-        np.testing.assert_allclose(top, 1.0 - 0.12, atol=0.002)  # only the top face is seen from above
+        np.testing.assert_allclose(
+            plane, 1.0, atol=0.002
+        )  # camera 1 m above the plane, looking down
+        np.testing.assert_allclose(
+            top, 1.0 - 0.12, atol=0.002
+        )  # only the top face is seen from above
         # the box's pixels cover its 10 x 10 cm top: (0.1 * f / 0.88)^2 pixels, to a pixel row or so
         side = 0.1 * K.fx / 0.88
         assert top.size == pytest.approx(side * side, rel=0.05)
@@ -52,8 +60,12 @@ def test_a_cylinder_seen_from_one_view_gives_its_visible_half():
         cloud = cam.capture(cyl)
     p = cloud.points
     radial = np.linalg.norm(p[:, :2], axis=1)
-    np.testing.assert_allclose(radial, r, atol=0.0025)  # on the mantle (the visual mesh is a polygon)
-    assert p[:, 2].min() == pytest.approx(0.0, abs=0.01) and p[:, 2].max() == pytest.approx(h, abs=0.01)
+    np.testing.assert_allclose(
+        radial, r, atol=0.0025
+    )  # on the mantle (the visual mesh is a polygon)
+    assert p[:, 2].min() == pytest.approx(0.0, abs=0.01) and p[:, 2].max() == pytest.approx(
+        h, abs=0.01
+    )
     # from a point at distance D the visible arc spans +- arccos(r / D) (87 deg) about the view
     # direction: every point is on the camera's side, and the silhouette reaches +- r sideways, to
     # a pixel footprint (D / f) or two
@@ -61,7 +73,9 @@ def test_a_cylinder_seen_from_one_view_gives_its_visible_half():
     assert np.abs(angle).max() <= math.acos(r / D) + 1e-3
     assert p[:, 0].min() > 0.0
     pixel = (D - r) / K.fx
-    assert p[:, 1].min() == pytest.approx(-r, abs=2 * pixel) and p[:, 1].max() == pytest.approx(r, abs=2 * pixel)
+    assert p[:, 1].min() == pytest.approx(-r, abs=2 * pixel) and p[:, 1].max() == pytest.approx(
+        r, abs=2 * pixel
+    )
     # the image column of each point spans the silhouette width 2 r f / D evenly: half a mantle
     cols = np.unique(np.round(p[:, 1] * K.fx / (D - r)))
     assert len(cols) == pytest.approx(2 * r * K.fx / (D - r), abs=3)
@@ -77,7 +91,9 @@ def test_segmentation_gives_one_objects_cloud():
             lo, hi = scene.aabb(body)
             pts = cam.capture(body).points
             assert len(pts) > 500
-            assert np.all(pts >= lo - 3e-3) and np.all(pts <= hi + 3e-3)  # polygonal visual cylinder
+            assert np.all(pts >= lo - 3e-3) and np.all(
+                pts <= hi + 3e-3
+            )  # polygonal visual cylinder
         assert len(cam.capture("can")) == len(cam.capture(b))
         whole = cam.capture()
         assert len(whole) > len(cam.capture(a)) + len(cam.capture(b))  # plus the plane
@@ -97,7 +113,9 @@ def test_kinect_noise_follows_its_model_and_its_seed():
         assert 1.0 - valid.mean() == pytest.approx(0.005, abs=0.002)  # the 0.5 % dropout
         np.testing.assert_array_equal(cam.frame(seed=1).depth, noisy)
         assert not np.array_equal(cam.frame(seed=2).depth, noisy)
-        np.testing.assert_array_equal(cam.frame().depth, cam.frame(seed=3).depth)  # the scene's seed
+        np.testing.assert_array_equal(
+            cam.frame().depth, cam.frame(seed=3).depth
+        )  # the scene's seed
 
 
 def test_grazing_surfaces_drop_out_with_noise_on():
@@ -129,7 +147,9 @@ def test_several_views_merge_into_a_fuller_cloud_with_outward_normals():
     side = merged.points[:, 2] < h - 0.01
     radial = merged.points[side].copy()
     radial[:, 2] = 0.0
-    outward = np.einsum("ij,ij->i", merged.normals[side], radial / np.linalg.norm(radial, axis=1, keepdims=True))
+    outward = np.einsum(
+        "ij,ij->i", merged.normals[side], radial / np.linalg.norm(radial, axis=1, keepdims=True)
+    )
     assert np.mean(outward > 0.8) > 0.95  # oriented towards each view's camera, so outward
     np.testing.assert_allclose(merged.viewpoint, (0.0, 0.0, 0.3))
 
@@ -168,7 +188,9 @@ def test_egl_renderer_matches_tiny_renderer_when_available():
             pytest.skip(f"no EGL here: {exc}")
         with scene:
             scene.add_box((0.1, 0.1, 0.12), position=(0.0, 0.0))
-            cam = Camera(scene, K, noise=EXACT).look_at((0.0, 0.0, 1.0), (0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0))
+            cam = Camera(scene, K, noise=EXACT).look_at(
+                (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0)
+            )
             frames.append(cam.render())
     a, b = frames
     agree = (a.segmentation == b.segmentation) & (a.depth > 0)

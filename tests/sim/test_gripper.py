@@ -32,28 +32,40 @@ def test_shipped_urdf_dimensions_match_the_spec():
     spec = DEFAULT_GRIPPER
     root = ET.parse(default_urdf_path()).getroot()
     boxes = _boxes(root)
-    np.testing.assert_allclose(boxes["palm"][0], (spec.palm_width, spec.palm_height, spec.palm_depth))
+    np.testing.assert_allclose(
+        boxes["palm"][0], (spec.palm_width, spec.palm_height, spec.palm_depth)
+    )
     for side in ("finger_left", "finger_right"):
-        np.testing.assert_allclose(boxes[side][0], (spec.finger_thickness, spec.finger_width, spec.finger_length))
+        np.testing.assert_allclose(
+            boxes[side][0], (spec.finger_thickness, spec.finger_width, spec.finger_length)
+        )
     joints = {j.get("name"): j for j in root.iter("joint")}
     for name, sign in (("finger_left_joint", -1.0), ("finger_right_joint", 1.0)):
         limit = joints[name].find("limit")
         assert joints[name].get("type") == "prismatic"
-        assert float(limit.get("upper")) * 2 == pytest.approx(spec.stroke)  # both fingers open stroke / 2
+        assert float(limit.get("upper")) * 2 == pytest.approx(
+            spec.stroke
+        )  # both fingers open stroke / 2
         assert float(limit.get("effort")) == pytest.approx(spec.max_force)
-        np.testing.assert_allclose(np.array(joints[name].find("axis").get("xyz").split(), dtype=float), [sign, 0, 0])
+        np.testing.assert_allclose(
+            np.array(joints[name].find("axis").get("xyz").split(), dtype=float), [sign, 0, 0]
+        )
     masses = [float(m.get("value")) for m in root.iter("mass")]
     assert sum(masses) == pytest.approx(spec.mass)
     # pads end pad_depth / 2 ahead of the grasp origin; the palm sits finger_length behind the tips
     z_joint = float(joints["finger_left_joint"].find("origin").get("xyz").split()[2])
     assert z_joint + spec.finger_length / 2 == pytest.approx(spec.pad_depth / 2)
-    assert boxes["palm"][1][2] + spec.palm_depth / 2 == pytest.approx(spec.pad_depth / 2 - spec.finger_length)
+    assert boxes["palm"][1][2] + spec.palm_depth / 2 == pytest.approx(
+        spec.pad_depth / 2 - spec.finger_length
+    )
 
 
 def test_fingers_open_symmetrically_about_the_grasp_origin_along_x():
     with Scene(seed=0) as scene:
         grip = scene.gripper
-        pose = se3.matrix_from_rotation_translation(se3.rotation_about_axis([0, 0, 1], np.array(0.7)), [0.1, 0.2, 0.5])
+        pose = se3.matrix_from_rotation_translation(
+            se3.rotation_about_axis([0, 0, 1], np.array(0.7)), [0.1, 0.2, 0.5]
+        )
         grip.teleport(pose, 0.05)
         np.testing.assert_allclose(grip.pose(), pose, atol=1e-9)
         assert grip.opening() == pytest.approx(0.05)
@@ -66,7 +78,9 @@ def test_fingers_open_symmetrically_about_the_grasp_origin_along_x():
             expected = sign * (0.025 + DEFAULT_GRIPPER.finger_thickness / 2) * pose[:3, 0]
             np.testing.assert_allclose(centre[:2], expected[:2], atol=2e-3)  # AABB margin
             inner.append(centre)
-        assert np.linalg.norm(inner[0] - inner[1]) == pytest.approx(0.05 + DEFAULT_GRIPPER.finger_thickness, abs=1e-6)
+        assert np.linalg.norm(inner[0] - inner[1]) == pytest.approx(
+            0.05 + DEFAULT_GRIPPER.finger_thickness, abs=1e-6
+        )
 
 
 def test_a_custom_spec_gets_its_own_generated_urdf(tmp_path):
@@ -90,7 +104,10 @@ def test_closing_force_is_limited_by_the_spec():
         for _ in range(120):
             c.call("stepSimulation")
         motor = [abs(c.call("getJointState", grip.body, j)[3]) for j in grip.fingers]
-        squeeze = [sum(pt[9] for pt in c.call("getContactPoints", grip.body, body, j)) for j in grip.fingers]
+        squeeze = [
+            sum(pt[9] for pt in c.call("getContactPoints", grip.body, body, j))
+            for j in grip.fingers
+        ]
         assert max(motor) == pytest.approx(25.0, rel=1e-6)  # the motor saturates at the limit
         # each pad presses on the block with about the limit: the finger coupling shares a few percent
         np.testing.assert_allclose(squeeze, 25.0, rtol=0.1)

@@ -8,16 +8,25 @@ import numpy as np
 import pytest
 
 from gxprob.errors import ShapeError, ValidationError
+from gxprob.sim.result import TrialResult
 from gxprob.sim.robustness import DIRECTIONS, SweepResult, direction_probability, sweep, sweep_poses
 from gxprob.sim.scene import Scene
-from gxprob.sim.trial import TrialResult
 
 from .conftest import side_grasp
 
 
 def test_direction_probability_is_eq_4_of_paper_001():
     # p(g|m_i) = sum_j p(g|s_j,m_i) p(s_j|m_i) with p(s_j|m_i) = 1/S; S = 4, hand-computed rows
-    p_step = np.array([[1, 1, 0, 0], [1, 0.5, 0.5, 0], [1, 1, 1, 1], [0, 0, 0, 0], [0.25, 0.25, 0.25, 0.25], [1, 0, 1, 0]])
+    p_step = np.array(
+        [
+            [1, 1, 0, 0],
+            [1, 0.5, 0.5, 0],
+            [1, 1, 1, 1],
+            [0, 0, 0, 0],
+            [0.25, 0.25, 0.25, 0.25],
+            [1, 0, 1, 0],
+        ]
+    )
     np.testing.assert_allclose(direction_probability(p_step), [0.5, 0.5, 1.0, 0.0, 0.25, 0.5])
     with pytest.raises(ShapeError):
         direction_probability(np.ones(6))
@@ -29,7 +38,9 @@ def test_sweep_poses_move_along_each_axis_both_ways_in_equal_steps():
     axes = np.array([[0.0, 0.0, 2.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])  # normalised inside
     poses = sweep_poses(pose, axes, step=0.01, steps=3)
     assert poses.shape == (6, 3, 4, 4)
-    np.testing.assert_allclose(poses[0, :, :3, 3] - pose[:3, 3], [[0, 0, 0.01], [0, 0, 0.02], [0, 0, 0.03]])
+    np.testing.assert_allclose(
+        poses[0, :, :3, 3] - pose[:3, 3], [[0, 0, 0.01], [0, 0, 0.02], [0, 0, 0.03]]
+    )
     np.testing.assert_allclose(poses[3, 2, :3, 3] - pose[:3, 3], [-0.03, 0, 0])
     np.testing.assert_array_equal(poses[..., :3, :3], np.broadcast_to(np.eye(3), (6, 3, 3, 3)))
     default = sweep_poses(pose, None, step=0.01, steps=1)  # the grasp's own axes
@@ -46,27 +57,30 @@ def test_sweep_poses_move_along_each_axis_both_ways_in_equal_steps():
 def test_sweep_of_a_centred_box_grasp_follows_the_clearances():
     """6 x 6 x 12 cm box, 8 cm opening, steps of 1 cm along the grasp's x, y, z (4 steps).
 
-    x (closing axis): 1 cm of clearance a side, so from 2 cm on a finger lands in the box.
-    +y (up the box): the 2 cm pads stay on the 12 cm box for 4 cm, so every step holds.
+    +-x (closing axis): 1 cm of clearance a side, so from 2 cm on a finger lands in the box.
+    +y (up the box): the 2 cm pads stay on the 12 cm box for all 4 cm: every step holds.
+    -y (down): the 7 cm palm reaches the plane once the grasp centre is below 3.5 cm (step 3).
     +z (deeper): the palm is 1.4 cm from the box, so from 2 cm on it hits the box.
+    -z (back): the fingertips, 1 cm ahead of the pads' centre, leave the box's 3 cm half at 4 cm.
     """
     with Scene(seed=0) as scene:
         body = scene.add_box((0.06, 0.06, 0.12))
         pose = side_grasp(scene, body)
-        up = 2 if pose[2, 1] > 0 else 3  # direction index of world-up along the grasp's y axis
+        assert pose[2, 1] == 1.0  # the grasp's y axis points up
         result = sweep(scene, pose, step=0.01, steps=4)
     assert result.p_step.shape == (6, 4) and len(result.results) == 24
-    ok = result.success
-    assert not ok[0, 1:].any() and not ok[1, 1:].any()  # +-x beyond the clearance
-    assert ok[up].all()
-    assert not ok[4, 1:].any()  # +z: the palm
-    assert result.p_direction[up] == 1.0
-    assert result.p_direction[up] > result.p_direction[0]
+    expected = [[1, 0, 0, 0], [1, 0, 0, 0], [1, 1, 1, 1], [1, 1, 0, 0], [1, 0, 0, 0], [1, 1, 1, 0]]
+    np.testing.assert_array_equal(result.p_step, expected)
+    np.testing.assert_allclose(result.p_direction, [0.25, 0.25, 1.0, 0.5, 0.25, 0.75])  # eq. (4)
+    stages = [r.stage for r in result.results]
+    assert stages[1:4] == ["collision"] * 3 and stages[-1] == "close"
     np.testing.assert_allclose(result.offsets, [0.01, 0.02, 0.03, 0.04])
     np.testing.assert_allclose(result.p_direction, result.p_step.mean(axis=1))
     data = json.loads(json.dumps(result.to_dict()))
     assert data["directions"] == list(DIRECTIONS)
-    back = SweepResult.from_results([TrialResult.from_dict(r) for r in data["results"]], data["axes"], 0.01, 4)
+    back = SweepResult.from_results(
+        [TrialResult.from_dict(r) for r in data["results"]], data["axes"], 0.01, 4
+    )
     np.testing.assert_array_equal(back.p_step, result.p_step)
 
 

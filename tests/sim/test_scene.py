@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gxprob.errors import DegenerateGeometryError, FileFormatError, PoseError, SimulationError, ValidationError
+from gxprob.errors import (
+    DegenerateGeometryError,
+    FileFormatError,
+    PoseError,
+    SimulationError,
+    ValidationError,
+)
 from gxprob.sim.scene import DEFAULT_DENSITY, DEFAULT_FRICTION, SHELF_HEIGHT, TABLE_HEIGHT, Scene
 
 
@@ -43,7 +49,9 @@ def test_objects_rest_on_the_plane_or_the_table_with_documented_defaults():
         info = scene.client.call("getDynamicsInfo", body, -1)
         assert info[0] == pytest.approx(DEFAULT_DENSITY * 0.06 * 0.06 * 0.12)
         assert info[1] == pytest.approx(DEFAULT_FRICTION)
-        cyl = scene.add_cylinder(0.03, 0.2, position=(0.3, 0.1), mass=0.25, friction=0.8, name="can")
+        cyl = scene.add_cylinder(
+            0.03, 0.2, position=(0.3, 0.1), mass=0.25, friction=0.8, name="can"
+        )
         np.testing.assert_allclose(scene.pose(cyl)[:3, 3], (0.3, 0.1, 0.1), atol=1e-9)
         assert scene.objects["can"].mass == pytest.approx(0.25)
         assert scene.body("can") == cyl and scene.name_of(cyl) == "can"
@@ -75,13 +83,19 @@ def test_mesh_is_decomposed_once_and_cached_by_file_hash(tmp_path):
         assert len(hulls) == 1
         stamp = hulls[0].stat().st_mtime_ns
         lo, hi = scene.aabb(body)
-        np.testing.assert_allclose(hi - lo, (0.05, 0.04, 0.1), atol=0.01)  # VHACD hull and AABB margin
+        np.testing.assert_allclose(
+            hi - lo, (0.05, 0.04, 0.1), atol=0.01
+        )  # VHACD hull and AABB margin
         assert lo[2] == pytest.approx(0.0, abs=0.005)
         # the hull volume sets the default mass (density x 0.05 x 0.04 x 0.1 m^3)
-        assert scene.objects[scene.name_of(body)].mass == pytest.approx(DEFAULT_DENSITY * 2e-4, rel=0.15)
+        assert scene.objects[scene.name_of(body)].mass == pytest.approx(
+            DEFAULT_DENSITY * 2e-4, rel=0.15
+        )
     with Scene(seed=0, cache=cache) as scene:
         scene.add_mesh(mesh, scale=2.0)
-        assert [h.stat().st_mtime_ns for h in (cache / "vhacd").glob("*.obj")] == [stamp]  # cache hit
+        assert [h.stat().st_mtime_ns for h in (cache / "vhacd").glob("*.obj")] == [
+            stamp
+        ]  # cache hit
     _box_obj(mesh, size=(0.05, 0.05, 0.05))  # new content, new key
     with Scene(seed=0, cache=cache) as scene:
         scene.add_mesh(mesh)
@@ -101,7 +115,11 @@ def test_stl_meshes_load_too(tmp_path):
 
 
 def test_bad_meshes_and_urdfs_raise_typed_errors(tmp_path):
-    flat = _write_obj(tmp_path / "flat.obj", [(0, 0, 0), (0.1, 0, 0), (0.1, 0.1, 0), (0, 0.1, 0)], [(1, 2, 3), (1, 3, 4)])
+    flat = _write_obj(
+        tmp_path / "flat.obj",
+        [(0, 0, 0), (0.1, 0, 0), (0.1, 0.1, 0), (0, 0.1, 0)],
+        [(1, 2, 3), (1, 3, 4)],
+    )
     (tmp_path / "notes.txt").write_text("not a mesh")
     (tmp_path / "broken.urdf").write_text("<robot><link")
     with Scene(seed=0, cache=tmp_path / "cache") as scene:

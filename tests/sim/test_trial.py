@@ -11,8 +11,9 @@ import pytest
 from gxprob.constants import DEFAULT_GRIPPER
 from gxprob.errors import PoseError, ValidationError
 from gxprob.planning.grasp import Grasp
+from gxprob.sim.config import GraspNoise, TrialConfig
+from gxprob.sim.result import TrialResult
 from gxprob.sim.scene import Scene
-from gxprob.sim.trial import GraspNoise, TrialConfig, TrialResult
 
 from .conftest import grasp_pose, side_grasp
 
@@ -74,7 +75,9 @@ def test_a_centred_grasp_performs_each_task(box_scene, task):
     assert result.success and result.stage == "done" and result.task == task
     if task == "store":
         lo, _ = box_scene.aabb(box_scene.body("box"))
-        assert lo[2] == pytest.approx(box_scene.shelf_top, abs=0.01)  # released onto the shelf board
+        assert lo[2] == pytest.approx(
+            box_scene.shelf_top, abs=0.01
+        )  # released onto the shelf board
         assert result.contacts == (0, 0)
 
 
@@ -167,5 +170,7 @@ def test_grasp_frame_convention_closing_axis_x_approach_z(box_scene):
     turned[:3, :3] = pose[:3, :3] @ np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     assert box_scene.trial(pose).success
     assert box_scene.trial(turned).stage == "collision"
-    down = grasp_pose(box_scene.pose(box_scene.body("box"))[:3, 3] + [0, 0, 0.04], [1, 0, 0], [0, 0, -1])
+    down = grasp_pose(
+        box_scene.pose(box_scene.body("box"))[:3, 3] + [0, 0, 0.04], [1, 0, 0], [0, 0, -1]
+    )
     assert box_scene.trial(down).success  # a top-down grasp of the same box

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from gxprob.sim.config import GraspNoise
 from gxprob.sim.scene import Scene
-from gxprob.sim.trial import GraspNoise
 
 from .conftest import side_grasp
 
@@ -40,4 +40,6 @@ def test_a_ycb_scan_loaded_as_a_mesh_is_decomposed_and_graspable(ycb_dir, tmp_pa
         np.testing.assert_allclose(hi - lo, (0.065, 0.066, 0.102), atol=0.012)
         assert len(list((tmp_path / "vhacd").glob("*.obj"))) == 1
         results = [scene.trial(side_grasp(scene, body), seed=k, noise=NOISE) for k in range(5)]
-    assert sum(r.success for r in results) >= 4  # 5 seeded trials; the 40-trial rate is tested above
+    assert (
+        sum(r.success for r in results) >= 4
+    )  # 5 seeded trials; the 40-trial rate is tested above

@@ -1,0 +1,176 @@
+"""Trial campaigns: job order, identical results on every backend, crashed workers, the knowledge base."""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+
+import numpy as np
+import pytest
+
+from gxprob.errors import ValidationError
+from gxprob.sim.campaign import run_trials
+from gxprob.sim.config import GraspNoise
+from gxprob.sim.jobs import ObjectSpec, SceneCache, SceneSpec, TrialJob
+from gxprob.sim.scene import Scene
+
+from .conftest import side_grasp
+
+NOISE = GraspNoise(position=0.003, rotation=math.radians(5.0))
+BOX = ObjectSpec.box((0.06, 0.06, 0.12), name="box")
+CAN = ObjectSpec.cylinder(0.033, 0.1, name="can", mass=0.35)
+
+
+class CrashJob(TrialJob):
+    """A job whose worker dies hard, as a segfaulting simulator would."""
+
+    def run(self, cache: SceneCache):
+        os._exit(7)
+
+
+class SlowJob(TrialJob):
+    """A job that hangs."""
+
+    def run(self, cache: SceneCache):
+        time.sleep(60.0)
+
+
+def _pose(spec: ObjectSpec) -> np.ndarray:
+    with Scene(seed=0) as scene:
+        return side_grasp(scene, spec.add_to(scene))
+
+
+@pytest.fixture(scope="module")
+def jobs() -> list[TrialJob]:
+    box, can = _pose(BOX), _pose(CAN)
+    out = []
+    for k in range(3):
+        out.append(TrialJob(BOX, box, seed=k, noise=NOISE))
+        out.append(TrialJob(CAN, can, task="shake", seed=k, noise=NOISE))
+    miss = box.copy()
+    miss[:3, 3] += 0.2 * box[:3, 0]  # 20 cm beside: closes on air
+    out.append(TrialJob(BOX, miss, seed=9))
+    return out
+
+
+@pytest.fixture(scope="module")
+def local_results(jobs):
+    return run_trials(jobs, backend="local", progress=False)
+
+
+def test_local_campaign_matches_trials_in_fresh_scenes(jobs, local_results):
+    assert [r.seed for r in local_results] == [j.seed for j in jobs]
+    assert [r.object_name for r in local_results] == [j.object.name for j in jobs]
+    for job, result in zip(jobs[:2], local_results[:2], strict=True):
+        with Scene(seed=0) as scene:  # a fresh scene gives what the reused, restored one gave
+            body = job.object.add_to(scene)
+            assert (
+                scene.trial(job.grasp, job.task, target=body, seed=job.seed, noise=job.noise)
+                == result
+            )
+    assert sum(r.success for r in local_results[:6]) >= 5 and local_results[-1].stage == "close"
+
+
+def test_process_campaign_gives_the_local_results_in_job_order(jobs, local_results):
+    results = run_trials(jobs, backend="process", workers=2, progress=True)
+    assert results == local_results
+
+
+def test_a_crashed_worker_a_hung_one_and_a_bad_job_become_error_results(
+    jobs, local_results, tmp_path
+):
+    bad = TrialJob(ObjectSpec.mesh(str(tmp_path / "missing.obj")), jobs[0].grasp)
+    campaign = [
+        jobs[0],
+        CrashJob(BOX, jobs[0].grasp, seed=1),
+        bad,
+        SlowJob(BOX, jobs[0].grasp),
+        jobs[1],
+        jobs[2],
+    ]
+    start = time.monotonic()
+    results = run_trials(campaign, backend="process", workers=2, progress=False, timeout=3.0)
+    assert time.monotonic() - start < 30.0  # the hung job was killed at its 3 s timeout, not 60 s
+    assert results[0] == local_results[0] and results[4:] == local_results[1:3]
+    crash, missing, hung = results[1], results[2], results[3]
+    assert crash.stage == "error" and "exit code 7" in crash.error and not crash.success
+    assert (
+        missing.stage == "error"
+        and "FileFormatError" in missing.error
+        and "does not exist" in missing.error
+    )
+    assert hung.stage == "error" and "timeout" in hung.error
+
+
+def test_results_are_recorded_in_the_knowledge_base_in_job_order(jobs, local_results):
+    from gxprob.knowledge.base import KnowledgeBase
+
+    with KnowledgeBase.open(":memory:") as kb:
+        run_trials(jobs[:3], backend="process", workers=2, kb=kb, progress=False)
+        stored = kb.trials()
+    assert [{k: v for k, v in s.items() if k != "id"} for s in stored] == [
+        r.to_dict() for r in local_results[:3]
+    ]
+
+
+def test_jobs_are_small_and_validated():
+    import pickle
+
+    job = TrialJob(BOX, np.eye(4), task="store")
+    assert job.scene.shelf  # the store task brings its shelf
+    assert len(pickle.dumps(job)) < 4000
+    with pytest.raises(ValidationError):
+        TrialJob(BOX, np.eye(4), task="juggle")
+    with pytest.raises(ValidationError):
+        TrialJob("box", np.eye(4))
+    with pytest.raises(ValidationError):
+        ObjectSpec("sphere")
+    with pytest.raises(ValidationError):
+        run_trials([job], backend="slurm")
+    with pytest.raises(ValidationError):
+        run_trials([job], workers=0)
+    with pytest.raises(ValidationError):
+        run_trials([np.eye(4)])
+    assert run_trials([], progress=False) == []
+
+
+def test_scene_cache_reuses_and_evicts_scenes():
+    cache = SceneCache(size=1)
+    a, body = cache.get(SceneSpec(), BOX)
+    assert cache.get(SceneSpec(), BOX) == (a, body)
+    b, _ = cache.get(SceneSpec(table=True), BOX)
+    assert b is not a and len(cache) == 1 and not a.client.connected
+    cache.close()
+    assert not b.client.connected
+
+
+# -- Ray ------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def ray_session():
+    ray = pytest.importorskip(
+        "ray", reason="the ray extra is not installed (pip install 'gxprob[ray]')"
+    )
+    import cloudpickle
+
+    import tests.sim.test_campaign as here
+
+    cloudpickle.register_pickle_by_value(here)  # the test's job classes travel to the Ray workers
+    started = not ray.is_initialized()
+    if started:
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield ray
+    if started:
+        ray.shutdown()
+
+
+def test_ray_campaign_gives_the_process_results(ray_session, jobs, local_results):
+    results = run_trials(jobs, backend="ray", workers=2, progress=False)
+    assert results == local_results
+
+
+def test_ray_campaign_survives_a_crashed_worker(ray_session, jobs, local_results):
+    campaign = [jobs[0], CrashJob(BOX, jobs[0].grasp, seed=1), jobs[1]]
+    results = run_trials(campaign, backend="ray", workers=2, progress=False)
+    assert results[0] == local_results[0] and results[2] == local_results[1]
+    assert results[1].stage == "error" and "ray worker died" in results[1].error
