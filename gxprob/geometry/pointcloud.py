@@ -1,6 +1,6 @@
 """PointCloud: points (N, 3), optional normals (N, 3) and the viewpoint they were seen from.
 
-Besides the core container: reading and writing PLY / PCD / XYZ (through open3d) and NPZ files,
+Besides the core container: reading and writing PLY / PCD / XYZ and NPZ files (in ``cloud_io``),
 back-projection of depth images, normal estimation oriented towards the viewpoint, voxel
 down-sampling, conversion to and from open3d, and a compact byte form for the knowledge base.
 """
@@ -10,7 +10,6 @@ from __future__ import annotations
 import io
 import logging
 import os
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -20,8 +19,6 @@ from gxprob import _lazy
 from gxprob.errors import (
     CloudError,
     DegenerateGeometryError,
-    FileFormatError,
-    GxprobError,
     ShapeError,
     ValidationError,
 )
@@ -400,7 +397,9 @@ class PointCloud:
     @classmethod
     def from_bytes(cls, data: bytes) -> PointCloud:
         """Inverse of :meth:`to_bytes`; corrupt or foreign bytes raise :class:`FileFormatError`."""
-        return _from_npz(data, "the stored cloud")
+        from gxprob.geometry.cloud_io import cloud_from_npz
+
+        return cloud_from_npz(data, "the stored cloud")
 
     @classmethod
     def from_file(
@@ -418,43 +417,9 @@ class PointCloud:
         FileFormatError
             Missing file, unknown extension, a truncated or malformed file, or no points in it.
         """
-        p = Path(path)
-        ext = _check_extension(p)
-        if not p.is_file():
-            raise FileFormatError(f"{p}: no such file; check the path")
-        data = p.read_bytes()
-        if not data:
-            raise FileFormatError(f"{p}: the file is empty; write the cloud again")
-        if ext == ".npz":
-            cloud = _from_npz(data, str(p))
-            return (
-                cloud if viewpoint is None else PointCloud(cloud.points, cloud.normals, viewpoint)
-            )
-        expected, stored_vp = _HEADER_CHECKS[ext](data, p)
-        o3d = _lazy.open3d()
-        with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-            pcd = o3d.io.read_point_cloud(str(p), format=ext[1:])
-        pts = np.asarray(pcd.points)
-        if len(pts) != expected or expected == 0:
-            raise FileFormatError(
-                f"{p}: read {len(pts)} points but the file declares {expected}; it is truncated, "
-                f"malformed or holds no points: export it again as {ext}"
-            )
-        normals = np.asarray(pcd.normals) if pcd.has_normals() else None
-        finite = np.isfinite(pts).all(axis=1)
-        if normals is not None and (
-            not np.isfinite(normals[finite]).all()
-            or np.any(np.linalg.norm(normals[finite], axis=1) < 1e-9)
-        ):
-            logger.warning("%s: some normals are zero or not finite; normals dropped", p)
-            normals = None
-        if not finite.all():
-            logger.info("%s: dropped %d points with NaN or inf", p, int((~finite).sum()))
-            pts = pts[finite]
-            normals = None if normals is None else normals[finite]
-            if len(pts) == 0:
-                raise FileFormatError(f"{p}: no finite point in the file")
-        return cls(pts, normals=normals, viewpoint=stored_vp if viewpoint is None else viewpoint)
+        from gxprob.geometry.cloud_io import read_cloud
+
+        return read_cloud(path, viewpoint)
 
     def to_file(self, path: str | os.PathLike[str], *, ascii: bool = False) -> Path:
         """Write ``.ply`` / ``.pcd`` (points, normals, viewpoint), ``.xyz`` (points) or ``.npz``.
@@ -467,36 +432,9 @@ class PointCloud:
         -------
         pathlib.Path
         """
-        p = Path(path)
-        ext = _check_extension(p)
-        if not p.parent.is_dir():
-            raise FileFormatError(f"{p}: the folder {p.parent} does not exist; create it first")
-        if len(self) == 0:
-            raise CloudError(
-                f"refusing to write an empty cloud to {p}: there is nothing to read back"
-            )
-        tmp = p.with_name(f".{p.stem}.{os.getpid()}.tmp{ext}")
-        try:
-            if ext == ".npz":
-                tmp.write_bytes(self.to_bytes())
-            else:
-                o3d = _lazy.open3d()
-                with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-                    ok = o3d.io.write_point_cloud(
-                        str(tmp), self.to_open3d(), write_ascii=bool(ascii)
-                    )
-                if not ok:
-                    raise FileFormatError(
-                        f"{p}: open3d could not write the file; check permissions"
-                    )
-                if ext == ".xyz" and self._normals is not None:
-                    logger.info("%s: .xyz holds points only; normals not written", p)
-                if self._viewpoint is not None and ext in (".ply", ".pcd"):
-                    tmp.write_bytes(_with_viewpoint(tmp.read_bytes(), ext, self._viewpoint))
-            os.replace(tmp, p)
-        finally:
-            tmp.unlink(missing_ok=True)
-        return p
+        from gxprob.geometry.cloud_io import write_cloud
+
+        return write_cloud(self, path, ascii=ascii)
 
 
 def _as_viewpoint(viewpoint: ArrayLike) -> FloatArray:
@@ -514,161 +452,3 @@ def _positive_number(value: object, name: str) -> float:
     if not (np.isfinite(x) and x > 0.0):
         raise ValidationError(f"{name} must be a positive number, got {value!r}")
     return x
-
-
-# -- file helpers ---------------------------------------------------------------------------------
-_EXTENSIONS = (".npz", ".pcd", ".ply", ".xyz")
-_PLY_SIZES = {
-    **dict.fromkeys(("char", "uchar", "int8", "uint8"), 1),
-    **dict.fromkeys(("short", "ushort", "int16", "uint16"), 2),
-    **dict.fromkeys(("int", "uint", "float", "int32", "uint32", "float32"), 4),
-    **dict.fromkeys(("double", "float64"), 8),
-}
-_VP_COMMENT = b"comment gxprob viewpoint"
-
-
-def _check_extension(p: Path) -> str:
-    ext = p.suffix.lower()
-    if ext not in _EXTENSIONS:
-        raise FileFormatError(
-            f"{p}: unknown point-cloud extension {ext or '(none)'!r}; use one of "
-            f"{', '.join(_EXTENSIONS)} (convert other formats with open3d or PCL first)"
-        )
-    return ext
-
-
-def _from_npz(data: bytes, source: str) -> PointCloud:
-    if not isinstance(data, bytes | bytearray | memoryview):
-        raise FileFormatError(f"{source}: expected bytes, got {type(data).__name__}")
-    try:
-        with np.load(io.BytesIO(bytes(data)), allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
-        raise FileFormatError(
-            f"{source} is not a valid point-cloud npz ({exc}); it is corrupt or not written by "
-            "PointCloud.to_bytes / to_file"
-        ) from exc
-    if "points" not in arrays or set(arrays) - {"points", "normals", "viewpoint"}:
-        raise FileFormatError(
-            f"{source}: expected arrays 'points' (and optionally 'normals', 'viewpoint'), got "
-            f"{sorted(arrays)}; it was not written by PointCloud.to_bytes / to_file"
-        )
-    try:
-        return PointCloud(arrays["points"], arrays.get("normals"), arrays.get("viewpoint"))
-    except GxprobError as exc:
-        raise FileFormatError(f"{source} holds an invalid cloud: {exc}") from exc
-
-
-def _header_lines(data: bytes, end_token: bytes, p: Path, kind: str) -> tuple[list[list[str]], int]:
-    """Tokenised header lines up to and including the line starting with ``end_token``."""
-    lines: list[list[str]] = []
-    pos = 0
-    while True:
-        nl = data.find(b"\n", pos)
-        if nl < 0 or len(lines) > 1000:
-            raise FileFormatError(
-                f"{p}: the {kind} header never ends; the file is truncated or not {kind}"
-            )
-        tokens = data[pos:nl].decode("latin-1").split()
-        pos = nl + 1
-        lines.append(tokens)
-        if tokens and tokens[0].encode() == end_token:
-            return lines, pos
-
-
-def _check_ply(data: bytes, p: Path) -> tuple[int, FloatArray | None]:
-    """Validate a PLY header against the file size; return the vertex count and the viewpoint."""
-    if not data.startswith(b"ply"):
-        raise FileFormatError(
-            f"{p}: not a PLY file (it does not start with 'ply'); check the extension"
-        )
-    lines, body = _header_lines(data, b"end_header", p, "PLY")
-    fmt, vp = "", None
-    elements: list[
-        tuple[str, int, list[str | None]]
-    ] = []  # name, count, property types (None: list)
-    try:
-        for t in lines:
-            if t[:1] == ["format"]:
-                fmt = t[1]
-            elif t[:1] == ["element"]:
-                elements.append((t[1], int(t[2]), []))
-            elif t[:1] == ["property"]:
-                elements[-1][2].append(None if t[1] == "list" else t[1])
-            elif " ".join(t).encode().startswith(_VP_COMMENT):
-                vp = np.array([float(x) for x in t[3:6]])
-        sizes = [
-            [None if ty is None else _PLY_SIZES[ty] for ty in props] for _, _, props in elements
-        ]
-        i_vertex = [name for name, _, _ in elements].index("vertex")
-    except (IndexError, ValueError, KeyError) as exc:
-        raise FileFormatError(
-            f"{p}: malformed PLY header ({exc!r}); export the file again"
-        ) from exc
-    n_vertex = elements[i_vertex][1]
-    before = elements[: i_vertex + 1]
-    if fmt.startswith("binary") and all(None not in s for s in sizes[: i_vertex + 1]):
-        needed = sum(count * sum(s) for (_, count, _), s in zip(before, sizes, strict=False))
-        if len(data) - body < needed:
-            raise FileFormatError(
-                f"{p}: truncated PLY: the header declares {n_vertex} vertices ({needed} bytes) but "
-                f"only {len(data) - body} bytes follow; export the file again"
-            )
-    elif fmt == "ascii":
-        n_rows = sum(count for _, count, _ in before)
-        _check_ascii_rows(data[body:], n_rows, len(elements[i_vertex][2]), p, "PLY")
-    elif not fmt.startswith("binary"):
-        raise FileFormatError(f"{p}: unknown PLY format {fmt!r}")
-    return n_vertex, vp
-
-
-def _check_pcd(data: bytes, p: Path) -> tuple[int, FloatArray | None]:
-    """Validate a PCD header; return the declared point count and the viewpoint (if not default)."""
-    lines, body = _header_lines(data, b"DATA", p, "PCD")
-    fields = {t[0]: t[1:] for t in lines if t and not t[0].startswith("#")}
-    try:
-        n = int(fields["POINTS"][0])
-        vpf = [float(x) for x in fields.get("VIEWPOINT", ["0", "0", "0", "1", "0", "0", "0"])]
-        counts = [int(c) for c in fields.get("COUNT", ["1"] * len(fields["FIELDS"]))]
-        row_bytes = sum(int(z) * c for z, c in zip(fields["SIZE"], counts, strict=True))
-        kind = fields["DATA"][0]
-    except (KeyError, IndexError, ValueError) as exc:
-        raise FileFormatError(f"{p}: malformed PCD header ({exc!r}); it is not a PCD file") from exc
-    if kind == "ascii":
-        _check_ascii_rows(data[body:], n, sum(counts), p, "PCD")
-    elif kind == "binary" and len(data) - body < n * row_bytes:
-        raise FileFormatError(
-            f"{p}: truncated PCD: the header declares {n} points ({n * row_bytes} bytes) but only "
-            f"{len(data) - body} bytes follow; export the file again"
-        )
-    vp = np.array(vpf[:3]) if vpf != [0, 0, 0, 1, 0, 0, 0] else None
-    return n, vp
-
-
-def _check_ascii_rows(body: bytes, n_rows: int, n_tokens: int, p: Path, kind: str) -> None:
-    """The ``n_rows``-th data row of an ASCII file exists and holds ``n_tokens`` values."""
-    rows = body.split(b"\n", n_rows)
-    if n_rows and (len(rows) < n_rows or len(rows[n_rows - 1].split()) < n_tokens):
-        raise FileFormatError(
-            f"{p}: truncated ASCII {kind}: fewer than {n_rows} complete rows; export it again"
-        )
-
-
-def _check_xyz(data: bytes, p: Path) -> tuple[int, None]:
-    """Count the non-blank lines of an XYZ file: open3d must read one point from each."""
-    del p
-    return sum(1 for line in data.splitlines() if line.strip()), None
-
-
-_HEADER_CHECKS = {".ply": _check_ply, ".pcd": _check_pcd, ".xyz": _check_xyz}
-
-
-def _with_viewpoint(data: bytes, ext: str, vp: FloatArray) -> bytes:
-    """Record the viewpoint in a PLY comment or the PCD VIEWPOINT line written by open3d."""
-    xyz = " ".join(repr(float(x)) for x in vp).encode()
-    if ext == ".ply":
-        end = data.index(b"end_header")
-        return data[:end] + _VP_COMMENT + b" " + xyz + b"\n" + data[end:]
-    start = data.index(b"VIEWPOINT")
-    stop = data.index(b"\n", start)
-    return data[:start] + b"VIEWPOINT " + xyz + b" 1 0 0 0" + data[stop:]

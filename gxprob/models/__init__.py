@@ -14,13 +14,13 @@ _EXPORTS: dict[str, str] = {
     "AffordanceModel": "gxprob.models.affordance",
     "AttributeBelief": "gxprob.models.attribute_belief",
     "AttributeEvidence": "gxprob.models.affordance",
-    "RelevanceModel": "gxprob.models.affordance",
-    "RuleDecision": "gxprob.models.affordance",
+    "RelevanceModel": "gxprob.models.relevance",
+    "RuleDecision": "gxprob.models.induction",
     "StreamingPosterior": "gxprob.models.base",
     "TaskConstraint": "gxprob.models.task_constraint",
     "TaskConstraintModel": "gxprob.models.task_constraint",
-    "TransferByAttribute": "gxprob.models.affordance",
-    "transfer_by_attribute": "gxprob.models.affordance",
+    "TransferByAttribute": "gxprob.models.induction",
+    "transfer_by_attribute": "gxprob.models.induction",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -29,9 +29,12 @@ from gxprob.errors import ShapeError, ValidationError
 
 __all__ = [
     "AttributeSpec",
+    "Key",
     "NormalStats",
     "StreamingPosterior",
     "as_values",
+    "check_key",
+    "check_label",
     "check_specs",
     "normal_log_marginal",
     "normal_log_predictive",
@@ -378,3 +381,19 @@ class StreamingPosterior(ABC):
                 f"cannot merge a {type(self).__name__} with a {type(other).__name__}; "
                 "merge posteriors of the same kind"
             )
+
+
+#: Key of a stored example (an object id or name).
+Key = str | int
+
+
+def check_key(key: Any) -> Key:
+    if isinstance(key, bool) or not isinstance(key, str | int) or key == "":
+        raise ValidationError(f"an example key must be a non-empty str or an int, got {key!r}")
+    return key
+
+
+def check_label(afforded: Any) -> bool:
+    if not isinstance(afforded, bool | np.bool_):
+        raise ValidationError(f"afforded must be True or False, got {afforded!r}")
+    return bool(afforded)

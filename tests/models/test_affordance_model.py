@@ -11,14 +11,10 @@ import torch
 from scipy.stats import multivariate_normal
 
 from gxprob.errors import ShapeError, ValidationError
-from gxprob.models.affordance import (
-    AffordanceBelief,
-    AffordanceModel,
-    RelevanceModel,
-    TransferByAttribute,
-    transfer_by_attribute,
-)
+from gxprob.models.affordance import AffordanceBelief, AffordanceModel
 from gxprob.models.base import NormalStats, normal_log_marginal
+from gxprob.models.induction import TransferByAttribute, transfer_by_attribute
+from gxprob.models.relevance import RelevanceModel
 
 # Fig. 3 of paper 000: elongation (b/a, c/a).
 SPRAY, CUBOID, POTATO, CYLINDER = (0.34, 0.19), (0.54, 0.26), (0.76, 0.28), (0.46, 0.16)

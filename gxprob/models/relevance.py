@@ -1,0 +1,255 @@
+"""Bayesian relevance of each attribute to a task (beside the rule of paper 000, sec. III-B).
+
+Per task and attribute a relevance variable chooses between "the label matters" (afforded and
+not-afforded examples form two concentrated classes) and "it does not" (all examples spread like
+household objects in general); each example updates the posterior in O(1) through per-class
+sufficient statistics, and the model gives a predictive probability of the label.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import pyro
+import pyro.distributions as dist
+import torch
+from numpy.typing import ArrayLike
+
+from gxprob.attributes.registry import Attribute
+from gxprob.errors import ValidationError
+from gxprob.models.base import (
+    AttributeSpec,
+    FloatArray,
+    NormalStats,
+    StreamingPosterior,
+    as_values,
+    check_label,
+    check_specs,
+    normal_log_marginal,
+    normal_log_predictive,
+    specs_from_attributes,
+)
+
+__all__ = ["RelevanceModel"]
+
+
+# ------------------------------------------------------------------------------------------------
+# The Bayesian relevance model
+# ------------------------------------------------------------------------------------------------
+class RelevanceModel(StreamingPosterior):
+    r"""Bayesian attribute relevance and label prediction for one task.
+
+    Generative model, per attribute k (independently; all densities isotropic per dimension)::
+
+        theta ~ Beta(1, 1);  y_i ~ Bernoulli(theta)                   (label of example i)
+        r_k ~ Bernoulli(rho0)                                         (does T depend on A_k?)
+        r_k = 1:  mu_pos, mu_neg ~ N(m0, s0^2 I);  x_ik ~ N(mu_{y_i}, tau_k^2 I)
+        r_k = 0:  mu ~ N(m0, s0^2 I);              x_ik ~ N(mu, sigma_pop^2 I)
+
+    with ``m0`` the middle of the attribute's range, ``tau_k = Attribute.scale`` (a class is
+    concentrated) and ``s0 = sigma_pop = width / sqrt(12)``, the standard deviation of a uniform
+    distribution over the range: without knowledge of the task, class centres and the population
+    itself spread like values drawn anywhere in the range. For the model to mean anything
+    ``tau_k`` should be well below ``sigma_pop``.
+
+    Relevance posterior: the marginal likelihoods are closed-form Gaussians of the per-class
+    statistics ``(n, sum x, sum x^2)`` (:func:`~gxprob.models.base.normal_log_marginal`)::
+
+        logit P(r_k = 1 | D) = logit rho0 + log p(D_k^+ | tau) + log p(D_k^- | tau)
+                                          - log p(D_k | sigma_pop)
+
+    Predictive probability of a query x (derived from the joint): the labels are exchangeable and
+    the attributes independent given the labels, so
+
+        P(y, x | D) ∝ P(y | y_D) prod_k p(x_k | y, D_k),   P(y | y_D) = (n_y + 1) / (n + 2)
+
+    and, since ``p(D_k, x_k | y) = sum_r P(r) p(D_k, x_k | y, r)`` and ``p(D_k)`` does not depend
+    on y,
+
+        p(x_k | y, D_k) = P(r_k = 1 | D_k) p(x_k | D_k^y, tau)
+                        + P(r_k = 0 | D_k) p(x_k | D_k, sigma_pop)
+
+    with the Gaussian posterior predictives :func:`~gxprob.models.base.normal_log_predictive`. The
+    irrelevant term does not depend on y, so an irrelevant attribute cancels out of the decision.
+    Everything is O(1) per update and per query.
+
+    Parameters
+    ----------
+    attributes : sequence of Attribute
+    prior_relevance : float
+        ``rho0`` in (0, 1).
+    """
+
+    def __init__(self, attributes: Sequence[Attribute], *, prior_relevance: float = 0.5) -> None:
+        self._attributes = list(attributes)
+        self._specs = specs_from_attributes(self._attributes)
+        rho0 = float(prior_relevance)
+        if not 0.0 < rho0 < 1.0:
+            raise ValidationError(f"prior_relevance must lie in (0, 1), got {prior_relevance!r}")
+        self.prior_relevance = rho0
+        self._pos = {s.name: NormalStats(s.dim) for s in self._specs}
+        self._neg = {s.name: NormalStats(s.dim) for s in self._specs}
+
+    def _hyper(self, s: AttributeSpec) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(m0, s0, tau, sigma_pop)`` of an attribute, each (dim,)."""
+        pop = np.asarray(s.population_std)
+        return np.asarray(s.population_mean), pop, np.asarray(s.scale), pop
+
+    @property
+    def n_positive(self) -> int:
+        """Number of afforded examples."""
+        return self._pos[self._specs[0].name].n
+
+    @property
+    def n_negative(self) -> int:
+        """Number of not-afforded examples."""
+        return self._neg[self._specs[0].name].n
+
+    def update(self, x: Mapping[str, ArrayLike], afforded: bool) -> None:
+        """Condition on one labelled example (O(1) per attribute)."""
+        values = as_values(x, self._specs, "attribute values")
+        side = self._pos if check_label(afforded) else self._neg
+        for name, v in values.items():
+            side[name].add(v)
+
+    def remove(self, x: Mapping[str, ArrayLike], afforded: bool) -> None:
+        """Exactly undo :meth:`update` with the same example."""
+        values = as_values(x, self._specs, "attribute values")
+        side = self._pos if check_label(afforded) else self._neg
+        if side[self._specs[0].name].n == 0:
+            raise ValidationError(
+                f"no {'afforded' if afforded else 'not-afforded'} example to remove; add it first"
+            )
+        for name, v in values.items():
+            side[name].sub(v)
+
+    def merge(self, other: RelevanceModel) -> RelevanceModel:
+        """A new model conditioned on the examples of both."""
+        self._check_same_kind(other)
+        if other._specs != self._specs or other.prior_relevance != self.prior_relevance:
+            raise ValidationError(
+                "cannot merge relevance models with different attributes or priors"
+            )
+        out = RelevanceModel(self._attributes, prior_relevance=self.prior_relevance)
+        out._pos = {k: self._pos[k] + other._pos[k] for k in self._pos}
+        out._neg = {k: self._neg[k] + other._neg[k] for k in self._neg}
+        return out
+
+    def log_odds(self) -> dict[str, float]:
+        """``logit P(r_k = 1 | D)`` per attribute."""
+        out = {}
+        logit0 = math.log(self.prior_relevance) - math.log1p(-self.prior_relevance)
+        for s in self._specs:
+            m0, s0, tau, pop = self._hyper(s)
+            pos, neg = self._pos[s.name], self._neg[s.name]
+            rel = normal_log_marginal(pos, m0, s0, tau) + normal_log_marginal(neg, m0, s0, tau)
+            irr = normal_log_marginal(pos + neg, m0, s0, pop)
+            out[s.name] = logit0 + rel - irr
+        return out
+
+    def get(self) -> dict[str, float]:
+        """Relevance posterior ``{name: P(r_k = 1 | D)}``."""
+        return {k: float(_sigmoid(v)) for k, v in self.log_odds().items()}
+
+    def predict(self, x: Mapping[str, ArrayLike]) -> float:
+        """Predictive probability ``P(y = 1 | x, D)`` that an object with attributes x affords T."""
+        values = as_values(x, self._specs, "query attribute values")
+        log_odds = self.log_odds()
+        log_p = np.array([math.log(self.n_negative + 1.0), math.log(self.n_positive + 1.0)])
+        for s in self._specs:
+            m0, s0, tau, pop = self._hyper(s)
+            v = values[s.name]
+            lo = log_odds[s.name]
+            log_r1, log_r0 = -np.logaddexp(0.0, -lo), -np.logaddexp(0.0, lo)
+            irr = log_r0 + normal_log_predictive(
+                v, self._pos[s.name] + self._neg[s.name], m0, s0, pop
+            )
+            for y, stats in ((0, self._neg[s.name]), (1, self._pos[s.name])):
+                rel = log_r1 + normal_log_predictive(v, stats, m0, s0, tau)
+                log_p[y] += np.logaddexp(rel, irr)
+        return float(_sigmoid(log_p[1] - log_p[0]))
+
+    # ------------------------------------------------------------------ serialisation
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable snapshot of the O(1) statistics."""
+        return {
+            "kind": "relevance",
+            "attributes": [s.to_dict() for s in self._specs],
+            "prior_relevance": self.prior_relevance,
+            "positive": {k: v.to_dict() for k, v in self._pos.items()},
+            "negative": {k: v.to_dict() for k, v in self._neg.items()},
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], attributes: Sequence[Attribute]) -> RelevanceModel:
+        """Restore :meth:`to_dict` output with the same ``attributes``."""
+        if data.get("kind") != "relevance":
+            raise ValidationError(f"not a relevance-model snapshot (kind={data.get('kind')!r})")
+        out = cls(attributes, prior_relevance=data["prior_relevance"])
+        check_specs(data["attributes"], out._specs, "relevance model")
+        out._pos = {
+            s.name: NormalStats.from_dict(data["positive"][s.name], s.dim) for s in out._specs
+        }
+        out._neg = {
+            s.name: NormalStats.from_dict(data["negative"][s.name], s.dim) for s in out._specs
+        }
+        return out
+
+    # ------------------------------------------------------------------ Pyro model
+    def model(
+        self,
+        values: Mapping[str, torch.Tensor] | None = None,
+        labels: torch.Tensor | None = None,
+        n_examples: int | None = None,
+    ) -> dict[str, torch.Tensor]:
+        """The generative model as a Pyro program (float64; vectorisable by an outer plate).
+
+        Parameters
+        ----------
+        values : dict name -> (N, dim) tensor, optional
+            Observed attribute values (sites named after the attributes).
+        labels : (N,) tensor of 0./1., optional
+            Observed labels (site ``"afforded"``).
+        n_examples : int, optional
+            N when nothing is observed.
+
+        Returns
+        -------
+        dict name -> tensor
+            The relevance indicators (sites ``"relevant_<name>"``).
+        """
+        if labels is not None:
+            n = int(labels.shape[-1])
+        elif values is not None:
+            n = int(next(iter(values.values())).shape[0])
+        else:
+            n = 1 if n_examples is None else int(n_examples)
+        f64 = torch.float64
+        one = torch.ones((), dtype=f64)
+        theta = pyro.sample("label_rate", dist.Beta(one, one))
+        examples = pyro.plate("examples", n, dim=-1)
+        with examples:
+            y = pyro.sample("afforded", dist.Bernoulli(theta), obs=labels)
+        relevant: dict[str, torch.Tensor] = {}
+        for s in self._specs:
+            m0, s0, tau, pop = (torch.as_tensor(a, dtype=f64) for a in self._hyper(s))
+            r = pyro.sample(f"relevant_{s.name}", dist.Bernoulli(self.prior_relevance * one))
+            prior = dist.Normal(m0, s0).to_event(1)
+            mu_pos = pyro.sample(f"{s.name}_mu_pos", prior)
+            mu_neg = pyro.sample(f"{s.name}_mu_neg", prior)
+            mu_pop = pyro.sample(f"{s.name}_mu_pop", prior)
+            is_rel = r.unsqueeze(-1) > 0.5
+            loc = torch.where(is_rel, torch.where(y.unsqueeze(-1) > 0.5, mu_pos, mu_neg), mu_pop)
+            scale = torch.where(is_rel, tau, pop)
+            obs = None if values is None else values[s.name]
+            with examples:
+                pyro.sample(s.name, dist.Normal(loc, scale).to_event(1), obs=obs)
+            relevant[s.name] = r
+        return relevant
+
+
+def _sigmoid(z: float) -> float:
+    return 1.0 / (1.0 + math.exp(-z)) if z >= 0 else math.exp(z) / (1.0 + math.exp(z))
