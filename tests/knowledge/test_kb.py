@@ -262,3 +262,12 @@ def test_a_failure_inside_the_transaction_rolls_everything_back(kb, monkeypatch)
     assert table_counts(kb) == before
     assert kb.affords("carton", "pour") == belief_before  # the in-memory models were rebuilt
     assert kb.verify() == []
+
+
+def test_predict_affordance_on_hypothetical_attributes_matches_affords(kb):
+    kb.teach(gx.Demonstration(task="pour", object="can", grasp=0.8))
+    kb.teach(gx.Demonstration(task="pour", object="carton", afforded=False))
+    can = kb.object("can")
+    assert kb.predict_affordance(can.attributes, "pour") == kb.affords("can", "pour")
+    with pytest.raises(ValidationError, match="missing"):
+        kb.predict_affordance({"elongation": [0.5, 0.2]}, "pour")

@@ -1,0 +1,157 @@
+"""Write the analysis notebooks of notebooks/ from the cell sources below (run after editing them).
+
+Each notebook reads ``GXPROB_SMALL`` (set by the test suite) to shrink its work.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import nbformat
+
+HERE = Path(__file__).resolve().parent.parent / "notebooks"
+
+NB01 = [
+    (
+        "md",
+        "# 01 · Attributes and induction (paper 000, Fig. 3-4)\n\n"
+        "The four objects of the paper, their attributes measured from one simulated Kinect view, and "
+        "the induction of *pour*: the TRANSFER BY ATTRIBUTE rule and the Bayesian relevance model, "
+        "before and after the mashed-potato box is relabelled as pourable.",
+    ),
+    (
+        "code",
+        "import os\n"
+        "import matplotlib\n"
+        "matplotlib.use('Agg')\n"
+        "import matplotlib.pyplot as plt\n"
+        "import numpy as np\n"
+        "import gxprob as gx\n"
+        "SMALL = bool(os.environ.get('GXPROB_SMALL'))\n"
+        "kb = gx.KnowledgeBase.open(':memory:')\n"
+        "kb.load_pack('paper2014', scenario='fig4')\n"
+        "for o in kb.objects():\n"
+        "    print(f\"{o.name:24s} elongation {np.round(o.attributes['elongation'], 3)}  \"\n"
+        "          f\"roundness {o.attributes['roundness'][0]:.2f}  l_o/l_g {o.attributes['size'][0]:.2f}\")",
+    ),
+    ("md", "## Fig. 3: measured against the paper"),
+    (
+        "code",
+        "paper = {'mashed potato cuboid': (0.76, 0.28, 2.76), 'cleaning spray cylinder': (0.34, 0.19, 2.75),\n"
+        "         'salt cylinder': (0.46, 0.16, 2.02), 'salt cuboid': (0.54, 0.26, 1.93)}\n"
+        "for name, (b, c, s) in paper.items():\n"
+        "    o = kb.object(name)\n"
+        "    e = o.attributes['elongation']\n"
+        "    print(f'{name:24s} paper ({b:.2f}, {c:.2f}) {s:.2f}   gxprob ({e[0]:.3f}, {e[1]:.3f}) {o.attributes[\"size\"][0]:.3f}')",
+    ),
+    ("md", "## Fig. 4: the rule's decision over the elongation plane"),
+    (
+        "code",
+        "query = kb.object('salt cylinder').attributes\n"
+        "n = 30 if SMALL else 120\n"
+        "g = np.linspace(0.0, 1.0, n)\n"
+        "B, C = np.meshgrid(g, g)\n"
+        "decision = np.zeros_like(B)\n"
+        "prob = np.zeros_like(B)\n"
+        "for i in range(n):\n"
+        "    for j in range(n):\n"
+        "        x = {**query, 'elongation': np.array([B[i, j], C[i, j]])}\n"
+        "        belief = kb.predict_affordance(x, 'pour')\n"
+        "        decision[i, j], prob[i, j] = belief.rule_decision, belief.probability\n"
+        "fig, axes = plt.subplots(1, 2, figsize=(10, 4))\n"
+        "for ax, field, title in ((axes[0], decision, 'rule decision'), (axes[1], prob, 'P(affords pour)')):\n"
+        "    im = ax.contourf(B, C, field, levels=20, cmap='RdYlGn')\n"
+        "    for o in kb.objects():\n"
+        "        e = o.attributes['elongation']\n"
+        "        ax.scatter(*e, c='k')\n"
+        "        ax.annotate(o.name, e, fontsize=7)\n"
+        "    ax.set(xlabel='b/a', ylabel='c/a', title=title)\n"
+        "fig.colorbar(im, ax=axes[1])\n"
+        "fig.savefig('fig4_induction.png' if not SMALL else os.devnull, format='png')\n"
+        "kb.affords('salt cylinder', 'pour')",
+    ),
+    ("md", "## Relabelling the potato: elongation is disproved for pouring"),
+    (
+        "code",
+        "before = kb.affords('mashed potato cuboid', 'pour')\n"
+        "kb.teach(gx.Demonstration(task='pour', object='mashed potato cuboid', afforded=True))\n"
+        "after = kb.affords('mashed potato cuboid', 'pour')\n"
+        "for name in before.evidence:\n"
+        "    print(f'{name:10s} relevance {before.evidence[name].relevance:.2f} -> {after.evidence[name].relevance:.2f}',\n"
+        "          'irrelevant by rule' if after.evidence[name].irrelevant_by_rule else '')\n"
+        "assert after.evidence['elongation'].relevance < 0.5",
+    ),
+]
+
+NB02 = [
+    (
+        "md",
+        "# 02 · Task constraints (paper 000, Fig. 5-6)\n\n"
+        "The mixture t(y) on the main axis for store, pour and shake, learned from the twelve "
+        "demonstrations of Fig. 5, and how the posterior moves as demonstrations arrive.",
+    ),
+    (
+        "code",
+        "import os\n"
+        "import matplotlib\n"
+        "matplotlib.use('Agg')\n"
+        "import matplotlib.pyplot as plt\n"
+        "import numpy as np\n"
+        "import gxprob as gx\n"
+        "SMALL = bool(os.environ.get('GXPROB_SMALL'))\n"
+        "kb = gx.KnowledgeBase.open(':memory:')\n"
+        "kb.load_pack('paper2014', scenario='fig5')\n"
+        "y = np.linspace(0, 1, 201 if SMALL else 1001)\n"
+        "fig, ax = plt.subplots(figsize=(7, 3.5))\n"
+        "for task in ('store', 'pour', 'shake'):\n"
+        "    tc = kb.task_constraint(task)\n"
+        "    ax.plot(y, np.exp(tc.log_prob(y)), label=f'{task} (mode {tc.mode():.2f})')\n"
+        "ax.set(xlabel='fraction of the main axis (0 = bottom)', ylabel='t(y)')\n"
+        "ax.legend()\n"
+        "fig.savefig(os.devnull, format='png')",
+    ),
+    ("md", "## The posterior as demonstrations arrive (pour)"),
+    (
+        "code",
+        "stream = gx.KnowledgeBase.open(':memory:')\n"
+        "stream.load_pack('paper2014', scenario='none')\n"
+        "modes = []\n"
+        "for obj, frac in [('cleaning spray cylinder', 0.81), ('salt cylinder', 0.66), ('salt cuboid', 0.69),\n"
+        "                  ('mashed potato cuboid', 0.80)]:\n"
+        "    stream.teach(gx.Demonstration(task='pour', object=obj, grasp=frac))\n"
+        "    tc = stream.task_constraint('pour')\n"
+        "    modes.append(tc.mode())\n"
+        "    print(f'after {obj:24s}: mode {tc.mode():.3f}, weights {np.round(tc.weights, 3)}')",
+    ),
+    ("md", "## Fig. 6: inferred fractions, clipped to where the palm stays on the object"),
+    (
+        "code",
+        "kb6 = gx.KnowledgeBase.open(':memory:')\n"
+        "kb6.load_pack('paper2014', scenario='fig6')\n"
+        "paper = {('mashed potato cuboid', 'shake'): 0.44, ('cleaning spray cylinder', 'store'): 0.31,\n"
+        "         ('cleaning spray cylinder', 'shake'): 0.50, ('salt cylinder', 'store'): 0.58,\n"
+        "         ('salt cylinder', 'pour'): 0.50}\n"
+        "for (obj, task), p in paper.items():\n"
+        "    print(f'{obj:24s} {task:6s} paper {p:.2f}   gxprob {kb6.infer_fraction(obj, task):.2f}')",
+    ),
+]
+
+
+def write(name: str, cells: list[tuple[str, str]]) -> None:
+    nb = nbformat.v4.new_notebook()
+    nb.metadata["kernelspec"] = {
+        "name": "python3",
+        "display_name": "Python 3",
+        "language": "python",
+    }
+    nb.cells = [
+        nbformat.v4.new_markdown_cell(src) if kind == "md" else nbformat.v4.new_code_cell(src)
+        for kind, src in cells
+    ]
+    nbformat.write(nb, HERE / name)
+
+
+if __name__ == "__main__":
+    HERE.mkdir(exist_ok=True)
+    write("01_attributes_and_induction.ipynb", NB01)
+    write("02_task_constraints.ipynb", NB02)
