@@ -9,6 +9,7 @@ from __future__ import annotations
 __all__ = [
     "CloudError",
     "DegenerateGeometryError",
+    "DensityNotPreparedError",
     "DependencyError",
     "FileFormatError",
     "GxprobError",
@@ -79,3 +80,7 @@ class SimulationError(GxprobError, RuntimeError):
 
 class DependencyError(GxprobError, ImportError):
     """An optional dependency (open3d, pybullet, ray, ...) is missing or broken."""
+
+
+class DensityNotPreparedError(GxprobError, RuntimeError):
+    """A density was evaluated before :meth:`prepare`, or after a change invalidated it."""

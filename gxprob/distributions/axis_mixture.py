@@ -59,7 +59,7 @@ class TruncatedNormalMixture(TorchDistribution):
     ``event_shape`` is ``()``.
     """
 
-    arg_constraints = {  # noqa: RUF012  (the torch.distributions convention)
+    arg_constraints = {
         "weights": constraints.simplex,
         "loc": constraints.real,
         "scale": constraints.positive,

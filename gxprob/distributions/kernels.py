@@ -34,6 +34,7 @@ __all__ = ["R3Kernel", "R3xS2PKernel", "S2PKernel", "r3xs2"]
 
 _LOG_2PI = math.log(2.0 * math.pi)
 _SampleShape = torch.Size | tuple[int, ...]
+_EMPTY = torch.Size()
 
 
 class _R3xS2(constraints.Constraint):
@@ -95,6 +96,8 @@ def _check_vectors(t: torch.Tensor, name: str) -> None:
 
 
 def _check_bandwidth(t: torch.Tensor, name: str, unit: str) -> None:
+    if t.numel() == 0:
+        return
     if not bool(torch.isfinite(t).all()) or bool((t <= 0.0).any()):
         raise ValidationError(
             f"{name} must be positive and finite ({unit}), got values in "
@@ -176,7 +179,7 @@ class R3Kernel(TorchDistribution):
 
     def rsample(
         self,
-        sample_shape: _SampleShape = torch.Size(),
+        sample_shape: _SampleShape = _EMPTY,
         *,
         seed: int | None = None,
         generator: torch.Generator | None = None,
@@ -189,7 +192,7 @@ class R3Kernel(TorchDistribution):
 
     def sample(
         self,
-        sample_shape: _SampleShape = torch.Size(),
+        sample_shape: _SampleShape = _EMPTY,
         *,
         seed: int | None = None,
         generator: torch.Generator | None = None,
@@ -262,7 +265,7 @@ class S2PKernel(TorchDistribution):
 
     def sample(
         self,
-        sample_shape: _SampleShape = torch.Size(),
+        sample_shape: _SampleShape = _EMPTY,
         *,
         seed: int | None = None,
         generator: torch.Generator | None = None,
@@ -394,7 +397,7 @@ class R3xS2PKernel(TorchDistribution):
 
     def sample(
         self,
-        sample_shape: _SampleShape = torch.Size(),
+        sample_shape: _SampleShape = _EMPTY,
         *,
         seed: int | None = None,
         generator: torch.Generator | None = None,
@@ -404,7 +407,7 @@ class R3xS2PKernel(TorchDistribution):
         shape = torch.Size(sample_shape)
         with torch.no_grad():
             eps = torch.randn(
-                self._extended_shape(shape)[:-1] + (3,), generator=g, dtype=self.loc.dtype
+                (*self._extended_shape(shape)[:-1], 3), generator=g, dtype=self.loc.dtype
             )
             x = self.loc + self.loc_h[..., None] * eps
             n = sphere.sample_axial_vmf(self.ori, self.concentration, shape, generator=g)

@@ -8,19 +8,24 @@ with weights normalised to one, a shared position bandwidth ``loc_h`` (m) and or
 ``ori_h`` (rad, ``kappa = 1 / ori_h**2``), so that ``q`` integrates to one over R^3 x S^2.
 
 Evaluation is *truncated at a cut point*: only kernels within ``cut * loc_h`` of the query position
-contribute (nuklei's truncated kernels). On a densely sampled surface the relative error of the
-truncation is about ``exp(-cut**2 / 2)`` (1.1% at the default cut of 3); a query further than
-``cut * loc_h`` from every kernel gets ``-inf``. :meth:`SurfaceDensity.log_prob_dense` is the exact,
-untruncated brute-force sum.
+contribute (nuklei's truncated kernels). For a query on a densely sampled surface, with the
+surface's normal, the relative error is about ``exp(-cut**2 / 2)`` (1.1% at the default cut of 3,
+2e-4 at 4). A normal tilted away from the surface's prefers kernels further round a curved surface,
+which the cut may drop: on a 3 cm cylinder with loc_h 4 mm and ori_h 0.3 rad, 4% at the 99th
+percentile and 11% at worst at cut 3, 0.5% at worst at cut 4. A query further than ``cut * loc_h``
+from every kernel gets ``-inf``. :meth:`SurfaceDensity.log_prob_dense` is the exact, untruncated
+brute-force sum.
 
 The density has an explicit *prepared state* (as nuklei densities do): :meth:`SurfaceDensity.prepare`
-builds a uniform-grid neighbour index (a cell list: for every grid cell of side about ``cut * loc_h / 2``
-that a query can fall in, the kernels whose distance to the cell is at most ``cut * loc_h``). A version
-counter is bumped by every mutation (:meth:`set_weights`, :meth:`append`), which invalidates the index;
-evaluating an unprepared or stale density raises :class:`DensityNotPreparedError`. The cell list
-replaces a k-d tree: on this workload (tens of neighbours per query) scipy's ``cKDTree`` neighbour
-queries alone cost more than the whole evaluation here. Per query, the candidate kernels form one row of
-an ``(M, K)`` neighbour matrix; the kernel sums are torch tensor maths over blocks of such rows.
+builds a uniform-grid neighbour index, a cell list: for every grid cell (side ``cut * loc_h / 2`` by
+default) that a query can fall in, the kernels whose distance to the cell is at most ``cut * loc_h``.
+Every mutation (:meth:`SurfaceDensity.set_weights`, :meth:`SurfaceDensity.append`) bumps a version
+counter and drops the index; evaluating an unprepared or stale density raises
+:class:`DensityNotPreparedError`. For each query the candidate kernels of its cell form one row of an
+``(M, K)`` neighbour matrix; the kernel sums are torch tensor maths over blocks of such rows, with the
+exact ``cut * loc_h`` ball applied as a mask, so the result does not depend on the grid. The cell list
+replaces the k-d tree of nuklei: on a 20k-kernel surface with about 50 kernels within the cut of each
+query, scipy's ``cKDTree`` ball search alone took as long as this whole evaluation.
 """
 
 from __future__ import annotations
@@ -36,11 +41,11 @@ from numpy.typing import ArrayLike, NDArray
 from pyro.distributions import Categorical, MixtureSameFamily
 
 from gxprob.distributions.kernels import R3xS2PKernel
-from gxprob.errors import CloudError, GxprobError, ShapeError, ValidationError
+from gxprob.errors import CloudError, DensityNotPreparedError, ShapeError, ValidationError
 from gxprob.geometry import se3, sphere
 from gxprob.geometry.pointcloud import PointCloud
 
-__all__ = ["DEFAULT_CUT", "DensityNotPreparedError", "SurfaceDensity"]
+__all__ = ["DEFAULT_CELLS_PER_RADIUS", "DEFAULT_CUT", "DensityNotPreparedError", "SurfaceDensity"]
 
 logger = logging.getLogger(__name__)
 
@@ -49,7 +54,9 @@ FloatArray = NDArray[np.float64]
 DEFAULT_CUT = 3.0
 """Default cut point, in units of ``loc_h``: kernels further than ``3 * loc_h`` are ignored."""
 
-_CELLS_PER_RADIUS = 2.0  # grid cell side = cut * loc_h / 2 (finer cells: tighter candidate lists)
+DEFAULT_CELLS_PER_RADIUS = 2.0
+"""Default grid resolution of the prepared state: cell side ``cut * loc_h / 2``."""
+
 _MAX_GRID_CELLS = 1 << 21  # the dense cell -> row map never exceeds this many cells (coarser cells)
 _PAIRS_PER_BLOCK = 1 << 17  # (query, kernel) pairs evaluated per torch block
 _MIN_ROWS_PER_BLOCK = 64
@@ -61,15 +68,12 @@ _SAFE_EXP = {torch.float32: 80.0, torch.float64: 700.0}
 _LOG_2PI = math.log(2.0 * math.pi)
 
 
-class DensityNotPreparedError(GxprobError, RuntimeError):
-    """A :class:`SurfaceDensity` was evaluated before :meth:`~SurfaceDensity.prepare` or after a change."""
-
-
 @dataclass(frozen=True)
 class _CellIndex:
     """Prepared state: the cell list and the packed kernel table of one density version."""
 
     version: int
+    cells_per_radius: float
     lo: FloatArray  # (3,) grid origin (m)
     cell: float  # cell side (m)
     dims: tuple[int, int, int]
@@ -77,7 +81,7 @@ class _CellIndex:
     row_start: torch.Tensor  # (R + 1,) int64 start of each row in ``flat``; row R is empty
     row_count: NDArray[np.int64]  # (R + 1,) candidates per row
     flat: torch.Tensor  # (P + 1,) int32 kernel ids of all rows, then the padding kernel id N
-    packed_t: torch.Tensor  # (8, N + 1): rows p - centre, n, log w - offset, 0; column N pads
+    packed_t: torch.Tensor  # (7, N + 1): rows p - centre, n, log w - offset; column N pads
     offset: float  # max log w + kappa, subtracted from the stored log weights
     shift: bool  # whether the kernel sums need the row-max shift (see _log_kernel_sum)
     centre: FloatArray  # (3,) subtracted from positions before the torch maths
@@ -185,6 +189,7 @@ class SurfaceDensity:
         "_locations",
         "_normals",
         "_ori_h",
+        "_prepared_version",
         "_raw_weights",
         "_version",
     )
@@ -219,6 +224,7 @@ class SurfaceDensity:
             a.setflags(write=False)
         self._version = 0
         self._index: _CellIndex | None = None
+        self._prepared_version: int | None = None
 
     # -- construction ---------------------------------------------------------------------------
     @classmethod
@@ -322,7 +328,7 @@ class SurfaceDensity:
 
     def _bump(self) -> None:
         self._version += 1
-        self._index = None
+        self._index = None  # free the stale index; _prepared_version remembers it existed
 
     def set_weights(self, weights: ArrayLike | torch.Tensor) -> None:
         """Replace the kernel weights ``(N,)`` (non-negative, any scale); invalidates the prepared state."""
@@ -371,13 +377,15 @@ class SurfaceDensity:
             cut=self._cut,
             dtype=self._dtype,
         )
-        return out.prepare() if self.is_prepared else out
+        if self.is_prepared and self._index is not None:
+            out.prepare(cells_per_radius=self._index.cells_per_radius)
+        return out
 
     def kernels(self) -> R3xS2PKernel:
         """All kernels as one :class:`R3xS2PKernel` with ``batch_shape (N,)`` (float64)."""
         return R3xS2PKernel(
-            torch.from_numpy(self._locations),
-            torch.from_numpy(self._normals),
+            torch.tensor(self._locations),
+            torch.tensor(self._normals),
             torch.tensor(self._loc_h, dtype=torch.float64),
             torch.tensor(self._ori_h, dtype=torch.float64),
             validate_args=False,
@@ -389,12 +397,26 @@ class SurfaceDensity:
         return MixtureSameFamily(Categorical(probs=probs), self.kernels(), validate_args=False)
 
     # -- prepared state -------------------------------------------------------------------------
-    def prepare(self) -> SurfaceDensity:
-        """Build the neighbour index for the current version (idempotent); returns ``self``."""
+    def prepare(self, *, cells_per_radius: float = DEFAULT_CELLS_PER_RADIUS) -> SurfaceDensity:
+        """Build the neighbour index for the current version; returns ``self``.
+
+        Idempotent: a density prepared since its last change is returned as it is (whatever its
+        resolution).
+
+        Parameters
+        ----------
+        cells_per_radius : float
+            Grid cells per truncation radius ``cut * loc_h``. Finer cells give tighter candidate
+            lists (about 2.2, 1.9 and 1.6 times the kernels actually within the cut at 1.5, 2 and
+            3 cells per radius), hence a faster :meth:`log_prob`, at a cost in preparation time and
+            memory that grows like its cube.
+        """
         if self.is_prepared:
             return self
+        resolution = _positive(cells_per_radius, "cells_per_radius", "cells per cut radius")
         t0 = time.perf_counter()
-        self._index = self._build_index()
+        self._index = self._build_index(resolution)
+        self._prepared_version = self._version
         logger.debug(
             "prepared %r: %d cells, %d candidate pairs in %.1f ms",
             self,
@@ -404,13 +426,13 @@ class SurfaceDensity:
         )
         return self
 
-    def _build_index(self) -> _CellIndex:
+    def _build_index(self, cells_per_radius: float) -> _CellIndex:
         P, N = self._locations, len(self)
         r = self.radius
         extent = np.ptp(P, axis=0)
-        cell = r / _CELLS_PER_RADIUS
+        cell = r / cells_per_radius
         while True:  # coarsen until the dense cell map fits (a few rounds at most)
-            m = int(math.floor(r / cell)) + 1  # largest useful offset along an axis
+            m = math.floor(r / cell) + 1  # largest useful offset along an axis
             dims = np.floor(extent / cell).astype(np.int64) + 2 * m + 3
             total = int(np.prod(dims))
             if total <= _MAX_GRID_CELLS:
@@ -418,13 +440,13 @@ class SurfaceDensity:
             cell *= 1.05 * (total / _MAX_GRID_CELLS) ** (1.0 / 3.0)
         lo = P.min(axis=0) - (m + 1) * cell
         c = np.floor((P - lo) / cell).astype(np.int64)
-        key = (c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2]
+        key = ((c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2]).astype(np.int32)
         # Position of each kernel inside its cell, (3, N); float32 is enough for the pruning.
         frac = np.clip(P - lo - c * cell, 0.0, cell).T.astype(np.float32)
         o = np.arange(-m, m + 1)
         oc = o[:, None].astype(np.float32)
         oo = np.stack(np.meshgrid(o, o, o, indexing="ij"), axis=-1).reshape(-1, 3)
-        off_key = (oo[:, 0] * dims[1] + oo[:, 1]) * dims[2] + oo[:, 2]  # (W**3,)
+        off_key = ((oo[:, 0] * dims[1] + oo[:, 1]) * dims[2] + oo[:, 2]).astype(np.int32)
         reach_r2 = np.float32((r * (1.0 + _PRUNE_SLACK)) ** 2)
         width = 2 * m + 1
         block = max(1, _PRUNE_BLOCK // width**3)
@@ -454,16 +476,16 @@ class SurfaceDensity:
 
         centre = P.mean(axis=0)
         lw, offset = self._shifted_log_weights()
-        spread = -float(
-            lw[np.isfinite(lw)].min()
-        )  # e = lw - d^2/2h^2 + kappa t in [-spread - cut^2/2, 0]
-        packed = np.zeros((N + 1, 8))
+        # within the cut, e = lw - d^2 / (2 h^2) + kappa t lies in [-spread - cut^2 / 2, 0]
+        spread = -float(lw[np.isfinite(lw)].min())
+        packed = np.zeros((N + 1, 7))
         packed[:N, :3] = P - centre
         packed[:N, 3:6] = self._normals
         packed[:N, 6] = lw
-        packed[N] = (_FAR, _FAR, _FAR, 0.0, 0.0, 0.0, -np.inf, 0.0)
+        packed[N] = (_FAR, _FAR, _FAR, 0.0, 0.0, 0.0, -np.inf)
         return _CellIndex(
             version=self._version,
+            cells_per_radius=cells_per_radius,
             lo=lo,
             cell=float(cell),
             dims=(int(dims[0]), int(dims[1]), int(dims[2])),
@@ -486,10 +508,16 @@ class SurfaceDensity:
 
     def _require_index(self) -> _CellIndex:
         if self._index is None or self._index.version != self._version:
-            state = "was never prepared" if self._index is None else "changed since prepare()"
+            if self._prepared_version is None:
+                state = f"was never prepared (version {self._version})"
+            else:
+                state = (
+                    f"changed since prepare() (prepared at version {self._prepared_version}, "
+                    f"now {self._version})"
+                )
             raise DensityNotPreparedError(
-                f"this SurfaceDensity {state} (version {self._version}); call density.prepare() "
-                "after building or changing it, then evaluate"
+                f"this SurfaceDensity {state}; call density.prepare() after building or changing "
+                "it, then evaluate"
             )
         return self._index
 
@@ -566,10 +594,10 @@ class SurfaceDensity:
         out = np.full(M, -np.inf)
         if M == 0:
             return out.reshape(shape)
-        cq = np.floor((q - index.lo) / index.cell).astype(np.int64)
         dims = np.asarray(index.dims)
-        inside = np.all((cq >= 0) & (cq < dims), axis=1)
-        cq[~inside] = 0
+        u = (q - index.lo) / index.cell
+        inside = np.all((u >= 0.0) & (u < dims), axis=1)  # False for NaN too
+        cq = np.floor(np.where(inside[:, None], u, 0.0)).astype(np.int64)
         key = (cq[:, 0] * dims[1] + cq[:, 1]) * dims[2] + cq[:, 2]
         row = np.where(inside, index.row_of_cell[key], -1)
         row = np.where(row < 0, index.row_count.shape[0] - 1, row)  # the empty row
@@ -598,8 +626,8 @@ class SurfaceDensity:
             slot = torch.arange(C)
             idx = index.row_start[row_t[a:b], None] + slot
             idx.masked_fill_(slot >= cnt_t[a:b, None], pad)
-            # (8, m, C) gathered kernel table, one contiguous plane per field
-            G = index.packed_t.index_select(1, index.flat[idx].view(-1)).view(8, b - a, C)
+            # (7, m, C) gathered kernel table, one contiguous plane per field
+            G = index.packed_t.index_select(1, index.flat[idx].view(-1)).view(7, b - a, C)
             qa, na = qt[a:b], nt[a:b]
             d2 = (G[0] - qa[:, 0, None]).square_()
             d2 += (G[1] - qa[:, 1, None]).square_()
@@ -669,10 +697,11 @@ class SurfaceDensity:
         cdf = torch.from_numpy(np.cumsum(self._raw_weights))
         u = torch.rand(int(n), generator=g, dtype=torch.float64) * cdf[-1]
         idx = torch.searchsorted(cdf, u, right=True).clamp_(max=len(self) - 1)
-        loc = torch.from_numpy(self._locations)[idx]
+        pick = idx.numpy()
+        loc = torch.from_numpy(self._locations[pick])  # fancy indexing copies: writable
         pts = loc + self._loc_h * torch.randn(loc.shape, generator=g, dtype=torch.float64)
         nrm = sphere.sample_axial_vmf(
-            torch.from_numpy(self._normals)[idx], self.concentration, generator=g
+            torch.from_numpy(self._normals[pick]), self.concentration, generator=g
         )
         if return_index:
             return pts.numpy(), nrm.numpy(), idx.numpy()

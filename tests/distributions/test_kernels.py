@@ -33,7 +33,10 @@ BATCHED: dict[str, Callable[[], torch.distributions.Distribution]] = {
     "r3": lambda: R3Kernel(LOC.expand(4, 3), torch.tensor([0.01, 0.02, 0.03, 0.04], dtype=F64)),
     "s2p": lambda: S2PKernel(sphere.sample_uniform_sphere(4, seed=0), 0.3),
     "r3xs2p": lambda: R3xS2PKernel(
-        LOC.expand(2, 1, 3), sphere.sample_uniform_sphere(3, seed=1), 0.01, torch.tensor([0.1, 0.2, 0.3])
+        LOC.expand(2, 1, 3),
+        sphere.sample_uniform_sphere(3, seed=1),
+        0.01,
+        torch.tensor([0.1, 0.2, 0.3]),
     ),
 }
 
@@ -77,7 +80,9 @@ def test_normalisation_by_importance_sampling(name: str) -> None:
     if pos is not None:
         tau = 1.5 * float(pos.loc_h)
         x = pos.loc + tau * torch.randn(n, 3, generator=g, dtype=F64)
-        log_w -= torch.from_numpy(stats.multivariate_normal(pos.loc.numpy(), tau**2).logpdf(x.numpy()))
+        log_w -= torch.from_numpy(
+            stats.multivariate_normal(pos.loc.numpy(), tau**2).logpdf(x.numpy())
+        )
         value.append(x)
     if ori is not None:
         k_q = 0.5 * float(ori.concentration)
@@ -136,7 +141,7 @@ def _cos_cdf_from_log_prob(ori: S2PKernel) -> Callable[[np.ndarray], np.ndarray]
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_samples_agree_with_log_prob(name: str) -> None:
     # Goodness of fit of 20k draws (fixed seed) against distributions derived from log_prob:
-    # KS on the radius and on the cosine to the axis, and a chi-square test of the squared
+    # KS on the radius and on the (absolute) cosine to the axis, and a chi-square test of the squared
     # Mahalanobis distance in 10 equiprobable chi2(3) bins. A correct sampler gives p > 1e-3.
     d = CASES[name]()
     x = d.sample((20000,), seed=13)
@@ -151,7 +156,10 @@ def test_samples_agree_with_log_prob(name: str) -> None:
         assert stats.chisquare(counts).pvalue > 1e-3
     if ori is not None:
         t = (x[..., -3:] @ ori.ori).numpy()
-        assert stats.kstest(t, _cos_cdf_from_log_prob(ori)).pvalue > 1e-3
+        cdf = _cos_cdf_from_log_prob(ori)
+        assert stats.kstest(t, cdf).pvalue > 1e-3
+        # |t| folds the two antipodal halves together: a sharper test of the concentration
+        assert stats.kstest(np.abs(t), lambda a: cdf(a) - cdf(-a)).pvalue > 1e-3
 
 
 @pytest.mark.parametrize("name", [n for n in sorted(CASES) if n != "r3"])
@@ -178,7 +186,9 @@ def test_axial_kernel_is_two_antipodal_vmfs_with_kappa_from_ori_h() -> None:
     n = sphere.sample_uniform_sphere(300, seed=16).numpy()
     a = stats.vonmises_fisher(ORI.numpy(), 25.0).pdf(n)
     b = stats.vonmises_fisher(-ORI.numpy(), 25.0).pdf(n)
-    np.testing.assert_allclose(d.log_prob(torch.from_numpy(n)).numpy(), np.log(0.5 * a + 0.5 * b), atol=1e-10)
+    np.testing.assert_allclose(
+        d.log_prob(torch.from_numpy(n)).numpy(), np.log(0.5 * a + 0.5 * b), atol=1e-10
+    )
 
 
 def test_surface_kernel_is_the_product() -> None:
@@ -236,7 +246,9 @@ def test_seeds_generators_and_dtypes() -> None:
     d = R3xS2PKernel(LOC, ORI, 0.01, 0.1)
     assert torch.equal(d.sample((7,), seed=3), d.sample((7,), seed=3))
     assert not torch.equal(d.sample((7,), seed=3), d.sample((7,), seed=4))
-    assert torch.equal(d.sample((7,), seed=3), d.sample((7,), generator=torch.Generator().manual_seed(3)))
+    assert torch.equal(
+        d.sample((7,), seed=3), d.sample((7,), generator=torch.Generator().manual_seed(3))
+    )
     k32 = R3xS2PKernel(LOC.float(), ORI.float(), 0.01, 0.1)  # scalars follow the tensors' dtype
     assert k32.loc.dtype == torch.float32 and k32.sample((2,), seed=0).dtype == torch.float32
     assert R3Kernel([0.0, 0.0, 0.0], 0.01).loc.dtype == F64  # lists and numpy are float64

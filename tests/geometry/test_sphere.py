@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -48,7 +49,9 @@ def test_axial_density_is_the_antipodal_mixture(kappa: float) -> None:
     a = sphere.log_vmf_prob(x, MU, kappa)
     b = sphere.log_vmf_prob(x, -MU, kappa)
     ref = torch.logaddexp(a, b) - math.log(2.0)
-    np.testing.assert_allclose(sphere.log_axial_vmf_prob(x, MU, kappa).numpy(), ref.numpy(), atol=1e-12)
+    np.testing.assert_allclose(
+        sphere.log_axial_vmf_prob(x, MU, kappa).numpy(), ref.numpy(), atol=1e-12
+    )
 
 
 def test_axial_density_is_even_and_finite_for_huge_kappa() -> None:
@@ -59,7 +62,9 @@ def test_axial_density_is_even_and_finite_for_huge_kappa() -> None:
         assert torch.isfinite(lp).all()
     # near the mode, the antipodal half is negligible: log(0.5) + plain vMF
     mode = sphere.log_axial_vmf_prob(MU, MU, 1e7)
-    assert float(mode) == pytest.approx(float(sphere.log_vmf_prob(MU, MU, 1e7)) - math.log(2), abs=1e-9)
+    assert float(mode) == pytest.approx(
+        float(sphere.log_vmf_prob(MU, MU, 1e7)) - math.log(2), abs=1e-9
+    )
 
 
 @pytest.mark.parametrize("kappa", [0.0, 2.0, 40.0, 2000.0])
@@ -75,7 +80,7 @@ def test_densities_integrate_to_one_by_quadrature(kappa: float) -> None:
         pts = [-1.0, 1.0] if kappa < 20 else [-1.0, -1.0 + 20 / kappa, 1.0 - 20 / kappa, 1.0]
         total = sum(
             integrate.quad(dens, a, b, args=(axial,), epsabs=1e-12, limit=200)[0]
-            for a, b in zip(pts[:-1], pts[1:], strict=True)
+            for a, b in itertools.pairwise(pts)
         )
         assert total == pytest.approx(1.0, abs=1e-8)
 
@@ -90,7 +95,9 @@ def test_cdfs_at_the_ends_and_uniform_limit() -> None:
         assert torch.all(f.diff() >= 0) and torch.all(g.diff() >= 0)
         assert float(g[5]) == pytest.approx(0.5)
     np.testing.assert_allclose(sphere.vmf_cos_cdf(t, 0.0).numpy(), (t.numpy() + 1) / 2, atol=1e-15)
-    np.testing.assert_allclose(sphere.axial_vmf_cos_cdf(t, 0.0).numpy(), (t.numpy() + 1) / 2, atol=1e-15)
+    np.testing.assert_allclose(
+        sphere.axial_vmf_cos_cdf(t, 0.0).numpy(), (t.numpy() + 1) / 2, atol=1e-15
+    )
 
 
 @pytest.mark.parametrize("kappa", [0.0, 0.5, 10.0, 1000.0])
@@ -119,7 +126,9 @@ def test_axial_sampler_fits_its_cdf_and_is_balanced() -> None:
     x = sphere.sample_axial_vmf(MU, kappa, 20000, seed=6)
     t = (x @ MU).numpy()
     assert stats.binomtest(int((t < 0).sum()), t.size, 0.5).pvalue > 1e-3
-    p = stats.kstest(t, lambda v: sphere.axial_vmf_cos_cdf(torch.as_tensor(v), kappa).numpy()).pvalue
+    p = stats.kstest(
+        t, lambda v: sphere.axial_vmf_cos_cdf(torch.as_tensor(v), kappa).numpy()
+    ).pvalue
     assert p > 1e-3
 
 
@@ -138,7 +147,9 @@ def test_tangent_basis_is_right_handed_everywhere() -> None:
     n = torch.cat(
         [
             sphere.sample_uniform_sphere(2000, seed=10),
-            torch.tensor([[0, 0, 1.0], [0, 0, -1.0], [1.0, 0, 0], [0, 1e-13, -1.0]], dtype=torch.float64),
+            torch.tensor(
+                [[0, 0, 1.0], [0, 0, -1.0], [1.0, 0, 0], [0, 1e-13, -1.0]], dtype=torch.float64
+            ),
         ]
     )
     n = n / torch.linalg.vector_norm(n, dim=-1, keepdim=True)
