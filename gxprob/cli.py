@@ -148,6 +148,67 @@ def load_pack(
         console.print(f"loaded {name}: {counts}")
 
 
+@app.command()
+def demo(
+    out: Annotated[Path, typer.Option(help="report folder")] = Path("gxprob-report"),
+) -> None:
+    """Reproduce the 2014 paper's Fig. 3-6 and write a report (JSON and PNG figures)."""
+    from rich.progress import Progress
+
+    from gxprob import demo as demo_module
+
+    with Progress(console=console, transient=True) as progress:
+        progress.add_task("teaching the paper2014 pack and computing the figures", total=None)
+        report, folder = demo_module.run_demo(out)
+    t3 = Table(title="Fig. 3: attributes from one view (gxprob | paper)")
+    for col in ("object", "b/a", "c/a", "l_o/l_g", "roundness"):
+        t3.add_column(col)
+    for name, row in report.fig3.items():
+        e, p = row["elongation"], row["paper"]
+        t3.add_row(
+            name,
+            f"{e[0]:.3f} | {p['elongation'][0]:.2f}",
+            f"{e[1]:.3f} | {p['elongation'][1]:.2f}",
+            f"{row['size']:.3f} | {p['size']:.2f}",
+            f"{row['roundness']:.2f}",
+        )
+    console.print(t3)
+    f4 = report.fig4
+    t4 = Table(title="Fig. 4: induction for pour (positives: spray, salt cuboid; negative: potato)")
+    for col in ("object", "P(affords)", "rule"):
+        t4.add_column(col)
+    for name, row in f4["queries"].items():
+        t4.add_row(name, f"{row['probability']:.3f}", "affords" if row["rule"] else "does not")
+    console.print(t4)
+    console.print(
+        f"relabelling the potato as pourable: relevance of elongation "
+        f"{f4['elongation_relevance_before_relabel']:.2f} -> {f4['elongation_relevance_after_relabel']:.2f}"
+    )
+    t5 = Table(title="Fig. 5: task-constraint modes (paper: the demonstrated fractions)")
+    for col in ("task", "mode", "paper demonstrations"):
+        t5.add_column(col)
+    for task, row in report.fig5.items():
+        t5.add_row(
+            task,
+            f"{row['mode']:.3f}",
+            ", ".join(f"{v:.2f}" for v in row["paper_demonstrations"].values()),
+        )
+    console.print(t5)
+    t6 = Table(title="Fig. 6: inferred grasp fractions (gxprob | paper)")
+    for col in ("object", "task", "gxprob", "paper", "why they differ"):
+        t6.add_column(col)
+    for row in report.fig6:
+        t6.add_row(
+            row["object"],
+            row["task"],
+            f"{row['gxprob']:.2f}",
+            f"{row['paper']:.2f}",
+            row["why_different"],
+        )
+    console.print(t6)
+    console.print(f"report written to [bold]{folder}[/] (report.json and PNG figures)")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit code (2 with a message for gxprob errors)."""
     try:

@@ -47,3 +47,17 @@ def test_console_script_is_installed():
         [sys.executable, "-m", "gxprob.cli", "--help"], capture_output=True, text=True, check=False
     )
     assert out.returncode == 0 and "affords" in out.stdout
+
+
+def test_demo_writes_the_report(tmp_path, capsys):
+    import json
+
+    out = tmp_path / "report"
+    assert main(["demo", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "Fig. 6" in text and "salt cylinder" in text
+    report = json.loads((out / "report.json").read_text())
+    assert set(report) == {"fig3", "fig4", "fig5", "fig6"}
+    assert report["fig4"]["elongation_relevance_after_relabel"] < 0.5
+    assert (out / "fig5_task_constraints.png").stat().st_size > 1000
+    assert all(abs(r["gxprob"] - r["paper"]) < 0.4 for r in report["fig6"])
