@@ -7,7 +7,7 @@ dict or a list of dicts with the keys ``name``, ``value``, ``unit``, ``baseline_
 ``higher_is_better`` (default False: times).
 
 Usage: ``python -m tests.benchmarks [substring ...]`` runs the benchmarks whose name contains one
-of the substrings.
+of the substrings; such a filtered run replaces only their rows in the existing report.
 """
 
 from __future__ import annotations
@@ -67,6 +67,11 @@ def main(argv: list[str] | None = None) -> int:
             row["ratio"] = _ratio(row)
             row["seconds"] = time.perf_counter() - start
             rows.append(row)
+    if selection and (REPORTS / "bench.json").is_file():
+        # a filtered run updates the rows of the benchmarks it ran and keeps the others
+        ran = {r["benchmark"] for r in rows}
+        old = json.loads((REPORTS / "bench.json").read_text()).get("results", [])
+        rows = [r for r in old if r.get("benchmark") not in ran] + rows
     table = Table(title="gxprob benchmarks")
     for col in ("name", "value", "baseline", "ratio", "target"):
         table.add_column(col)

@@ -65,21 +65,46 @@ def bench_trial_rate() -> dict[str, Any]:
     }
 
 
+def _busy(n: int) -> int:
+    total = 0
+    for i in range(n):
+        total += i
+    return total
+
+
+def _machine_speedup() -> float:
+    """Speed-up of two pure-Python busy loops in two processes over one: what the machine offers now
+    (other users of the cores lower it; a campaign cannot beat it)."""
+    import multiprocessing as mp
+
+    n = 5_000_000
+    start = time.perf_counter()
+    _busy(n)
+    serial = time.perf_counter() - start
+    with mp.get_context("spawn").Pool(2) as pool:
+        pool.map(_busy, [10, 10])
+        start = time.perf_counter()
+        pool.map(_busy, [n, n])
+        parallel = time.perf_counter() - start
+    return 2.0 * serial / parallel
+
+
 def _campaign(backend: str) -> dict[str, Any]:
-    jobs = [TrialJob(BOX, _side_grasp(), seed=k) for k in range(120)]
+    jobs = [TrialJob(BOX, _side_grasp(), seed=k) for k in range(240)]
     rates = {}
     for workers in (1, 2):
         start = time.perf_counter()
         results = run_trials(jobs, backend=backend, workers=workers, progress=False)
         rates[workers] = len(jobs) / (time.perf_counter() - start)
         assert all(r.success for r in results)
+    machine = _machine_speedup()
     return {
-        "name": f"campaign throughput on 2 workers ({backend} backend, 120 trials)",
+        "name": f"campaign throughput on 2 workers ({backend} backend, 240 trials)",
         "value": rates[2],
         "unit": "trials/s",
         "baseline_name": "1 worker",
         "baseline_value": rates[1],
-        "target": "speed-up >= 1.7x (worker start-up included)",
+        "target": f"speed-up >= 1.7x, start-up included (2 busy loops get {machine:.2f}x now)",
         "higher_is_better": True,
     }
 

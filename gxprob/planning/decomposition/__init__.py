@@ -1,0 +1,104 @@
+"""Decomposition of objects by graspability (paper 001): contact pairs, grasp ellipses, robustness,
+regions and the gripper pose.
+
+The geometric stages run on any cloud: :func:`~gxprob.geometry.supervoxels.supervoxels` ->
+:func:`contact_pairs` (eq. 6-7) -> :func:`fit_ellipses` (eq. 8-9), or all three with
+:func:`candidate_ellipses`. The equations of the trained stages are here too: robustness from
+per-step successes (eq. 1-5), cluster confidence and overlap removal (eq. 10-11), merging into
+regions, ``p(g | c)`` (eq. 12-16) and the grasp pose (eq. 17-21). Ellipse feature vectors follow the
+layout of :data:`FEATURE_NAMES`.
+"""
+
+from gxprob.planning.decomposition.contact_pairs import (
+    ALPHA,
+    DEFAULT_T_COLLI,
+    DEFAULT_T_THETA,
+    ContactPairs,
+    collinearity,
+    contact_pairs,
+    local_maxima,
+    normal_angle,
+    pair_score,
+)
+from gxprob.planning.decomposition.elevation import UP, ElevationPrior, plane_elevation
+from gxprob.planning.decomposition.ellipses import (
+    Candidates,
+    Ellipses,
+    candidate_ellipses,
+    ellipse_membership,
+    fit_ellipses,
+    fit_score,
+    minimal_ellipse,
+)
+from gxprob.planning.decomposition.features import (
+    FEATURE_NAMES,
+    GEOMETRY_COLUMNS,
+    ROBUSTNESS_COLUMNS,
+    ellipse_features,
+)
+from gxprob.planning.decomposition.pose import (
+    GRAVITY,
+    grasp_from_ellipse,
+    grasp_poses,
+    grasp_width,
+    paper_axes,
+)
+from gxprob.planning.decomposition.regions import (
+    assign_clusters,
+    class_posterior,
+    cluster_grasp_probability,
+    merge_regions,
+    middle_ellipses,
+    overlap_matrix,
+    remove_overlaps,
+)
+from gxprob.planning.decomposition.robustness import (
+    DIRECTIONS,
+    area_difference,
+    direction_probability,
+    learn_threshold,
+    step_success,
+)
+
+__all__ = [
+    "ALPHA",
+    "DEFAULT_T_COLLI",
+    "DEFAULT_T_THETA",
+    "DIRECTIONS",
+    "FEATURE_NAMES",
+    "GEOMETRY_COLUMNS",
+    "GRAVITY",
+    "ROBUSTNESS_COLUMNS",
+    "UP",
+    "Candidates",
+    "ContactPairs",
+    "ElevationPrior",
+    "Ellipses",
+    "area_difference",
+    "assign_clusters",
+    "candidate_ellipses",
+    "class_posterior",
+    "cluster_grasp_probability",
+    "collinearity",
+    "contact_pairs",
+    "direction_probability",
+    "ellipse_features",
+    "ellipse_membership",
+    "fit_ellipses",
+    "fit_score",
+    "grasp_from_ellipse",
+    "grasp_poses",
+    "grasp_width",
+    "learn_threshold",
+    "local_maxima",
+    "merge_regions",
+    "middle_ellipses",
+    "minimal_ellipse",
+    "normal_angle",
+    "overlap_matrix",
+    "pair_score",
+    "paper_axes",
+    "plane_elevation",
+    "remove_overlaps",
+    "step_success",
+]
