@@ -166,8 +166,8 @@ def incidence_from_depth(depth: ArrayLike, intrinsics: Intrinsics) -> FloatArray
     Returns
     -------
     (H, W) float64
-        ``|cos|`` in [0, 1]; NaN where the pixel or a neighbour needed for the differences is
-        invalid. Depth edges come out grazing, as a structured-light sensor sees them.
+        ``|cos|`` in [0, 1] on valid pixels, NaN on invalid ones. A valid pixel whose neighbour
+        is invalid (a silhouette) reads 0, grazing: a structured-light sensor loses depth edges.
     """
     d = _check_depth(depth)
     if d.shape != intrinsics.shape:
@@ -181,7 +181,8 @@ def incidence_from_depth(depth: ArrayLike, intrinsics: Intrinsics) -> FloatArray
     norm = np.linalg.norm(n, axis=-1)
     with np.errstate(invalid="ignore", divide="ignore"):
         cos = np.abs(np.einsum("hwk,hwk->hw", n, rays)) / norm
-    return np.where((norm > 0.0) & np.isfinite(z), np.clip(cos, 0.0, 1.0), np.nan)
+    cos = np.where((norm > 0.0) & np.isfinite(cos), np.clip(cos, 0.0, 1.0), 0.0)
+    return np.where(np.isfinite(z), cos, np.nan)
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 import sqlalchemy as sa
+from numpy.typing import ArrayLike
 
 from gxprob import attributes as attribute_registry
 from gxprob.attributes.shape import measure
@@ -121,17 +122,20 @@ class KnowledgeBase:
                     "attributes argument, or start a new one"
                 )
             return stored, names
-        gripper = gripper or DEFAULT_GRIPPER
+        chosen = gripper or DEFAULT_GRIPPER
         names = wanted_names or attribute_registry.names()
-        with store.write() as conn:
-            conn.execute(
-                schema.meta.insert(),
-                [
-                    {"key": "gripper", "value": json.dumps(gripper.to_dict())},
-                    {"key": "attributes", "value": json.dumps(names)},
-                ],
-            )
-        return gripper, names
+        try:
+            with store.write() as conn:
+                conn.execute(
+                    schema.meta.insert(),
+                    [
+                        {"key": "gripper", "value": json.dumps(chosen.to_dict())},
+                        {"key": "attributes", "value": json.dumps(names)},
+                    ],
+                )
+        except sa.exc.IntegrityError:  # another process stored its settings first: check those
+            return KnowledgeBase._settings(store, gripper, attributes)
+        return chosen, names
 
     def close(self) -> None:
         """Release the database; further calls raise."""
@@ -484,6 +488,24 @@ class KnowledgeBase:
             oid = self._object_id(state, obj)
             model = self._task(state, task).affordance
             return model.predict(state.objects[oid].belief.mean)
+
+    def predict_affordance(self, attributes: dict[str, ArrayLike], task: str) -> AffordanceBelief:
+        """The affordance belief for hypothetical attribute values (analysis without observing).
+
+        Parameters
+        ----------
+        attributes : dict of str to (d,) array_like
+            A value for every attribute the knowledge base measures (see ``attribute_names``).
+        task : str
+        """
+        self._check_open()
+        missing = set(self._attribute_names) - set(attributes)
+        if missing:
+            raise ValidationError(
+                f"predict_affordance needs a value for every attribute; missing {sorted(missing)}"
+            )
+        with self._reading() as state:
+            return self._task(state, task).affordance.predict(attributes)
 
     def task_constraint(self, task: str) -> TaskConstraint:
         """The task constraint t(y) on the main axis learned from the task's grasp demonstrations."""

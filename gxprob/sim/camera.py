@@ -100,7 +100,8 @@ class Camera:
     intrinsics : Intrinsics, optional
         By default a Kinect v1 (640 x 480, 58.5 x 45.6 degrees).
     pose : (4, 4) array_like, optional
-        Camera-to-world pose (OpenCV axes); by default looking at the workspace centre from 0.8 m.
+        Camera-to-world pose (OpenCV axes); by default 0.76 m from the workspace centre, 45 cm
+        above the support, looking down at it (inside the Kinect's 0.4 - 4 m range).
     noise : DepthNoise, optional
         Sensor model applied by :meth:`capture`; ``DepthNoise()`` (Kinect-like) by default,
         ``DepthNoise.off()`` for exact depth.
@@ -197,10 +198,7 @@ class Camera:
         if not model.enabled:
             return clean
         seed = self.scene.seed if seed is None else seed
-        cos = incidence_from_depth(clean.depth, self.intrinsics)
-        # a valid pixel without a valid neighbour lies on a silhouette: seen at grazing incidence
-        # (a structured-light sensor loses depth edges), not head-on as a NaN cosine would count
-        cos[np.isnan(cos) & (clean.depth > 0.0)] = 0.0
+        cos = incidence_from_depth(clean.depth, self.intrinsics)  # silhouettes read grazing
         noisy = model.apply(clean.depth, cos, seed)
         return DepthFrame(noisy, clean.segmentation, clean.intrinsics, clean.pose)
 

@@ -26,7 +26,7 @@ from contextlib import contextmanager, suppress
 from multiprocessing.connection import Connection, wait
 from typing import Any, Protocol
 
-from gxprob.errors import DependencyError, ValidationError
+from gxprob.errors import DependencyError, SimulationError, ValidationError
 from gxprob.sim.jobs import SceneCache, TrialJob
 from gxprob.sim.result import TrialResult
 
@@ -35,6 +35,7 @@ __all__ = ["BACKENDS", "TrialRecorder", "run_trials"]
 log = logging.getLogger(__name__)
 
 BACKENDS = ("process", "ray", "local")
+_MAX_STARTUP_FAILURES = 3
 
 
 class TrialRecorder(Protocol):
@@ -79,6 +80,7 @@ class _Process:
         child.close()
         self.index: int | None = None
         self.started = 0.0
+        self.ready = False  # set once the worker has imported everything and said so
 
     def submit(self, index: int, job: TrialJob) -> None:
         self.index, self.started = index, time.monotonic()
@@ -105,6 +107,7 @@ def _process_backend(
 ) -> None:
     ctx = mp.get_context("spawn")
     pending = list(range(len(jobs)))[::-1]
+    startup_failures = 0
     pool = [_Process(ctx) for _ in range(min(workers, len(jobs)))]
     try:
         for w in pool:
@@ -129,7 +132,7 @@ def _process_backend(
                         failure = f"worker process died (exit code {w.proc.exitcode})"
                     else:
                         if index == "ready":  # the worker has started; its job's clock starts now
-                            w.started = time.monotonic()
+                            w.started, w.ready = time.monotonic(), True
                             continue
                         w.index = None
                         done(index, result)
@@ -141,9 +144,20 @@ def _process_backend(
                 if failure is not None:
                     index = w.index
                     assert index is not None
-                    log.warning("job %d: %s", index, failure)
                     w.stop(kill=True)
-                    done(index, jobs[index].error_result(failure))
+                    if not w.ready:  # died while starting up: not the job's fault, retry it
+                        startup_failures += 1
+                        if startup_failures >= _MAX_STARTUP_FAILURES:
+                            raise SimulationError(
+                                f"trial worker processes die while starting ({failure}); a script "
+                                "that calls run_trials must guard it with "
+                                "`if __name__ == '__main__':` (workers are spawned interpreters that "
+                                "import it), or use backend='local'"
+                            )
+                        pending.append(index)
+                    else:
+                        log.warning("job %d: %s", index, failure)
+                        done(index, jobs[index].error_result(failure))
                     pool[k] = w = _Process(ctx)
                 if w.index is None and pending:
                     i = pending.pop()

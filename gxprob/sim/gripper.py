@@ -9,7 +9,8 @@ the last ``pad_depth`` of the finger's inner face, and the grasp origin lies in 
 
 The hand floats free: a fixed constraint (``createConstraint(JOINT_FIXED)``) ties it to a target pose
 that :meth:`Gripper.drive` moves with ``changeConstraint``; the fingers close under velocity control
-with the force limit ``GripperSpec.max_force`` per finger.
+with the force limit ``GripperSpec.max_force`` per finger, coupled by a gear constraint (equal and
+opposite, like the hand's mechanism) so that they meet on the grasp centre.
 """
 
 from __future__ import annotations
@@ -201,6 +202,19 @@ class Gripper:
             childFrameOrientation=quat.tolist(),
         )
         client.call("changeConstraint", cid, maxForce=HOLD_FORCE)
+        # couple the fingers like the hand's mechanism: equal and opposite, centred on the grasp
+        gear = client.call(
+            "createConstraint",
+            body,
+            fingers[0],
+            body,
+            fingers[1],
+            p.JOINT_GEAR,
+            [1.0, 0.0, 0.0],
+            [0.0, 0.0, 0.0],
+            [0.0, 0.0, 0.0],
+        )
+        client.call("changeConstraint", gear, gearRatio=-1.0, erp=0.2, maxForce=spec.max_force)
         grip = cls(client, body, spec, fingers, cid, com)
         grip.teleport(pose, spec.stroke)
         return grip

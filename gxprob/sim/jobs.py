@@ -92,7 +92,9 @@ class ObjectSpec:
             raise ValidationError(f"a {self.kind} spec needs a path")
         if self.kind == "mesh":
             return scene.add_mesh(self.path, self.scale, mass=self.mass, friction=friction, **place)
-        return scene.add_urdf(self.path, self.scale, friction=self.friction, **place)
+        return scene.add_urdf(
+            self.path, self.scale, mass=self.mass, friction=self.friction, **place
+        )
 
 
 def _normalise(kw: dict[str, Any]) -> dict[str, Any]:

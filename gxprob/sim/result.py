@@ -94,6 +94,21 @@ class TrialResult:
         return np.asarray(self.grasp, dtype=np.float64)
 
     @property
+    def lifted(self) -> bool:
+        """The object came up with the hand (the trial got past the lift)."""
+        return self.stage not in ("collision", "approach", "close", "lift", "error")
+
+    @property
+    def held(self) -> bool:
+        """The object stayed in the hand through the lift and the hold."""
+        return self.lifted and self.stage != "hold"
+
+    @property
+    def task_ok(self) -> bool | None:
+        """The task's motion succeeded; None for a lift-and-hold trial without task."""
+        return None if self.task is None else self.success
+
+    @property
     def rejected(self) -> bool:
         """True when the trial was rejected by the collision check, before any motion."""
         return self.stage == "collision"

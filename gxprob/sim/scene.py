@@ -6,6 +6,10 @@ PyBullet defaults, which keep a friction grip from creeping); objects of density
 friction :data:`DEFAULT_SPINNING_FRICTION`; the plane, table and shelf are static with friction
 :data:`SURFACE_FRICTION`. A trial restores the world saved before the first trial
 (``saveState`` / ``restoreState``), so trials do not reload anything and do not disturb each other.
+
+Objects are single-link multibodies: rigid bodies in maximal coordinates step a fifth faster, but
+after ``restoreState`` their trials still depend on the trials run before, and a campaign's results
+must not depend on how its jobs were scheduled.
 """
 
 from __future__ import annotations
@@ -174,8 +178,15 @@ class Scene:
         self._state: int | None = None
         self._camera: Camera | None = None
         self._counter = 0
-        c = self.client
         self.egl = bool(egl)
+        try:
+            self._build(table, shelf)
+        except BaseException:
+            self.close()
+            raise
+
+    def _build(self, table: bool, shelf: bool) -> None:
+        c = self.client
         if self.egl:
             self._load_egl()
         c.call("setGravity", 0.0, 0.0, -9.81)
@@ -211,19 +222,7 @@ class Scene:
         park = se3.identity()
         park[:3, 3] = (0.0, 0.0, PARK_HEIGHT)
         self.park_pose = park
-        self.gripper = Gripper.load(c, gripper, urdf_path_for(gripper, self.cache), park)
-        gear = c.call(
-            "createConstraint",
-            self.gripper.body,
-            self.gripper.fingers[0],
-            self.gripper.body,
-            self.gripper.fingers[1],
-            c.p.JOINT_GEAR,
-            [1.0, 0.0, 0.0],
-            [0.0, 0.0, 0.0],
-            [0.0, 0.0, 0.0],
-        )
-        c.call("changeConstraint", gear, gearRatio=-1.0, erp=0.2, maxForce=gripper.max_force)
+        self.gripper = Gripper.load(c, self.spec, urdf_path_for(self.spec, self.cache), park)
 
     # -- context manager ----------------------------------------------------------------------------
     def __enter__(self) -> Scene:
@@ -240,18 +239,15 @@ class Scene:
         return f"Scene(seed={self.seed}, objects={sorted(self.objects)}, support={self.support_height})"
 
     def _load_egl(self) -> None:
-        import pkgutil
+        from importlib.util import find_spec
 
-        loader = pkgutil.get_loader("eglRenderer")
+        spec = find_spec("eglRenderer")  # the plugin pybullet ships as a module of its own
         c = self.client
         plugin = -1
-        if loader is not None:
+        if spec is not None and spec.origin:
             with _mesh.quiet_stdout():
-                plugin = c.p.loadPlugin(
-                    loader.get_filename(), "_eglRendererPlugin", physicsClientId=c.id
-                )
+                plugin = c.p.loadPlugin(spec.origin, "_eglRendererPlugin", physicsClientId=c.id)
         if plugin < 0:
-            self.close()
             raise DependencyError(
                 "PyBullet's EGL renderer plugin could not be loaded; use Scene(egl=False)"
             )
@@ -331,7 +327,11 @@ class Scene:
         )
         mass = float(c.call("getDynamicsInfo", body, -1)[0])
         self.objects[name] = SceneObject(name, body, kind, mass)
-        self._state = None
+        if (
+            self._state is not None
+        ):  # the saved world lacks this object: save anew at the next trial
+            c.call("removeState", self._state)
+            self._state = None
         log.debug("added %s %r (body %d, %.3f kg)", kind, name, body, mass)
         return body
 
@@ -379,7 +379,8 @@ class Scene:
         size : (3,) array_like
             Extents along the box's x, y, z (m).
         position : (3,) or (2,) array_like, optional
-            Centre (3,), or an xy (2,) where it rests on the support; the workspace centre by default.
+            Where the body frame goes (3,) (for a URDF, PyBullet's base frame: its centre of mass),
+            or an xy (2,) where it rests on the support; resting at the workspace centre by default.
         orientation : (4,) xyzw quaternion or (3, 3) rotation, optional
         mass : float, optional
             Mass (kg); :data:`DEFAULT_DENSITY` x volume by default.
@@ -480,12 +481,13 @@ class Scene:
         *,
         position: ArrayLike | None = None,
         orientation: ArrayLike | None = None,
+        mass: float | None = None,
         friction: float | None = None,
         name: str | None = None,
     ) -> int:
-        """Add a URDF model (mass and, unless ``friction`` is given, friction from the file).
+        """Add a URDF model; its mass and friction come from the file unless given.
 
-        Other arguments as :meth:`add_box`.
+        ``mass`` (kg) sets the base link's mass; other arguments as :meth:`add_box`.
 
         Raises
         ------
@@ -509,6 +511,8 @@ class Scene:
         except c.p.error as exc:
             raise FileFormatError(f"PyBullet could not load URDF {str(src)!r}: {exc}") from exc
         self._place(body, position, quat)
+        if mass is not None:
+            c.call("changeDynamics", body, -1, mass=_check_positive(mass, "mass"))
         if friction is None:
             friction = float(c.call("getDynamicsInfo", body, -1)[1])
         return self._finish(name, body, "urdf", friction)

@@ -180,7 +180,12 @@ def run_trial(
         The pose has NaN, is not a rotation or has a bad shape.
     ValidationError
         Opening wider than the stroke, an unknown task, an ambiguous target, ``store`` without a shelf.
+    SimulationError
+        The scene is closed. A failure of PyBullet during the trial is not raised: it becomes a
+        result with ``stage == "error"``.
     """
+    if not scene.client.connected:
+        raise SimulationError("this scene is closed; build a new Scene to run trials")
     g = as_grasp(grasp)
     spec = scene.spec
     if g.width > spec.stroke + 1e-9:
@@ -313,9 +318,8 @@ def _pour(run: _Run) -> None:
     start = run.target.copy()
     n = _steps(cfg.pour_time)
     angles = cfg.pour_angle * _min_jerk(n)
-    R = se3.rotation_about_axis(
-        np.array([1.0, 0.0, 0.0]), angles
-    )  # (n, 3, 3) about the closing axis
+    # (n, 3, 3) rotations about the grasp's closing axis x, applied in the grasp frame
+    R = se3.rotation_about_axis(np.array([1.0, 0.0, 0.0]), angles)
     tilt = np.repeat(start[None], n, axis=0)
     tilt[:, :3, :3] = start[:3, :3] @ R
     run.follow(tilt)

@@ -169,3 +169,13 @@ def test_incidence_from_depth_of_a_tilted_plane():
     assert np.isnan(incidence_from_depth(holes, K)[30, 40])
     with pytest.raises(ShapeError):
         incidence_from_depth(depth[:-1], K)
+
+
+def test_incidence_reads_grazing_on_silhouettes_and_head_on_inside():
+    intr = Intrinsics.from_fov(40, 30, 45.0)
+    depth = np.zeros(intr.shape)
+    depth[10:20, 10:30] = 0.8  # a fronto-parallel patch on an empty background
+    cos = incidence_from_depth(depth, intr)
+    assert np.isnan(cos[0, 0])  # no reading: no incidence
+    assert cos[10, 15] == 0.0 and cos[15, 10] == 0.0  # its border: grazing, so edges can drop out
+    assert cos[15, 20] == pytest.approx(1.0, abs=0.02)  # inside: nearly head-on

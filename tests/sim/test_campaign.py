@@ -174,3 +174,21 @@ def test_ray_campaign_survives_a_crashed_worker(ray_session, jobs, local_results
     results = run_trials(campaign, backend="ray", workers=2, progress=False)
     assert results[0] == local_results[0] and results[2] == local_results[1]
     assert results[1].stage == "error" and "ray worker died" in results[1].error
+
+
+def test_a_script_without_a_main_guard_gets_a_clear_error_not_a_storm_of_dead_workers(tmp_path):
+    import subprocess
+    import sys
+
+    script = tmp_path / "campaign.py"
+    script.write_text(
+        "import numpy as np\n"
+        "from gxprob.sim.campaign import run_trials\n"
+        "from gxprob.sim.jobs import ObjectSpec, TrialJob\n"
+        "run_trials([TrialJob(ObjectSpec.box((0.06, 0.06, 0.12)), np.eye(4))] * 4, workers=2, progress=False)\n"
+    )
+    done = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode != 0
+    assert "SimulationError" in done.stderr and "__main__" in done.stderr

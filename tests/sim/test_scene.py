@@ -167,3 +167,18 @@ def test_bad_positions_orientations_and_names():
             scene.body("b")
     with pytest.raises(ValidationError):
         Scene(seed=1.5)
+
+
+@pytest.mark.shared
+def test_urdf_mass_and_friction_come_from_the_file_unless_given(ycb_dir):
+    urdf = ycb_dir / "YcbTomatoSoupCan" / "model.urdf"
+    with Scene(seed=0) as scene:
+        a = scene.add_urdf(urdf)
+        b = scene.add_urdf(urdf, position=(0.3, 0.0), mass=1.2, friction=0.3)
+        info_a = scene.client.call("getDynamicsInfo", a, -1)
+        info_b = scene.client.call("getDynamicsInfo", b, -1)
+        assert (info_a[0], info_a[1]) == pytest.approx(
+            (0.349, 0.8)
+        )  # the URDF's <mass>, <lateral_friction>
+        assert (info_b[0], info_b[1]) == pytest.approx((1.2, 0.3))
+        assert sorted(scene.objects) == ["YcbTomatoSoupCan", "YcbTomatoSoupCan1"]

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gxprob.constants import DEFAULT_GRIPPER
-from gxprob.errors import PoseError, ValidationError
+from gxprob.errors import PoseError, SimulationError, ValidationError
 from gxprob.planning.grasp import Grasp
 from gxprob.sim.config import GraspNoise, TrialConfig
 from gxprob.sim.result import TrialResult
@@ -37,6 +37,7 @@ def test_centred_side_grasp_on_a_box_succeeds_in_95_percent_of_40_noisy_trials(b
     np.testing.assert_allclose([r.lift_height for r in ok], 0.15, atol=0.01)
     assert all(r.contacts[0] > 0 and r.contacts[1] > 0 for r in ok)
     assert all(r.opening == pytest.approx(0.06, abs=0.003) for r in ok)  # closed on the 6 cm box
+    assert all(r.lifted and r.held and r.task_ok is None for r in ok)
     assert len({r.executed for r in results}) == 40  # each seed perturbs the grasp differently
 
 
@@ -72,7 +73,7 @@ def test_a_grasp_through_the_table_is_rejected_before_any_motion(box_scene):
 def test_a_centred_grasp_performs_each_task(box_scene, task):
     pose = side_grasp(box_scene, box_scene.body("box"))
     result = box_scene.trial(pose, task=task)
-    assert result.success and result.stage == "done" and result.task == task
+    assert result.success and result.stage == "done" and result.task == task and result.task_ok
     if task == "store":
         lo, _ = box_scene.aabb(box_scene.body("box"))
         assert lo[2] == pytest.approx(
@@ -103,7 +104,7 @@ def test_a_heavy_slippery_object_slips_out_of_a_weak_grip():
         with Scene(seed=0, config=TrialConfig(grip_force=10.0)) as scene:
             body = scene.add_box((0.06, 0.06, 0.12), mass=1.0, friction=friction)
             results[friction] = scene.trial(side_grasp(scene, body))
-    assert not results[0.2].success and results[0.2].stage == "lift"
+    assert not results[0.2].success and results[0.2].stage == "lift" and not results[0.2].lifted
     assert results[1.5].success  # 2 x 1.5 x 10 N = 30 N > 9.81 N: the same grip holds it
 
 
@@ -160,6 +161,8 @@ def test_a_pybullet_failure_inside_a_trial_becomes_an_error_result():
     assert not result.success and result.stage == "error"
     assert result.error and "pybullet" in result.error
     assert json.loads(json.dumps(result.to_dict()))["error"] == result.error
+    with pytest.raises(SimulationError, match="closed"):
+        scene.trial(pose)
 
 
 def test_grasp_frame_convention_closing_axis_x_approach_z(box_scene):

@@ -22,6 +22,7 @@ def test_centred_side_grasp_on_ycb_objects_succeeds_in_95_percent_of_40_noisy_tr
     with Scene(seed=0) as scene:
         body = scene.add_urdf(ycb_dir / name / "model.urdf")
         assert scene.objects[name].mass > 0.3  # the URDF's own mass (0.35 - 0.60 kg)
+        assert scene.objects[name].mass == scene.client.call("getDynamicsInfo", body, -1)[0]
         pose = side_grasp(scene, body)
         results = [scene.trial(pose, seed=k, noise=NOISE) for k in range(40)]
     rate = np.mean([r.success for r in results])
