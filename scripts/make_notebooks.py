@@ -136,6 +136,61 @@ NB02 = [
     ),
 ]
 
+NB05 = [
+    (
+        "md",
+        "# 05 · Grasp trials and robustness (PyBullet)\n\n"
+        "A box on the plane, a Franka-like parallel-jaw hand, seeded grasp trials with execution "
+        "noise, the task motions, and a robustness sweep in six directions (paper 001, eq. 1-5).",
+    ),
+    (
+        "code",
+        "import os\n"
+        "import matplotlib\n"
+        "matplotlib.use('Agg')\n"
+        "import matplotlib.pyplot as plt\n"
+        "import numpy as np\n"
+        "from gxprob import sim\n"
+        "from gxprob.geometry import se3\n"
+        "SMALL = bool(os.environ.get('GXPROB_SMALL'))\n"
+        "\n"
+        "def side_grasp(centre, closing, approach):\n"
+        "    x, z = np.asarray(closing, float), np.asarray(approach, float)\n"
+        "    return se3.matrix_from_rotation_translation(np.stack([x, np.cross(z, x), z], axis=-1), centre)\n"
+        "\n"
+        "scene = sim.Scene(seed=0)\n"
+        "box = scene.add_box((0.06, 0.06, 0.12), name='box')\n"
+        "grasp = side_grasp([0.0, 0.0, 0.06], [1.0, 0.0, 0.0], [0.0, -1.0, 0.0])\n"
+        "results = [scene.trial(grasp, seed=s, noise=sim.GraspNoise()) for s in range(3 if SMALL else 20)]\n"
+        "print('lift and hold:', sum(r.success for r in results), 'of', len(results))\n"
+        "for task in ('pour', 'shake'):\n"
+        "    r = scene.trial(grasp, task=task, seed=0)\n"
+        "    print(task, r.success, r.stage)",
+    ),
+    ("md", "## A depth view of the box"),
+    (
+        "code",
+        "cloud = scene.camera.capture('box', seed=0)\n"
+        "p = cloud.points\n"
+        "fig, ax = plt.subplots(figsize=(4, 4))\n"
+        "ax.scatter(p[:, 0], p[:, 2], s=1)\n"
+        "ax.set(xlabel='x (m)', ylabel='z (m)', title=f'{len(cloud)} points, one view', aspect='equal')\n"
+        "fig.savefig(os.devnull, format='png')",
+    ),
+    ("md", "## Robustness: success as the grasp moves along +-x, +-y, +-z"),
+    (
+        "code",
+        "result = sim.sweep(scene, grasp, step=0.01, steps=2 if SMALL else 4, seed=0)\n"
+        "labels = ['+x', '-x', '+y', '-y', '+z', '-z']\n"
+        "fig, ax = plt.subplots(figsize=(5, 3))\n"
+        "ax.bar(labels, result.p_direction)\n"
+        "ax.set(ylabel='p(g | m_i), eq. (4)', ylim=(0, 1))\n"
+        "fig.savefig(os.devnull, format='png')\n"
+        "print(dict(zip(labels, np.round(result.p_direction, 2))))\n"
+        "scene.close()",
+    ),
+]
+
 
 def write(name: str, cells: list[tuple[str, str]]) -> None:
     nb = nbformat.v4.new_notebook()
@@ -155,3 +210,4 @@ if __name__ == "__main__":
     HERE.mkdir(exist_ok=True)
     write("01_attributes_and_induction.ipynb", NB01)
     write("02_task_constraints.ipynb", NB02)
+    write("05_trials_and_robustness.ipynb", NB05)
