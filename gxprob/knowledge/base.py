@@ -420,8 +420,9 @@ class KnowledgeBase:
 
     # -- queries ----------------------------------------------------------------------------------
     def _object_id(self, state: KnowledgeState, obj: ObjectRecord | str | int) -> int:
-        if isinstance(obj, ObjectRecord):
-            oid = obj.id if obj.id in state.objects else None
+        if isinstance(obj, ObjectRecord):  # a record of another knowledge base must not alias
+            known = state.objects.get(obj.id)
+            oid = obj.id if known is not None and known.name == obj.name else None
         elif isinstance(obj, bool):
             oid = None
         elif isinstance(obj, int | np.integer):

@@ -271,3 +271,11 @@ def test_predict_affordance_on_hypothetical_attributes_matches_affords(kb):
     assert kb.predict_affordance(can.attributes, "pour") == kb.affords("can", "pour")
     with pytest.raises(ValidationError, match="missing"):
         kb.predict_affordance({"elongation": [0.5, 0.2]}, "pour")
+
+
+def test_a_record_from_another_knowledge_base_does_not_alias_an_object(kb, can):
+    with gx.KnowledgeBase.open() as other:
+        foreign = other.observe(can, "someone else's can")
+        assert foreign.id == kb.object("can").id  # same id, different object
+        with pytest.raises(UnknownObjectError):
+            kb.affords(foreign, "pour")
