@@ -13,13 +13,15 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from gxprob.errors import GxprobError
+from gxprob.errors import GxprobError, ValidationError
 
 __all__ = ["app", "main"]
 
 app = typer.Typer(
     add_completion=False, no_args_is_help=True, help="gxprob: task-oriented grasp transfer"
 )
+kb_app = typer.Typer(no_args_is_help=True, help="inspect, export and import knowledge bases")
+app.add_typer(kb_app, name="kb")
 console = Console()
 
 KbOption = Annotated[
@@ -33,7 +35,7 @@ def _open(kb: str):  # -> KnowledgeBase, imported lazily to keep --help fast
     return KnowledgeBase.open(kb)
 
 
-@app.command()
+@kb_app.command("info")
 def info(kb: KbOption = "gxprob.sqlite") -> None:
     """Objects, tasks and demonstrations held by a knowledge base."""
     with _open(kb) as base:
@@ -53,6 +55,30 @@ def info(kb: KbOption = "gxprob.sqlite") -> None:
             grasps = sum(d["fraction"] is not None for d in demos)
             tasks.add_row(task, str(pos), str(len(demos) - pos), str(grasps))
         console.print(tasks)
+
+
+@kb_app.command("export")
+def export(
+    folder: Annotated[Path, typer.Argument(help="a new folder for the pack")],
+    kb: KbOption = "gxprob.sqlite",
+) -> None:
+    """Export the knowledge base as a pack (views as .npz, current demonstrations as YAML)."""
+    from gxprob.knowledge.export import export_pack
+
+    with _open(kb) as base:
+        root = export_pack(base, folder)
+        console.print(f"exported {len(base.objects())} objects to {root}")
+
+
+@kb_app.command("import")
+def import_(
+    folder: Annotated[Path, typer.Argument(help="a pack folder (from kb export, or any pack)")],
+    kb: KbOption = "gxprob.sqlite",
+) -> None:
+    """Import a pack folder into the knowledge base (idempotent)."""
+    with _open(kb) as base:
+        counts = base.load_pack(folder)
+        console.print(f"imported {folder}: {counts}")
 
 
 @app.command()
@@ -146,6 +172,58 @@ def load_pack(
     with _open(kb) as base:
         counts = base.load_pack(name, scenario=scenario)
         console.print(f"loaded {name}: {counts}")
+
+
+def _print_step(step) -> None:
+    console.print(f"[bold]>[/] {step.command}\n  {step.message}")
+    if step.values:
+        table = Table(show_header=True, box=None, padding=(0, 2))
+        for key in step.values:
+            table.add_column(key)
+        table.add_row(*(str(v) for v in step.values.values()))
+        console.print(table)
+
+
+@app.command()
+def session(
+    kb: KbOption = "gxprob.sqlite",
+    script: Annotated[
+        Path | None, typer.Option(help="run the commands of this file instead of prompting")
+    ] = None,
+    seed: Annotated[int, typer.Option(help="seed of the simulated views")] = 0,
+) -> None:
+    """An incremental teaching session: observe, label, demonstrate, ask, and watch the posteriors move.
+
+    Commands: observe <name> <file> | observe <name> box <x> <y> <z> | observe <name> cylinder <d> <h>,
+    label <object> <task> yes|no, demonstrate <object> <task> <fraction>, ask <object> <task>,
+    where <object> <task>, pack <name> [scenario], expect <object> <task> affords|not; quit to end.
+    """
+    from gxprob.knowledge.session import Session
+
+    with _open(kb) as base:
+        if script is not None:
+            if not script.is_file():
+                raise ValidationError(
+                    f"no session script at {script}; give the path of a text file"
+                )
+            runner = Session(base, base_dir=script.parent, seed=seed)
+            for step in runner.run(script.read_text().splitlines()):
+                _print_step(step)
+            return
+        runner = Session(base, seed=seed)
+        console.print("teaching session; type a command, 'quit' to end (see gxprob session --help)")
+        while True:
+            try:
+                text = console.input("[bold cyan]gxprob> [/]")
+            except EOFError:
+                break
+            if text.strip().lower() in ("quit", "exit"):
+                break
+            try:
+                for step in runner.run([text]):
+                    _print_step(step)
+            except GxprobError as exc:  # a bad command does not end an interactive session
+                console.print(f"[red]error:[/] {exc}")
 
 
 @app.command()

@@ -5,6 +5,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
 from gxprob.cli import main
 
 
@@ -21,7 +23,7 @@ def test_pack_then_queries(tmp_path, capsys):
     assert "rule: yes" in capsys.readouterr().out
     assert main(["fraction", "salt cylinder", "pour", "--kb", kb]) == 0
     assert "of its main axis" in capsys.readouterr().out
-    assert main(["info", "--kb", kb]) == 0
+    assert main(["kb", "info", "--kb", kb]) == 0
     assert "salt cuboid" in capsys.readouterr().out
 
 
@@ -61,3 +63,27 @@ def test_demo_writes_the_report(tmp_path, capsys):
     assert report["fig4"]["elongation_relevance_after_relabel"] < 0.5
     assert (out / "fig5_task_constraints.png").stat().st_size > 1000
     assert all(abs(r["gxprob"] - r["paper"]) < 0.4 for r in report["fig6"])
+
+
+def test_export_then_import_gives_the_same_answers(tmp_path):
+    import gxprob as gx
+
+    src, dst = str(tmp_path / "a.sqlite"), str(tmp_path / "b.sqlite")
+    assert main(["load-pack", "paper2014", "--kb", src, "--scenario", "fig6"]) == 0
+    assert main(["kb", "export", str(tmp_path / "pack"), "--kb", src]) == 0
+    assert main(["kb", "import", str(tmp_path / "pack"), "--kb", dst]) == 0
+    with gx.KnowledgeBase.open(src) as a, gx.KnowledgeBase.open(dst) as b:
+        assert [o.name for o in a.objects()] == [o.name for o in b.objects()]
+        for obj in ("salt cylinder", "cleaning spray cylinder"):
+            for task in ("store", "shake"):
+                # the exported views are voxelised again on import: attributes move by < 1 %
+                assert b.infer_fraction(obj, task) == pytest.approx(
+                    a.infer_fraction(obj, task), abs=0.01
+                )
+        pa, pb = (
+            a.affords("mashed potato cuboid", "pour"),
+            b.affords("mashed potato cuboid", "pour"),
+        )
+        assert pa.rule_decision == pb.rule_decision
+        assert pb.probability == pytest.approx(pa.probability, abs=0.05)
+    assert main(["kb", "export", str(tmp_path / "pack"), "--kb", src]) == 2  # not empty: refused

@@ -1,0 +1,77 @@
+"""Export a knowledge base as a knowledge pack (the format :func:`~gxprob.knowledge.packs.load_pack`
+imports): every stored view as an ``.npz`` array file and the current demonstrations as the
+scenario ``exported``. Importing the pack into an empty knowledge base gives the same answers.
+
+Exported: objects with all their (voxelised) views, and the current label of every (object, task)
+with its grasp fraction. Not exported: superseded labels (the history) and trial results.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import yaml
+
+from gxprob.errors import PackError
+from gxprob.knowledge.packs import PACK_FORMAT
+
+if TYPE_CHECKING:
+    from gxprob.knowledge.base import KnowledgeBase
+
+__all__ = ["EXPORT_SCENARIO", "export_pack"]
+
+EXPORT_SCENARIO = "exported"
+
+
+def _file_stem(name: str, used: set[str]) -> str:
+    stem = re.sub(r"[^A-Za-z0-9_-]+", "_", name).strip("_")[:60] or "object"
+    candidate, k = stem, 1
+    while candidate in used:
+        k += 1
+        candidate = f"{stem}_{k}"
+    used.add(candidate)
+    return candidate
+
+
+def export_pack(kb: KnowledgeBase, folder: str | Path, name: str = "exported") -> Path:
+    """Write ``kb`` as a pack into ``folder`` (created; it must be empty or missing).
+
+    Returns
+    -------
+    Path
+        The pack folder.
+    """
+    root = Path(folder)
+    if root.exists() and any(root.iterdir()):
+        raise PackError(f"{root} is not empty; export into a new folder")
+    (root / "views").mkdir(parents=True, exist_ok=True)
+    used: set[str] = set()
+    objects = []
+    for record in kb.objects():
+        stem = _file_stem(record.name, used)
+        views = []
+        for index in range(record.n_views):
+            rel = f"views/{stem}_{index}.npz"
+            kb.view(record, index).to_file(root / rel)
+            views.append(rel)
+        objects.append({"name": record.name, "views": views})
+    demos = []
+    for d in kb.demonstrations(current=True):
+        entry: dict[str, object] = {"task": d["task"], "object": d["object"]}
+        if not d["afforded"]:
+            entry["afforded"] = False
+        elif d["fraction"] is not None:
+            entry["fraction"] = float(d["fraction"])
+        demos.append(entry)
+    doc = {
+        "format": PACK_FORMAT,
+        "name": name,
+        "description": f"exported from {kb.url}",
+        "objects": objects,
+        "scenarios": {EXPORT_SCENARIO: {"demonstrations": demos}},
+        "default_scenario": EXPORT_SCENARIO,
+    }
+    (root / "pack.yaml").write_text(yaml.safe_dump(doc, sort_keys=False, allow_unicode=True))
+    return root
