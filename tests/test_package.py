@@ -33,3 +33,13 @@ def test_the_readme_example_runs():
     )
     assert out.returncode == 0, out.stderr
     assert "grasp at" in out.stdout
+
+
+def test_opening_a_knowledge_base_does_not_import_torch():
+    code = (
+        "import sys, gxprob as gx\n"
+        "kb = gx.KnowledgeBase.open(':memory:')\n"
+        "print(sorted(m for m in ('torch', 'pyro', 'open3d', 'pybullet') if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

@@ -16,12 +16,9 @@ adds the statistics.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pyro
-import pyro.distributions as dist
-import torch
 from numpy.typing import ArrayLike
 
 from gxprob.attributes.registry import Attribute
@@ -37,6 +34,9 @@ from gxprob.models.base import (
     normal_posterior,
     specs_from_attributes,
 )
+
+if TYPE_CHECKING:
+    import torch
 
 __all__ = ["AttributeBelief"]
 
@@ -159,6 +159,10 @@ class AttributeBelief(StreamingPosterior):
             The latent attribute vectors (sample sites named after the attributes; the views are
             sites ``"<name>_view"`` in the plate ``"views"``).
         """
+        import pyro
+        import pyro.distributions as dist
+        import torch
+
         if measurements is None:
             n = 1 if n_views is None else int(n_views)
         else:

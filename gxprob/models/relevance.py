@@ -10,12 +10,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pyro
-import pyro.distributions as dist
-import torch
 from numpy.typing import ArrayLike
 
 from gxprob.attributes.registry import Attribute
@@ -32,6 +29,9 @@ from gxprob.models.base import (
     normal_log_predictive,
     specs_from_attributes,
 )
+
+if TYPE_CHECKING:
+    import torch
 
 __all__ = ["RelevanceModel"]
 
@@ -221,6 +221,10 @@ class RelevanceModel(StreamingPosterior):
         dict name -> tensor
             The relevance indicators (sites ``"relevant_<name>"``).
         """
+        import pyro
+        import pyro.distributions as dist
+        import torch
+
         if labels is not None:
             n = int(labels.shape[-1])
         elif values is not None:

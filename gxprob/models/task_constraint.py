@@ -24,18 +24,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pyro
-import pyro.distributions as dist
-import torch
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize_scalar
 
-from gxprob.distributions.axis_mixture import TruncatedNormalMixture
 from gxprob.errors import ValidationError
 from gxprob.models.base import StreamingPosterior
+
+if TYPE_CHECKING:
+    import torch
+
+    from gxprob.distributions.axis_mixture import TruncatedNormalMixture
 
 __all__ = [
     "COMPONENT_SIGMA",
@@ -150,6 +151,10 @@ class TaskConstraint:
         ]
 
     def _require(self) -> TruncatedNormalMixture:
+        import torch
+
+        from gxprob.distributions.axis_mixture import TruncatedNormalMixture
+
         if not len(self):
             raise ValidationError(
                 f"the task constraint of task {self.task!r} is empty; teach a demonstration with a "
@@ -183,6 +188,8 @@ class TaskConstraint:
         ValidationError
             The constraint is empty, or ``y`` holds NaN.
         """
+        import torch
+
         d = self._require()
         y_arr = np.array(y, dtype=np.float64)  # a writable copy for torch
         if np.any(np.isnan(y_arr)):
@@ -194,6 +201,8 @@ class TaskConstraint:
 
     def sample(self, n: int, seed: int | None = None) -> FloatArray:
         """``(n,)`` fractions drawn from t with a seeded generator."""
+        import torch
+
         d = self._require()
         if int(n) < 0:
             raise ValidationError(f"sample size must be >= 0, got {n}")
@@ -357,6 +366,10 @@ class TaskConstraintModel(StreamingPosterior):
         """Location posterior ``mu_n | f_n ~ TN(f_n, s_f; [0, 1])``: ``(mode, mean, std)``."""
         if key not in self._components:
             raise ValidationError(f"task {self.task!r} has no demonstration {key!r}")
+        import torch
+
+        from gxprob.distributions.axis_mixture import TruncatedNormalMixture
+
         f = self._components[key][0]
         d = TruncatedNormalMixture(
             torch.ones(1, dtype=torch.float64),
@@ -399,6 +412,12 @@ class TaskConstraintModel(StreamingPosterior):
         ``"demonstrations"`` (canonical order), and ``"grasp"``, ``n_grasps`` new grasp fractions
         in the plate ``"grasps"``. Pass ``fractions`` to condition on the demonstrations.
         """
+        import pyro
+        import pyro.distributions as dist
+        import torch
+
+        from gxprob.distributions.axis_mixture import TruncatedNormalMixture
+
         f, alpha = self._arrays()
         if not f.size:
             raise ValidationError(f"task {self.task!r} has no demonstrations; teach one first")
