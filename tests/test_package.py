@@ -24,15 +24,18 @@ def test_public_names_resolve():
     assert gxprob.__all__ == sorted(gxprob.__all__)
 
 
-def test_the_readme_example_runs():
+def test_the_readme_examples_run():
     text = (ROOT / "README.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
-    assert blocks, "the README has a python example"
-    out = subprocess.run(
-        [sys.executable, "-c", blocks[0]], capture_output=True, text=True, cwd=ROOT, check=False
-    )
-    assert out.returncode == 0, out.stderr
-    assert "grasp at" in out.stdout
+    assert len(blocks) >= 2, "the README has its python examples"
+    outputs = []
+    for block in blocks:
+        out = subprocess.run(
+            [sys.executable, "-c", block], capture_output=True, text=True, cwd=ROOT, check=False
+        )
+        assert out.returncode == 0, out.stderr
+        outputs.append(out.stdout)
+    assert "grasp at" in outputs[0]
 
 
 def test_opening_a_knowledge_base_does_not_import_torch():
