@@ -15,6 +15,7 @@ nav:
       - Affordance induction: concepts/induction.md
       - Task constraints: concepts/task-constraints.md
       - The knowledge base: concepts/knowledge-base.md
+      - Grasp trials in simulation: concepts/simulation.md
   - Architecture: architecture.md
   - API reference:
       - Knowledge base: api/knowledge.md
@@ -22,6 +23,7 @@ nav:
       - Attributes: api/attributes.md
       - Models: api/models.md
       - Distributions: api/distributions.md
+      - Simulation: api/sim.md
   - Contributing: contributing.md
 markdown_extensions:
   - admonition

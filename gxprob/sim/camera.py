@@ -94,6 +94,9 @@ class DepthFrame:
 class Camera:
     """A depth camera in a scene.
 
+    The renderer is PyBullet's CPU TinyRenderer, or the EGL plugin when the scene was built with
+    ``Scene(egl=True)`` (the plugin must be loaded before any body, so it is a scene option).
+
     Parameters
     ----------
     scene : Scene
@@ -107,9 +110,6 @@ class Camera:
         ``DepthNoise.off()`` for exact depth.
     near, far : float
         Clipping planes of the renderer (m).
-
-    The renderer is PyBullet's CPU TinyRenderer, or the EGL plugin when the scene was built with
-    ``Scene(egl=True)`` (the plugin must be loaded before any body, so it is a scene option).
     """
 
     def __init__(
