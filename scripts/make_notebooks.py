@@ -186,7 +186,7 @@ NB05 = [
         "ax.bar(labels, result.p_direction)\n"
         "ax.set(ylabel='p(g | m_i), eq. (4)', ylim=(0, 1))\n"
         "fig.savefig(os.devnull, format='png')\n"
-        "print(dict(zip(labels, np.round(result.p_direction, 2))))\n"
+        "print(dict(zip(labels, np.round(result.p_direction, 2), strict=True)))\n"
         "scene.close()",
     ),
 ]

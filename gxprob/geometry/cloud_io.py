@@ -141,13 +141,34 @@ def _check_extension(p: Path) -> str:
     return ext
 
 
+def _check_npz_sizes(data: bytes, source: str) -> None:
+    """Refuse members whose header declares more data than the member holds (a size bomb)."""
+    with zipfile.ZipFile(io.BytesIO(data)) as zf:
+        for info in zf.infolist():
+            with zf.open(info) as member:
+                major, _ = np.lib.format.read_magic(member)
+                read_header = (
+                    np.lib.format.read_array_header_1_0
+                    if major == 1
+                    else np.lib.format.read_array_header_2_0
+                )
+                shape, _, dtype = read_header(member)
+                declared = int(np.prod(shape, dtype=np.float64)) * dtype.itemsize
+                if declared > info.file_size:
+                    raise FileFormatError(
+                        f"{source}: the array {info.filename!r} declares shape {shape} "
+                        f"({declared} bytes) but holds {info.file_size} bytes; the file is corrupt"
+                    )
+
+
 def _from_npz(data: bytes, source: str) -> PointCloud:
     if not isinstance(data, bytes | bytearray | memoryview):
         raise FileFormatError(f"{source}: expected bytes, got {type(data).__name__}")
     try:
+        _check_npz_sizes(bytes(data), source)
         with np.load(io.BytesIO(bytes(data)), allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+    except (OSError, ValueError, EOFError, KeyError, MemoryError, zipfile.BadZipFile) as exc:
         raise FileFormatError(
             f"{source} is not a valid point-cloud npz ({exc}); it is corrupt or not written by "
             "PointCloud.to_bytes / to_file"
@@ -196,7 +217,10 @@ def _check_ply(data: bytes, p: Path) -> tuple[int, FloatArray | None]:
             if t[:1] == ["format"]:
                 fmt = t[1]
             elif t[:1] == ["element"]:
-                elements.append((t[1], int(t[2]), []))
+                count = int(t[2])
+                if count < 0:
+                    raise ValueError(f"negative element count {count}")
+                elements.append((t[1], count, []))
             elif t[:1] == ["property"]:
                 elements[-1][2].append(None if t[1] == "list" else t[1])
             elif " ".join(t).encode().startswith(_VP_COMMENT):
@@ -232,6 +256,8 @@ def _check_pcd(data: bytes, p: Path) -> tuple[int, FloatArray | None]:
     fields = {t[0]: t[1:] for t in lines if t and not t[0].startswith("#")}
     try:
         n = int(fields["POINTS"][0])
+        if n < 0:
+            raise ValueError(f"negative point count {n}")
         vpf = [float(x) for x in fields.get("VIEWPOINT", ["0", "0", "0", "1", "0", "0", "0"])]
         counts = [int(c) for c in fields.get("COUNT", ["1"] * len(fields["FIELDS"]))]
         row_bytes = sum(int(z) * c for z, c in zip(fields["SIZE"], counts, strict=True))

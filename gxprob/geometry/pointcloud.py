@@ -33,6 +33,17 @@ logger = logging.getLogger(__name__)
 
 def _as_points(x: ArrayLike, name: str) -> FloatArray:
     try:
+        kind = x.dtype.kind if isinstance(x, np.ndarray) else np.asarray(x).dtype.kind
+    except (TypeError, ValueError) as exc:  # ragged lists, unconvertible objects
+        raise ShapeError(
+            f"{name} must be a numeric (N, 3) array, got {type(x).__name__}: {exc}"
+        ) from exc
+    if kind not in "biuf":
+        raise ShapeError(
+            f"{name} must be a real numeric (N, 3) array, got dtype kind {kind!r} "
+            "(complex, text or objects); convert it to float first"
+        )
+    try:
         arr = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise ShapeError(f"{name} must be a numeric (N, 3) array, got {type(x).__name__}") from exc
@@ -92,11 +103,7 @@ class PointCloud:
             self._normals.setflags(write=False)
         self._viewpoint: FloatArray | None = None
         if viewpoint is not None:
-            v = np.asarray(viewpoint, dtype=np.float64).reshape(-1)
-            if v.shape != (3,) or not np.all(np.isfinite(v)):
-                raise ShapeError(
-                    f"viewpoint must be a finite (3,) vector, got {np.shape(viewpoint)}"
-                )
+            v = _as_viewpoint(viewpoint)
             self._viewpoint = v
             self._viewpoint.setflags(write=False)
 
@@ -438,7 +445,12 @@ class PointCloud:
 
 
 def _as_viewpoint(viewpoint: ArrayLike) -> FloatArray:
-    v = np.asarray(viewpoint, dtype=np.float64).reshape(-1)
+    try:
+        v = np.asarray(viewpoint, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(
+            f"viewpoint must be a finite (3,) vector of metres, got {viewpoint!r}"
+        ) from exc
     if v.shape != (3,) or not np.all(np.isfinite(v)):
         raise ShapeError(f"viewpoint must be a finite (3,) vector, got {np.shape(viewpoint)}")
     return v

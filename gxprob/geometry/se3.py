@@ -66,6 +66,11 @@ def validate_pose(T: ArrayLike, *, atol: float = tol.rotation) -> FloatArray:
     if not np.all(np.isfinite(arr)):
         raise PoseError("pose contains NaN or inf; give a finite 4x4 homogeneous matrix")
     R = arr[..., :3, :3]
+    if np.abs(R).max(initial=0.0) > 1.0 + atol:  # entries of a rotation lie in [-1, 1]
+        raise PoseError(
+            "the 3x3 block of the pose is not a rotation (an entry exceeds 1 in magnitude); give a "
+            "rotation matrix, for example from scipy.spatial.transform.Rotation"
+        )
     err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(initial=0.0)
     det = np.linalg.det(R)
     if err > atol or np.any(np.abs(det - 1.0) > atol):

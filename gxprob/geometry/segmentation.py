@@ -51,6 +51,10 @@ def _check_cloud(cloud: PointCloud, what: str) -> None:
         raise CloudError(f"{what} got an empty cloud; check the capture or the previous step")
 
 
+#: Largest voxel-grid extent along one axis: keeps the flattened voxel key inside int64.
+MAX_VOXELS_PER_AXIS = 1 << 20
+
+
 def _voxel_index(points: FloatArray, voxel: float) -> tuple[FloatArray, NDArray[np.int64]]:
     """Voxel-grid centroids and the voxel of every point.
 
@@ -67,6 +71,13 @@ def _voxel_index(points: FloatArray, voxel: float) -> tuple[FloatArray, NDArray[
     inverse : (N,) int64
         Row of ``centroids`` that each point belongs to.
     """
+    span = np.ptp(points, axis=0) / voxel
+    if not np.all(span < MAX_VOXELS_PER_AXIS):
+        raise CloudError(
+            f"the cloud spans {np.ptp(points, axis=0).max():.3g} m, more than {MAX_VOXELS_PER_AXIS} "
+            f"voxels of {voxel} m along an axis; give coordinates in metres, or crop the cloud to the "
+            "workspace first"
+        )
     keys = np.floor((points - points.min(axis=0)) / voxel).astype(np.int64)
     dims = keys.max(axis=0) + 1
     flat = (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
@@ -144,7 +155,13 @@ def remove_plane(
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.array(fit)))
     model, _ = pcd.segment_plane(float(distance), ransac_n, iterations)
     plane = np.asarray(model, dtype=np.float64).reshape(4)
-    plane /= np.linalg.norm(plane[:3])
+    norm = float(np.linalg.norm(plane[:3]))
+    if not np.isfinite(norm) or norm < 1e-12:
+        raise CloudError(
+            "no supporting plane could be fitted (the points are collinear or coincide); pass a "
+            "view that shows the table, or segment=False for a cloud of the object alone"
+        )
+    plane /= norm
     if cloud.viewpoint is not None:  # the camera's side of the plane is "above"
         side = float(plane @ np.append(cloud.viewpoint, 1.0))
     else:

@@ -99,8 +99,10 @@ def _resolve_root(name: str | Path) -> Path:
 
 
 def _inside(root: Path, relative: object, what: str) -> Path:
-    if not isinstance(relative, str) or not relative:
-        raise PackError(f"{what} must be a relative path string, got {relative!r}")
+    if not isinstance(relative, str) or not relative or "\x00" in relative:
+        raise PackError(
+            f"{what} must be a relative path string without NUL bytes, got {relative!r}"
+        )
     path = (root / relative).resolve()
     if not path.is_relative_to(root):
         raise PackError(
@@ -210,7 +212,8 @@ def read_pack(name: str | Path) -> Pack:
 def load_pack(kb: KnowledgeBase, name: str | Path, scenario: str | None = None) -> dict[str, int]:
     """Import a pack into ``kb``: its objects' views, then one scenario's demonstrations.
 
-    Idempotent: objects already in the knowledge base are not observed again, and demonstrations
+    Idempotent: an object already in the knowledge base gets only the pack's views beyond those it
+    holds (none on a second import; the rest after an interrupted one), and demonstrations
     carry a source key (``pack:<name>/<scenario>/<index>``) so that a second import adds nothing.
     Everything is read and validated before the first write.
 
@@ -235,13 +238,16 @@ def load_pack(kb: KnowledgeBase, name: str | Path, scenario: str | None = None) 
         raise PackError(
             f"pack {pack.name!r} has no scenario {scenario!r}; it has {sorted(pack.scenarios)}"
         )
-    known = {o.name for o in kb.objects()}
+    # an object already holding n views gets the pack's views after the n-th: a second import adds
+    # nothing, and an import interrupted between two views of one object resumes where it stopped
+    known = {o.name: o.n_views for o in kb.objects()}
     clouds: dict[str, list[PointCloud]] = {}
     for obj in pack.objects:
-        if obj.name in known:
+        missing = obj.views[known.get(obj.name, 0) :]
+        if not missing:
             continue
         try:
-            clouds[obj.name] = [PointCloud.from_file(p) for p in obj.views]
+            clouds[obj.name] = [PointCloud.from_file(p) for p in missing]
         except (FileFormatError, GxprobError) as exc:
             raise PackError(f"pack {pack.name!r}, object {obj.name!r}: {exc}") from exc
     counts = {"objects": 0, "views": 0, "demonstrations": 0}
@@ -249,7 +255,7 @@ def load_pack(kb: KnowledgeBase, name: str | Path, scenario: str | None = None) 
         for cloud in clouds.get(obj.name, []):
             kb.observe(cloud, obj.name)
             counts["views"] += 1
-        counts["objects"] += obj.name in clouds
+        counts["objects"] += obj.name in clouds and obj.name not in known
     if scenario in (None, "none"):
         return counts
     before = len(kb.demonstrations(current=False))

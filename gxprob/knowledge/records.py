@@ -99,7 +99,11 @@ def _fraction_or_pose(grasp: object) -> tuple[float | None, NDArray[np.float64] 
                 f"a grasp fraction must lie in [0, 1] (0 at the bottom of the main axis), got {value}"
             )
         return value, None
-    pose = se3.validate_pose(np.asarray(grasp, dtype=np.float64))
+    if isinstance(grasp, str | bytes):
+        raise ValidationError(
+            f"grasp must be a fraction in [0, 1], a (4, 4) pose or a Grasp, got the text {grasp!r}"
+        )
+    pose = se3.validate_pose(grasp)
     if pose.shape != (4, 4):
         raise ValidationError(
             f"a demonstrated grasp is one (4, 4) pose, actual shape = {pose.shape}"
@@ -155,8 +159,13 @@ class Demonstration:
             raise ValidationError(
                 f"object must be an ObjectRecord, an object name or an id, got {type(object).__name__}"
             )
-        if source is not None and (not isinstance(source, str) or not source):
-            raise ValidationError("source must be a non-empty string or None")
+        if source is not None and (
+            not isinstance(source, str)
+            or not source
+            or len(source) > 512
+            or not source.isprintable()
+        ):
+            raise ValidationError("source must be None or printable text of 1 to 512 characters")
         _set = super().__setattr__  # frozen dataclass; `object` is shadowed by the parameter
         _set("task", validate_name(task, "task"))
         _set("object", object)

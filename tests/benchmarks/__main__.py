@@ -4,7 +4,9 @@ and write ``reports/bench.md`` and ``reports/bench.json``.
 A benchmark is a function ``bench_*`` in a module ``tests/benchmarks/bench_*.py`` that returns one
 dict or a list of dicts with the keys ``name``, ``value``, ``unit``, ``baseline_name``,
 ``baseline_value`` (None when the issue names no baseline), ``target`` (a short text) and optionally
-``higher_is_better`` (default False: times).
+``higher_is_better`` (default False: times), ``target_value`` (the target as a number in ``unit``)
+and ``met`` (a bool the benchmark decides itself, e.g. for a ratio). The report's ``met`` column is
+``met`` when given, else the comparison of ``value`` with ``target_value``, else ``-``.
 
 Usage: ``python -m tests.benchmarks [substring ...]`` runs the benchmarks whose name contains one
 of the substrings; such a filtered run replaces only their rows in the existing report.
@@ -47,6 +49,19 @@ def _ratio(row: dict[str, Any]) -> float | None:
     return float(value) / float(base)
 
 
+def _met(row: dict[str, Any]) -> bool | None:
+    if row.get("met") is not None:
+        return bool(row["met"])
+    target, value = row.get("target_value"), row.get("value")
+    if target is None or value is None:
+        return None
+    return (
+        float(value) >= float(target)
+        if row.get("higher_is_better")
+        else float(value) <= float(target)
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     selection = list(sys.argv[1:] if argv is None else argv)
     console = Console()
@@ -65,6 +80,7 @@ def main(argv: list[str] | None = None) -> int:
             row = dict(row)
             row["benchmark"] = full
             row["ratio"] = _ratio(row)
+            row["met"] = _met(row)
             row["seconds"] = time.perf_counter() - start
             rows.append(row)
     if selection and (REPORTS / "bench.json").is_file():
@@ -73,9 +89,9 @@ def main(argv: list[str] | None = None) -> int:
         old = json.loads((REPORTS / "bench.json").read_text()).get("results", [])
         rows = [r for r in old if r.get("benchmark") not in ran] + rows
     table = Table(title="gxprob benchmarks")
-    for col in ("name", "value", "baseline", "ratio", "target"):
+    for col in ("name", "value", "baseline", "ratio", "target", "met"):
         table.add_column(col)
-    md = ["| name | value | baseline | ratio | target |", "|---|---|---|---|---|"]
+    md = ["| name | value | baseline | ratio | target | met |", "|---|---|---|---|---|---|"]
     for r in rows:
         base = (
             "-"
@@ -83,7 +99,15 @@ def main(argv: list[str] | None = None) -> int:
             else f"{r['baseline_value']:.4g} {r['unit']} ({r['baseline_name']})"
         )
         ratio = "-" if r["ratio"] is None else f"{r['ratio']:.3g}"
-        cells = (r["name"], f"{r['value']:.4g} {r['unit']}", base, ratio, str(r.get("target", "")))
+        met = {True: "yes", False: "no", None: "-"}[_met(r)]  # rows of an older report too
+        cells = (
+            r["name"],
+            f"{r['value']:.4g} {r['unit']}",
+            base,
+            ratio,
+            str(r.get("target", "")),
+            met,
+        )
         table.add_row(*cells)
         md.append("| " + " | ".join(cells) + " |")
     console.print(table)

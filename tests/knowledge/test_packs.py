@@ -132,3 +132,23 @@ def test_the_pack_ships_inside_the_wheel(tmp_path):
     assert {
         f"gxprob/_kb/paper2014/views/{p.name}" for p in (ROOT / "kb/paper2014/views").iterdir()
     } <= names
+
+
+def test_an_interrupted_import_resumes_the_missing_views(pack_copy, can):
+    # a two-view object whose import stopped after its first view
+    import numpy as np
+
+    (pack_copy / "views" / "second.npz").write_bytes(can.to_bytes())
+    edit(pack_copy, lambda d: d["objects"][0]["views"].append("views/second.npz"))
+    first_view = gx.PointCloud.from_file(pack_copy / "views" / "mashed_potato_cuboid.npz")
+    with gx.KnowledgeBase.open() as kb:
+        kb.observe(first_view, "mashed potato cuboid")
+        counts = kb.load_pack(pack_copy, scenario="none")
+        assert counts == {"objects": 3, "views": 4, "demonstrations": 0}
+        assert kb.object("mashed potato cuboid").n_views == 2
+        assert np.isfinite(kb.object("mashed potato cuboid").attributes["size"]).all()
+        assert kb.load_pack(pack_copy, scenario="none") == {
+            "objects": 0,
+            "views": 0,
+            "demonstrations": 0,
+        }
