@@ -83,7 +83,9 @@ class Attribute:
     def __post_init__(self) -> None:
         for key in ("low", "high", "noise", "scale"):
             if len(getattr(self, key)) != self.dim:
-                raise ValidationError(f"attribute {self.name!r}: {key} must have {self.dim} entries")
+                raise ValidationError(
+                    f"attribute {self.name!r}: {key} must have {self.dim} entries"
+                )
         if self.population_mean is None:
             mid = tuple((lo + hi) / 2.0 for lo, hi in zip(self.low, self.high, strict=True))
             object.__setattr__(self, "population_mean", mid)

@@ -530,6 +530,39 @@ class KnowledgeBase:
         constraint = self.task_constraint(task)
         return float(constraint.mode(admissible=record.admissible_fractions(self._gripper)))
 
+    def plan(
+        self,
+        obj: ObjectRecord | str | int,
+        task: str | None = None,
+        k: int = 5,
+        seed: int = 0,
+        proposals: int = 1024,
+        **options: Any,
+    ) -> Any:
+        """Grasps on ``obj`` for ``task`` by importance sampling of f1 * f2 (paper 000, eq. 8-11).
+
+        Returns a :class:`~gxprob.planning.graspset.GraspSet` (best first); without a task the
+        grasps are ranked by the gripper constraint f2 alone. See :func:`gxprob.planning.api.plan`
+        for the options (``dictionary``, ``config``, ``plane_z``).
+        """
+        from gxprob.planning.api import plan
+
+        return plan(self, obj, task, k=k, seed=seed, proposals=proposals, **options)
+
+    def decompose(self, obj: ObjectRecord | str | int, **options: Any) -> Any:
+        """Graspable regions of ``obj`` and a gripper pose each (paper 001), from all its views.
+
+        A single view rarely shows an antipodal contact pair, so every stored view of the object is
+        merged first (views from opposite sides, as the paper's two cameras give). Returns a
+        :class:`~gxprob.planning.decomposition.decompose.Decomposition`; see
+        :func:`~gxprob.planning.decomposition.decompose.decompose` for the options.
+        """
+        from gxprob.planning.decomposition.decompose import decompose_views
+
+        record = self.object(obj)
+        views = [self.view(record, i) for i in range(record.n_views)]
+        return decompose_views(views, gripper=self._gripper, **options)
+
     def view(self, obj: ObjectRecord | str | int, index: int = -1) -> PointCloud:
         """A stored (voxelised) view of an object; ``index`` counts views in observation order."""
         self._check_open()

@@ -14,6 +14,8 @@ _EXPORTS: dict[str, str] = {
     "AffordanceModel": "gxprob.models.affordance",
     "AttributeBelief": "gxprob.models.attribute_belief",
     "AttributeEvidence": "gxprob.models.affordance",
+    "EllipseRobustness": "gxprob.models.robustness",
+    "PrototypeDictionary": "gxprob.models.prototypes",
     "RelevanceModel": "gxprob.models.relevance",
     "RuleDecision": "gxprob.models.induction",
     "StreamingPosterior": "gxprob.models.base",

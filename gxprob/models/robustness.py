@@ -19,18 +19,17 @@ posterior mean, :meth:`~EllipseRobustness.model` the same model as a Pyro progra
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pyro
-import pyro.distributions as dist
-import torch
 from numpy.typing import ArrayLike, NDArray
-from pyro.ops.indexing import Vindex
 from scipy import stats
 
 from gxprob.errors import ShapeError, ValidationError
 from gxprob.models.base import FloatArray, StreamingPosterior
+
+if TYPE_CHECKING:
+    import torch
 
 __all__ = ["DIRECTIONS", "EllipseRobustness"]
 
@@ -263,6 +262,11 @@ class EllipseRobustness(StreamingPosterior):
             ``theta`` (sample site ``"theta"``; the trials are site ``"trial"`` in plate
             ``"trials"``).
         """
+        import pyro
+        import pyro.distributions as dist
+        import torch
+        from pyro.ops.indexing import Vindex
+
         a0 = torch.full((self.n_clusters, len(DIRECTIONS)), self.alpha0, dtype=torch.float64)
         b0 = torch.full_like(a0, self.beta0)
         theta = pyro.sample("theta", dist.Beta(a0, b0).to_event(2))

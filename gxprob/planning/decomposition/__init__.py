@@ -20,6 +20,12 @@ from gxprob.planning.decomposition.contact_pairs import (
     normal_angle,
     pair_score,
 )
+from gxprob.planning.decomposition.decompose import (
+    Decomposition,
+    Region,
+    decompose,
+    decompose_views,
+)
 from gxprob.planning.decomposition.elevation import UP, ElevationPrior, plane_elevation
 from gxprob.planning.decomposition.ellipses import (
     Candidates,
@@ -72,8 +78,11 @@ __all__ = [
     "UP",
     "Candidates",
     "ContactPairs",
+    "Decomposition",
+    "DecompositionModel",
     "ElevationPrior",
     "Ellipses",
+    "Region",
     "area_difference",
     "assign_clusters",
     "candidate_ellipses",
@@ -81,6 +90,8 @@ __all__ = [
     "cluster_grasp_probability",
     "collinearity",
     "contact_pairs",
+    "decompose",
+    "decompose_views",
     "direction_probability",
     "ellipse_features",
     "ellipse_membership",
@@ -102,3 +113,12 @@ __all__ = [
     "remove_overlaps",
     "step_success",
 ]
+
+
+def __getattr__(name: str) -> object:
+    # the trained model pulls in the training pipeline (scikit-learn): load it on first use
+    if name == "DecompositionModel":
+        from gxprob.planning.decomposition.training import DecompositionModel
+
+        return DecompositionModel
+    raise AttributeError(f"module 'gxprob.planning.decomposition' has no attribute {name!r}")

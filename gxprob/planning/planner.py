@@ -1,0 +1,621 @@
+"""The task-grasp planner of paper 000 (eq. 8-11) by importance sampling over SE(3) x prototypes.
+
+Target (eq. 8-10): ``f(x, i) = f1(x | theta, O) f2(x | i, O) 1[x feasible]`` on SE(3) (Lebesgue
+measure on positions times the Haar measure on rotations, of volume ``8 pi^2``) times the prototype
+ids. Feasible: the open hand clears the cloud and the support plane (:mod:`.collision`).
+
+Proposal (population Monte Carlo with deterministic-mixture weights). Round 0 draws ``M`` centres by
+pairing an object surface sample ``(p, n) ~ q`` (half of them tilted towards high ``f1``) with a
+kernel ``(v, m)`` of a prototype ``i`` drawn by its usage: ``c = F(p, n) Rz(theta) F(v, m)^-1`` with
+``F`` the point frame (z along the normal) and ``theta ~ U(0, 2 pi)``. Each proposal is a centre
+perturbed by an SE(3) Gaussian kernel ``K`` (``sigma_t`` on the position, ``sigma_r`` on the rotation
+vector). The log weight is ``log f(x_k, i_k) - log((1 / M) sum_{m: i_m = i_k} K(x_k; c_m))``: unbiased
+for ``Z = int f`` for any choice of centres, so the refinement rounds resample centres from the
+previous weighted particles (systematic) and shrink the kernels. The result reports the final round's
+ESS and log normaliser.
+
+Selection: a first non-maximum suppression in SE(3) (position and rotation distance, modulo the
+hand's half turn about its approach axis) picks diverse candidates among the particles of all rounds
+by ``f1 f2``; each is also re-centred so that its closing axis crosses the object's axis estimated
+from the view (:meth:`Planner.centred`); all are ranked by ``f1`` times ``f2`` averaged over a few
+jittered poses (broad maxima survive execution noise), and a final suppression keeps ``k``.
+
+Feasibility, beyond the hand boxes against the cloud and plane (at the grasp and at the pre-grasp
+``pregrasp`` back along the approach): the approach must lie within ``max_view_angle`` of the line
+of sight, since the unseen side of a partial view cannot be checked for collisions; with a task,
+the fraction must lie in the admissible range (the palm stays on the object).
+
+The target's normaliser and ESS reported are those of all rounds pooled as one deterministic
+mixture (AMIS-style). Measured on the pack views: ESS of 1-50 out of 1024 (0.1-5%).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
+from gxprob.errors import CloudError, ValidationError
+from gxprob.geometry import sphere
+from gxprob.geometry.frame import ObjectFrame
+from gxprob.geometry.pointcloud import PointCloud
+from gxprob.inference.importance import LogWeights
+from gxprob.models.prototypes import PrototypeDictionary
+from gxprob.models.task_constraint import TaskConstraint
+from gxprob.planning.collision import collision_free
+from gxprob.planning.graspset import GraspSet
+from gxprob.planning.scores import CrossCorrelation, log_f1, object_density
+
+__all__ = ["Planner", "PlannerConfig", "point_frames", "rotation_angle"]
+
+logger = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Settings of the planner (lengths in m, angles in rad)."""
+
+    rounds: int = 3
+    first_share: float = 0.5  # share of the proposal budget spent on round 0
+    sigma_t: float = 0.008  # isotropic kernel; also the tangential sd of the anisotropic one
+    sigma_r: float = 0.2  # isotropic kernel; also the sd about the normal of the anisotropic one
+    anisotropic: bool = (
+        False  # kernel in the contact point frame (Planner.perturb); measured no better
+    )
+    sigma_normal: float = 0.002  # anisotropic: sd along the surface normal (m)
+    sigma_tilt: float = 0.05  # anisotropic: sd of the tilt of the normal (rad)
+    shrink: float = 0.5
+    temper: float = 1.0  # exponent of the weights when resampling centres (< 1 flattens)
+    task_tilt: float = 0.5  # share of round-0 object samples drawn in proportion to f1
+    loc_h: float = 0.004
+    ori_h: float = 0.3
+    spacing: float = 0.005  # voxel of the object density's kernels
+    score_points: int = 16  # prototype kernels used by f2
+    collision_voxel: float = 0.008  # the cloud the hand must clear, one point per voxel
+    nms_distance: float = 0.02
+    nms_angle: float = 0.6
+    pregrasp: float = 0.05  # the hand must also clear the cloud this far back along the approach
+    centre_top: int = 48  # best particles re-centred on the object's axis before the NMS
+    max_view_angle: float | None = 1.2  # approach within this of the line of sight (None: any)
+    robust_draws: int = 4  # f2 of the re-centred particles averaged over this many jittered poses
+    robust_t: float = 0.004
+    robust_r: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.rounds < 1:
+            raise ValidationError(f"rounds must be >= 1, got {self.rounds}")
+        if not 0.0 < self.first_share <= 1.0:
+            raise ValidationError(f"first_share must lie in (0, 1], got {self.first_share}")
+
+
+def point_frames(points: FloatArray, normals: FloatArray) -> FloatArray:
+    """``(N, 4, 4)`` frames at surface points: z along the normal, x and y a tangent basis."""
+    n = torch.from_numpy(np.ascontiguousarray(normals, dtype=np.float64))
+    u, v = sphere.tangent_basis(n)
+    T = np.zeros((points.shape[0], 4, 4))
+    T[:, :3, 0], T[:, :3, 1], T[:, :3, 2] = u.numpy(), v.numpy(), n.numpy()
+    T[:, :3, 3] = points
+    T[:, 3, 3] = 1.0
+    return T
+
+
+def _rot_z(theta: FloatArray) -> FloatArray:
+    c, s = np.cos(theta), np.sin(theta)
+    R = np.zeros((theta.shape[0], 4, 4))
+    R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1] = c, -s, s, c
+    R[:, 2, 2] = R[:, 3, 3] = 1.0
+    return R
+
+
+def _inv(T: FloatArray) -> FloatArray:
+    out = np.zeros_like(T)
+    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
+    out[..., :3, :3] = Rt
+    out[..., :3, 3] = -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3])
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def _exp_so3(w: FloatArray) -> FloatArray:
+    th = np.linalg.norm(w, axis=-1)[..., None, None]
+    K = np.zeros((*w.shape[:-1], 3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
+    K = K - np.swapaxes(K, -1, -2)
+    safe = np.where(th < 1e-8, 1.0, th)
+    a = np.where(th < 1e-8, 1.0, np.sin(safe) / safe)
+    b = np.where(th < 1e-8, 0.5, (1.0 - np.cos(safe)) / (safe * safe))
+    return np.eye(3) + a * K + b * (K @ K)
+
+
+def _log_so3(R: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Rotation vectors ``(..., 3)`` and angles ``(...)`` of rotations ``(..., 3, 3)``."""
+    th = rotation_angle(R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2])
+    v = np.stack(
+        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
+        axis=-1,
+    )
+    s = np.sin(th)
+    scale = np.where(th < 1e-6, 0.5, th / (2.0 * np.where(np.abs(s) < 1e-12, 1e-12, s)))
+    return v * scale[..., None], th
+
+
+def rotation_angle(trace: FloatArray) -> FloatArray:
+    """Rotation angle (rad) from the trace of a rotation matrix."""
+    return np.arccos(np.clip(0.5 * (trace - 1.0), -1.0, 1.0))
+
+
+def _log_kernel(angle: FloatArray, d2: FloatArray, st: float, sr: float) -> FloatArray:
+    """log density of the SE(3) Gaussian kernel (Lebesgue x Haar of volume 8 pi^2)."""
+    lt = -0.5 * d2 / (st * st) - 1.5 * math.log(2.0 * math.pi * st * st)
+    th = angle
+    # Haar Jacobian of the exponential map, 2 (1 - cos th) / th^2 = sinc(th / 2)^2
+    log_j = 2.0 * np.log(np.sinc(th / (2.0 * math.pi)))
+    lr = -0.5 * th * th / (sr * sr) - 1.5 * math.log(2.0 * math.pi * sr * sr) - log_j
+    return lt + lr
+
+
+class Planner:
+    """Plans grasps on one object view for one task (or none) with one prototype dictionary.
+
+    Parameters
+    ----------
+    cloud : PointCloud
+        The object's view in the world frame, with normals.
+    frame : ObjectFrame
+        Its object frame (g(x, O)).
+    dictionary : PrototypeDictionary
+        Non-empty.
+    constraint : TaskConstraint, optional
+        The task constraint t; ``None`` ranks by f2 alone.
+    gripper : GripperSpec
+    config : PlannerConfig
+    plane_z : float, optional
+        Height of the support plane (m); default the lowest point of the cloud.
+    admissible : (float, float), optional
+        With a task, f1 is zero outside this range of fractions (the palm must stay on the object,
+        :meth:`ObjectRecord.admissible_fractions`); default the whole axis.
+    """
+
+    def __init__(
+        self,
+        cloud: PointCloud,
+        frame: ObjectFrame,
+        dictionary: PrototypeDictionary,
+        constraint: TaskConstraint | None = None,
+        *,
+        gripper: GripperSpec = DEFAULT_GRIPPER,
+        config: PlannerConfig | None = None,
+        plane_z: float | None = None,
+        admissible: tuple[float, float] = (0.0, 1.0),
+    ) -> None:
+        lo, hi = (float(v) for v in admissible)
+        if not (0.0 <= lo <= hi <= 1.0):
+            raise ValidationError(f"admissible must satisfy 0 <= lo <= hi <= 1, got {admissible!r}")
+        # a one-point range (an object shorter than the palm) keeps a band of half a palm step
+        self.admissible = (lo - 0.02, hi + 0.02) if hi - lo < 0.04 else (lo, hi)
+        if not isinstance(dictionary, PrototypeDictionary):
+            raise ValidationError(
+                f"dictionary must be a PrototypeDictionary, got {type(dictionary).__name__}"
+            )
+        dictionary.require()
+        if not isinstance(cloud, PointCloud):
+            raise ValidationError(f"plan needs a PointCloud view, got {type(cloud).__name__}")
+        self.config = cfg = config or PlannerConfig()
+        t0 = time.perf_counter()
+        if not cloud.has_normals:
+            if cloud.viewpoint is None:
+                raise CloudError(
+                    "the view has no normals and no viewpoint to orient estimated ones; give "
+                    "PointCloud(points, normals=..., viewpoint=...) or estimate them first"
+                )
+            cloud = cloud.voxel_down_sample(0.003).estimate_normals()
+        q = object_density(cloud, cfg.loc_h, cfg.ori_h, spacing=cfg.spacing)
+        if len(q) < 10:
+            raise CloudError(
+                f"the view has {len(q)} surface kernels after voxelising at {cfg.spacing} m; "
+                "capture a view that shows more of the object"
+            )
+        self.cloud, self.frame, self.constraint = cloud, frame, constraint
+        self.gripper, self.dictionary = gripper, dictionary
+        self.density = q
+        self.f2 = CrossCorrelation(q, dictionary.parts, max_points=cfg.score_points)
+        self.usage = dictionary.usage
+        pts = q.locations
+        self.plane_z = float(cloud.points[:, 2].min()) if plane_z is None else float(plane_z)
+        self.collision_cloud = PointCloud(pts).voxel_down_sample(cfg.collision_voxel).points
+        self.setup_time = time.perf_counter() - t0
+
+    # -- target -----------------------------------------------------------------------------------
+    def screen(self, poses: FloatArray) -> FloatArray:
+        """The cheap factors of the target, ``(M,)``: ``log f1`` (``-inf`` outside the admissible
+        range), ``-inf`` where the approach is out of view or the hand box corners meet the plane."""
+        lf1 = log_f1(self.frame, self.constraint, poses)
+        if self.constraint is not None:
+            y = self.frame.fraction(poses[:, :3, 3])
+            lf1 = np.where((y >= self.admissible[0]) & (y <= self.admissible[1]), lf1, -np.inf)
+        ok = np.isfinite(lf1)
+        vp = self.cloud.viewpoint
+        if self.config.max_view_angle is not None and vp is not None:
+            sight = poses[:, :3, 3] - vp
+            sight /= np.linalg.norm(sight, axis=1, keepdims=True)
+            cos = math.cos(self.config.max_view_angle)
+            ok &= np.einsum("mi,mi->m", sight, poses[:, :3, 2]) > cos
+        if np.any(ok):
+            ok[ok] = collision_free(poses[ok], np.zeros((0, 3)), self.plane_z, self.gripper)
+        return np.where(ok, lf1, -np.inf)
+
+    def screened_centres(
+        self, n: int, rng: np.random.Generator, pool: int = 4, defensive: float = 0.1
+    ) -> tuple[FloatArray, NDArray[np.int64], FloatArray]:
+        """``n`` centres resampled from ``pool * n`` pairings by their cheap factors
+        (:meth:`screen`), mixed with a ``defensive`` share drawn uniformly from the pool. The
+        deterministic-mixture weights stay unbiased for any choice of centres."""
+        c, ids, anch = self.pair_centres(pool * n, rng)
+        s = self.screen(c)
+        if not np.any(np.isfinite(s)):
+            return c[:n], ids[:n], anch[:n]
+        w = np.exp(s - s[np.isfinite(s)].max())
+        w = (1.0 - defensive) * w / w.sum() + defensive / w.shape[0]
+        pick = rng.choice(w.shape[0], n, replace=True, p=w)
+        return c[pick], ids[pick], anch[pick]
+
+    def evaluate(self, poses: FloatArray, ids: NDArray[np.int64]) -> tuple[FloatArray, FloatArray]:
+        """``(log f1, log f2)`` ``(M,)`` each; ``log f2 = -inf`` where the hand collides."""
+        lf1 = log_f1(self.frame, self.constraint, poses)
+        if self.constraint is not None:
+            y = self.frame.fraction(poses[:, :3, 3])
+            lf1 = np.where((y >= self.admissible[0]) & (y <= self.admissible[1]), lf1, -np.inf)
+        ok = np.isfinite(lf1)
+        vp = self.cloud.viewpoint
+        if self.config.max_view_angle is not None and vp is not None:
+            sight = poses[:, :3, 3] - vp
+            sight /= np.linalg.norm(sight, axis=1, keepdims=True)
+            ok &= np.einsum("mi,mi->m", sight, poses[:, :3, 2]) > math.cos(
+                self.config.max_view_angle
+            )
+        empty = np.zeros((0, 3))
+        if np.any(ok):  # the plane alone first: 24 box corners per pose, cheaper than f2
+            ok[ok] = collision_free(poses[ok], empty, self.plane_z, self.gripper)
+        lf2 = np.full(poses.shape[0], -np.inf)
+        if np.any(ok):
+            lf2[ok] = self.f2(poses[ok], ids[ok])
+        ok &= np.isfinite(lf2)  # only poses that touch the surface need the collision check
+        if np.any(ok):
+            T = poses[ok]
+            free = collision_free(T, self.collision_cloud, self.plane_z, self.gripper, min_hits=1)
+            if self.config.pregrasp > 0.0:
+                back = T.copy()
+                back[:, :3, 3] -= self.config.pregrasp * T[:, :3, 2]
+                free &= collision_free(
+                    back, self.collision_cloud, self.plane_z, self.gripper, min_hits=1
+                )
+            sub = lf2[ok]
+            sub[~free] = -np.inf
+            lf2[ok] = sub
+        return lf1, lf2
+
+    def _axis_point(self) -> FloatArray | None:
+        """A point on the object's symmetry axis estimated from the partial view, or None.
+
+        The least-squares meeting point of the lines along the flank normals (normals within 60
+        degrees of perpendicular to the main axis), in the plane perpendicular to the main axis:
+        the axis of a round object, the centre of the visible faces of a box. Weakly pulled (5%
+        of the points' weight) towards a prior for views that constrain only one direction (a box
+        seen face-on): midway between the lateral extremes, half their span behind the front.
+        """
+        vp = self.cloud.viewpoint
+        m = self.frame.main_axis
+        P, N = self.density.locations, self.density.normals
+        c = self.frame.centroid
+        prior = c.copy()
+        if vp is not None:
+            d = c - vp
+            d = d - (d @ m) * m
+            if np.linalg.norm(d) > 1e-6:
+                d /= np.linalg.norm(d)
+                u = np.cross(m, d)
+                lat, dep = (P - c) @ u, (P - c) @ d
+                lo, hi = np.quantile(lat, [0.02, 0.98])
+                front = np.quantile(dep, 0.02)
+                prior = c + 0.5 * (lo + hi) * u + (front + 0.5 * (hi - lo)) * d
+        side = np.abs(N @ m) < 0.5
+        if side.sum() < 10:
+            return prior
+        n = N[side] - (N[side] @ m)[:, None] * m
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        proj = np.eye(3)[None] - n[:, :, None] * n[:, None, :]  # (S, 3, 3) I - n n^T
+        plane = np.eye(3) - np.outer(m, m)
+        lam = 0.05 * side.sum()
+        A = proj.sum(axis=0) + lam * plane + np.outer(m, m)
+        rhs = np.einsum("sij,sj->i", proj, P[side]) + lam * plane @ prior + np.outer(m, m) @ c
+        return np.linalg.solve(A, rhs)
+
+    def centred(self, poses: FloatArray) -> FloatArray:
+        """Poses shifted along their closing axis so that it crosses the object's axis line
+        (:meth:`_axis_point`); closing axes within 60 degrees of the main axis are left alone."""
+        a = self._axis_point()
+        if a is None:
+            return poses.copy()
+        m = self.frame.main_axis
+        x = poses[:, :3, 0]
+        x_perp = x - (x @ m)[:, None] * m
+        denom = np.einsum("mi,mi->m", x, x_perp)
+        off = np.einsum("mi,mi->m", poses[:, :3, 3] - a, x_perp)
+        shift = np.where(denom > 0.75, -off / np.maximum(denom, 1e-9), 0.0)
+        out = poses.copy()
+        out[:, :3, 3] += shift[:, None] * x
+        return out
+
+    def robust_log_f2(
+        self, poses: FloatArray, ids: NDArray[np.int64], lf2: FloatArray, rng: np.random.Generator
+    ) -> FloatArray:
+        """log of f2 averaged over ``robust_draws`` jittered copies of each pose (``(M,)``):
+        ranks broad maxima of f2, which survive execution noise, above narrow ones. Infeasible
+        poses stay ``-inf``."""
+        cfg = self.config
+        S = cfg.robust_draws
+        if S < 1 or poses.shape[0] == 0:
+            return lf2
+        rep = np.repeat(poses, S, axis=0)
+        jit = self.perturb(rep, cfg.robust_t, cfg.robust_r, rng)
+        lj = self.f2(jit, np.repeat(ids, S)).reshape(-1, S)
+        mx = lj.max(axis=1, keepdims=True)
+        safe = np.where(np.isfinite(mx), mx, 0.0)
+        with np.errstate(divide="ignore"):
+            avg = safe[:, 0] + np.log(np.exp(lj - safe).mean(axis=1))
+        return np.where(np.isfinite(lf2), avg, -np.inf)
+
+    # -- proposals --------------------------------------------------------------------------------
+    def pair_centres(
+        self, n: int, rng: np.random.Generator, *, tilt: float | None = None
+    ) -> tuple[FloatArray, NDArray[np.int64], FloatArray]:
+        """``n`` centre poses from object samples paired with prototype kernels, their prototype
+        ids and their anchors: the prototype point's frame in the grasp frame ``(n, 4, 4)``."""
+        q, f2 = self.density, self.f2
+        tilt = self.config.task_tilt if tilt is None else tilt
+        w = q.weights
+        if self.constraint is not None and tilt > 0.0:
+            lf = log_f1(self.frame, self.constraint, _as_pose_batch(q.locations))
+            f = np.exp(lf - lf.max())
+            w = (1.0 - tilt) * w + tilt * f / f.sum()
+        j = rng.choice(len(q), n, p=w / w.sum())
+        p = q.locations[j] + q.loc_h * rng.standard_normal((n, 3))
+        obj = point_frames(p, q.normals[j])
+        ids = rng.choice(len(self.usage), n, p=self.usage)
+        u = np.exp(f2.log_u[ids])  # (n, L) kernel weights of each drawn prototype
+        cdf = np.cumsum(u, axis=1)
+        ell = (rng.random((n, 1)) * cdf[:, -1:] > cdf).sum(axis=1)
+        ell = np.minimum(ell, u.shape[1] - 1)
+        proto = point_frames(f2.points[ids, ell], f2.normals[ids, ell])
+        rz = _rot_z(rng.uniform(0.0, 2.0 * math.pi, n))
+        return obj @ rz @ _inv(proto), ids.astype(np.int64), proto
+
+    def _sigmas(self, st: float, sr: float) -> tuple[FloatArray, FloatArray]:
+        """Per-axis kernel sds in the anchor frame (z = surface normal) for the round's scale."""
+        cfg = self.config
+        k = st / cfg.sigma_t
+        return (
+            np.array([st, st, cfg.sigma_normal * k]),
+            np.array([cfg.sigma_tilt * k, cfg.sigma_tilt * k, sr]),
+        )
+
+    def perturb(
+        self,
+        centres: FloatArray,
+        st: float,
+        sr: float,
+        rng: np.random.Generator,
+        anchors: FloatArray | None = None,
+    ) -> FloatArray:
+        """Draws from the SE(3) kernel around each centre ``(n, 4, 4)``.
+
+        Isotropic (no anchors, or ``anisotropic=False``): ``R exp(sr eps)`` and ``t + st eps``.
+        Anisotropic: the perturbation ``E`` acts in the anchor (contact point) frame ``A``,
+        ``x = c A E A^-1``: wide along the surface and about its normal, narrow along the normal
+        and in tilt, matching the ridge the target follows over a surface.
+        """
+        n = centres.shape[0]
+        if anchors is None or not self.config.anisotropic:
+            out = centres.copy()
+            out[:, :3, :3] = centres[:, :3, :3] @ _exp_so3(sr * rng.standard_normal((n, 3)))
+            out[:, :3, 3] += st * rng.standard_normal((n, 3))
+            return out
+        sig_t, sig_r = self._sigmas(st, sr)
+        E = np.zeros((n, 4, 4))
+        E[:, :3, :3] = _exp_so3(sig_r * rng.standard_normal((n, 3)))
+        E[:, :3, 3] = sig_t * rng.standard_normal((n, 3))
+        E[:, 3, 3] = 1.0
+        return centres @ anchors @ E @ _inv(anchors)
+
+    def log_proposal(
+        self,
+        poses: FloatArray,
+        ids: NDArray[np.int64],
+        centres: FloatArray,
+        cids: NDArray[np.int64],
+        st: float,
+        sr: float,
+        anchors: FloatArray | None = None,
+    ) -> FloatArray:
+        """Deterministic-mixture log density ``log (1/M) sum_{m: i_m = i} K(x; c_m)``, ``(N,)``."""
+        if anchors is None or not self.config.anisotropic:
+            tr = poses[:, :3, :3].reshape(-1, 9) @ centres[:, :3, :3].reshape(-1, 9).T  # (N, M)
+            d2 = ((poses[:, None, :3, 3] - centres[None, :, :3, 3]) ** 2).sum(-1)
+            lk = _log_kernel(rotation_angle(tr), d2, st, sr)
+        else:
+            sig_t, sig_r = self._sigmas(st, sr)
+            W = _inv(centres @ anchors)  # (M, 4, 4)
+            Rw, tw, Ra, ta = W[:, :3, :3], W[:, :3, 3], anchors[:, :3, :3], anchors[:, :3, 3]
+            const = -np.log(sig_t).sum() - np.log(sig_r).sum() - 3.0 * math.log(2.0 * math.pi)
+            lk = np.empty((poses.shape[0], centres.shape[0]))
+            rows = max(1, (1 << 18) // max(centres.shape[0], 1))
+            for a in range(
+                0, poses.shape[0], rows
+            ):  # blocks of poses bound the (n, M, 3, 3) arrays
+                Rx, tx = poses[a : a + rows, :3, :3], poses[a : a + rows, :3, 3]
+                R = np.einsum("mij,njk,mkl->nmil", Rw, Rx, Ra, optimize=True)
+                t = np.einsum("mij,nmj->nmi", Rw, np.einsum("nij,mj->nmi", Rx, ta) + tx[:, None])
+                t += tw[None]
+                w, th = _log_so3(R)
+                lj = 2.0 * np.log(np.sinc(th / (2.0 * math.pi)))
+                lk[a : a + rows] = (
+                    -0.5 * ((t / sig_t) ** 2).sum(-1)
+                    - 0.5 * ((w / sig_r) ** 2).sum(-1)
+                    + const
+                    - lj
+                )
+        lk = np.where(ids[:, None] == cids[None, :], lk, -np.inf)
+        with np.errstate(divide="ignore"):
+            return _logsumexp0(lk.T) - math.log(centres.shape[0])
+
+    # -- planning ---------------------------------------------------------------------------------
+    def plan(self, k: int = 5, proposals: int = 1024, seed: int = 0) -> GraspSet:
+        """Top ``k`` grasps after importance sampling with ``proposals`` scored poses in all."""
+        if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
+            raise ValidationError(f"k must be a positive integer, got {k!r}")
+        if isinstance(proposals, bool) or not isinstance(proposals, int | np.integer):
+            raise ValidationError(f"proposals must be an integer, got {proposals!r}")
+        cfg = self.config
+        if proposals < 16 * cfg.rounds:
+            raise ValidationError(f"proposals must be at least {16 * cfg.rounds}, got {proposals}")
+        t0 = time.perf_counter()
+        rng = np.random.default_rng(seed)
+        n0 = round(int(proposals) * (cfg.first_share if cfg.rounds > 1 else 1.0))
+        sizes = [n0, *_split(proposals - n0, cfg.rounds - 1)]
+        centres, cids, anch = self.screened_centres(sizes[0], rng)
+        st, sr = cfg.sigma_t, cfg.sigma_r
+        all_x, all_i, all_f1, all_f2 = [], [], [], []
+        all_c: list[tuple[FloatArray, NDArray[np.int64], float, float, FloatArray]] = []
+        rounds = []
+        lw = LogWeights(np.zeros(0))
+        good: tuple[FloatArray, NDArray[np.int64], LogWeights, FloatArray] | None = None
+        for r, n in enumerate(sizes):
+            if r > 0:
+                st, sr = st * cfg.shrink, sr * cfg.shrink
+                if good is None:  # nothing found yet: pair afresh instead of refining
+                    centres, cids, anch = self.screened_centres(n, rng)
+                else:
+                    # tempered resampling keeps more of the target's modes alive; any choice of
+                    # centres leaves the deterministic-mixture weights unbiased
+                    tempered = LogWeights(cfg.temper * good[2].values)
+                    pick = tempered.resample(n, seed=int(rng.integers(2**31)))
+                    centres, cids, anch = good[0][pick], good[1][pick], good[3][pick]
+            x = self.perturb(centres, st, sr, rng, anch)
+            ids = cids
+            all_c.append((centres, cids, st, sr, anch))
+            lf1, lf2 = self.evaluate(x, ids)
+            lq = self.log_proposal(x, ids, centres, cids, st, sr, anch)
+            lw = LogWeights(lf1 + lf2 - lq)
+            rounds.append(
+                {"n": n, "ess": lw.ess, "log_normalizer": lw.log_normalizer, "sigma_t": st}
+            )
+            all_x.append(x), all_i.append(ids), all_f1.append(lf1), all_f2.append(lf2)
+            if np.any(np.isfinite(lw.values)):
+                good = (x, ids, lw, anch)
+        if good is None:
+            raise ValidationError(
+                "no collision-free pose matched a prototype on this view; check that the view "
+                "shows the object (with normals), that the object fits the gripper's stroke and "
+                "that the dictionary holds parts of a similar size, or raise proposals"
+            )
+        X, ID = np.concatenate(all_x), np.concatenate(all_i)
+        LF1, LF2 = np.concatenate(all_f1), np.concatenate(all_f2)
+        # all rounds as one deterministic mixture (AMIS-style reweighting of every particle)
+        lq = np.stack(
+            [
+                self.log_proposal(X, ID, c, ci, s_t, s_r, an) + math.log(c.shape[0] / X.shape[0])
+                for c, ci, s_t, s_r, an in all_c  # one term per round (a few)
+            ]
+        )
+        pooled = LogWeights(LF1 + LF2 - _logsumexp0(lq))
+        best_target = float(np.max(LF1 + LF2))
+        # diverse candidates first (a wider NMS pass), then re-centred and robustly re-ranked
+        top = _nms(X, LF1 + LF2, max(cfg.centre_top, 4 * int(k)), cfg.nms_distance, cfg.nms_angle)
+        Xc = self.centred(X[top])
+        lf1c, lf2c = self.evaluate(Xc, ID[top])
+        Xc, IDc = np.concatenate([Xc, X[top]]), np.concatenate([ID[top], ID[top]])
+        lf1c, lf2c = np.concatenate([lf1c, LF1[top]]), np.concatenate([lf2c, LF2[top]])
+        rank = lf1c + self.robust_log_f2(Xc, IDc, lf2c, rng)
+        if np.any(np.isfinite(rank)):
+            sel = _nms(Xc, rank, int(k), cfg.nms_distance, cfg.nms_angle)
+            X, ID, LF1, LF2 = Xc[sel], IDc[sel], lf1c[sel], lf2c[sel]
+            keep = np.arange(sel.shape[0])
+        else:
+            keep = _nms(X, LF1 + LF2, int(k), cfg.nms_distance, cfg.nms_angle)
+        elapsed = time.perf_counter() - t0
+        return GraspSet(
+            poses=X[keep],
+            scores=np.exp(LF1[keep] + LF2[keep]),
+            f1=np.exp(LF1[keep]),
+            f2=np.exp(LF2[keep]),
+            fractions=self.frame.fraction(X[keep][:, :3, 3]).reshape(-1),
+            prototypes=ID[keep],
+            ess=pooled.ess,
+            log_normalizer=pooled.log_normalizer,
+            width=self.gripper.stroke,
+            info={
+                "planner": "importance",
+                "best_f1f2": math.exp(best_target) if np.isfinite(best_target) else 0.0,
+                "proposals": int(proposals),
+                "rounds": rounds,
+                "seed": int(seed),
+                "plan_time": elapsed,
+                "setup_time": self.setup_time,
+                "config": asdict(cfg),
+            },
+        )
+
+
+def _as_pose_batch(points: FloatArray) -> FloatArray:
+    T = np.broadcast_to(np.eye(4), (points.shape[0], 4, 4)).copy()
+    T[:, :3, 3] = points
+    return T
+
+
+def _logsumexp0(a: FloatArray) -> FloatArray:
+    mx = a.max(axis=0)
+    safe = np.where(np.isfinite(mx), mx, 0.0)
+    with np.errstate(divide="ignore"):
+        return safe + np.log(np.exp(a - safe).sum(axis=0))
+
+
+def _split(n: int, parts: int) -> list[int]:
+    if parts <= 0:
+        return []
+    base = [n // parts] * parts
+    for i in range(n - sum(base)):
+        base[i] += 1
+    return base
+
+
+def _nms(
+    poses: FloatArray, score: FloatArray, k: int, distance: float, angle: float
+) -> NDArray[np.int64]:
+    """Greedy SE(3) non-maximum suppression: up to ``k`` indices, best first (finite scores only)."""
+    order = np.argsort(-score, kind="stable")
+    order = order[np.isfinite(score[order])]
+    cand = poses[order]
+    alive = np.ones(order.shape[0], dtype=bool)
+    flip = np.diag([-1.0, -1.0, 1.0])
+    keep: list[int] = []
+    while len(keep) < k and alive.any():  # one pass per kept grasp (k of them), vectorised
+        b = int(np.flatnonzero(alive)[0])
+        keep.append(int(order[b]))
+        Rb = cand[b, :3, :3]
+        rel = np.einsum("ji,mjk->mik", Rb, cand[:, :3, :3])
+        a = np.minimum(
+            rotation_angle(np.trace(rel, axis1=1, axis2=2)),
+            rotation_angle(np.einsum("mij,ji->m", rel, flip)),
+        )
+        d = np.linalg.norm(cand[:, :3, 3] - cand[b, :3, 3], axis=1)
+        alive &= ~((d < distance) & (a < angle))
+        alive[b] = False
+    return np.asarray(keep, dtype=np.int64)

@@ -1,0 +1,93 @@
+"""Prototype dictionary (eq. 6-7 parts, the CRP-style assignment, the Dirichlet usage posterior)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from gxprob.errors import CloudError, FileFormatError, ValidationError
+from gxprob.geometry.pointcloud import PointCloud
+from gxprob.models.prototypes import PrototypeDictionary, extract_part, part_region, similarity
+from tests.planning.conftest import box_view, cylinder_view, side_grasp
+
+
+@pytest.fixture(scope="module")
+def parts() -> list:
+    """Six parts: three from cylinders (radii 2.5-3.5 cm), three from box faces."""
+    out = []
+    for r, h in ((0.025, 0.06), (0.03, 0.08), (0.035, 0.07)):
+        out.append((extract_part(cylinder_view(r), side_grasp(h)), side_grasp(h)))
+    for s, h in (((0.05, 0.09, 0.15), 0.07), ((0.06, 0.1, 0.15), 0.08), ((0.05, 0.12, 0.14), 0.06)):
+        T = side_grasp(h)
+        out.append((extract_part(box_view(s), T), T))
+    return out
+
+
+def test_part_is_the_surface_in_the_hand_region_in_the_grasp_frame(cylinder) -> None:
+    T = side_grasp(0.08)
+    part = extract_part(cylinder, T, spacing=0.003)
+    lo, hi = part_region()
+    assert np.all(part.locations >= lo - 1e-9) and np.all(part.locations <= hi + 1e-9)
+    # the front of the cylinder (x = r in the world) is 3 cm ahead of the palm: z = -0.03 in the hand
+    assert part.locations[:, 2].min() == pytest.approx(-0.03, abs=0.002)
+
+
+def test_similarity_is_one_for_itself_and_separates_shapes(parts) -> None:
+    cyl, box = parts[1][0], parts[4][0]
+    assert similarity(cyl, cyl) == pytest.approx(1.0, abs=1e-3)
+    assert similarity(cyl, parts[0][0]) > similarity(cyl, box)
+
+
+def test_update_groups_parts_and_one_at_a_time_equals_batch(parts) -> None:
+    d = PrototypeDictionary(tau=0.5)
+    z = [d.update(p, g) for p, g in parts]
+    assert z[0] == 0 and len(d) >= 2 and len(d) < len(parts)
+    assert set(z[:3]).isdisjoint(z[3:])  # cylinders and boxes never share a prototype
+    batch = d.usage_from_assignments(z)
+    torch.testing.assert_close(d.get().concentration, batch.concentration)
+    assert d.n_parts == len(parts)
+    # merging two halves gives the same usage totals as teaching all
+    a = PrototypeDictionary.from_parts([p for p, _ in parts[:3]], [g for _, g in parts[:3]])
+    b = PrototypeDictionary.from_parts([p for p, _ in parts[3:]], [g for _, g in parts[3:]])
+    m = a.merge(b)
+    assert m.n_parts == len(parts) and len(m) == len(d)
+    assert sorted(m.counts.tolist()) == sorted(d.counts.tolist())
+    assert a.n_parts == 3  # merge is pure
+
+
+def test_pyro_model_runs_and_conditions(parts) -> None:
+    import pyro
+
+    d = PrototypeDictionary.from_parts([p for p, _ in parts], [g for _, g in parts])
+    tr = pyro.poutine.trace(d.model).get_trace(torch.zeros(3, dtype=torch.long))
+    assert tr.nodes["z"]["is_observed"] and tr.nodes["usage"]["value"].shape == (len(d),)
+
+
+def test_save_load_round_trip(tmp_path, parts) -> None:
+    d = PrototypeDictionary.from_parts([p for p, _ in parts], [g for _, g in parts])
+    d.save(tmp_path / "p")
+    e = PrototypeDictionary.load(tmp_path / "p")
+    assert len(e) == len(d) and e.counts.tolist() == d.counts.tolist()
+    np.testing.assert_array_equal(e.parts[0].locations, d.parts[0].locations)
+    np.testing.assert_array_equal(e.grasps, d.grasps)
+    assert PrototypeDictionary.from_dict(d.to_dict()).counts.tolist() == d.counts.tolist()
+    with pytest.raises(FileFormatError, match="make_prototypes"):
+        PrototypeDictionary.load(tmp_path / "missing")
+
+
+def test_builtin_dictionary_loads() -> None:
+    d = PrototypeDictionary.builtin()
+    assert len(d) >= 2 and d.n_parts >= len(d)
+
+
+def test_bad_input() -> None:
+    with pytest.raises(ValidationError, match="empty"):
+        PrototypeDictionary().get()
+    with pytest.raises(ValidationError, match="tau"):
+        PrototypeDictionary(tau=1.5)
+    far = side_grasp(0.08, x=0.5)
+    with pytest.raises(CloudError, match="between the fingers"):
+        extract_part(cylinder_view(), far)
+    with pytest.raises(CloudError, match="normals"):
+        extract_part(PointCloud(np.zeros((30, 3))), side_grasp(0.0))
