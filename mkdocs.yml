@@ -16,6 +16,8 @@ nav:
       - Task constraints: concepts/task-constraints.md
       - The knowledge base: concepts/knowledge-base.md
       - Grasp trials in simulation: concepts/simulation.md
+      - Gripper constraints and the planner: concepts/planning.md
+      - Decomposition by graspability: concepts/decomposition.md
   - Architecture: architecture.md
   - API reference:
       - Knowledge base: api/knowledge.md
@@ -24,6 +26,8 @@ nav:
       - Models: api/models.md
       - Distributions: api/distributions.md
       - Simulation: api/sim.md
+      - Planning: api/planning.md
+      - Decomposition: api/decomposition.md
   - Contributing: contributing.md
 markdown_extensions:
   - admonition
