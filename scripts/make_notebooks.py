@@ -1,6 +1,7 @@
 """Write the analysis notebooks of notebooks/ from the cell sources below (run after editing them).
 
-Each notebook reads ``GXPROB_SMALL`` (set by the test suite) to shrink its work.
+Each notebook reads ``GXPROB_SMALL`` (set by the test suite) to shrink its work. After running
+this script, run ``ruff format notebooks`` (``make test`` checks the notebooks' format).
 """
 
 from __future__ import annotations
@@ -191,6 +192,84 @@ NB05 = [
     ),
 ]
 
+NB03 = [
+    (
+        "md",
+        "# 03 · Prototypes and planning (paper 000, sec. IV-C, IV-D)\n\n"
+        "The built-in prototype dictionary, and plans for store, pour and shake on the cleaning-spray "
+        "cylinder: where they sit on the main axis, their f1, f2 and the importance sampler's ESS.",
+    ),
+    (
+        "code",
+        "import os\n"
+        "import matplotlib\n"
+        "matplotlib.use('Agg')\n"
+        "import matplotlib.pyplot as plt\n"
+        "import gxprob as gx\n"
+        "from gxprob.models.prototypes import PrototypeDictionary\n"
+        "SMALL = bool(os.environ.get('GXPROB_SMALL'))\n"
+        "dictionary = PrototypeDictionary.builtin()\n"
+        "print(dictionary)\n"
+        "kb = gx.KnowledgeBase.open(':memory:')\n"
+        "kb.load_pack('paper2014', scenario='fig5')\n"
+        "obj = 'cleaning spray cylinder'\n"
+        "plans = {}\n"
+        "for task in ('store', 'pour', 'shake'):\n"
+        "    plans[task] = kb.plan(obj, task, k=3, seed=0, proposals=512 if SMALL else 1024)\n"
+        "    p = plans[task]\n"
+        "    print(f'{task:6s} fraction {p.fractions[0]:.2f} (task mode within reach '\n"
+        "          f'{kb.infer_fraction(obj, task):.2f})  f1 {p.f1[0]:.3g}  f2 {p.f2[0]:.3g}  ESS {p.ess:.1f}')",
+    ),
+    ("md", "## Where the plans sit on the object"),
+    (
+        "code",
+        "view = kb.view(obj)\n"
+        "fig, ax = plt.subplots(figsize=(4, 5))\n"
+        "ax.scatter(view.points[:, 1], view.points[:, 2], s=1, c='0.7')\n"
+        "for task, p in plans.items():\n"
+        "    pos = p.poses[:, :3, 3]\n"
+        "    ax.scatter(pos[:, 1], pos[:, 2], label=task)\n"
+        "ax.set(xlabel='y (m)', ylabel='z (m)', aspect='equal')\n"
+        "ax.legend()\n"
+        "fig.savefig(os.devnull, format='png')",
+    ),
+]
+
+NB04 = [
+    (
+        "md",
+        "# 04 · Decomposition by graspability (paper 001, Fig. 2 and 8)\n\n"
+        "Two opposite Kinect views of a box, its supervoxels, contact pairs, grasp ellipses, regions and "
+        "the gripper pose, with the model trained in simulation and shipped in kb/decomposition.",
+    ),
+    (
+        "code",
+        "import math\n"
+        "import os\n"
+        "import matplotlib\n"
+        "matplotlib.use('Agg')\n"
+        "import gxprob as gx\n"
+        "from gxprob.geometry.synthetic import Primitive, primitive_view\n"
+        "from gxprob.planning.decomposition.plot import plot_decomposition, plot_stages\n"
+        "SMALL = bool(os.environ.get('GXPROB_SMALL'))\n"
+        "kb = gx.KnowledgeBase.open(':memory:')\n"
+        "box = Primitive('box', (0.05, 0.07, 0.12))\n"
+        "for azimuth in (0.0, math.pi):\n"
+        "    kb.observe(primitive_view(box, elevation=math.radians(20), azimuth=azimuth, seed=1), 'box')\n"
+        "result = kb.decompose('box')\n"
+        "print(result.reason or f'{len(result.regions)} regions')\n"
+        "for r in result.regions[:3]:\n"
+        "    print(f'cluster {r.cluster}: p(g|c) = {r.probability:.2f}, grasp at {r.grasp.position.round(3)}')",
+    ),
+    (
+        "code",
+        "fig = plot_decomposition(result, title='Fig. 2: regions and the grasp')\n"
+        "fig.savefig(os.devnull, format='png')\n"
+        "fig = plot_stages(result)\n"
+        "fig.savefig(os.devnull, format='png')",
+    ),
+]
+
 
 def write(name: str, cells: list[tuple[str, str]]) -> None:
     nb = nbformat.v4.new_notebook()
@@ -210,4 +289,6 @@ if __name__ == "__main__":
     HERE.mkdir(exist_ok=True)
     write("01_attributes_and_induction.ipynb", NB01)
     write("02_task_constraints.ipynb", NB02)
+    write("03_prototypes_and_planning.ipynb", NB03)
+    write("04_decomposition.ipynb", NB04)
     write("05_trials_and_robustness.ipynb", NB05)
