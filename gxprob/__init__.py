@@ -7,9 +7,9 @@ imported on first use, and open3d / pybullet only when a function needs them.
 
 from __future__ import annotations
 
-import importlib
 import logging
-from typing import Any
+
+from gxprob._lazy import lazy_exports
 
 __version__ = "0.1.0"
 
@@ -34,15 +34,4 @@ __all__ = sorted([*_EXPORTS, "__version__"])
 logging.getLogger(__name__).addHandler(logging.NullHandler())
 
 
-def __getattr__(name: str) -> Any:
-    module_name = _EXPORTS.get(name)
-    if module_name is None:
-        raise AttributeError(f"module 'gxprob' has no attribute {name!r}")
-    module = importlib.import_module(module_name)
-    value = module if module_name.endswith("." + name) else getattr(module, name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return __all__
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())

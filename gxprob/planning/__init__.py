@@ -3,8 +3,7 @@ decomposition of paper 001 (``gxprob.planning.decomposition``). Names load on fi
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from gxprob._lazy import lazy_exports
 
 _EXPORTS: dict[str, str] = {
     "Grasp": "gxprob.planning.grasp",
@@ -19,14 +18,4 @@ _EXPORTS: dict[str, str] = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str) -> Any:
-    module_name = _EXPORTS.get(name)
-    if module_name is None:
-        raise AttributeError(f"module 'gxprob.planning' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module_name), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return __all__
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())
