@@ -229,15 +229,19 @@ def session(
 @app.command()
 def demo(
     out: Annotated[Path, typer.Option(help="report folder")] = Path("gxprob-report"),
+    execute: Annotated[
+        bool, typer.Option(help="plan and execute Fig. 6's grasps in PyBullet")
+    ] = True,
+    seed: Annotated[int, typer.Option(help="seed of views, planner and trials")] = 0,
 ) -> None:
-    """Reproduce the 2014 paper's Fig. 3-6 and write a report (JSON and PNG figures)."""
+    """Reproduce the 2014 paper's Fig. 3-6, plan and execute its inferred grasps, write a report."""
     from rich.progress import Progress
 
     from gxprob import demo as demo_module
 
     with Progress(console=console, transient=True) as progress:
         progress.add_task("teaching the paper2014 pack and computing the figures", total=None)
-        report, folder = demo_module.run_demo(out)
+        report, folder = demo_module.run_demo(out, execute=execute, seed=seed)
     t3 = Table(title="Fig. 3: attributes from one view (gxprob | paper)")
     for col in ("object", "b/a", "c/a", "l_o/l_g", "roundness"):
         t3.add_column(col)
@@ -284,6 +288,16 @@ def demo(
             row["why_different"],
         )
     console.print(t6)
+    if report.executed:
+        tx = Table(title="Fig. 6, executed in PyBullet: plan with f1 * f2, run the task's trial")
+        for col in ("object", "task", "planned", "inferred", "paper", "trial"):
+            tx.add_column(col)
+        for row in report.executed:
+            planned = "-" if row["planned"] is None else f"{row['planned']:.2f}"
+            inferred = f"{row['inferred']:.2f}" if "inferred" in row else "-"
+            trial = "success" if row["success"] else f"failed ({row['stage']})"
+            tx.add_row(row["object"], row["task"], planned, inferred, f"{row['paper']:.2f}", trial)
+        console.print(tx)
     console.print(f"report written to [bold]{folder}[/] (report.json and PNG figures)")
 
 

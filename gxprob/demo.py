@@ -3,9 +3,10 @@
 :func:`run_demo` loads the shipped ``paper2014`` pack into fresh knowledge bases (one per figure's
 teaching), computes Fig. 3 (attributes from one view), Fig. 4 (induction for pour, before and after
 relabelling the potato), Fig. 5 (task-constraint modes) and Fig. 6 (inferred grasp fractions),
-each beside the paper's values, and writes a report folder: ``report.json`` with every number and
-PNG figures. Planning with f1 * f2 and executing the plans in PyBullet join it as the planner and
-simulation land (``docs/architecture.md``).
+each beside the paper's values, then, for every inferred entry of Fig. 6, builds the object in
+PyBullet, captures it with the simulated Kinect, plans with f1 * f2 and executes the top plan as a
+grasp trial with the task's motion. It writes a report folder: ``report.json`` with every number
+and PNG figures.
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from gxprob.errors import GxprobError
 
 __all__ = ["PAPER", "DemoReport", "run_demo"]
 
@@ -75,9 +78,16 @@ class DemoReport:
     fig4: dict[str, Any] = field(default_factory=dict)
     fig5: dict[str, Any] = field(default_factory=dict)
     fig6: list[dict[str, Any]] = field(default_factory=list)
+    executed: list[dict[str, Any]] = field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"fig3": self.fig3, "fig4": self.fig4, "fig5": self.fig5, "fig6": self.fig6}
+        return {
+            "fig3": self.fig3,
+            "fig4": self.fig4,
+            "fig5": self.fig5,
+            "fig6": self.fig6,
+            "executed": self.executed,
+        }
 
 
 def _kb(scenario: str):  # -> KnowledgeBase
@@ -144,6 +154,41 @@ def _fig6(report: DemoReport) -> None:
             )
 
 
+def _executed(report: DemoReport, seed: int = 0) -> None:
+    """Plan and execute, in simulation, every inferred (object, task) of Fig. 6."""
+    from gxprob import sim
+    from gxprob.knowledge.packs import read_pack
+
+    pack = read_pack("paper2014")
+    with _kb("fig6") as kb:
+        for (obj, task), paper in PAPER["fig6"].items():
+            shape = pack.object(obj).shape
+            spec = (
+                sim.ObjectSpec.box(shape["size"], name=obj)
+                if shape["kind"] == "box"
+                else sim.ObjectSpec.cylinder(shape["size"][0] / 2.0, shape["size"][1], name=obj)
+            )
+            row: dict[str, Any] = {"object": obj, "task": task, "paper": paper}
+            with sim.Scene(seed=seed, shelf=(task == "store")) as scene:
+                body = spec.add_to(scene)
+                seen = kb.observe(scene.camera.capture(body, seed=seed), f"{obj} (simulated view)")
+                try:
+                    plans = kb.plan(seen, task, k=3, seed=seed)
+                except GxprobError as exc:  # no feasible grasp: reported, not fatal
+                    row.update(planned=None, success=False, stage="no plan", reason=str(exc))
+                    report.executed.append(row)
+                    continue
+                result = scene.trial(plans[0], task=task, seed=seed)
+            row.update(
+                planned=float(plans.fractions[0]),
+                inferred=kb.infer_fraction(seen, task),
+                success=bool(result.success),
+                stage=result.stage,
+                ess=float(plans.ess),
+            )
+            report.executed.append(row)
+
+
 def _figures(report: DemoReport, out: Path) -> list[Path]:
     import matplotlib
 
@@ -188,8 +233,19 @@ def _figures(report: DemoReport, out: Path) -> list[Path]:
     return paths
 
 
-def run_demo(out: str | Path = "gxprob-report") -> tuple[DemoReport, Path]:
+def run_demo(
+    out: str | Path = "gxprob-report", *, execute: bool = True, seed: int = 0
+) -> tuple[DemoReport, Path]:
     """Compute every figure, write ``report.json`` and the PNG figures into ``out``.
+
+    Parameters
+    ----------
+    out : str or Path
+        Report folder (created).
+    execute : bool
+        Also plan and execute the inferred grasps of Fig. 6 in PyBullet.
+    seed : int
+        Seed of the simulated views, the planner and the trials.
 
     Returns
     -------
@@ -202,6 +258,9 @@ def run_demo(out: str | Path = "gxprob-report") -> tuple[DemoReport, Path]:
     for step in (_fig3, _fig4, _fig5, _fig6):
         log.info("demo: %s", step.__name__)
         step(report)
+    if execute:
+        log.info("demo: planning and executing the inferred grasps of Fig. 6")
+        _executed(report, seed=seed)
     _figures(report, out)
     (out / "report.json").write_text(json.dumps(report.to_dict(), indent=2, default=float))
     return report, out

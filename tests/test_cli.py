@@ -59,10 +59,17 @@ def test_demo_writes_the_report(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "Fig. 6" in text and "salt cylinder" in text
     report = json.loads((out / "report.json").read_text())
-    assert set(report) == {"fig3", "fig4", "fig5", "fig6"}
+    assert set(report) == {"fig3", "fig4", "fig5", "fig6", "executed"}
     assert report["fig4"]["elongation_relevance_after_relabel"] < 0.5
     assert (out / "fig5_task_constraints.png").stat().st_size > 1000
     assert all(abs(r["gxprob"] - r["paper"]) < 0.4 for r in report["fig6"])
+    # every inferred entry of Fig. 6 was planned and executed in PyBullet; the plans sit where the
+    # task constraint wants them (issue 4: within 0.05 of the clipped mode)
+    assert len(report["executed"]) == len(report["fig6"])
+    for row in report["executed"]:
+        assert row["stage"]
+        if row["planned"] is not None:
+            assert abs(row["planned"] - row["inferred"]) <= 0.05, row
 
 
 def test_export_then_import_gives_the_same_answers(tmp_path):
