@@ -28,18 +28,6 @@ logger = logging.getLogger(__name__)
 
 def read_cloud(path: str | os.PathLike[str], viewpoint: ArrayLike | None = None) -> PointCloud:
     """Read ``.ply``, ``.pcd``, ``.xyz`` or ``.npz``; see :meth:`PointCloud.from_file`."""
-    """Read a cloud from ``.ply``, ``.pcd``, ``.xyz`` (open3d) or ``.npz`` (:meth:`to_file`).
-
-    Normals are read when the file has them. The viewpoint comes from ``viewpoint`` if given,
-    else from the file when it records one (npz; PLY written by :meth:`to_file`; a PCD whose
-    VIEWPOINT is not the default ``0 0 0 1 0 0 0``). Rows with NaN or inf (organised PCDs mark
-    missing pixels so) are dropped.
-
-    Raises
-    ------
-    FileFormatError
-        Missing file, unknown extension, a truncated or malformed file, or no points in it.
-    """
     p = Path(path)
     ext = _check_extension(p)
     if not p.is_file():
@@ -79,16 +67,6 @@ def read_cloud(path: str | os.PathLike[str], viewpoint: ArrayLike | None = None)
 
 def write_cloud(cloud: PointCloud, path: str | os.PathLike[str], *, ascii: bool = False) -> Path:
     """Write ``.ply``, ``.pcd``, ``.xyz`` or ``.npz``; see :meth:`PointCloud.to_file`."""
-    """Write ``.ply`` / ``.pcd`` (points, normals, viewpoint), ``.xyz`` (points) or ``.npz``.
-
-    PLY and PCD are binary unless ``ascii``: ASCII PLY keeps 6 significant digits, PCD stores
-    float32 either way, NPZ float32 (like :meth:`to_bytes`). The file is written to a temporary
-    name and moved into place, so a failed write leaves no partial file.
-
-    Returns
-    -------
-    pathlib.Path
-    """
     p = Path(path)
     ext = _check_extension(p)
     if not p.parent.is_dir():
