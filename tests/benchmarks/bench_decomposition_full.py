@@ -42,6 +42,7 @@ def bench_decompose_full() -> list[dict[str, Any]]:
             "baseline_name": "front half (supervoxels + pairs + ellipses) on the same view",
             "baseline_value": front * 1e3,
             "target": TARGET,
+            "target_value": 300.0,
         },
         {
             "name": f"training pipeline ({len(model.info.get('objects', []))} objects, "

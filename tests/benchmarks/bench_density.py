@@ -84,6 +84,7 @@ def bench_density_log_prob() -> dict[str, Any]:
         "baseline_name": "dense (M, N) brute force",
         "baseline_value": N_DENSE / dense,
         "target": "~1e6 queries/s",
+        "target_value": 1e6,
         "higher_is_better": True,
     }
 

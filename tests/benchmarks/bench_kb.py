@@ -64,6 +64,7 @@ def bench_observe() -> list[dict[str, object]]:
                 "baseline_name": "open3d normals on the raw cloud",
                 "baseline_value": base * 1e3,
                 "target": "30 ms at 20k" if n == 20_000 else "",
+                "target_value": 30.0 if n == 20_000 else None,
             }
         )
     kb.close()
@@ -122,6 +123,7 @@ def bench_teach_and_affords() -> list[dict[str, object]]:
                 "baseline_name": "teach, 10 stored",
                 "baseline_value": teach[10] * 1e3,
                 "target": "5 ms; 10,000 / 10 <= 1.5" if n == 10_000 else "5 ms",
+                "met": teach[n] * 1e3 <= 5.0 and (n != 10_000 or teach[n] / teach[10] <= 1.5),
             }
         )
     for n in sizes:
@@ -133,6 +135,7 @@ def bench_teach_and_affords() -> list[dict[str, object]]:
                 "baseline_name": "affords, 10 stored",
                 "baseline_value": affords[10] * 1e3,
                 "target": "5 ms",
+                "target_value": 5.0,
             }
         )
     return rows

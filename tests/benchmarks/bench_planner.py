@@ -67,6 +67,7 @@ def bench_plan_20k() -> dict[str, Any]:
         "baseline_name": None,
         "baseline_value": None,
         "target": "<= 150 ms on 2 cores",
+        "target_value": 150.0,
     }
 
 
@@ -105,6 +106,7 @@ def bench_plan_vs_monte_carlo() -> list[dict[str, Any]]:
             "baseline_name": "plain Monte Carlo (paper eq. 11)",
             "baseline_value": 1.0,
             "target": "> 1",
+            "met": statistics.median(ratios) > 1.0,
             "higher_is_better": True,
         },
         {
@@ -114,6 +116,7 @@ def bench_plan_vs_monte_carlo() -> list[dict[str, Any]]:
             "baseline_name": "plain Monte Carlo (paper eq. 11)",
             "baseline_value": 1.0,
             "target": "> 1 (capped at 32k proposals)",
+            "met": statistics.median(time_ratios) > 1.0,
             "higher_is_better": True,
         },
     ]

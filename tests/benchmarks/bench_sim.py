@@ -61,6 +61,7 @@ def bench_trial_rate() -> dict[str, Any]:
         "baseline_name": "reloading the world per trial",
         "baseline_value": n / t_reload,
         "target": "80 trials/s on one core",
+        "target_value": 80.0,
         "higher_is_better": True,
     }
 
@@ -105,6 +106,7 @@ def _campaign(backend: str) -> dict[str, Any]:
         "baseline_name": "1 worker",
         "baseline_value": rates[1],
         "target": f"speed-up >= 1.7x, start-up included (2 busy loops get {machine:.2f}x now)",
+        "met": rates[2] / rates[1] >= 1.7,
         "higher_is_better": True,
     }
 
@@ -145,6 +147,7 @@ def _frame(width: int, height: int, target_ms: float) -> dict[str, Any]:
         "baseline_name": "same with the Kinect noise model",
         "baseline_value": 1000.0 * t_noisy,
         "target": f"<= {target_ms:g} ms",
+        "target_value": float(target_ms),
     }
 
 
