@@ -27,6 +27,7 @@ _EXPORTS: dict[str, str] = {
     "run_trials": "gxprob.sim.campaign",
     "sweep": "gxprob.sim.robustness",
     "sweep_jobs": "gxprob.sim.robustness",
+    "ycb_object": "gxprob.sim.ycb",
 }
 
 __all__ = sorted(_EXPORTS)

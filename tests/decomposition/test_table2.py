@@ -29,10 +29,10 @@ from gxprob.planning.decomposition.training import (
     DecompositionModel,
     capture_views,
     holdout_primitives,
-    ycb_object,
 )
 from gxprob.sim.config import GraspNoise
 from gxprob.sim.jobs import SceneSpec
+from gxprob.sim.ycb import ycb_object
 
 from ..conftest import YCB
 

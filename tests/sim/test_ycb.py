@@ -44,3 +44,20 @@ def test_a_ycb_scan_loaded_as_a_mesh_is_decomposed_and_graspable(ycb_dir, tmp_pa
     assert (
         sum(r.success for r in results) >= 4
     )  # 5 seeded trials; the 40-trial rate is tested above
+
+
+def test_ycb_folders_without_a_visual_mesh_load_with_their_collision_mesh(ycb_dir):
+    from gxprob import sim
+    from gxprob.sim.ycb import ycb_object
+
+    missing = [
+        p.parent.name
+        for p in sorted(ycb_dir.glob("*/model.urdf"))
+        if not any(p.parent.glob("textured*.obj"))
+    ]
+    assert "YcbChipsCan" in missing  # the README's list: six folders have no visual mesh
+    with sim.Scene(seed=0) as scene:
+        for name in missing:
+            body = ycb_object(ycb_dir, name).add_to(scene)
+            lo, hi = scene.aabb(body)
+            assert np.all(hi - lo > 0.01), name  # a real, solid body

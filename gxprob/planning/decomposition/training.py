@@ -65,6 +65,7 @@ from gxprob.planning.decomposition.pose import GRAVITY, grasp_width
 from gxprob.planning.decomposition.regions import assign_clusters
 from gxprob.planning.decomposition.robustness import area_difference, learn_threshold
 from gxprob.planning.grasp import Grasp
+from gxprob.sim.ycb import ycb_object
 
 __all__ = [
     "TEST_YCB",
@@ -77,7 +78,6 @@ __all__ = [
     "holdout_primitives",
     "train",
     "training_objects",
-    "ycb_object",
     "youden_threshold",
 ]
 
@@ -292,35 +292,6 @@ def training_objects(ycb_dir: str | Path | None = None, seed: int = 0) -> list[A
             if (Path(ycb_dir) / name / "model.urdf").is_file():
                 out.append(ycb_object(ycb_dir, name, _yaw(float(rng.uniform(0, 2 * math.pi)))))
     return out
-
-
-def ycb_object(ycb_dir: str | Path, name: str, orientation: ArrayLike | None = None) -> Any:
-    """The :class:`~gxprob.sim.jobs.ObjectSpec` of a YCB object of ``ycb_dir``.
-
-    Six of the sixteen folders have no visual mesh, so PyBullet cannot load their ``model.urdf``;
-    for those a copy of the URDF that renders the collision mesh (as the folder's README advises)
-    is written to ``<gxprob cache>/ycb`` and loaded instead.
-    """
-    import re
-
-    from gxprob.sim.jobs import ObjectSpec
-    from gxprob.sim.mesh import cache_dir
-
-    folder = Path(ycb_dir) / name
-    urdf = folder / "model.urdf"
-    if not urdf.is_file():
-        raise FileFormatError(f"no YCB object {name!r} in {ycb_dir} (missing {urdf})")
-    text = urdf.read_text()
-    meshes = re.findall(r'filename="([^"]+)"', text)
-    if not all((folder / m).is_file() for m in meshes):
-        collision = str((folder / "collision_vhacd.obj").resolve())
-        text = re.sub(r'filename="[^"]+"', f'filename="{collision}"', text)
-        out = cache_dir() / "ycb" / f"{name}.urdf"
-        out.parent.mkdir(parents=True, exist_ok=True)
-        if not out.is_file() or out.read_text() != text:
-            out.write_text(text)
-        urdf = out
-    return ObjectSpec.urdf(str(urdf), orientation=orientation, name=name)
 
 
 def holdout_primitives(seed: int = 1) -> list[Any]:
