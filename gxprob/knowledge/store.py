@@ -158,11 +158,7 @@ class Store:
             if self.path is not None:
                 # WAL is a property of the file: set only once the file is known to be ours, so
                 # that a foreign database handed to open() is not rewritten.
-                raw = self.engine.raw_connection()
-                try:
-                    raw.driver_connection.execute(_SQLITE_WAL)
-                finally:
-                    raw.close()
+                self._enable_wal()
         except KnowledgeBaseError:
             self.engine.dispose()
             raise
@@ -189,6 +185,32 @@ class Store:
         return f"Store({self.url!r})"
 
     # -- engine -----------------------------------------------------------------------------------
+    def _enable_wal(self) -> None:
+        """Switch the file to WAL once. Changing the journal mode needs the file to itself, which
+        the busy timeout does not wait for: while another handle opens, upgrades or writes it,
+        retry until :data:`BUSY_TIMEOUT_S`."""
+        import sqlite3
+
+        deadline = time.monotonic() + BUSY_TIMEOUT_S
+        raw = self.engine.raw_connection()
+        try:
+            con = raw.driver_connection
+            while True:
+                try:
+                    mode = con.execute("PRAGMA journal_mode").fetchone()[0]
+                    if str(mode).lower() != "wal":
+                        con.execute(_SQLITE_WAL)
+                    return
+                except sqlite3.OperationalError as exc:
+                    if "locked" not in str(exc) or time.monotonic() > deadline:
+                        raise KnowledgeBaseError(
+                            f"{self.url} could not be switched to WAL mode ({exc}); another "
+                            "process holds it: retry, or check for a hung process"
+                        ) from exc
+                    time.sleep(0.05)
+        finally:
+            raw.close()
+
     def _make_engine(self) -> Engine:
         if self.is_sqlite:
             kwargs: dict[str, Any] = {"connect_args": {"check_same_thread": False}}
