@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gxprob import _lazy
+from gxprob._validate import positive_number
 from gxprob.errors import CloudError, ValidationError
 from gxprob.geometry.pointcloud import PointCloud
 
@@ -28,14 +29,6 @@ Seed = int | np.random.Generator | None
 logger = logging.getLogger(__name__)
 
 _UP = np.array([0.0, 0.0, 1.0])
-
-
-def _positive(value: float, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.floating):
-        raise ValidationError(f"{name} must be a positive number, got {value!r}")
-    if not (np.isfinite(value) and value > 0.0):
-        raise ValidationError(f"{name} must be a positive number, got {value!r}")
-    return float(value)
 
 
 def _count(value: int, name: str, low: int) -> int:
@@ -139,12 +132,12 @@ def remove_plane(
         Empty cloud, fewer than ``ransac_n`` points, or no plane with ``min_inliers`` points.
     """
     _check_cloud(cloud, "remove_plane")
-    distance = _positive(distance, "distance")
+    distance = positive_number(distance, "distance")
     ransac_n = _count(ransac_n, "ransac_n", 3)
     iterations = _count(iterations, "iterations", 1)
     min_inliers = _count(min_inliers, "min_inliers", 1)
     pts = cloud.points
-    fit = pts if voxel is None else _voxel_index(pts, _positive(voxel, "voxel"))[0]
+    fit = pts if voxel is None else _voxel_index(pts, positive_number(voxel, "voxel"))[0]
     if len(fit) < ransac_n:
         raise CloudError(
             f"remove_plane needs at least {ransac_n} points (after the {voxel} m voxel grid), "
@@ -214,13 +207,13 @@ def cluster(
         Empty cloud.
     """
     _check_cloud(cloud, "cluster")
-    eps = _positive(eps, "eps")
+    eps = positive_number(eps, "eps")
     min_points = _count(min_points, "min_points", 1)
     pts = cloud.points
     if voxel is None:
         centres, inverse = pts, np.arange(len(pts))
     else:
-        voxel = _positive(voxel, "voxel")
+        voxel = positive_number(voxel, "voxel")
         if eps <= voxel:
             raise ValidationError(f"eps ({eps}) must exceed voxel ({voxel}); neighbours never meet")
         centres, inverse = _voxel_index(pts, voxel)

@@ -40,6 +40,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from gxprob._validate import positive_number
 from gxprob.errors import ValidationError
 from gxprob.geometry.pointcloud import PointCloud
 
@@ -114,15 +115,6 @@ class Supervoxels:
         indptr = np.zeros(k + 1, dtype=np.int64)
         np.cumsum(np.bincount(src, minlength=k), out=indptr[1:])
         return indptr, dst[order].astype(np.int64)
-
-
-def _positive(value: object, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-        raise ValidationError(f"{name} must be a positive number, got {value!r}")
-    x = float(value)
-    if not (math.isfinite(x) and x > 0.0):
-        raise ValidationError(f"{name} must be a positive number, got {value!r}")
-    return x
 
 
 def _empty(cloud: PointCloud, voxel_size: float, seed_size: float, reason: str) -> Supervoxels:
@@ -283,10 +275,10 @@ def supervoxels(
     """
     if not isinstance(cloud, PointCloud):
         raise ValidationError(f"supervoxels takes a PointCloud, got {type(cloud).__name__}")
-    voxel_size = _positive(voxel_size, "voxel_size (m)")
-    seed_size = _positive(seed_size, "seed_size (m)")
-    ws = _positive(spatial_importance, "spatial_importance")
-    wn = _positive(normal_importance, "normal_importance")
+    voxel_size = positive_number(voxel_size, "voxel_size (m)")
+    seed_size = positive_number(seed_size, "seed_size (m)")
+    ws = positive_number(spatial_importance, "spatial_importance")
+    wn = positive_number(normal_importance, "normal_importance")
     if seed_size < 2.0 * voxel_size:
         raise ValidationError(
             f"seed_size ({seed_size} m) must be at least twice voxel_size ({voxel_size} m): a "
@@ -301,7 +293,9 @@ def supervoxels(
             f"refine_iterations must be an integer >= 0, got {refine_iterations!r}"
         )
     radius = (
-        3.0 * voxel_size if normal_radius is None else _positive(normal_radius, "normal_radius")
+        3.0 * voxel_size
+        if normal_radius is None
+        else positive_number(normal_radius, "normal_radius")
     )
     if len(cloud) < _MIN_NORMAL_POINTS:
         return _empty(

@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import stats
 
+from gxprob._validate import positive_number
 from gxprob.errors import ShapeError, ValidationError
 from gxprob.models.base import FloatArray, StreamingPosterior
 
@@ -37,15 +38,6 @@ IntArray = NDArray[np.int64]
 
 DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
 """The movement directions ``m_i`` (the order of :mod:`gxprob.planning.decomposition.robustness`)."""
-
-
-def _positive(value: object, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-        raise ValidationError(f"{name} must be a positive number, got {value!r}")
-    x = float(value)
-    if not (np.isfinite(x) and x > 0.0):
-        raise ValidationError(f"{name} must be a positive number, got {value!r}")
-    return x
 
 
 class EllipseRobustness(StreamingPosterior):
@@ -73,8 +65,8 @@ class EllipseRobustness(StreamingPosterior):
         if n_clusters < 1:
             raise ValidationError(f"n_clusters must be a positive integer, got {n_clusters!r}")
         self.n_clusters = int(n_clusters)
-        self.alpha0 = _positive(alpha0, "alpha0")
-        self.beta0 = _positive(beta0, "beta0")
+        self.alpha0 = positive_number(alpha0, "alpha0")
+        self.beta0 = positive_number(beta0, "beta0")
         self._success = np.zeros((self.n_clusters, len(DIRECTIONS)), dtype=np.int64)
         self._failure = np.zeros((self.n_clusters, len(DIRECTIONS)), dtype=np.int64)
 
