@@ -234,9 +234,9 @@ class Planner:
         self.setup_time = time.perf_counter() - t0
 
     # -- target -----------------------------------------------------------------------------------
-    def screen(self, poses: FloatArray) -> FloatArray:
-        """The cheap factors of the target, ``(M,)``: ``log f1`` (``-inf`` outside the admissible
-        range), ``-inf`` where the approach is out of view or the hand box corners meet the plane."""
+    def _cheap(self, poses: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """``(log f1, ok)`` ``(M,)`` each: ``log f1`` is ``-inf`` outside the admissible range;
+        ``ok`` also drops approaches out of view and hands whose box corners meet the plane."""
         lf1 = log_f1(self.frame, self.constraint, poses)
         if self.constraint is not None:
             y = self.frame.fraction(poses[:, :3, 3])
@@ -248,8 +248,14 @@ class Planner:
             sight /= np.linalg.norm(sight, axis=1, keepdims=True)
             cos = math.cos(self.config.max_view_angle)
             ok &= np.einsum("mi,mi->m", sight, poses[:, :3, 2]) > cos
-        if np.any(ok):
+        if np.any(ok):  # the plane alone: 24 box corners per pose, cheaper than f2
             ok[ok] = collision_free(poses[ok], np.zeros((0, 3)), self.plane_z, self.gripper)
+        return lf1, ok
+
+    def screen(self, poses: FloatArray) -> FloatArray:
+        """The cheap factors of the target, ``(M,)``: ``log f1`` (``-inf`` outside the admissible
+        range), ``-inf`` where the approach is out of view or the hand box corners meet the plane."""
+        lf1, ok = self._cheap(poses)
         return np.where(ok, lf1, -np.inf)
 
     def screened_centres(
@@ -269,21 +275,7 @@ class Planner:
 
     def evaluate(self, poses: FloatArray, ids: NDArray[np.int64]) -> tuple[FloatArray, FloatArray]:
         """``(log f1, log f2)`` ``(M,)`` each; ``log f2 = -inf`` where the hand collides."""
-        lf1 = log_f1(self.frame, self.constraint, poses)
-        if self.constraint is not None:
-            y = self.frame.fraction(poses[:, :3, 3])
-            lf1 = np.where((y >= self.admissible[0]) & (y <= self.admissible[1]), lf1, -np.inf)
-        ok = np.isfinite(lf1)
-        vp = self.cloud.viewpoint
-        if self.config.max_view_angle is not None and vp is not None:
-            sight = poses[:, :3, 3] - vp
-            sight /= np.linalg.norm(sight, axis=1, keepdims=True)
-            ok &= np.einsum("mi,mi->m", sight, poses[:, :3, 2]) > math.cos(
-                self.config.max_view_angle
-            )
-        empty = np.zeros((0, 3))
-        if np.any(ok):  # the plane alone first: 24 box corners per pose, cheaper than f2
-            ok[ok] = collision_free(poses[ok], empty, self.plane_z, self.gripper)
+        lf1, ok = self._cheap(poses)
         lf2 = np.full(poses.shape[0], -np.inf)
         if np.any(ok):
             lf2[ok] = self.f2(poses[ok], ids[ok])
