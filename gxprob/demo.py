@@ -162,12 +162,7 @@ def _executed(report: DemoReport, seed: int = 0) -> None:
     pack = read_pack("paper2014")
     with _kb("fig6") as kb:
         for (obj, task), paper in PAPER["fig6"].items():
-            shape = pack.object(obj).shape
-            spec = (
-                sim.ObjectSpec.box(shape["size"], name=obj)
-                if shape["kind"] == "box"
-                else sim.ObjectSpec.cylinder(shape["size"][0] / 2.0, shape["size"][1], name=obj)
-            )
+            spec = sim.ObjectSpec.from_shape(pack.object(obj).shape, name=obj)
             row: dict[str, Any] = {"object": obj, "task": task, "paper": paper}
             with sim.Scene(seed=seed, shelf=(task == "store")) as scene:
                 body = spec.add_to(scene)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 from collections import OrderedDict
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -67,6 +68,20 @@ class ObjectSpec:
     def cylinder(cls, radius: float, height: float, **kw: Any) -> ObjectSpec:
         """A cylinder of ``radius`` and ``height`` (m)."""
         return cls("cylinder", size=(float(radius), float(height)), **_normalise(kw))
+
+    @classmethod
+    def from_shape(cls, shape: Mapping[str, Any], **kw: Any) -> ObjectSpec:
+        """A primitive from a pack's shape description: ``{"kind": "box", "size": [x, y, z]}`` or
+        ``{"kind": "cylinder", "size": [diameter, height]}`` (m), as ``kb/paper2014`` stores it."""
+        kind, size = shape.get("kind"), shape.get("size")
+        if kind == "box":
+            return cls.box(size, **kw)
+        if kind == "cylinder" and isinstance(size, list | tuple) and len(size) == 2:
+            return cls.cylinder(float(size[0]) / 2.0, float(size[1]), **kw)
+        raise ValidationError(
+            f"a shape is {{'kind': 'box', 'size': [x, y, z]}} or {{'kind': 'cylinder', 'size': "
+            f"[diameter, height]}} in metres, got {dict(shape)!r}"
+        )
 
     @classmethod
     def mesh(cls, path: str, scale: float = 1.0, **kw: Any) -> ObjectSpec:

@@ -45,10 +45,9 @@ def run_pair(kb, name: str, shape: dict | None, task: str) -> tuple[bool, float,
     with sim.Scene(seed=1, shelf=(task == "store")) as scene:
         if shape is None:
             body = scene.add_urdf(require_ycb() / name / "model.urdf")
-        elif shape["kind"] == "box":
-            body = scene.add_box(shape["size"], orientation=[0, 0, math.sin(0.2), math.cos(0.2)])
-        else:
-            body = scene.add_cylinder(shape["size"][0] / 2, shape["size"][1])
+        else:  # boxes turned 0.4 rad about z, so that two faces show
+            yaw = [0, 0, math.sin(0.2), math.cos(0.2)] if shape["kind"] == "box" else None
+            body = sim.ObjectSpec.from_shape(shape, orientation=yaw).add_to(scene)
         obj = kb.observe(scene.camera.capture(body), name=f"sim {name} {task}")
         gs = plan(kb, obj, task, k=3, seed=0)
         mode = kb.task_constraint(task).mode(obj.admissible_fractions(kb.gripper))

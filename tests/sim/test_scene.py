@@ -182,3 +182,13 @@ def test_urdf_mass_and_friction_come_from_the_file_unless_given(ycb_dir):
         )  # the URDF's <mass>, <lateral_friction>
         assert (info_b[0], info_b[1]) == pytest.approx((1.2, 0.3))
         assert sorted(scene.objects) == ["YcbTomatoSoupCan", "YcbTomatoSoupCan1"]
+
+
+def test_object_spec_from_a_pack_shape():
+    from gxprob.errors import ValidationError
+    from gxprob.sim.jobs import ObjectSpec
+
+    assert ObjectSpec.from_shape({"kind": "cylinder", "size": [0.07, 0.19]}).size == (0.035, 0.19)
+    assert ObjectSpec.from_shape({"kind": "box", "size": [0.05, 0.1, 0.2]}).size == (0.05, 0.1, 0.2)
+    with pytest.raises(ValidationError, match="diameter, height"):
+        ObjectSpec.from_shape({"kind": "cone", "size": [0.1]})
