@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike
 
 from gxprob import attributes as attribute_registry
 from gxprob.attributes.shape import measure
-from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
+from gxprob.constants import DEFAULT_GRIPPER, GripperSpec, tol
 from gxprob.errors import (
     CloudError,
     GxprobError,
@@ -269,7 +269,7 @@ class KnowledgeBase:
                 )
             cloud = clusters[0]
         view = cloud.voxel_down_sample(VIEW_VOXEL)
-        view.require(attribute_registry_min_points(), "observing an object")
+        view.require(tol.min_frame_points, "observing an object")
         if not view.has_normals:
             if view.viewpoint is None:
                 raise CloudError(
@@ -669,13 +669,6 @@ class KnowledgeBase:
         from gxprob.knowledge.packs import load_pack
 
         return load_pack(self, name, scenario=scenario)
-
-
-def attribute_registry_min_points() -> int:
-    """Fewest points a voxelised view must keep for its frame and attributes."""
-    from gxprob.constants import tol
-
-    return tol.min_frame_points
 
 
 class _Reading:
