@@ -566,20 +566,22 @@ class KnowledgeBase:
     def view(self, obj: ObjectRecord | str | int, index: int = -1) -> PointCloud:
         """A stored (voxelised) view of an object; ``index`` counts views in observation order."""
         self._check_open()
+        if isinstance(index, bool) or not isinstance(index, int | np.integer):
+            raise ValidationError(f"a view index is an integer, got {index!r}")
         with self._reading() as state:
             oid = self._object_id(state, obj)
-        with self._store.read() as conn:
-            blobs = conn.execute(
+            n_views = state.objects[oid].n_views
+        position = int(index) + n_views if index < 0 else int(index)
+        if not 0 <= position < n_views:
+            raise ValidationError(f"object has {n_views} views; index {index} is out of range")
+        with self._store.read() as conn:  # only the one blob asked for
+            blob = conn.execute(
                 sa.select(schema.views.c.cloud)
                 .where(schema.views.c.object_id == oid)
                 .order_by(schema.views.c.id)
-            ).all()
-        try:
-            blob = blobs[index][0]
-        except IndexError:
-            raise ValidationError(
-                f"object has {len(blobs)} views; index {index} is out of range"
-            ) from None
+                .offset(position)
+                .limit(1)
+            ).scalar_one()
         return PointCloud.from_bytes(blob)
 
     def history(self, *, kind: str | None = None, limit: int | None = None) -> list[Event]:

@@ -279,3 +279,19 @@ def test_a_record_from_another_knowledge_base_does_not_alias_an_object(kb, can):
         assert foreign.id == kb.object("can").id  # same id, different object
         with pytest.raises(UnknownObjectError):
             kb.affords(foreign, "pour")
+
+
+def test_views_are_indexed_in_observation_order(views):
+    with gx.KnowledgeBase.open() as kb:
+        first = views("cylinder", (0.066, 0.12), 10.0, seed=1)
+        second = views("box", (0.06, 0.15, 0.2), 25.0)
+        kb.observe(first, "thing")
+        kb.observe(second, "thing")
+        assert len(kb.view("thing", 0)) != len(kb.view("thing", 1))
+        assert np.array_equal(kb.view("thing", -1).points, kb.view("thing", 1).points)
+        assert np.array_equal(kb.view("thing", -2).points, kb.view("thing", 0).points)
+        for bad in (2, -3):
+            with pytest.raises(ValidationError, match="2 views"):
+                kb.view("thing", bad)
+        with pytest.raises(ValidationError, match="integer"):
+            kb.view("thing", 0.5)
