@@ -1,7 +1,9 @@
 """The ``gxprob`` command (typer + rich): teach and query a knowledge base from the shell.
 
 ``main(argv)`` runs it in-process (the tests call it so); every command takes the knowledge base
-as ``--kb PATH`` (a SQLite file, created when missing, or a SQLAlchemy URL).
+as ``--kb PATH`` (a SQLite file, created when missing, or a SQLAlchemy URL). A gxprob error ends a
+command with one red line and exit code 2 (:func:`gxprob.cli_common.guarded`). The planning
+commands (``plan``, ``decompose``, ``trials``) live in :mod:`gxprob.cli_planning`.
 """
 
 from __future__ import annotations
@@ -10,9 +12,12 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
+from gxprob import cli_planning
+from gxprob.cli_common import EXIT_ERROR, KbOption, console, guarded, print_error
+from gxprob.cli_common import open_kb as _open
 from gxprob.errors import GxprobError, ValidationError
 
 __all__ = ["app", "main"]
@@ -22,20 +27,10 @@ app = typer.Typer(
 )
 kb_app = typer.Typer(no_args_is_help=True, help="inspect, export and import knowledge bases")
 app.add_typer(kb_app, name="kb")
-console = Console()
-
-KbOption = Annotated[
-    str, typer.Option("--kb", help="knowledge base: a SQLite file or a SQLAlchemy URL")
-]
-
-
-def _open(kb: str):  # -> KnowledgeBase, imported lazily to keep --help fast
-    from gxprob.knowledge.base import KnowledgeBase
-
-    return KnowledgeBase.open(kb)
 
 
 @kb_app.command("info")
+@guarded
 def info(kb: KbOption = "gxprob.sqlite") -> None:
     """Objects, tasks and demonstrations held by a knowledge base."""
     with _open(kb) as base:
@@ -58,6 +53,7 @@ def info(kb: KbOption = "gxprob.sqlite") -> None:
 
 
 @kb_app.command("export")
+@guarded
 def export(
     folder: Annotated[Path, typer.Argument(help="a new folder for the pack")],
     kb: KbOption = "gxprob.sqlite",
@@ -71,6 +67,7 @@ def export(
 
 
 @kb_app.command("import")
+@guarded
 def import_(
     folder: Annotated[Path, typer.Argument(help="a pack folder (from kb export, or any pack)")],
     kb: KbOption = "gxprob.sqlite",
@@ -82,24 +79,74 @@ def import_(
 
 
 @app.command()
+@guarded
 def observe(
-    cloud: Annotated[Path, typer.Argument(help="a .ply, .pcd, .xyz or .npz cloud")],
-    name: Annotated[str, typer.Argument(help="the object's name")],
+    source: Annotated[
+        list[str],
+        typer.Argument(
+            metavar="[CLOUD] NAME",
+            help="a .ply, .pcd, .xyz or .npz cloud and the object's name; only the name with "
+            "--sim or --ycb",
+        ),
+    ],
     kb: KbOption = "gxprob.sqlite",
     segment: Annotated[
         bool, typer.Option(help="remove the table plane, keep the largest cluster")
     ] = False,
+    sim: Annotated[
+        str | None,
+        typer.Option(
+            help="observe a simulated primitive: box:XxYxZ or cylinder:DIAMETERxHEIGHT (m)"
+        ),
+    ] = None,
+    ycb: Annotated[
+        str | None, typer.Option(help="observe a simulated YCB object (mustard_bottle, ...)")
+    ] = None,
+    ycb_dir: Annotated[
+        Path | None, typer.Option(help="folder of the YCB objects", envvar="GXPROB_YCB")
+    ] = None,
+    azimuth: Annotated[
+        float, typer.Option(help="simulated camera azimuth about the object (deg)")
+    ] = 0.0,
+    seed: Annotated[int, typer.Option(help="seed of the simulated depth noise")] = 0,
 ) -> None:
-    """Add a view of an object."""
-    from gxprob.geometry.pointcloud import PointCloud
+    """Add a view of an object: a cloud file, or a simulated Kinect view of a simulated object.
 
+    A simulated object is remembered, so `gxprob plan NAME --execute` can run trials on it.
+    """
+    simulated = (sim is not None) + (ycb is not None)
+    if simulated > 1:
+        raise ValidationError("give --sim or --ycb, not both")
+    if simulated and segment:
+        raise ValidationError("--segment applies to cloud files; a simulated view is the object's")
+    wanted = 1 if simulated else 2
+    if len(source) != wanted:
+        usage = (
+            "observe NAME --sim box:0.06x0.06x0.12 | --ycb NAME"
+            if simulated
+            else "observe CLOUD NAME"
+        )
+        raise ValidationError(f"expected {wanted} argument(s), got {len(source)}; usage: {usage}")
     with _open(kb) as base:
-        record = base.observe(PointCloud.from_file(cloud), name, segment=segment)
+        if simulated:
+            from gxprob import cli_sim
+
+            spec = cli_sim.parse_shape(sim) if sim is not None else cli_sim.ycb_spec(ycb, ycb_dir)
+            record = cli_sim.observe_simulated(base, spec, source[0], seed=seed, azimuth=azimuth)
+        else:
+            from gxprob.geometry.pointcloud import PointCloud
+
+            cloud = PointCloud.from_file(Path(source[0]))
+            record = base.observe(cloud, source[1], segment=segment)
         values = {k: [round(float(x), 3) for x in v] for k, v in record.attributes.items()}
-        console.print(f"[bold]{record.name}[/] (id {record.id}, {record.n_views} views): {values}")
+        console.print(
+            f"[bold]{escape(record.name)}[/] (id {record.id}, {record.n_views} views): "
+            f"{escape(str(values))}"
+        )
 
 
 @app.command()
+@guarded
 def teach(
     task: Annotated[str, typer.Argument(help="task name")],
     obj: Annotated[str, typer.Argument(metavar="OBJECT", help="object name")],
@@ -124,6 +171,7 @@ def teach(
 
 
 @app.command()
+@guarded
 def affords(
     obj: Annotated[str, typer.Argument(metavar="OBJECT")],
     task: Annotated[str, typer.Argument()],
@@ -151,6 +199,7 @@ def affords(
 
 
 @app.command()
+@guarded
 def fraction(
     obj: Annotated[str, typer.Argument(metavar="OBJECT")],
     task: Annotated[str, typer.Argument()],
@@ -163,6 +212,7 @@ def fraction(
 
 
 @app.command("load-pack")
+@guarded
 def load_pack(
     name: Annotated[str, typer.Argument(help="a shipped pack (paper2014) or a pack folder")],
     kb: KbOption = "gxprob.sqlite",
@@ -185,6 +235,7 @@ def _print_step(step) -> None:
 
 
 @app.command()
+@guarded
 def session(
     kb: KbOption = "gxprob.sqlite",
     script: Annotated[
@@ -223,10 +274,11 @@ def session(
                 for step in runner.run([text]):
                     _print_step(step)
             except GxprobError as exc:  # a bad command does not end an interactive session
-                console.print(f"[red]error:[/] {exc}")
+                print_error(exc)
 
 
 @app.command()
+@guarded
 def demo(
     out: Annotated[Path, typer.Option(help="report folder")] = Path("gxprob-report"),
     execute: Annotated[
@@ -301,13 +353,18 @@ def demo(
     console.print(f"report written to [bold]{folder}[/] (report.json and PNG figures)")
 
 
+app.command("plan")(guarded(cli_planning.plan))
+app.command("decompose")(guarded(cli_planning.decompose))
+app.command("trials")(guarded(cli_planning.trials))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit code (2 with a message for gxprob errors)."""
     try:
-        app(args=argv, standalone_mode=False)
-    except GxprobError as exc:
-        console.print(f"[red]error:[/] {exc}")
-        return 2
+        code = app(args=argv, standalone_mode=False)
+    except GxprobError as exc:  # raised outside a command (guarded handles the commands' own)
+        print_error(exc)
+        return EXIT_ERROR
     except typer.Exit as exc:
         return int(exc.exit_code or 0)
     except typer.Abort:
@@ -317,7 +374,7 @@ def main(argv: list[str] | None = None) -> int:
         if show is not None:
             show()
         return int(getattr(exc, "exit_code", 2))
-    return 0
+    return code if isinstance(code, int) else 0
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -6,7 +6,8 @@ relabelling the potato), Fig. 5 (task-constraint modes) and Fig. 6 (inferred gra
 each beside the paper's values, then, for every inferred entry of Fig. 6, builds the object in
 PyBullet, captures it with the simulated Kinect, plans with f1 * f2 and executes the top plan as a
 grasp trial with the task's motion. It writes a report folder: ``report.json`` with every number
-and PNG figures.
+and the PNG figures of :mod:`gxprob.demo_figures` (Fig. 3-4, Fig. 5, the Fig. 6 matrix and the
+pictures of the executed grasps, Fig. 7).
 """
 
 from __future__ import annotations
@@ -16,8 +17,6 @@ import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from gxprob.errors import GxprobError
 
@@ -78,7 +77,11 @@ class DemoReport:
     fig4: dict[str, Any] = field(default_factory=dict)
     fig5: dict[str, Any] = field(default_factory=dict)
     fig6: list[dict[str, Any]] = field(default_factory=list)
+    #: Fig. 6's teaching: the demonstrations (object, task, fraction, afforded) it starts from.
+    fig6_observed: list[dict[str, Any]] = field(default_factory=list)
     executed: list[dict[str, Any]] = field(default_factory=list)
+    #: Per executed entry: the observed view's points, the grasp and its picture (not in the JSON).
+    grasps: list[dict[str, Any]] = field(default_factory=list, repr=False)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -86,6 +89,7 @@ class DemoReport:
             "fig4": self.fig4,
             "fig5": self.fig5,
             "fig6": self.fig6,
+            "fig6_observed": self.fig6_observed,
             "executed": self.executed,
         }
 
@@ -141,6 +145,17 @@ def _fig5(report: DemoReport) -> None:
 
 
 def _fig6(report: DemoReport) -> None:
+    from gxprob.knowledge.packs import read_pack
+
+    for d in read_pack("paper2014").scenarios["fig6"]:
+        report.fig6_observed.append(
+            {
+                "object": d["object"],
+                "task": d["task"],
+                "fraction": d.get("fraction"),
+                "afforded": bool(d.get("afforded", True)),
+            }
+        )
     with _kb("fig6") as kb:
         for (obj, task), paper in PAPER["fig6"].items():
             report.fig6.append(
@@ -157,6 +172,7 @@ def _fig6(report: DemoReport) -> None:
 def _executed(report: DemoReport, seed: int = 0) -> None:
     """Plan and execute, in simulation, every inferred (object, task) of Fig. 6."""
     from gxprob import sim
+    from gxprob.demo_figures import render_grasp
     from gxprob.knowledge.packs import read_pack
 
     pack = read_pack("paper2014")
@@ -174,58 +190,19 @@ def _executed(report: DemoReport, seed: int = 0) -> None:
                     report.executed.append(row)
                     continue
                 result = scene.trial(plans[0], task=task, seed=seed)
+                image = render_grasp(scene, plans[0], body)
             row.update(
                 planned=float(plans.fractions[0]),
                 inferred=kb.infer_fraction(seen, task),
                 success=bool(result.success),
                 stage=result.stage,
                 ess=float(plans.ess),
+                pose=plans.poses[0].tolist(),
+                width=float(plans.width),
             )
             report.executed.append(row)
-
-
-def _figures(report: DemoReport, out: Path) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from gxprob.models.task_constraint import TaskConstraint
-
-    paths = []
-    fig, ax = plt.subplots(figsize=(5, 4))
-    for name, row in report.fig3.items():
-        ax.scatter(*row["elongation"], c="tab:blue")
-        ax.scatter(*row["paper"]["elongation"], c="tab:gray", marker="x")
-        ax.annotate(name, row["elongation"], fontsize=7)
-    ax.set(
-        xlabel="b/a",
-        ylabel="c/a",
-        title="Fig. 3-4: elongation (o gxprob, x paper)",
-        xlim=(0, 1),
-        ylim=(0, 0.5),
-    )
-    paths.append(out / "fig3_4_elongation.png")
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
-
-    y = np.linspace(0.0, 1.0, 501)
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    for task, row in report.fig5.items():
-        w = np.array([c[0] for c in row["components"]])
-        m = np.array([c[1] for c in row["components"]])
-        tc = TaskConstraint(w, m, 0.10 / 1.96, task=task)
-        ax.plot(y, np.exp(tc.log_prob(y)), label=f"{task}: mode {row['mode']:.2f}")
-    ax.set(
-        xlabel="fraction of the main axis (0 = bottom)",
-        ylabel="t(y)",
-        title="Fig. 5: task constraints",
-    )
-    ax.legend()
-    paths.append(out / "fig5_task_constraints.png")
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
-    return paths
+            points = kb.view(seen).points
+            report.grasps.append({**row, "points": points, "image": image})
 
 
 def run_demo(
@@ -256,6 +233,8 @@ def run_demo(
     if execute:
         log.info("demo: planning and executing the inferred grasps of Fig. 6")
         _executed(report, seed=seed)
-    _figures(report, out)
+    from gxprob.demo_figures import write_figures
+
+    write_figures(report, out)
     (out / "report.json").write_text(json.dumps(report.to_dict(), indent=2, default=float))
     return report, out

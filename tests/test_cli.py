@@ -5,9 +5,17 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from gxprob.cli import main
+
+
+def _image(path):
+    """(H, W, 3) floats in [0, 1] of a PNG."""
+    import matplotlib.image
+
+    return matplotlib.image.imread(path)[..., :3]
 
 
 def test_pack_then_queries(tmp_path, capsys):
@@ -59,9 +67,17 @@ def test_demo_writes_the_report(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "Fig. 6" in text and "salt cylinder" in text
     report = json.loads((out / "report.json").read_text())
-    assert set(report) == {"fig3", "fig4", "fig5", "fig6", "executed"}
+    assert set(report) == {"fig3", "fig4", "fig5", "fig6", "fig6_observed", "executed"}
     assert report["fig4"]["elongation_relevance_after_relabel"] < 0.5
     assert (out / "fig5_task_constraints.png").stat().st_size > 1000
+    # Fig. 6 as a matrix (3 objects x 3 tasks: 4 taught cells, 5 inferred) and Fig. 7's pictures
+    assert len(report["fig6_observed"]) + len(report["fig6"]) == 9
+    planned = [r for r in report["executed"] if r["planned"] is not None]
+    for name, min_width in (("fig6_matrix.png", 600), ("fig7_grasps.png", 250 * len(planned))):
+        image = _image(out / name)
+        assert image.shape[1] >= min_width and image.shape[0] >= 300, (name, image.shape)
+        colours = np.unique((image[::4, ::4] * 255).astype(np.uint8).reshape(-1, 3), axis=0)
+        assert image.std() > 0.05 and len(colours) > 50, name  # drawn, not a blank canvas
     assert all(abs(r["gxprob"] - r["paper"]) < 0.4 for r in report["fig6"])
     # every inferred entry of Fig. 6 was planned and executed in PyBullet; the plans sit where the
     # task constraint wants them (issue 4: within 0.05 of the clipped mode)

@@ -1,0 +1,58 @@
+"""Shared pieces of the ``gxprob`` command: the console, the ``--kb`` option and typed errors.
+
+Every command is wrapped by :func:`guarded`: a :class:`~gxprob.errors.GxprobError` becomes one red
+line (the message says what was wrong and what to do) and exit code 2, whether the command runs
+through :func:`gxprob.cli.main`, the console script or typer's ``CliRunner``.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from typing import Annotated, Any, TypeVar
+
+import typer
+from rich.console import Console
+from rich.markup import escape
+
+from gxprob.errors import GxprobError
+
+__all__ = ["EXIT_ERROR", "KbOption", "console", "guarded", "open_kb", "print_error"]
+
+#: Exit code of a command that stopped on a gxprob error.
+EXIT_ERROR = 2
+
+console = Console()
+
+KbOption = Annotated[
+    str, typer.Option("--kb", help="knowledge base: a SQLite file or a SQLAlchemy URL")
+]
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def open_kb(kb: str) -> Any:  # -> KnowledgeBase, imported lazily to keep --help fast
+    """Open the knowledge base of a ``--kb`` value."""
+    from gxprob.knowledge.base import KnowledgeBase
+
+    return KnowledgeBase.open(kb)
+
+
+def print_error(exc: BaseException) -> None:
+    """Show ``exc`` as one red line (its text escaped: messages hold brackets)."""
+    text = " ".join(str(exc).split())
+    console.print(f"[red]error:[/] {escape(text)}", soft_wrap=True)
+
+
+def guarded(fn: F) -> F:
+    """Run a command; a gxprob error is printed by :func:`print_error` and exits with code 2."""
+
+    @functools.wraps(fn)
+    def run(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except GxprobError as exc:
+            print_error(exc)
+            raise typer.Exit(EXIT_ERROR) from exc
+
+    return run  # type: ignore[return-value]

@@ -1,0 +1,174 @@
+"""The planning commands of ``gxprob``: ``plan`` (``--execute`` in PyBullet), ``decompose`` and
+``trials``. :mod:`gxprob.cli` registers them on the app."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich import box
+from rich.markup import escape
+from rich.table import Table
+
+from gxprob.cli_common import KbOption, console, open_kb
+from gxprob.errors import ValidationError
+
+__all__ = ["decompose", "plan", "trials"]
+
+ObjectArg = Annotated[str, typer.Argument(metavar="OBJECT", help="object name")]
+
+
+def _xyz(p: Any) -> str:
+    return " ".join(f"{float(v):+.3f}" for v in p)
+
+
+def _outcome(success: bool, stage: str) -> str:
+    """``success``, or the stage the trial failed at (collision, close, lift, hold, the task)."""
+    return "[green]success[/]" if success else f"[red]{escape(stage)}[/]"
+
+
+def plan(
+    obj: ObjectArg,
+    kb: KbOption = "gxprob.sqlite",
+    task: Annotated[
+        str | None, typer.Option(help="a task with a demonstrated grasp; none: f2 alone")
+    ] = None,
+    k: Annotated[int, typer.Option("-k", "--top", help="grasps to return")] = 5,
+    seed: Annotated[int, typer.Option(help="seed of the planner and of the trials")] = 0,
+    proposals: Annotated[int, typer.Option(help="poses scored in all rounds together")] = 1024,
+    execute: Annotated[
+        bool,
+        typer.Option(
+            "--execute", help="run each grasp as a PyBullet trial and record it (see `trials`)"
+        ),
+    ] = False,
+) -> None:
+    """Plan grasps on OBJECT (for --task) by importance sampling of f1 * f2; --execute runs them."""
+    if k < 1 or proposals < 1:
+        raise ValidationError(f"-k and --proposals must be positive, got k={k}, {proposals=}")
+    with open_kb(kb) as base:
+        record = base.object(obj)
+        if execute:  # fail before planning when there is nothing to execute the plans on
+            from gxprob.cli_sim import executable
+
+            executable(base, record, task)
+        plans = base.plan(record, task, k=k, seed=seed, proposals=proposals)
+        n = plans.info.get("proposals", proposals)
+        console.print(
+            f"[bold]{len(plans)} grasps[/] on {escape(record.name)} for {escape(task or '(no task: f2 alone)')}: "
+            f"ESS {plans.ess:.1f} of {n} proposals, log normaliser {plans.log_normalizer:.3f}",
+            soft_wrap=True,
+        )
+        results = []
+        if execute:
+            from gxprob.cli_sim import execute_plans
+
+            results = execute_plans(base, record, plans, task, seed)
+        table = Table(
+            title=f"grasps on {escape(record.name)}, best first",
+            box=box.SIMPLE,
+            collapse_padding=True,
+            pad_edge=False,
+        )
+        cols = ["#", "score", "f1", "f2", "frac", "proto", "x y z (m)"]
+        for col in cols + (["trial"] if execute else []):
+            table.add_column(col, no_wrap=col in ("x y z (m)", "trial"))
+        for i in range(len(plans)):
+            row = [
+                str(i + 1),
+                f"{plans.scores[i]:.4g}",
+                f"{plans.f1[i]:.4g}",
+                f"{plans.f2[i]:.4g}",
+                f"{plans.fractions[i]:.3f}",
+                str(int(plans.prototypes[i])),
+                _xyz(plans.poses[i][:3, 3]),
+            ]
+            if execute:
+                trial_id, result = results[i]
+                row.append(f"{trial_id}: {_outcome(result.success, result.stage)}")
+            table.add_row(*row)
+        console.print(table)
+        if execute:
+            won = sum(r.success for _, r in results)
+            console.print(
+                f"executed {len(results)} grasps in PyBullet: {won} succeeded (a failure names the "
+                "stage it failed at); recorded as trials "
+                f"{', '.join(str(i) for i, _ in results)} (see gxprob trials)",
+                soft_wrap=True,
+            )
+
+
+def decompose(
+    obj: ObjectArg,
+    kb: KbOption = "gxprob.sqlite",
+    plot: Annotated[
+        Path | None, typer.Option(help="write a Fig. 2-style picture of the regions (PNG)")
+    ] = None,
+) -> None:
+    """Graspable regions of OBJECT from all its views (the decomposition paper), most probable first."""
+    with open_kb(kb) as base:
+        record = base.object(obj)
+        d = base.decompose(record)
+        if d.is_empty:
+            console.print(
+                f"[yellow]no graspable region[/] on {escape(record.name)}: {escape(d.reason)}"
+            )
+        else:
+            table = Table(
+                title=f"graspable regions of {escape(record.name)} ({record.n_views} views)",
+                box=box.SIMPLE,
+            )
+            for col in ("region", "cluster", "p(g | c)", "ellipses", "grasp x y z (m)"):
+                table.add_column(col, no_wrap=True)
+            for i, region in enumerate(d.regions, start=1):
+                table.add_row(
+                    str(i),
+                    str(region.cluster),
+                    f"{region.probability:.3f}",
+                    str(len(region.ellipses.a)),
+                    _xyz(region.grasp.pose[:3, 3]),
+                )
+            console.print(table)
+        if plot is not None:
+            from gxprob.planning.decomposition.plot import plot_decomposition, save
+
+            title = f"{record.name}: {len(d)} regions"
+            path = save(plot_decomposition(d, gripper=base.gripper, title=title), plot)
+            console.print(f"picture written to {escape(str(path))}")
+
+
+def trials(
+    kb: KbOption = "gxprob.sqlite",
+    obj: Annotated[
+        str | None, typer.Option("--object", metavar="OBJECT", help="only this object's trials")
+    ] = None,
+    task: Annotated[str | None, typer.Option(help="only this task's trials")] = None,
+) -> None:
+    """Grasp trials recorded in the knowledge base (by plan --execute or kb.record_trial)."""
+    with open_kb(kb) as base:
+        name = None if obj is None else base.object(obj).name
+        rows = [r for r in base.trials(task=task) if name is None or r.get("object_name") == name]
+        if not rows:
+            which = " / ".join(v for v in (name, task) if v)
+            console.print(escape("no trials recorded" + (f" for {which}" if which else "")))
+            return
+        table = Table(title=f"{len(rows)} trials, oldest first", box=box.SIMPLE)
+        for col in ("id", "object", "task", "result", "fraction", "rank", "lift (m)", "seed"):
+            table.add_column(col)
+        for r in rows:
+            info = r.get("info") or {}
+            fraction, lift = info.get("fraction"), r.get("lift_height")
+            table.add_row(
+                str(r["id"]),
+                escape(str(r.get("object_name") or "-")),
+                escape(str(r.get("task") or "-")),
+                _outcome(bool(r["success"]), str(r.get("stage"))),
+                "-" if fraction is None else f"{fraction:.3f}",
+                str(info.get("rank", "-")),
+                "-" if lift is None else f"{lift:.3f}",
+                str(r.get("seed")),
+            )
+        console.print(table)
+        won = sum(bool(r["success"]) for r in rows)
+        console.print(f"{won} of {len(rows)} succeeded")

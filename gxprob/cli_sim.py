@@ -1,0 +1,272 @@
+"""Simulated counterparts of knowledge-base objects, for ``gxprob observe --sim/--ycb`` and
+``gxprob plan --execute``.
+
+An object observed from a simulated object (a primitive, ``box:0.06x0.06x0.12``, or a YCB model)
+keeps its :class:`~gxprob.sim.jobs.ObjectSpec` in the knowledge base's ``gx_meta`` table under
+:data:`SPEC_KEY`; an object of a shipped pack (``paper2014``) has the shape its pack records. Either
+way the object stands where its views were taken: at the workspace centre, resting on the support,
+which is where :meth:`ObjectSpec.add_to <gxprob.sim.jobs.ObjectSpec.add_to>` puts it again, so a
+plan made on a stored view runs in a fresh scene without re-observing.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import re
+from dataclasses import asdict, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from gxprob.errors import FileFormatError, SimulationError, ValidationError
+
+if TYPE_CHECKING:
+    from gxprob.knowledge.base import KnowledgeBase
+    from gxprob.knowledge.records import ObjectRecord
+    from gxprob.planning.graspset import GraspSet
+    from gxprob.sim.jobs import ObjectSpec
+    from gxprob.sim.result import TrialResult
+
+__all__ = [
+    "SPEC_KEY",
+    "counterpart",
+    "executable",
+    "execute_plans",
+    "observe_simulated",
+    "parse_shape",
+    "ycb_spec",
+]
+
+log = logging.getLogger(__name__)
+
+#: ``gx_meta`` key of an object's simulated counterpart (``{id}`` is the object id).
+SPEC_KEY = "sim_object:{id}"
+#: Camera offset from the object's centre at azimuth 0 (m): the default Kinect view of a scene.
+CAMERA_OFFSET = (0.65, 0.0, 0.39)
+#: How far a stored view may stray outside a pack shape's box (m) and still be of that shape.
+SHAPE_MARGIN = 0.015
+#: Share of the stored points that must lie inside the pack shape's box.
+SHAPE_INSIDE = 0.95
+_SHAPE = re.compile(r"^\s*(box|cylinder)\s*:\s*([0-9eE.+\-x\s]+)$")
+
+
+def parse_shape(text: str) -> ObjectSpec:
+    """A primitive from ``box:XxYxZ`` (extents) or ``cylinder:DxH`` (diameter, height), in metres."""
+    from gxprob.sim.jobs import ObjectSpec
+
+    match = _SHAPE.match(text or "")
+    usage = (
+        "write box:0.06x0.06x0.12 (x, y, z extents) or cylinder:0.066x0.12 (diameter x height) in m"
+    )
+    if match is None:
+        raise ValidationError(f"cannot read the simulated shape {text!r}; {usage}")
+    kind, numbers = match.group(1), match.group(2).split("x")
+    try:
+        size = [float(v) for v in numbers]
+    except ValueError:
+        raise ValidationError(f"the sizes of {text!r} are not numbers; {usage}") from None
+    if len(size) != (3 if kind == "box" else 2):
+        raise ValidationError(f"{text!r} has {len(size)} sizes; {usage}")
+    if not all(math.isfinite(s) and 0.005 <= s <= 1.0 for s in size):
+        raise ValidationError(
+            f"the sizes of {text!r} must lie between 0.005 and 1 m (a graspable object); {usage}"
+        )
+    return ObjectSpec.from_shape({"kind": kind, "size": size})
+
+
+def _ycb_folder(name: str) -> str:
+    """``mustard_bottle``, ``mustard-bottle`` or ``YcbMustardBottle`` -> ``YcbMustardBottle``."""
+    if name.startswith("Ycb"):
+        return name
+    return "Ycb" + "".join(w[:1].upper() + w[1:] for w in re.split(r"[_\-\s]+", name) if w)
+
+
+def ycb_spec(name: str, ycb_dir: str | Path | None) -> ObjectSpec:
+    """The spec of a YCB object of ``ycb_dir`` (or ``$GXPROB_YCB``), by folder or snake-case name."""
+    from gxprob.sim.ycb import ycb_object
+
+    folder = ycb_dir or os.environ.get("GXPROB_YCB")
+    if not folder:
+        raise ValidationError(
+            "where are the YCB objects? pass --ycb-dir FOLDER (a folder of YcbMustardBottle/, ...) "
+            "or set GXPROB_YCB"
+        )
+    if not Path(folder).is_dir():
+        raise FileFormatError(f"the YCB folder {folder} does not exist; pass --ycb-dir FOLDER")
+    return ycb_object(folder, _ycb_folder(name))
+
+
+def _to_json(spec: ObjectSpec) -> str:
+    return json.dumps(asdict(spec))
+
+
+def _from_json(text: str) -> ObjectSpec:
+    from gxprob.sim.jobs import ObjectSpec
+
+    data = json.loads(text)
+    for key in ("size", "position", "orientation"):
+        if data.get(key) is not None:
+            data[key] = tuple(float(v) for v in data[key])
+    return ObjectSpec(**data)
+
+
+def _stored(kb: KnowledgeBase, object_id: int) -> ObjectSpec | None:
+    # gx_meta is the only free-form table; see the module docstring (a public KnowledgeBase API for
+    # an object's simulated shape would replace this)
+    import sqlalchemy as sa
+
+    from gxprob.knowledge import schema
+
+    key = SPEC_KEY.format(id=object_id)
+    with kb._store.read() as conn:
+        text = conn.execute(sa.select(schema.meta.c.value).where(schema.meta.c.key == key)).scalar()
+    return None if text is None else _from_json(text)
+
+
+def _remember(kb: KnowledgeBase, object_id: int, spec: ObjectSpec) -> None:
+    from gxprob.knowledge import schema
+
+    key = SPEC_KEY.format(id=object_id)
+    with kb._store.write() as conn:
+        conn.execute(schema.meta.delete().where(schema.meta.c.key == key))
+        conn.execute(schema.meta.insert().values(key=key, value=_to_json(spec)))
+
+
+def observe_simulated(
+    kb: KnowledgeBase, spec: ObjectSpec, name: str, *, seed: int = 0, azimuth: float = 0.0
+) -> ObjectRecord:
+    """Build ``spec`` in a scene, capture it with the simulated Kinect and observe the view.
+
+    Parameters
+    ----------
+    kb : KnowledgeBase
+    spec : ObjectSpec
+    name : str
+        The object's name in the knowledge base (and in the scene).
+    seed : int
+        Seed of the depth noise.
+    azimuth : float
+        Camera azimuth about the object (degrees); 180 sees its other side.
+
+    Raises
+    ------
+    ValidationError
+        ``name`` already holds views of another (or of no) simulated object.
+    """
+    from gxprob.sim.scene import Scene
+
+    known = {o.name: o for o in kb.objects()}
+    if name in known:
+        before = _stored(kb, known[name].id)
+        if before is None or replace(before, name=None) != replace(spec, name=None):
+            raise ValidationError(
+                f"object {name!r} already has views of {'another' if before else 'no'} simulated "
+                "object; observe this one under a new name"
+            )
+    spec = replace(spec, name=name)
+    with Scene(seed=seed) as scene:
+        body = spec.add_to(scene)
+        lo, hi = scene.aabb(body)
+        centre = (np.asarray(lo) + np.asarray(hi)) / 2.0
+        a = math.radians(float(azimuth))
+        x, y, z = CAMERA_OFFSET
+        eye = centre + np.array([x * math.cos(a) - y * math.sin(a), x * math.sin(a), z])
+        scene.camera.look_at(eye, centre)
+        cloud = scene.camera.capture(body, seed=seed)
+    record = kb.observe(cloud, name)
+    _remember(kb, record.id, spec)
+    return record
+
+
+def _pack_spec(kb: KnowledgeBase, record: ObjectRecord) -> ObjectSpec | None:
+    """The shape of a shipped pack's object of this name, when the stored views lie on it."""
+    from gxprob.knowledge.packs import available_packs, read_pack
+    from gxprob.sim.jobs import ObjectSpec
+
+    for pack_name in available_packs():
+        for obj in read_pack(pack_name).objects:
+            if obj.name != record.name or not obj.shape:
+                continue
+            spec = ObjectSpec.from_shape(obj.shape, name=record.name)
+            if spec.kind == "box":
+                half = np.array([spec.size[0] / 2.0, spec.size[1] / 2.0])
+            else:
+                half = np.full(2, spec.size[0])
+            lo = np.array([*(-half - SHAPE_MARGIN), -SHAPE_MARGIN])
+            hi = np.array([*(half + SHAPE_MARGIN), spec.size[-1] + SHAPE_MARGIN])
+            points = np.concatenate([kb.view(record, i).points for i in range(record.n_views)])
+            inside = np.all((points >= lo) & (points <= hi), axis=1).mean()
+            if inside >= SHAPE_INSIDE:
+                return spec
+            log.info("%r: only %.0f %% of its points lie on pack %s's shape", record.name,
+                     100 * inside, pack_name)  # fmt: skip
+    return None
+
+
+def counterpart(kb: KnowledgeBase, obj: ObjectRecord | str | int) -> ObjectSpec:
+    """The simulated object a knowledge-base object stands for.
+
+    Raises
+    ------
+    SimulationError
+        The object was observed from a real (or unknown) cloud: nothing to simulate.
+    """
+    record = kb.object(obj)
+    spec = _stored(kb, record.id) or _pack_spec(kb, record)
+    if spec is None:
+        raise SimulationError(
+            f"object {record.name!r} has no simulated counterpart: it was not observed with "
+            "`gxprob observe NAME --sim box:XxYxZ | --ycb NAME` and is not the object of a "
+            "shipped pack; plan without --execute, or observe a simulated object"
+        )
+    return spec
+
+
+def executable(kb: KnowledgeBase, obj: ObjectRecord | str | int, task: str | None) -> ObjectSpec:
+    """The counterpart of ``obj``, after checking that the simulator runs ``task``.
+
+    Raises
+    ------
+    ValidationError
+        A task the trials do not simulate.
+    SimulationError
+        No counterpart (:func:`counterpart`).
+    """
+    from gxprob.sim.result import TASKS
+
+    if task is not None and task not in TASKS:
+        raise ValidationError(
+            f"the simulator runs the tasks {TASKS} (or none: lift and hold); {task!r} is not one, "
+            "so plan it without --execute"
+        )
+    return counterpart(kb, obj)
+
+
+def execute_plans(
+    kb: KnowledgeBase, obj: ObjectRecord | str | int, plans: GraspSet, task: str | None, seed: int
+) -> list[tuple[int, TrialResult]]:
+    """Run every plan as a PyBullet trial of the object's counterpart and record it.
+
+    Returns
+    -------
+    list of (trial id, TrialResult)
+        In the plans' order; each result's ``info`` names its rank, fraction and scores.
+    """
+    from gxprob.sim.scene import Scene
+
+    spec = executable(kb, obj, task)
+    out = []
+    with Scene(seed=seed, shelf=task == "store") as scene:
+        body = spec.add_to(scene)
+        for rank, grasp in enumerate(plans, start=1):
+            result = scene.trial(grasp, task=task, target=body, seed=seed)
+            info: dict[str, Any] = {"source": "gxprob plan --execute", "rank": rank}
+            info.update({k: grasp.info[k] for k in ("fraction", "f1", "f2", "prototype")})
+            info["score"] = float(grasp.score)
+            result = replace(result, info=info)
+            out.append((kb.record_trial(result), result))
+    return out
