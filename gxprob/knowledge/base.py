@@ -365,6 +365,10 @@ class KnowledgeBase:
     def record_trial(self, result: Any) -> int:
         """Store a grasp-trial result (anything with ``to_dict()``, ``success`` and ``task``).
 
+        A trial whose ``info["decomposition"]`` names the ellipse cluster, direction and step it
+        tested (:mod:`gxprob.planning.decomposition.trials`) also updates the Beta-Bernoulli
+        posterior ``p(g | m_i, c)`` of that cell, which :meth:`decompose` then uses.
+
         Returns
         -------
         int
@@ -383,7 +387,18 @@ class KnowledgeBase:
             raise ValidationError(f"the trial result is not JSON-serialisable: {exc}") from exc
         name = getattr(result, "object_name", None)
         task = getattr(result, "task", None)
+        tag = (data.get("info") or {}).get("decomposition")
+        if tag is not None:
+            from gxprob.planning.decomposition.trials import check_tag
+
+            tag = check_tag(tag)
         with self._writing() as (conn, state):
+            known = state.robustness.get(tag["model"]) if tag is not None else None
+            if known is not None and known.n_clusters != tag["n_clusters"]:
+                raise ValidationError(
+                    f"the trial's model {tag['model']} had {known.n_clusters} clusters before, "
+                    f"now {tag['n_clusters']}: a trial tag names its model's own clusters"
+                )
             oid = state.names.get(name) if isinstance(name, str) else None
             trial_id = int(
                 conn.execute(
@@ -405,6 +420,7 @@ class KnowledgeBase:
                     "object_id": oid,
                     "task": task,
                     "success": bool(result.success),
+                    **({} if tag is None else {"decomposition": tag}),
                 },
             )
             return trial_id
@@ -559,9 +575,25 @@ class KnowledgeBase:
         """
         from gxprob.planning.decomposition.decompose import decompose_views
 
+        model = self.ellipse_robustness_model(options.pop("model", None))
         record = self.object(obj)
         views = [self.view(record, i) for i in range(record.n_views)]
-        return decompose_views(views, gripper=self._gripper, **options)
+        return decompose_views(views, model, gripper=self._gripper, **options)
+
+    def ellipse_robustness_model(self, model: Any = None) -> Any:
+        """A decomposition model (the shipped one by default) whose ``p(g | m_i, c)`` posterior is
+        also conditioned on the trials recorded here against its clusters (paper 001)."""
+        from gxprob.planning.decomposition.training import DecompositionModel
+
+        self._check_open()
+        model = DecompositionModel.default() if model is None else model
+        if not isinstance(model, DecompositionModel):
+            raise ValidationError(f"model must be a DecompositionModel, got {type(model).__name__}")
+        with self._reading() as state:
+            evidence = state.robustness.get(model.key)
+            if evidence is None:
+                return model
+            return model.with_robustness(model.robustness.conditioned_on(evidence))
 
     def view(self, obj: ObjectRecord | str | int, index: int = -1) -> PointCloud:
         """A stored (voxelised) view of an object; ``index`` counts views in observation order."""

@@ -18,6 +18,7 @@ from gxprob.attributes import Attribute
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.models.affordance import AffordanceModel
 from gxprob.models.attribute_belief import AttributeBelief
+from gxprob.models.robustness import EllipseRobustness
 from gxprob.models.task_constraint import TaskConstraintModel
 
 __all__ = ["KnowledgeState", "ObjectState", "TaskState", "snapshot_close"]
@@ -73,6 +74,8 @@ class KnowledgeState:
         self.objects: dict[int, ObjectState] = {}
         self.names: dict[str, int] = {}
         self.tasks: dict[str, TaskState] = {}
+        #: decomposition-model key -> p(g | m_i, c) evidence of the recorded trials (paper 001)
+        self.robustness: dict[str, EllipseRobustness] = {}
         self.head = 0
 
     # -- events -----------------------------------------------------------------------------------
@@ -152,11 +155,20 @@ class KnowledgeState:
         task.weighted_fraction_total += sign * weight * fraction
 
     def _trial(self, p: Mapping[str, Any]) -> set[str]:
-        return set()
+        tag = p.get("decomposition")
+        if not tag or tag.get("direction") is None:  # not a moved decomposition grasp
+            return set()
+        key = str(tag["model"])
+        rob = self.robustness.get(key)
+        if rob is None:
+            rob = self.robustness[key] = EllipseRobustness(int(tag["n_clusters"]))
+        rob.update(int(tag["cluster"]), str(tag["direction"]), bool(p["success"]))
+        return {f"robustness/{key}"}
 
     # -- snapshots --------------------------------------------------------------------------------
     def snapshot(self, keys: Iterable[str]) -> dict[str, Any]:
-        """The JSON state of each snapshot key (``belief/<id>``, ``relevance/<task>``, ``task/<task>``)."""
+        """The JSON state of each snapshot key (``belief/<id>``, ``relevance/<task>``, ``task/<task>``,
+        ``robustness/<decomposition model key>``)."""
         out: dict[str, Any] = {}
         for key in keys:
             kind, _, ident = key.partition("/")
@@ -166,12 +178,15 @@ class KnowledgeState:
                 out[key] = self.tasks[ident].affordance.stats_to_dict()
             elif kind == "task":
                 out[key] = self.tasks[ident].summary()
+            elif kind == "robustness":
+                out[key] = self.robustness[ident].to_dict()
         return out
 
     def all_snapshot_keys(self) -> list[str]:
         keys = [f"belief/{oid}" for oid in self.objects]
         for name in self.tasks:
             keys += [f"relevance/{name}", f"task/{name}"]
+        keys += [f"robustness/{key}" for key in self.robustness]
         return keys
 
 

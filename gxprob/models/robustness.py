@@ -147,6 +147,19 @@ class EllipseRobustness(StreamingPosterior):
         out._failure = self._failure + other._failure
         return out
 
+    def conditioned_on(self, other: EllipseRobustness) -> EllipseRobustness:
+        """A new posterior with this one's prior, conditioned on the trials of both (``other``'s
+        prior is not counted): the shipped model's posterior updated by a knowledge base's trials."""
+        self._check_same_kind(other)
+        if other.n_clusters != self.n_clusters:
+            raise ValidationError(
+                f"the trials count {other.n_clusters} clusters, this posterior {self.n_clusters}"
+            )
+        out = EllipseRobustness(self.n_clusters, self.alpha0, self.beta0)
+        out._success = self._success + other._success
+        out._failure = self._failure + other._failure
+        return out
+
     def get(self) -> dict[str, FloatArray]:
         """The posterior: ``{"alpha": (C, 6), "beta": (C, 6), "mean": (C, 6)}``."""
         return {"alpha": self.alpha, "beta": self.beta, "mean": self.mean}

@@ -97,8 +97,15 @@ def test_retreat_grasps_by_hand():
     top = np.eye(4)
     top[:3, :3] = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]
     top[:3, 3] = [0.0, 0.0, 0.005]
-    out = retreat_grasps(top[None], [0.05], 0.0)
+    out = retreat_grasps(top[None], [0.05], 0.0, rotation_error=0.0)
     assert out[0, 2, 3] == pytest.approx(0.012)
+    # under a rotation error e the lowest corner, a fingertip at (w/2 + 1.2 cm, 1 cm, 1 cm) from
+    # the centre (r = 3.96 cm), may sink e r deeper: 5 degrees need 3.5 mm more, beyond half a pad
+    r = math.sqrt((0.025 + 0.012) ** 2 + 0.01**2 + 0.01**2)
+    e = math.radians(5.0)
+    np.testing.assert_array_equal(retreat_grasps(top[None], [0.05], 0.0)[0], top)
+    out = retreat_grasps(top[None], [0.05], 0.0, max_retreat=0.02)
+    assert out[0, 2, 3] == pytest.approx(0.005 + 0.007 + e * r)
     # a side grasp (approach +x, closing y) of a box spanning x in [-0.04, 0.04], centred at
     # x = 0.008: the palm face, 4.4 cm behind the centre (finger 5.4 cm - half pad 1 cm), is at
     # x = -0.036, 4 mm inside the box: retreat 4 mm, plus the 3 mm margin collision_free keeps
@@ -107,13 +114,13 @@ def test_retreat_grasps_by_hand():
     side[:3, :3] = np.column_stack([[0, 1, 0], [0, 0, -1], [1, 0, 0]])
     side[:3, 3] = [0.008, 0.0, 0.1]
     g = np.mgrid[-0.04:0.0401:0.004, -0.02:0.0201:0.004, 0.06:0.1401:0.004].reshape(3, -1).T
-    out = retreat_grasps(side[None], [0.06], 0.0, g)
+    out = retreat_grasps(side[None], [0.06], 0.0, g, rotation_error=0.0)
     assert out[0, 0, 3] == pytest.approx(0.008 - 0.004 - 0.003 - 1e-4)
     assert collision_free(out, [0.06], g, support_height=0.0)[0]
     # more than half a pad (1 cm) is out of reach: unchanged, and still not free
     deep = side.copy()
     deep[0, 3] = 0.03  # the palm 2.6 cm inside
-    out = retreat_grasps(deep[None], [0.06], 0.0, g)
+    out = retreat_grasps(deep[None], [0.06], 0.0, g, rotation_error=0.0)
     np.testing.assert_array_equal(out[0], deep)
     assert not collision_free(out, [0.06], g, support_height=0.0)[0]
 

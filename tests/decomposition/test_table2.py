@@ -116,15 +116,18 @@ def test_table2_overall(table2, record_property):
     record_property("table2_overall", rates)
     logger.info("Table 2, all %d test objects: %s\n%s", len(table2), rates, _table(table2))
     assert rates["planned"] >= rates["ellipse"] >= rates["overall"]
-    # Regression floor, not the acceptance: the shipped model measured 0.65 overall on these 17
-    # objects (each object is 6 %); the paper's real robot: 0.57.
-    assert rates["overall"] >= 0.55, f"{rates}\n{_table(table2)}"
+    # Regression floor, not the acceptance: the shipped model measured 0.88 / 0.82 / 0.76 on these
+    # 17 objects (each object is 6 %; 0.76 / 0.76 / 0.65 before plane choice by reachability and
+    # the classifier's training range); the paper's real robot: 0.89 / 0.78 / 0.57.
+    assert rates["overall"] >= 0.7, f"{rates}\n{_table(table2)}"
 
 
 @pytest.mark.xfail(
-    reason="issue 5 acceptance (overall >= 80 %) not met yet: the shipped model lifts about 65 % "
-    "of the test objects; planning fails on objects whose opposite faces the two views miss, that "
-    "are wider than the stroke or too low for the hand, and where the SVM rejects every ellipse",
+    reason="issue 5 acceptance (overall >= 80 %) not met yet: the shipped model lifts 13 of the 17 "
+    "test objects; planning fails where the two opposite views see only faces wider than the stroke "
+    "(test_box_0, YcbGelatinBox), the hammer's only antipodal region is its head, 12 cm from the "
+    "centre of mass, and slips, and on the potted-meat can overlap removal keeps a barely "
+    "graspable tilted plane that meets the can's unseen side",
     strict=False,
 )
 def test_table2_acceptance_80_percent(table2):

@@ -46,6 +46,7 @@ from gxprob.planning.decomposition.elevation import UP
 from gxprob.planning.decomposition.ellipses import (
     Candidates,
     Ellipses,
+    best_per_pair,
     candidate_ellipses,
     ellipse_membership,
     minimal_ellipse,
@@ -87,6 +88,9 @@ IntArray = NDArray[np.int64]
 logger = logging.getLogger(__name__)
 
 _MIN_SECTION_POINTS = 5  # as fit_ellipses: fewer section points is no section (area 0)
+ROTATION_ERROR = math.radians(5.0)
+"""Rotation error of an executed grasp about its centre (rad), as an arm adds (the trials'
+default :class:`~gxprob.sim.config.GraspNoise`): the hand must clear the support under it."""
 
 
 # -- views ----------------------------------------------------------------------------------------
@@ -161,12 +165,24 @@ def _hand_boxes(
     return lo, hi
 
 
-def _lowest_corner(T: FloatArray, widths: FloatArray, gripper: GripperSpec, approach: float):
+def _lowest_corner(
+    T: FloatArray, widths: FloatArray, gripper: GripperSpec, approach: float, tilt: float = 0.0
+):
+    """Lowest world height of the swept hand's corners, each lowered by ``tilt`` (rad) times its
+    distance from the grasp centre (the most a rotation error of ``tilt`` about the centre lowers
+    it, to first order)."""
     lo, hi = _hand_boxes(gripper, widths, approach)  # (M, 3 boxes, 3)
     bits = np.array([[(k >> j) & 1 for j in range(3)] for k in range(8)], dtype=bool)  # (8, 3)
     corners = np.where(bits[None, None], hi[:, :, None], lo[:, :, None])  # (M, 3, 8, 3)
     world_z = np.einsum("mj,mbcj->mbc", T[:, 2, :3], corners) + T[:, 2, 3, None, None]
+    world_z = world_z - float(tilt) * np.linalg.norm(corners, axis=-1)
     return world_z.reshape(len(T), -1).min(axis=1), lo, hi
+
+
+def _blocks(m: int, n: int, budget: int = 1_000_000) -> list[slice]:
+    """Slices of ``m`` poses whose ``(block, n)`` point tests stay within ``budget`` entries."""
+    size = max(1, budget // max(n, 1))
+    return [slice(i, min(i + size, m)) for i in range(0, m, size)]
 
 
 def retreat_grasps(
@@ -181,6 +197,7 @@ def retreat_grasps(
     margin: float = 0.003,
     max_points: int = 2,
     max_retreat: float | None = None,
+    rotation_error: float = ROTATION_ERROR,
 ) -> FloatArray:
     """Grasps moved back along their approach until the hand clears the support and the object.
 
@@ -211,7 +228,7 @@ def retreat_grasps(
     limit = gripper.pad_depth / 2.0 if max_retreat is None else float(max_retreat)
     if len(T) == 0:
         return T
-    low, _, _ = _lowest_corner(T, w, gripper, approach)
+    low, _, _ = _lowest_corner(T, w, gripper, approach, rotation_error)
     deficit = support_height + clearance - low
     descent = -T[:, 2, 2]  # how much the approach points down
     need = np.where(
@@ -219,16 +236,17 @@ def retreat_grasps(
     )
     if points is not None and len(np.asarray(points)):
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        face = gripper.pad_depth / 2.0 - gripper.finger_length  # palm face, grasp-frame z
-        local = np.einsum("mji,mnj->mni", T[:, :3, :3], pts[None] - T[:, None, :3, 3])
-        face += float(margin)
-        foot = (np.abs(local[..., 0]) <= gripper.palm_width / 2.0 + margin) & (
-            np.abs(local[..., 1]) <= gripper.palm_height / 2.0 + margin
-        )
-        behind = foot & (local[..., 2] <= face) & (local[..., 2] >= face - gripper.palm_depth)
-        gap = np.where(behind, face - local[..., 2] + 1e-4, 0.0)  # retreat that clears a point
-        k = min(max_points, gap.shape[1] - 1)
-        need = np.maximum(need, -np.partition(-gap, k, axis=1)[:, k])
+        face = gripper.pad_depth / 2.0 - gripper.finger_length + float(margin)  # palm face, z
+        k = min(max_points, len(pts) - 1)
+        for block in _blocks(len(T), len(pts)):  # bounded (block, N, 3) temporaries
+            Tb = T[block]
+            local = np.einsum("mji,mnj->mni", Tb[:, :3, :3], pts[None] - Tb[:, None, :3, 3])
+            foot = (np.abs(local[..., 0]) <= gripper.palm_width / 2.0 + margin) & (
+                np.abs(local[..., 1]) <= gripper.palm_height / 2.0 + margin
+            )
+            behind = foot & (local[..., 2] <= face) & (local[..., 2] >= face - gripper.palm_depth)
+            gap = np.where(behind, face - local[..., 2] + 1e-4, 0.0)  # retreat clearing a point
+            need[block] = np.maximum(need[block], -np.partition(-gap, k, axis=1)[:, k])
     move = (need > 0.0) & (need <= limit)
     T[move, :3, 3] -= need[move, None] * T[move, :3, 2]
     return T
@@ -245,6 +263,7 @@ def collision_free(
     clearance: float = 0.002,
     margin: float = 0.003,
     max_points: int = 2,
+    rotation_error: float = ROTATION_ERROR,
 ) -> NDArray[np.bool_]:
     """Which grasps the hand reaches without hitting the support or the object.
 
@@ -277,15 +296,17 @@ def collision_free(
     if len(T) == 0:
         return np.zeros(0, dtype=bool)
     floor = float(pts[:, 2].min()) if support_height is None else float(support_height)
-    low, lo, hi = _lowest_corner(T, w, gripper, float(approach))
+    low, lo, hi = _lowest_corner(T, w, gripper, float(approach), float(rotation_error))
     lo, hi = lo - float(margin), hi + float(margin)
-    R, t = T[:, :3, :3], T[:, :3, 3]
     above = low >= floor + clearance - 1e-9
-    local = np.einsum("mji,mnj->mni", R, pts[None] - t[:, None])  # (M, N, 3) in each grasp frame
-    inside = np.all(
-        (local[:, None] >= lo[:, :, None]) & (local[:, None] <= hi[:, :, None]), axis=-1
-    ).any(axis=1)  # (M, N)
-    return above & (inside.sum(axis=1) <= max_points)
+    count = np.zeros(len(T), dtype=np.int64)
+    for b in _blocks(len(T), len(pts)):  # bounded (block, N, 3) temporaries
+        local = np.einsum("mji,mnj->mni", T[b, :3, :3], pts[None] - T[b, None, :3, 3])
+        inside = np.all(
+            (local[:, None] >= lo[b, :, None]) & (local[:, None] <= hi[b, :, None]), axis=-1
+        ).any(axis=1)  # (block, N)
+        count[b] = inside.sum(axis=1)
+    return above & (count <= max_points)
 
 
 # -- robustness features (eq. 1-5) ----------------------------------------------------------------
@@ -527,22 +548,38 @@ def decompose(
     cand = candidate_ellipses(
         cloud, voxel_size=model.voxel_size, seed_size=model.seed_size, t_colli=model.t_colli,
         t_theta=model.t_theta, elevation_prior=model.elevation_prior, max_width=gripper.stroke,
-        reach=gripper.finger_length, up=up,
+        reach=gripper.finger_length, up=up, all_planes=True,
     )  # fmt: skip
-    el = cand.ellipses
-    if el.is_empty:
+    planes = cand.ellipses
+    if planes.is_empty:
         return _empty(cloud, cand.reason, cand)
-    m = len(el)
     pts = cand.supervoxels.voxel_points
     floor = float(cloud.points[:, 2].min()) if support_height is None else float(support_height)
-    widths = grasp_width(el, gripper)
+    widths = grasp_width(planes, gripper)
     poses = retreat_grasps(
-        ellipse_grasp_poses(el, gravity), widths, floor, cand.supervoxels.voxel_points,
-        gripper=gripper, approach=approach,
+        ellipse_grasp_poses(planes, gravity), widths, floor, pts, gripper=gripper,
+        approach=approach,
     )  # fmt: skip
     reach_ok = collision_free(
         poses, widths, pts, gripper=gripper, approach=approach, support_height=floor
     )
+    features = np.full((len(planes), 9), np.nan)
+    margin = np.full(len(planes), -np.inf)
+    if reach_ok.any():
+        features[reach_ok], _ = robustness_features(
+            pts, planes.select(reach_ok), model.t, step=model.step, steps=model.steps,
+            reach=gripper.finger_length, gravity=gravity,
+        )  # fmt: skip
+        # outside the training range the SVM only returns its intercept: not graspable there
+        inside = model.in_domain(features[reach_ok])
+        margin[reach_ok] = np.where(inside, model.svm_decision(features[reach_ok]), -np.inf)
+    # eq. (8) per pair over the planes the hand reaches and the classifier accepts (see the
+    # module docstring); a pair with no such plane keeps its best reachable, else best, plane
+    rows = best_per_pair(planes, reach_ok.astype(np.int64) + (margin > 0.0))
+    el, poses, widths = planes.select(rows), poses[rows], widths[rows]
+    reach_ok, features, margin = reach_ok[rows], features[rows], margin[rows]
+    cand = Candidates(cand.supervoxels, cand.pairs, el)
+    m = len(el)
     if not reach_ok.any():
         return _empty(
             cloud,
@@ -551,14 +588,6 @@ def decompose(
             cand,
             m,
         )
-    features = np.full((m, 9), np.nan)
-    sub = el.select(reach_ok)
-    features[reach_ok], _ = robustness_features(
-        pts, sub, model.t, step=model.step, steps=model.steps, reach=gripper.finger_length,
-        gravity=gravity,
-    )  # fmt: skip
-    margin = np.full(m, -np.inf)
-    margin[reach_ok] = model.svm_decision(features[reach_ok])
     graspable = margin > 0.0
     cluster = np.full(m, -1, dtype=np.int64)
     if not graspable.any():
@@ -576,6 +605,7 @@ def decompose(
     region = merge_regions(k_el.centre, k_cl, model.link_distance)
     mids = middle_ellipses(k_el.centre, region)
     p_cluster = model.robustness.grasp_probability()
+    model_key = model.key
     members = ellipse_membership(cloud.points, k_el, gripper.finger_width / 2.0).tocsc()
     regions = []
     for r, mid in enumerate(mids):  # one iteration per region (a handful), not per point
@@ -585,7 +615,8 @@ def decompose(
         inside = np.unique(members[:, rows].tocoo().row)
         g0 = grasp_from_ellipse(k_el, int(mid), gravity=gravity, gripper=gripper, score=prob)
         info = {**g0.info, "cluster": int(k_cl[mid]), "candidate": int(k_idx[mid]),
-                "region_size": len(rows)}  # fmt: skip
+                "region_size": len(rows), "model": model_key,
+                "n_clusters": model.robustness.n_clusters}  # fmt: skip
         grasp = Grasp(poses[k_idx[mid]], width=g0.width, score=prob, info=info)
         regions.append(
             Region(

@@ -55,6 +55,7 @@ from gxprob.planning.decomposition.elevation import UP, PriorLike, plane_elevati
 __all__ = [
     "Candidates",
     "Ellipses",
+    "best_per_pair",
     "candidate_ellipses",
     "ellipse_membership",
     "fit_ellipses",
@@ -274,6 +275,7 @@ def fit_ellipses(
     min_points: int = 5,
     viewpoint: ArrayLike | None = None,
     up: ArrayLike = UP,
+    all_planes: bool = False,
 ) -> Ellipses:
     """Fit the best grasp ellipse through each contact pair, eq. (8)-(9).
 
@@ -301,6 +303,10 @@ def fit_ellipses(
         Sensor position, the gripper's side (``cloud.viewpoint`` by default).
     up : (3,) array_like
         World up (against gravity).
+    all_planes : bool
+        Return every valid candidate plane of every pair (pair-major, planes in turning order)
+        with its eq. (9) score instead of eq. (8)'s argmax, so that a caller can take the argmax
+        over the planes the hand can reach (:func:`best_per_pair`).
 
     Returns
     -------
@@ -381,8 +387,11 @@ def fit_ellipses(
             f"{h:.3g} m of any of its {n_planes} candidate planes; the cloud is too sparse "
             "between the contacts"
         )
-    rows = np.flatnonzero(ok)
-    best = np.nanargmax(fit[rows], axis=1)
+    if all_planes:
+        rows, best = np.nonzero(valid)
+    else:
+        rows = np.flatnonzero(ok)
+        best = np.nanargmax(fit[rows], axis=1)
     vb = v[rows, best]
     cb = centre[rows]
     lean = vb @ up_v
@@ -409,6 +418,38 @@ def fit_ellipses(
         n_points=counts[rows, best].astype(np.int64),
         reason="",
     )
+
+
+def best_per_pair(ellipses: Ellipses, priority: ArrayLike | None = None) -> IntArray:
+    """Eq. (8) over candidate planes: for each pair, the row of its best-fitting plane among those
+    of the highest priority.
+
+    Parameters
+    ----------
+    ellipses : Ellipses
+        Candidate planes of several pairs (``fit_ellipses(..., all_planes=True)``).
+    priority : (M,) array_like of int, optional
+        Preference of each candidate (e.g. 2 reachable and graspable, 1 reachable, 0 neither): a
+        pair's plane is the best-fitting one of its highest priority; negative priorities are never
+        chosen. All equal by default (plain eq. 8).
+
+    Returns
+    -------
+    (K,) int64
+        Rows of ``ellipses``, one per pair that has a candidate of priority >= 0, in pair order
+        (ties: the earlier plane).
+    """
+    m = len(ellipses)
+    prio = np.zeros(m, dtype=np.int64) if priority is None else np.asarray(priority).reshape(-1)
+    if len(prio) != m or not np.issubdtype(prio.dtype, np.integer):
+        raise ShapeError(f"priority must hold one integer per ellipse ({m}), got {prio.shape}")
+    rows = np.flatnonzero(prio >= 0)
+    if len(rows) == 0:
+        return np.zeros(0, dtype=np.int64)
+    pair = ellipses.pair[rows]
+    order = rows[np.lexsort((rows, -ellipses.fit[rows], -prio[rows], pair))]
+    first = np.r_[True, ellipses.pair[order][1:] != ellipses.pair[order][:-1]]
+    return order[first].astype(np.int64)
 
 
 def ellipse_membership(
@@ -466,11 +507,13 @@ def candidate_ellipses(
     max_width: float = DEFAULT_GRIPPER.stroke,
     reach: float = DEFAULT_GRIPPER.finger_length,
     up: ArrayLike = UP,
+    all_planes: bool = False,
 ) -> Candidates:
     """Supervoxels -> contact pairs (eq. 6-7) -> best ellipse per pair (eq. 8-9) of one cloud.
 
     ``t_colli``, ``t_theta`` default to the untrained values of :mod:`.contact_pairs`. The
-    sections are cut from the supervoxels' voxel cloud.
+    sections are cut from the supervoxels' voxel cloud. ``all_planes`` keeps every candidate plane
+    of each pair (:func:`fit_ellipses`).
     """
     sv = supervoxels(cloud, voxel_size, seed_size)
     kw = {}
@@ -483,6 +526,6 @@ def candidate_ellipses(
         return Candidates(sv, cp, _empty(cp.reason))
     el = fit_ellipses(
         sv.voxel_points, cp, elevation_prior=elevation_prior, n_planes=n_planes,
-        reach=reach, viewpoint=cloud.viewpoint, up=up,
+        reach=reach, viewpoint=cloud.viewpoint, up=up, all_planes=all_planes,
     )  # fmt: skip
     return Candidates(sv, cp, el)

@@ -33,6 +33,8 @@ A :class:`DecompositionModel` saves to a folder as ``model.npz`` (arrays, loaded
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import json
 import logging
 import math
@@ -59,7 +61,7 @@ from gxprob.planning.decomposition.decompose import (
     shifted_areas,
 )
 from gxprob.planning.decomposition.elevation import ElevationPrior
-from gxprob.planning.decomposition.ellipses import Ellipses, fit_ellipses
+from gxprob.planning.decomposition.ellipses import Ellipses, best_per_pair, fit_ellipses
 from gxprob.planning.decomposition.features import FEATURE_NAMES
 from gxprob.planning.decomposition.pose import GRAVITY, grasp_width
 from gxprob.planning.decomposition.regions import assign_clusters
@@ -96,6 +98,8 @@ LOOSE_T_COLLI = -math.cos(math.radians(55.0))
 """Contact thresholds of the campaign: looser than any learned value, so training can tighten."""
 LOOSE_T_THETA = math.radians(80.0)
 MODEL_FILES = ("model.npz", "model.json")
+DOMAIN_SLACK = 0.1
+"""How far beyond the training range (a fraction of its width) the classifier still decides."""
 
 
 # -- the model ------------------------------------------------------------------------------------
@@ -132,6 +136,10 @@ class DecompositionModel:
         Supervoxel grids (m).
     link_distance : float
         Ellipse centres closer than this are adjacent (m).
+    feature_low, feature_high : (9,) float64, optional
+        The range of the training features: the classifier decides only inside it (slightly
+        widened, :meth:`in_domain`); far outside its support vectors an RBF-SVM returns its
+        intercept, which a campaign with more successes than failures makes "graspable".
     info : dict
         Provenance: training objects, counts, timings.
     """
@@ -153,6 +161,8 @@ class DecompositionModel:
     voxel_size: float = 0.004
     seed_size: float = 0.02
     link_distance: float = 0.03
+    feature_low: FloatArray | None = None
+    feature_high: FloatArray | None = None
     info: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -172,6 +182,9 @@ class DecompositionModel:
         for name in ("scale", "offset"):
             if np.shape(getattr(self, name)) != (f,):
                 raise ValidationError(f"{name} must have {f} entries")
+        for name in ("feature_low", "feature_high"):
+            if getattr(self, name) is not None and np.shape(getattr(self, name)) != (f,):
+                raise ValidationError(f"{name} must have {f} entries")
         if np.any(np.asarray(self.scale) <= 0.0) or not self.gamma > 0.0 or not self.t >= 0.0:
             raise ValidationError("scale and gamma must be positive, t non-negative")
 
@@ -190,6 +203,32 @@ class DecompositionModel:
         )
         return np.exp(-self.gamma * np.maximum(d2, 0.0)) @ self.dual_coef + self.intercept
 
+    @property
+    def key(self) -> str:
+        """Fingerprint of the clusters (their means and scale): trials recorded against one model's
+        clusters update only a model with the same clusters (``kb.record_trial``)."""
+        digest = hashlib.sha256()
+        for a in (self.means, self.scale):
+            digest.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+        return digest.hexdigest()[:16]
+
+    def with_robustness(self, robustness: EllipseRobustness) -> DecompositionModel:
+        """The same model with another ``p(g | m_i, c)`` posterior (over the same clusters)."""
+        if not isinstance(robustness, EllipseRobustness):
+            raise ValidationError(
+                f"robustness must be an EllipseRobustness, got {type(robustness).__name__}"
+            )
+        return dataclasses.replace(self, robustness=robustness)
+
+    def in_domain(self, features: ArrayLike, slack: float = DOMAIN_SLACK) -> NDArray[np.bool_]:
+        """(M,) whether feature vectors (M, 9) lie in the training range widened by ``slack``
+        times its width on each side (all True for a model without a recorded range)."""
+        x = np.asarray(features, dtype=np.float64).reshape(-1, len(FEATURE_NAMES))
+        if self.feature_low is None or self.feature_high is None:
+            return np.ones(len(x), dtype=bool)
+        pad = slack * (self.feature_high - self.feature_low)
+        return np.all((x >= self.feature_low - pad) & (x <= self.feature_high + pad), axis=1)
+
     # -- files -------------------------------------------------------------------------------------
     def save(self, directory: str | Path) -> Path:
         """Write ``model.npz`` and ``model.json`` into ``directory`` (created); returns it."""
@@ -200,6 +239,8 @@ class DecompositionModel:
             means=self.means, scale=self.scale, support_vectors=self.support_vectors,
             dual_coef=self.dual_coef, offset=self.offset,
             elevation_prior=self.elevation_prior.probabilities,
+            **({} if self.feature_low is None else {"feature_low": self.feature_low,
+                                                    "feature_high": self.feature_high}),
         )  # fmt: skip
         meta = {
             "kind": "decomposition_model",
@@ -246,7 +287,8 @@ class DecompositionModel:
             intercept=float(meta["intercept"]), gamma=float(meta["gamma"]),
             offset=arrays["offset"], step=float(meta["step"]), steps=int(meta["steps"]),
             voxel_size=float(meta["voxel_size"]), seed_size=float(meta["seed_size"]),
-            link_distance=float(meta["link_distance"]), info=dict(meta.get("info", {})),
+            link_distance=float(meta["link_distance"]), feature_low=arrays.get("feature_low"),
+            feature_high=arrays.get("feature_high"), info=dict(meta.get("info", {})),
         )  # fmt: skip
 
     @classmethod
@@ -407,33 +449,42 @@ def _object_ellipses(
         cp = cp.select(np.sort(rng.choice(len(cp), max_pairs, replace=False)))
     n_bins = 9
     priors = [None, np.eye(n_bins)[0], np.eye(n_bins)[-1]]
-    parts = [
-        fit_ellipses(sv.voxel_points, cp, elevation_prior=p, reach=gripper.finger_length,
-                     viewpoint=cloud.viewpoint)
-        for p in priors
-    ]  # fmt: skip
-    parts = [p for p in parts if not p.is_empty]
-    if not parts:
+    fits = [
+        fit_ellipses(
+            sv.voxel_points,
+            cp,
+            elevation_prior=prior,
+            reach=gripper.finger_length,
+            viewpoint=cloud.viewpoint,
+            all_planes=True,
+        )
+        for prior in priors
+    ]  # fmt: skip  (the same planes in the same order, scored under each prior)
+    planes = fits[0]
+    if planes.is_empty:
         return None
-    el = _concat(parts)
-    key = np.round(np.column_stack([el.pair, el.elevation, el.axes[:, 1]]), 3)
-    _, first = np.unique(key, axis=0, return_index=True)
-    el = el.select(np.sort(first))
-    widths = grasp_width(el, gripper)
+    widths = grasp_width(planes, gripper)
     poses = retreat_grasps(
-        ellipse_grasp_poses(el, GRAVITY),
-        widths,
-        floor,
-        sv.voxel_points,
-        gripper=gripper,
-        approach=approach,
-    )
+        ellipse_grasp_poses(planes, GRAVITY), widths, floor, sv.voxel_points,
+        gripper=gripper, approach=approach,
+    )  # fmt: skip
     ok = collision_free(
         poses, widths, sv.voxel_points, gripper=gripper, approach=approach, support_height=floor
     )
-    el, poses, widths = el.select(ok), poses[ok], widths[ok]
-    if el.is_empty:
+    parts = []
+    for scored in fits:  # eq. (8) over the reachable planes, as decompose chooses them
+        rows = best_per_pair(scored, np.where(ok, 0, -1))
+        if len(rows):
+            parts.append((scored.select(rows), poses[rows], widths[rows]))
+    if not parts:
         return None
+    el = _concat([q[0] for q in parts])
+    poses = np.concatenate([q[1] for q in parts])
+    widths = np.concatenate([q[2] for q in parts])
+    key = np.round(np.column_stack([el.pair, el.elevation, el.axes[:, 1]]), 3)
+    _, first = np.unique(key, axis=0, return_index=True)
+    first = np.sort(first)
+    el, poses, widths = el.select(first), poses[first], widths[first]
     area, shifted = shifted_areas(sv.voxel_points, el, step=step, steps=steps)
     colli = cp.colli[el.pair].max(axis=1)
     grasps = [Grasp(T, width=float(w)) for T, w in zip(poses, widths, strict=True)]
@@ -648,7 +699,8 @@ def fit(
         support_vectors=np.asarray(svc.support_vectors_, dtype=np.float64),
         dual_coef=np.asarray(svc.dual_coef_[0], dtype=np.float64),
         intercept=float(svc.intercept_[0]), gamma=float(svc._gamma), offset=offset,
-        step=step, steps=int(steps), info=meta,
+        step=step, steps=int(steps), feature_low=X[keep].min(0), feature_high=X[keep].max(0),
+        info=meta,
     )  # fmt: skip
 
 
