@@ -11,6 +11,9 @@ from collections.abc import Callable
 from contextlib import suppress
 from typing import Any
 
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
 from gxprob import _lazy
 from gxprob.errors import SimulationError
 
@@ -67,6 +70,17 @@ class Client:
             return fn(*args, physicsClientId=self.id, **kwargs)
         except self.p.error as exc:
             raise SimulationError(f"pybullet.{name} failed: {exc}") from exc
+
+    def matrix(self, position: ArrayLike, quaternion: ArrayLike) -> NDArray[np.float64]:
+        """(4, 4) pose from a position (3,) and a unit xyzw quaternion (4,) as PyBullet returns them.
+
+        PyBullet's own conversion: a scipy Rotation costs about 0.1 ms a call, and a trial reads
+        poses a few dozen times.
+        """
+        T = np.eye(4)
+        T[:3, :3] = np.reshape(self.p.getMatrixFromQuaternion(quaternion), (3, 3))
+        T[:3, 3] = position
+        return T
 
     def disconnect(self) -> None:
         """Disconnect from the server (idempotent)."""

@@ -32,6 +32,11 @@ class TrialConfig:
         Lift distance and its duration (smooth minimum-jerk profile).
     hold_time : float
         Hold still after the lift.
+    hold_tolerance : float
+        A lift-and-hold trial (no task) ends its hold early once the in-hand creep, extrapolated over
+        the rest of ``hold_time``, moves the object's contact points by at most this much (m) and
+        every finger's contact stays further than that inside its pad (see
+        :mod:`gxprob.sim.trial`); 0 always simulates the whole hold.
     pour_angle, pour_time, pour_pause : float
         Tilt about the closing axis, the time of each way, the pause at full tilt.
     shake_amplitude, shake_frequency, shake_duration : float
@@ -55,6 +60,7 @@ class TrialConfig:
     lift_height: float = 0.15
     lift_time: float = 0.5
     hold_time: float = 1.0
+    hold_tolerance: float = 0.002
     pour_angle: float = math.pi / 2.0
     pour_time: float = 1.0
     pour_pause: float = 0.25

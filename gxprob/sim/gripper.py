@@ -162,6 +162,15 @@ class Gripper:
     constraint: int
     _com_offset: NDArray[np.float64]  # (4, 4) base COM frame in the grasp (link) frame
 
+    def __post_init__(self) -> None:
+        # the offset and its inverse as (position, quaternion), for pybullet.multiplyTransforms
+        pos, quat = se3.pos_quat_from_matrix(self._com_offset, check=False)
+        ipos, iquat = se3.pos_quat_from_matrix(
+            se3.invert(self._com_offset, check=False), check=False
+        )
+        self._offset = (pos.tolist(), quat.tolist())
+        self._inverse = (ipos.tolist(), iquat.tolist())
+
     @classmethod
     def load(
         cls, client: Client, spec: GripperSpec, urdf: Path, pose: NDArray[np.float64]
@@ -223,8 +232,7 @@ class Gripper:
     def pose(self) -> NDArray[np.float64]:
         """(4, 4) current grasp frame in the world."""
         pos, quat = self.client.call("getBasePositionAndOrientation", self.body)
-        T_com = se3.matrix_from_pos_quat(np.asarray(pos), np.asarray(quat))
-        return T_com @ se3.invert(self._com_offset, check=False)
+        return self.client.matrix(*self.client.p.multiplyTransforms(pos, quat, *self._inverse))
 
     def opening(self) -> float:
         """Current distance between the finger pads (m)."""
@@ -233,23 +241,27 @@ class Gripper:
 
     def teleport(self, pose: NDArray[np.float64], width: float) -> None:
         """Put the hand at ``pose`` (4, 4) with the fingers ``width`` apart, at rest, without physics."""
-        T_com = pose @ self._com_offset
-        pos, quat = se3.pos_quat_from_matrix(T_com, check=False)
-        self.client.call("resetBasePositionAndOrientation", self.body, pos.tolist(), quat.tolist())
+        p, (pos, quat) = self.client.p, se3.pos_quat_from_matrix(pose, check=False)
+        pos, quat = pos.tolist(), quat.tolist()
+        com = p.multiplyTransforms(pos, quat, *self._offset)  # the base COM frame, pose @ offset
+        self.client.call("resetBasePositionAndOrientation", self.body, *com)
         self.client.call("resetBaseVelocity", self.body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
         for j in self.fingers:
             self.client.call("resetJointState", self.body, j, width / 2.0, 0.0)
         self.hold_fingers(width)
-        self.drive(pose)
+        self._drive(pos, quat)
 
     def drive(self, pose: NDArray[np.float64]) -> None:
         """Move the carrying constraint's target to ``pose`` (4, 4); physics pulls the hand there."""
         pos, quat = se3.pos_quat_from_matrix(pose, check=False)
+        self._drive(pos.tolist(), quat.tolist())
+
+    def _drive(self, pos: list[float], quat: list[float]) -> None:
         self.client.call(
             "changeConstraint",
             self.constraint,
-            jointChildPivot=pos.tolist(),
-            jointChildFrameOrientation=quat.tolist(),
+            jointChildPivot=pos,
+            jointChildFrameOrientation=quat,
             maxForce=HOLD_FORCE,
         )
 

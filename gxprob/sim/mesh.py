@@ -51,7 +51,7 @@ def cache_dir() -> Path:
 
 
 def read_mesh(path: str | os.PathLike[str]) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-    """Read the vertices and triangles of an OBJ or STL file (with open3d).
+    """Read the vertices and triangles of an OBJ (polygons fan-triangulated) or STL file (open3d).
 
     Returns
     -------
@@ -73,19 +73,67 @@ def read_mesh(path: str | os.PathLike[str]) -> tuple[NDArray[np.float64], NDArra
             f"mesh file {path.name!r} has extension {path.suffix!r}; add_mesh reads {MESH_SUFFIXES}, "
             "load a URDF with add_urdf"
         )
-    o3d = _lazy.open3d()
-    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):  # missing textures
-        mesh = o3d.io.read_triangle_mesh(
-            str(path), enable_post_processing=False, print_progress=False
-        )
-    vertices = np.asarray(mesh.vertices, dtype=np.float64)
-    triangles = np.asarray(mesh.triangles, dtype=np.int64)
+    if path.suffix.lower() == ".obj":
+        vertices, triangles = _read_obj(path)
+    else:
+        o3d = _lazy.open3d()
+        with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
+            mesh = o3d.io.read_triangle_mesh(
+                str(path), enable_post_processing=False, print_progress=False
+            )
+        vertices = np.asarray(mesh.vertices, dtype=np.float64)
+        triangles = np.asarray(mesh.triangles, dtype=np.int64)
     if len(vertices) == 0 or len(triangles) == 0:
         raise FileFormatError(
             f"mesh file {str(path)!r} holds no triangles (empty, truncated or not a mesh)"
         )
     if not np.all(np.isfinite(vertices)):
         raise FileFormatError(f"mesh file {str(path)!r} has vertices with NaN or inf")
+    return vertices, triangles
+
+
+def _read_obj(path: Path) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Vertices (V, 3) and triangles (T, 3) of a Wavefront OBJ, polygons fan-triangulated.
+
+    open3d's OBJ reader drops every face that is not a triangle, so a mesh of quads (the YCB pear's
+    and nine other YCB collision meshes, written by CINEMA 4D) reads as empty and a mixed one loses
+    its quads silently. Faces may be ``f 1 2 3``, ``f 1/1 2/2 3/3``, ``f 1//4 2//4 3//4`` or
+    ``f 1/1/1 ...``, with negative (relative) indices; line ends may be CRLF.
+    """
+    try:
+        text = path.read_text(errors="replace")
+    except OSError as exc:
+        raise FileFormatError(f"cannot read mesh file {str(path)!r}: {exc}") from exc
+    rows: list[list[str]] = []
+    faces: list[list[int]] = []
+    try:
+        for line in text.splitlines():
+            if line.startswith("v "):
+                rows.append(line.split()[1:4])
+            elif line.startswith("f "):
+                idx = [int(tok.split("/", 1)[0]) for tok in line.split()[1:]]
+                # 1-based; negative counts back from the vertices read so far
+                faces.append([i - 1 if i > 0 else len(rows) + i for i in idx])
+        vertices = np.asarray(rows, dtype=np.float64).reshape(-1, 3)
+    except ValueError as exc:
+        raise FileFormatError(f"mesh file {str(path)!r} is not a valid OBJ: {exc}") from exc
+    by_size: dict[int, list[list[int]]] = {}
+    for face in faces:
+        if len(face) >= 3:
+            by_size.setdefault(len(face), []).append(face)
+    parts = []
+    for n, group in sorted(by_size.items()):
+        poly = np.asarray(group, dtype=np.int64)  # (F, n)
+        k = np.arange(1, n - 1)
+        # fan (0, k, k + 1) of each polygon: (F, n - 2, 3)
+        fan = np.stack([np.repeat(poly[:, :1], n - 2, axis=1), poly[:, k], poly[:, k + 1]], axis=-1)
+        parts.append(fan.reshape(-1, 3))
+    triangles = np.concatenate(parts) if parts else np.zeros((0, 3), dtype=np.int64)
+    if len(triangles) and (triangles.min() < 0 or triangles.max() >= len(vertices)):
+        raise FileFormatError(
+            f"mesh file {str(path)!r} has faces indexing missing vertices "
+            f"(indices up to {int(triangles.max()) + 1}, {len(vertices)} vertices)"
+        )
     return vertices, triangles
 
 

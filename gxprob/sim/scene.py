@@ -537,7 +537,7 @@ class Scene:
     def pose(self, body: int) -> NDArray[np.float64]:
         """(4, 4) world pose of a body's base frame (its centre of mass frame in PyBullet)."""
         pos, quat = self.client.call("getBasePositionAndOrientation", body)
-        return se3.matrix_from_pos_quat(np.asarray(pos), np.asarray(quat))
+        return self.client.matrix(pos, quat)
 
     def aabb(self, body: int) -> NDArray[np.float64]:
         """(2, 3) axis-aligned bounds (min, max) of a body (m)."""

@@ -9,7 +9,8 @@ stages of :data:`~gxprob.sim.result.STAGES`:
 2. ``approach``: the hand moves from the pre-grasp to the grasp at ``approach_speed``.
 3. ``close``: both fingers close under velocity control, each with force at most the spec's
    ``max_force`` (or ``grip_force``); they must end up touching the object from both sides.
-4. ``lift`` ``lift_height`` up, then ``hold`` for ``hold_time``.
+4. ``lift`` ``lift_height`` up, then ``hold`` for ``hold_time``; without a task the hold may end
+   as soon as the rest of it cannot change the outcome (:mod:`gxprob.sim.hold`).
 5. The task's motion: ``pour`` tilts the hand by ``pour_angle`` about its closing axis and back,
    ``shake`` moves it up and down by ``shake_amplitude`` at ``shake_frequency`` for
    ``shake_duration``, ``store`` carries the object over the shelf, lowers it onto the board and
@@ -34,6 +35,7 @@ from gxprob.geometry import se3
 from gxprob.planning.grasp import Grasp, as_grasp
 from gxprob.sim.config import GraspNoise
 from gxprob.sim.gripper import HOLD_FORCE
+from gxprob.sim.hold import hold
 from gxprob.sim.result import TASKS, TrialResult, nested
 from gxprob.sim.scene import SHELF_CENTRE, SHELF_SIZE, TIME_STEP
 
@@ -85,7 +87,11 @@ class _Run:
         self.target = T[-1].copy()
 
     def wait(self, seconds: float) -> None:
-        p, cid, n = self.c.p, self.c.id, _steps(seconds)
+        self.step(_steps(seconds))
+
+    def step(self, n: int) -> None:
+        """Simulate ``n`` steps with the hand's target where it is."""
+        p, cid = self.c.p, self.c.id
         for _ in range(n):
             p.stepSimulation(physicsClientId=cid)
         self.n_steps += n
@@ -290,7 +296,10 @@ def _execute(
     run.translate((0.0, 0.0, cfg.lift_height), cfg.lift_time)
     if not run.held():
         return result("lift", opening=opening, **slip())
-    run.wait(cfg.hold_time)
+    # a lift-and-hold trial may end its hold once the rest of it cannot change the outcome (hold.py)
+    tolerance = cfg.hold_tolerance if task is None else 0.0
+    predicted = hold(scene, obj, cfg.hold_time, tolerance, run.step, run.object_in_hand)
+    info = {"hold_predicted": predicted} if predicted > 0.0 else {}
     lift = float(scene.pose(obj)[2, 3] - start_z)
     if not run.held():
         return result("hold", opening=opening, lift_height=lift, **slip())
@@ -310,7 +319,7 @@ def _execute(
         _release(run)
         ok = _on_shelf(scene, obj)
         return result("done" if ok else "store", ok, **measured, **s)
-    return result("done", True, **measured, **slip())
+    return result("done", True, **measured, **slip(), info=info)
 
 
 def _pour(run: _Run) -> None:

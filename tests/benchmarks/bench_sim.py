@@ -10,6 +10,7 @@ import numpy as np
 from gxprob.geometry.camera import DepthNoise, Intrinsics
 from gxprob.sim.camera import Camera
 from gxprob.sim.campaign import run_trials
+from gxprob.sim.config import TrialConfig
 from gxprob.sim.jobs import ObjectSpec, TrialJob
 from gxprob.sim.scene import Scene
 
@@ -34,18 +35,21 @@ def _best_of(fn: Any, repeats: int = 3) -> float:
     return min(times)
 
 
-def bench_trial_rate() -> dict[str, Any]:
-    """Lift-and-hold trials per second on one core, restoring the world vs rebuilding it per trial."""
+def bench_trial_rate() -> list[dict[str, Any]]:
+    """Lift-and-hold trials per second on one core, restoring the world vs rebuilding it per trial;
+    and the same with the whole 1 s hold simulated (``hold_tolerance=0``, see gxprob.sim.hold)."""
     pose, n = _side_grasp(), 40
-    with Scene(seed=0) as scene:
-        scene.add_box((0.06, 0.06, 0.12))
-        scene.trial(pose)  # saves the world
+    rates = {}
+    for label, config in (("", TrialConfig()), ("full", TrialConfig(hold_tolerance=0.0))):
+        with Scene(seed=0, config=config) as scene:
+            scene.add_box((0.06, 0.06, 0.12))
+            scene.trial(pose)  # saves the world
 
-        def restored() -> None:
-            for k in range(n):
-                assert scene.trial(pose, seed=k).success
+            def restored(scene: Scene = scene) -> None:
+                for k in range(n):
+                    assert scene.trial(pose, seed=k).success
 
-        t_restore = _best_of(restored)
+            rates[label] = n / _best_of(restored)
 
     def reloaded() -> None:
         for k in range(n // 4):
@@ -54,9 +58,7 @@ def bench_trial_rate() -> dict[str, Any]:
                 assert fresh.trial(pose, seed=k).success
 
     t_reload = _best_of(reloaded) * 4
-    return {
-        "name": "sim trials per second (lift + hold, restoreState)",
-        "value": n / t_restore,
+    row = {
         "unit": "trials/s",
         "baseline_name": "reloading the world per trial",
         "baseline_value": n / t_reload,
@@ -64,6 +66,14 @@ def bench_trial_rate() -> dict[str, Any]:
         "target_value": 80.0,
         "higher_is_better": True,
     }
+    return [
+        {"name": "sim trials per second (lift + hold, restoreState)", "value": rates[""], **row},
+        {
+            "name": "sim trials per second, whole 1 s hold simulated (hold_tolerance=0)",
+            "value": rates["full"],
+            **row,
+        },
+    ]
 
 
 def _busy(n: int) -> int:
