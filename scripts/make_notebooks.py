@@ -238,23 +238,27 @@ NB03 = [
 NB04 = [
     (
         "md",
-        "# 04 · Decomposition by graspability (paper 001, Fig. 2 and 8)\n\n"
-        "Two opposite Kinect views of a box, its supervoxels, contact pairs, grasp ellipses, regions and "
-        "the gripper pose, with the model trained in simulation and shipped in kb/decomposition.",
+        "# 04 · Decomposition by graspability (paper 001, Fig. 2 and 8, Table 2)\n\n"
+        "Kinect views of a box from two pairs of opposite cameras (+-x and +-y, the rig the model "
+        "was trained with; the paper used one pair), its supervoxels, contact pairs, grasp "
+        "ellipses, regions and the gripper pose, with the model trained in simulation and shipped "
+        "in kb/decomposition; then Table 2 on held-out objects.",
     ),
     (
         "code",
         "import math\n"
         "import os\n"
+        "from pathlib import Path\n"
         "import matplotlib\n"
         "matplotlib.use('Agg')\n"
         "import gxprob as gx\n"
         "from gxprob.geometry.synthetic import Primitive, primitive_view\n"
         "from gxprob.planning.decomposition.plot import plot_decomposition, plot_stages\n"
+        "from gxprob.planning.decomposition.training import camera_azimuths\n"
         "SMALL = bool(os.environ.get('GXPROB_SMALL'))\n"
         "kb = gx.KnowledgeBase.open(':memory:')\n"
         "box = Primitive('box', (0.05, 0.07, 0.12))\n"
-        "for azimuth in (0.0, math.pi):\n"
+        "for azimuth in camera_azimuths():\n"
         "    kb.observe(primitive_view(box, elevation=math.radians(20), azimuth=azimuth, seed=1), 'box')\n"
         "result = kb.decompose('box')\n"
         "print(result.reason or f'{len(result.regions)} regions')\n"
@@ -267,6 +271,40 @@ NB04 = [
         "fig.savefig(os.devnull, format='png')\n"
         "fig = plot_stages(result)\n"
         "fig.savefig(os.devnull, format='png')",
+    ),
+    (
+        "md",
+        "## Table 2: planning, grasp-ellipse and overall success on novel objects\n\n"
+        "The evaluation of `tests/decomposition/test_table2.py` "
+        "(`gxprob.planning.decomposition.evaluation.table2`): six primitives of sizes not in "
+        "training and the eleven test YCB objects (from `../shared/datasets/ycb`, or `GXPROB_YCB`), "
+        "upright at seeded yaws, seen by the training rig, decomposed, and the best region's grasp "
+        "tried (lift and hold, 3 mm / 5 degrees execution noise). The paper's figures are from a "
+        "real robot with two Kinects. The test suite's small mode evaluates three of the objects, "
+        "each with its seed of the whole table.",
+    ),
+    (
+        "code",
+        "from gxprob.planning.decomposition.evaluation import PAPER_TABLE2, RATES, holdout_objects, table2\n"
+        "from gxprob.planning.decomposition.training import DecompositionModel\n"
+        "model = DecompositionModel.default()\n"
+        "ycb = Path(os.environ.get('GXPROB_YCB') or Path(gx.__file__).resolve().parents[2] / 'shared' / 'datasets' / 'ycb')\n"
+        "objects = holdout_objects(ycb if ycb.is_dir() else None)\n"
+        "names = [o.name for o in objects]\n"
+        "pick = [names.index(n) for n in ('test_box_0', 'YcbGelatinBox', 'YcbHammer') if n in names]\n"
+        "table = table2(objects, model, seed=100, select=pick if SMALL else None)\n"
+        "rates = table.rates()\n"
+        "print(f'{len(table.rows)} novel objects, {table.camera_pairs} pairs of opposite cameras')\n"
+        "print(f\"{'':8s} {'planning':>9s} {'ellipse':>9s} {'overall':>9s}\")\n"
+        "print(f\"{'paper':8s} \" + ' '.join(f'{PAPER_TABLE2[k]:9.0%}' for k in RATES))\n"
+        "print(f\"{'gxprob':8s} \" + ' '.join(f'{rates[k]:9.0%}' for k in RATES))",
+    ),
+    ("md", "### Per object"),
+    (
+        "code",
+        "print(table.table())\n"
+        "for r in table.failures:\n"
+        "    print(f'{r.object}: failed at {r.stage}' + (f' ({r.reason})' if r.reason else ''))",
     ),
 ]
 

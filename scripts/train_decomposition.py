@@ -2,9 +2,11 @@
 
 Training objects: primitives of several sizes (:func:`training_objects`) and the YCB objects of
 :data:`TRAIN_YCB` from ../shared/datasets/ycb when present; the other YCB objects are kept for the
-evaluation (tests/decomposition/test_table2.py). The campaign runs on a local process pool. The
-time of the whole pipeline (captures, trials, fitting) is logged and stored in the model's
-``info["seconds"]``.
+evaluation (tests/decomposition/test_table2.py). Each object is seen by ``--camera-pairs`` pairs of
+opposite cameras, by default two (+-x and +-y, ``CAMERA_PAIRS``; the paper used one pair, see
+docs/architecture.md); the model records the rig and the evaluation uses the same. The campaign
+runs on a local process pool. The time of the whole pipeline (captures, trials, fitting) is logged
+and stored in the model's ``info["seconds"]``.
 
 Usage: ``.venv/bin/python scripts/train_decomposition.py [--out kb/decomposition] [--workers 2]``.
 """
@@ -17,7 +19,7 @@ import logging
 import time
 from pathlib import Path
 
-from gxprob.planning.decomposition.training import train, training_objects
+from gxprob.planning.decomposition.training import CAMERA_PAIRS, train, training_objects
 
 logger = logging.getLogger("train_decomposition")
 
@@ -34,7 +36,7 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--max-ellipses", type=int, default=30)
     parser.add_argument("--max-swept", type=int, default=8)
-    parser.add_argument("--camera-pairs", type=int, default=1)
+    parser.add_argument("--camera-pairs", type=int, default=CAMERA_PAIRS)
     return parser
 
 

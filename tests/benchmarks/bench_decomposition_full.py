@@ -46,6 +46,7 @@ def bench_decompose_full() -> list[dict[str, Any]]:
         },
         {
             "name": f"training pipeline ({len(model.info.get('objects', []))} objects, "
+            f"{int(model.info.get('camera_pairs', 1))} camera pairs, "
             f"{int(seconds.get('n_trials', 0))} simulated trials)",
             "value": float(seconds.get("total", float("nan"))),
             "unit": "s",

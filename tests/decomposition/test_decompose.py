@@ -159,9 +159,17 @@ def test_decompose_views_equals_decompose_of_the_merged_cloud(model):
 
 
 def test_empty_decompositions_carry_their_reason(box_single_view, model):
+    # one view of a box shows no two opposite faces: nothing graspable (depending on the learned
+    # thresholds, no pair passes them, or the few that pass at noisy edges are unreachable)
     d = decompose(box_single_view, model)
     assert d.is_empty and d.best is None and d.grasp is None
-    assert "no antipodal pair" in d.reason
+    assert "no antipodal pair" in d.reason or "reachable" in d.reason, d.reason
+    # one flat face, seen from its front: all normals are parallel, so no pair is antipodal
+    g = np.linspace(-0.05, 0.05, 60)
+    y, z = np.meshgrid(g, g + 0.06)
+    face = np.column_stack([np.zeros(y.size), y.ravel(), z.ravel()])
+    d = decompose(PointCloud(face, viewpoint=[0.6, 0.0, 0.1]), model)
+    assert d.is_empty and "no antipodal pair" in d.reason
     sparse = PointCloud(np.random.default_rng(0).uniform(-1, 1, (15, 3)), viewpoint=[0, 0, 3])
     d = decompose(sparse, model)
     assert d.is_empty and "too sparse" in d.reason

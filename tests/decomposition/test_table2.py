@@ -1,134 +1,106 @@
 """The paper's Table 2 in simulation, on objects not used in training, with the shipped model.
 
-For each test object (the eleven YCB objects of ``TEST_YCB`` and six primitives of sizes not in
-training), standing upright at a seeded yaw: Kinect-like views from the camera rig the model was
-trained with (pairs of cameras facing each other), ``decompose`` with the support height known (as
-table segmentation gives it), and a lift-and-hold trial of the best region's grasp with execution
-noise (3 mm, 5 degrees).
-
-- planning success: a region and a pose were found;
-- grasp-ellipse success: the grasp's fingers closed on the object from both sides (the trial got
-  past the collision, approach and close stages);
-- overall: the object was lifted and held.
-
-Each is a fraction of all test objects (the paper, on a real robot: 89 % / 78 % / 57 %).
+The evaluation is :func:`gxprob.planning.decomposition.evaluation.table2` (notebook 04 runs the
+same): the eleven YCB objects of ``TEST_YCB`` and six primitives of sizes not in training, each
+standing upright at a seeded yaw, seen by the camera rig the model was trained with (two pairs of
+opposite cameras, +-x and +-y, the default since issue 5; the paper used one pair), decomposed
+with the support height known, and a lift-and-hold trial of the best region's grasp with execution
+noise (3 mm, 5 degrees). Planning / grasp-ellipse / overall success are fractions of all test
+objects (the paper, on a real robot: 89 % / 78 % / 57 %). Each object is 1/17 = 5.9 % of the
+overall figures, so the floors below sit one object under the measured figures.
 """
 
 from __future__ import annotations
 
 import logging
-import math
 
-import numpy as np
 import pytest
 
-from gxprob.planning.decomposition.decompose import decompose
+from gxprob.errors import ValidationError
+from gxprob.planning.decomposition.evaluation import Table2, holdout_objects, table2
 from gxprob.planning.decomposition.training import (
+    CAMERA_PAIRS,
     TEST_YCB,
     TRAIN_YCB,
     DecompositionModel,
-    capture_views,
-    holdout_primitives,
+    training_objects,
 )
-from gxprob.sim.config import GraspNoise
-from gxprob.sim.jobs import SceneSpec
-from gxprob.sim.ycb import ycb_object
 
 from ..conftest import YCB
 
 logger = logging.getLogger(__name__)
 
-NOISE = GraspNoise(position=0.003, rotation=math.radians(5.0))
-PAST_CLOSING = ("lift", "hold", "done")
-
-
-def _yaw(angle: float) -> tuple[float, float, float, float]:
-    return (0.0, 0.0, math.sin(angle / 2), math.cos(angle / 2))
-
-
-def _evaluate(spec, model: DecompositionModel, seed: int) -> dict:
-    scene = SceneSpec().build()
-    try:
-        body = spec.add_to(scene)
-        cloud = capture_views(scene, body, seed=seed, pairs=int(model.info.get("camera_pairs", 1)))
-        d = decompose(cloud, model, support_height=scene.support_height)
-        row = {"object": spec.name, "planned": not d.is_empty, "reason": d.reason}
-        if d.is_empty:
-            return {**row, "ellipse": False, "overall": False, "stage": "planning"}
-        r = scene.trial(d.grasp, target=body, seed=seed, noise=NOISE)
-        return {
-            **row,
-            "ellipse": r.stage in PAST_CLOSING,
-            "overall": bool(r.success),
-            "stage": r.stage,
-            "p": d.best.probability,
-        }
-    finally:
-        scene.close()
-
 
 @pytest.fixture(scope="module")
-def table2() -> list[dict]:
+def result() -> Table2:
     model = DecompositionModel.default()
+    assert model.info["camera_pairs"] == CAMERA_PAIRS  # the shipped model uses the default rig
     assert not set(TEST_YCB) & set(TRAIN_YCB)
     assert not set(TEST_YCB) & set(model.info["objects"])  # the shipped model never saw them
-    rng = np.random.default_rng(2)
-    specs = list(holdout_primitives())
-    if YCB.is_dir():
-        specs += [ycb_object(YCB, n, _yaw(float(rng.uniform(0, 2 * math.pi)))) for n in TEST_YCB]
+    specs = holdout_objects(YCB if YCB.is_dir() else None)
     assert not {s.name for s in specs} & set(model.info["objects"])
-    return [_evaluate(s, model, seed=100 + k) for k, s in enumerate(specs)]
+    return table2(specs, model, seed=100)
 
 
-def _rates(rows: list[dict]) -> dict[str, float]:
-    return {k: float(np.mean([r[k] for r in rows])) for k in ("planned", "ellipse", "overall")}
-
-
-def _table(rows: list[dict]) -> str:
-    lines = [f"{r['object']:22s} {r['planned']!s:6s} {r['ellipse']!s:6s} {r['overall']!s:6s} "
-             f"{r['stage']}" for r in rows]  # fmt: skip
-    return "\n".join(lines)
-
-
-def test_table2_primitives(table2, record_property):
-    rows = [r for r in table2 if r["object"].startswith("test_")]
-    rates = _rates(rows)
+def test_table2_primitives(result, record_property):
+    rates = result.rates("test_")
     record_property("table2_primitives", rates)
-    logger.info("Table 2, primitives: %s\n%s", rates, _table(rows))
+    logger.info("Table 2, primitives: %s\n%s", rates, result.table())
     assert rates["planned"] >= rates["ellipse"] >= rates["overall"]
-    assert rates["overall"] >= 0.8, _table(rows)
+    # measured 1.00 / 1.00 / 1.00 on the six primitives; floor: 5 of 6 (one object is 17 %)
+    assert rates["overall"] >= 0.8, result.table()
 
 
 @pytest.mark.shared
-def test_table2_ycb(table2, record_property):
+def test_table2_ycb(result, record_property):
     if not YCB.is_dir():
         pytest.skip(f"needs the YCB objects at {YCB} (../shared is absent in this checkout)")
-    rows = [r for r in table2 if r["object"].startswith("Ycb")]
-    assert len(rows) >= 10
-    rates = _rates(rows)
+    rates = result.rates("Ycb")
+    assert len([r for r in result.rows if r.object.startswith("Ycb")]) == len(TEST_YCB)
     record_property("table2_ycb", rates)
-    logger.info("Table 2, YCB: %s\n%s", rates, _table(rows))
+    logger.info("Table 2, YCB: %s\n%s", rates, result.table())
     assert rates["planned"] >= rates["ellipse"] >= rates["overall"]
 
 
-def test_table2_overall(table2, record_property):
-    rates = _rates(table2)
+def test_table2_overall(result, record_property):
+    rates = result.rates()
     record_property("table2_overall", rates)
-    logger.info("Table 2, all %d test objects: %s\n%s", len(table2), rates, _table(table2))
+    logger.info("Table 2, all %d test objects: %s\n%s", len(result.rows), rates, result.table())
     assert rates["planned"] >= rates["ellipse"] >= rates["overall"]
-    # Regression floor, not the acceptance: the shipped model measured 0.88 / 0.82 / 0.76 on these
-    # 17 objects (each object is 6 %; 0.76 / 0.76 / 0.65 before plane choice by reachability and
-    # the classifier's training range); the paper's real robot: 0.89 / 0.78 / 0.57.
-    assert rates["overall"] >= 0.7, f"{rates}\n{_table(table2)}"
+    if not YCB.is_dir():
+        pytest.skip(f"the floors are on the 17 objects; needs the YCB objects at {YCB}")
+    assert len(result.rows) == 17
+    # Regression floors, one object (1/17 = 5.9 %) under the figures the shipped model measured
+    # on these 17 objects with four cameras: 1.00 / 0.94 / 0.94 (17, 16, 16 of 17; YcbGelatinBox
+    # fails at the close stage). With the paper's two cameras (+-x) the previous model measured
+    # 0.88 / 0.82 / 0.76; the paper's real robot: 0.89 / 0.78 / 0.57.
+    assert rates["planned"] >= 0.94, f"{rates}\n{result.table()}"  # 16 / 17
+    assert rates["ellipse"] >= 0.88, f"{rates}\n{result.table()}"  # 15 / 17
+    assert rates["overall"] >= 0.88, f"{rates}\n{result.table()}"  # 15 / 17
 
 
-@pytest.mark.xfail(
-    reason="issue 5 acceptance (overall >= 80 %) not met yet: the shipped model lifts 13 of the 17 "
-    "test objects; planning fails where the two opposite views see only faces wider than the stroke "
-    "(test_box_0, YcbGelatinBox), the hammer's only antipodal region is its head, 12 cm from the "
-    "centre of mass, and slips, and on the potted-meat can overlap removal keeps a barely "
-    "graspable tilted plane that meets the can's unseen side",
-    strict=False,
-)
-def test_table2_acceptance_80_percent(table2):
-    assert _rates(table2)["overall"] >= 0.8, _table(table2)
+@pytest.mark.shared
+def test_table2_acceptance_80_percent(result):
+    """Issue 5's acceptance: overall success >= 80 % on the 17 held-out objects (paper: 57 %)."""
+    if not YCB.is_dir():
+        pytest.skip(f"the acceptance is on the 17 objects; needs the YCB objects at {YCB}")
+    assert len(result.rows) == 17
+    assert result.rates()["overall"] >= 0.8, result.table()
+
+
+def test_table2_refuses_training_objects():
+    model = DecompositionModel.default()
+    with pytest.raises(ValidationError, match="training objects"):
+        table2(training_objects()[:1], model)
+    with pytest.raises(ValidationError, match="at least one"):
+        table2([], model)
+    with pytest.raises(ValidationError, match="select"):
+        table2(holdout_objects(), model, select=[6])
+
+
+def test_table2_select_keeps_the_seeds_of_the_whole_table(result):
+    """A selection (notebook 04's small mode) gives the same rows as the whole table."""
+    model = DecompositionModel.default()
+    specs = holdout_objects(YCB if YCB.is_dir() else None)
+    part = table2(specs, model, seed=100, select=[3, 5])
+    assert part.rows == (result.rows[3], result.rows[5])

@@ -13,10 +13,12 @@ from gxprob.errors import FileFormatError, ValidationError
 from gxprob.models.robustness import EllipseRobustness
 from gxprob.planning.decomposition.elevation import ElevationPrior
 from gxprob.planning.decomposition.training import (
+    CAMERA_PAIRS,
     TEST_YCB,
     TRAIN_YCB,
     DecompositionModel,
     TrainingData,
+    camera_azimuths,
     collect,
     fit,
     holdout_primitives,
@@ -125,6 +127,30 @@ def test_the_shipped_model_and_the_split():
     assert not set(TEST_YCB) & set(model.info["objects"])
     train_sizes = {o.size for o in training_objects()}
     assert not {o.size for o in holdout_primitives()} & train_sizes
+
+
+def test_the_camera_rig_is_two_opposite_pairs_at_x_and_y():
+    np.testing.assert_allclose(camera_azimuths(1), [0.0, math.pi])  # the paper's two Kinects
+    # the default (issue 5): +-x and +-y; each camera's opposite is in the rig
+    assert CAMERA_PAIRS == 2
+    np.testing.assert_allclose(np.sort(camera_azimuths()), np.arange(4) * math.pi / 2, atol=1e-12)
+    az = camera_azimuths(3)
+    assert len(az) == 6 and np.allclose(np.sort(np.mod(az + math.pi, 2 * math.pi)), np.sort(az))
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ValidationError, match="positive integer"):
+            camera_azimuths(bad)
+
+
+def test_the_training_script_defaults_to_the_rig_and_the_model_records_it():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "scripts" / "train_decomposition.py"
+    spec = importlib.util.spec_from_file_location("train_decomposition", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    assert script.make_parser().parse_args([]).camera_pairs == CAMERA_PAIRS
+    assert DecompositionModel.default().info["camera_pairs"] == CAMERA_PAIRS
 
 
 def test_a_tiny_campaign_in_simulation():

@@ -1,11 +1,12 @@
 """Training of the decomposition (paper 001, sec. 3 and 5) in simulation, and the trained model.
 
-:func:`collect` runs the grasp campaign: each training object is captured by two depth cameras facing
-each other, its candidate ellipses are fitted to every contact pair that passes loose contact
-thresholds (no suppression of neighbouring pairs: failures are needed too) under three elevation
-priors (uniform, favouring horizontal planes, favouring vertical ones) so that trials see every
-kind of plane, the reachable ones are tried (lift and hold), and a subset is swept (six directions,
-``S`` steps, a trial per step) for robustness. :func:`fit` learns from the outcomes:
+:func:`collect` runs the grasp campaign: each training object is captured by pairs of depth cameras
+facing each other (:data:`CAMERA_PAIRS`, +-x and +-y by default), its candidate ellipses are
+fitted to every contact pair that passes loose contact thresholds (no suppression of neighbouring
+pairs: failures are needed too) under three elevation priors (uniform, favouring horizontal planes,
+favouring vertical ones) so that trials see every kind of plane, the reachable ones are tried
+(lift and hold), and a subset is swept (six directions, ``S`` steps, a trial per step) for
+robustness. :func:`fit` learns from the outcomes:
 
 - ``t`` (eq. 5): the area difference whose pass / fail best separates the successful sweep trials
   from the failed ones (Youden's J, ``TPR - FPR``). The paper takes the largest difference of a
@@ -70,10 +71,12 @@ from gxprob.planning.grasp import Grasp
 from gxprob.sim.ycb import ycb_object
 
 __all__ = [
+    "CAMERA_PAIRS",
     "TEST_YCB",
     "TRAIN_YCB",
     "DecompositionModel",
     "TrainingData",
+    "camera_azimuths",
     "capture_views",
     "collect",
     "fit",
@@ -100,6 +103,10 @@ LOOSE_T_THETA = math.radians(80.0)
 MODEL_FILES = ("model.npz", "model.json")
 DOMAIN_SLACK = 0.1
 """How far beyond the training range (a fraction of its width) the classifier still decides."""
+CAMERA_PAIRS = 2
+"""Default camera rig of training and evaluation: two pairs of opposite cameras (+-x and +-y).
+A documented deviation from the paper's one pair (+-x): contact pairs are antipodal, and with one
+pair the faces seen edge-on by both cameras give no contact pair (docs/architecture.md)."""
 
 
 # -- the model ------------------------------------------------------------------------------------
@@ -355,18 +362,26 @@ def holdout_primitives(seed: int = 1) -> list[Any]:
     return out
 
 
-def capture_views(
-    scene: Any, body: int, *, seed: int = 0, pairs: int = 1, distance: float = 0.65
-) -> PointCloud:
-    """Kinect-like views of ``body`` by ``pairs`` pairs of cameras facing each other, 45 cm above
-    its support and ``distance`` (m) from it, merged with per-view normals. One pair (azimuths 0
-    and pi) is the paper's two calibrated Kinects; two pairs add azimuths pi/2 and 3 pi/2."""
-    if isinstance(pairs, bool) or not isinstance(pairs, int) or pairs < 1:
+def camera_azimuths(pairs: int = CAMERA_PAIRS) -> FloatArray:
+    """(2 * pairs,) azimuths (rad) of ``pairs`` pairs of cameras facing each other, the pairs
+    spread evenly over a half turn: one pair is ``(0, pi)`` (the paper's two Kinects, +-x), two
+    pairs are ``(0, pi, pi/2, 3 pi/2)`` (+-x and +-y)."""
+    if isinstance(pairs, bool) or not isinstance(pairs, int | np.integer) or pairs < 1:
         raise ValidationError(f"pairs must be a positive integer, got {pairs!r}")
+    return (np.arange(pairs)[:, None] * math.pi / pairs + np.array([0.0, math.pi])).ravel()
+
+
+def capture_views(
+    scene: Any, body: int, *, seed: int = 0, pairs: int = CAMERA_PAIRS, distance: float = 0.65
+) -> PointCloud:
+    """Kinect-like views of ``body`` by ``pairs`` pairs of cameras facing each other
+    (:func:`camera_azimuths`), 45 cm above its support and ``distance`` (m) from it, merged with
+    per-view normals. The default rig is :data:`CAMERA_PAIRS` pairs (+-x and +-y); ``pairs=1`` is
+    the paper's two calibrated Kinects."""
+    az = camera_azimuths(pairs)
     scene.reset()
     lo, hi = scene.aabb(body)
     centre = (lo + hi) / 2.0
-    az = (np.arange(pairs)[:, None] * math.pi / (2 * pairs) + np.array([0.0, math.pi])).ravel()
     eyes = np.column_stack(
         [
             centre[0] + distance * np.cos(az),
@@ -499,7 +514,7 @@ def collect(
     max_swept: int = 6,
     step: float = 0.005,
     steps: int = 3,
-    pairs: int = 1,
+    pairs: int = CAMERA_PAIRS,
     noise: Any = "default",
     backend: str = "process",
     workers: int | None = None,
@@ -517,7 +532,8 @@ def collect(
     step, steps : float, int
         The robustness sweep (m, S).
     pairs : int
-        Pairs of opposite cameras (:func:`capture_views`).
+        Pairs of opposite cameras (:func:`capture_views`); the model records them in
+        ``info["camera_pairs"]`` so that an evaluation uses the same rig.
     noise : GraspNoise, None or "default"
         Execution noise of every trial; ``"default"`` is ``GraspNoise()`` (3 mm, 5 degrees), the
         noise a real arm adds, so labels and sweeps measure grasps as they will be executed.
