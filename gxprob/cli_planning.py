@@ -148,7 +148,7 @@ def trials(
     """Grasp trials recorded in the knowledge base (by plan --execute or kb.record_trial)."""
     with open_kb(kb) as base:
         name = None if obj is None else base.object(obj).name
-        rows = [r for r in base.trials(task=task) if name is None or r.get("object_name") == name]
+        rows = base.trials(task=task, object=name)
         if not rows:
             which = " / ".join(v for v in (name, task) if v)
             console.print(escape("no trials recorded" + (f" for {which}" if which else "")))

@@ -2,8 +2,10 @@
 ``gxprob plan --execute``.
 
 An object observed from a simulated object (a primitive, ``box:0.06x0.06x0.12``, or a YCB model)
-keeps its :class:`~gxprob.sim.jobs.ObjectSpec` in the knowledge base's ``gx_meta`` table under
-:data:`SPEC_KEY`; an object of a shipped pack (``paper2014``) has the shape its pack records. Either
+keeps its :class:`~gxprob.sim.jobs.ObjectSpec` in the knowledge base as its simulated counterpart
+(``kb.observe(..., simulated=spec)``, read back with ``kb.simulated(obj)``: the spec's fields as a
+JSON object, an event of the log); an object of a shipped pack (``paper2014``) has the shape its
+pack records. Either
 way the object stands where its views were taken: at the workspace centre, resting on the support,
 which is where :meth:`ObjectSpec.add_to <gxprob.sim.jobs.ObjectSpec.add_to>` puts it again, so a
 plan made on a stored view runs in a fresh scene without re-observing.
@@ -11,12 +13,11 @@ plan made on a stored view runs in a fresh scene without re-observing.
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import os
 import re
-from dataclasses import asdict, replace
+from dataclasses import asdict, fields, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -32,7 +33,6 @@ if TYPE_CHECKING:
     from gxprob.sim.result import TrialResult
 
 __all__ = [
-    "SPEC_KEY",
     "counterpart",
     "executable",
     "execute_plans",
@@ -43,8 +43,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: ``gx_meta`` key of an object's simulated counterpart (``{id}`` is the object id).
-SPEC_KEY = "sim_object:{id}"
 #: Camera offset from the object's centre at azimuth 0 (m): the default Kinect view of a scene.
 CAMERA_OFFSET = (0.65, 0.0, 0.39)
 #: How far a stored view may stray outside a pack shape's box (m) and still be of that shape.
@@ -100,40 +98,27 @@ def ycb_spec(name: str, ycb_dir: str | Path | None) -> ObjectSpec:
     return ycb_object(folder, _ycb_folder(name))
 
 
-def _to_json(spec: ObjectSpec) -> str:
-    return json.dumps(asdict(spec))
-
-
-def _from_json(text: str) -> ObjectSpec:
+def _spec_from_dict(data: dict[str, Any]) -> ObjectSpec:
+    """The :class:`ObjectSpec` of a stored counterpart (the JSON object of its fields)."""
     from gxprob.sim.jobs import ObjectSpec
 
-    data = json.loads(text)
+    known = {f.name for f in fields(ObjectSpec)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise SimulationError(
+            f"the stored simulated counterpart has fields {unknown} that this gxprob's ObjectSpec "
+            f"lacks ({sorted(known)}); observe the object again with --sim or --ycb"
+        )
+    data = dict(data)
     for key in ("size", "position", "orientation"):
         if data.get(key) is not None:
             data[key] = tuple(float(v) for v in data[key])
     return ObjectSpec(**data)
 
 
-def _stored(kb: KnowledgeBase, object_id: int) -> ObjectSpec | None:
-    # gx_meta is the only free-form table; see the module docstring (a public KnowledgeBase API for
-    # an object's simulated shape would replace this)
-    import sqlalchemy as sa
-
-    from gxprob.knowledge import schema
-
-    key = SPEC_KEY.format(id=object_id)
-    with kb._store.read() as conn:
-        text = conn.execute(sa.select(schema.meta.c.value).where(schema.meta.c.key == key)).scalar()
-    return None if text is None else _from_json(text)
-
-
-def _remember(kb: KnowledgeBase, object_id: int, spec: ObjectSpec) -> None:
-    from gxprob.knowledge import schema
-
-    key = SPEC_KEY.format(id=object_id)
-    with kb._store.write() as conn:
-        conn.execute(schema.meta.delete().where(schema.meta.c.key == key))
-        conn.execute(schema.meta.insert().values(key=key, value=_to_json(spec)))
+def _stored(kb: KnowledgeBase, record: ObjectRecord) -> ObjectSpec | None:
+    data = kb.simulated(record)
+    return None if data is None else _spec_from_dict(data)
 
 
 def observe_simulated(
@@ -155,19 +140,20 @@ def observe_simulated(
     Raises
     ------
     ValidationError
-        ``name`` already holds views of another (or of no) simulated object.
+        ``name`` already holds views of another (or of no) simulated object (the knowledge base
+        refuses them; checked here first, before the scene is built).
     """
     from gxprob.sim.scene import Scene
 
+    spec = replace(spec, name=name)
     known = {o.name: o for o in kb.objects()}
     if name in known:
-        before = _stored(kb, known[name].id)
-        if before is None or replace(before, name=None) != replace(spec, name=None):
+        before = _stored(kb, known[name])
+        if before != spec:
             raise ValidationError(
                 f"object {name!r} already has views of {'another' if before else 'no'} simulated "
                 "object; observe this one under a new name"
             )
-    spec = replace(spec, name=name)
     with Scene(seed=seed) as scene:
         body = spec.add_to(scene)
         lo, hi = scene.aabb(body)
@@ -177,9 +163,7 @@ def observe_simulated(
         eye = centre + np.array([x * math.cos(a) - y * math.sin(a), x * math.sin(a), z])
         scene.camera.look_at(eye, centre)
         cloud = scene.camera.capture(body, seed=seed)
-    record = kb.observe(cloud, name)
-    _remember(kb, record.id, spec)
-    return record
+    return kb.observe(cloud, name, simulated=asdict(spec))
 
 
 def _pack_spec(kb: KnowledgeBase, record: ObjectRecord) -> ObjectSpec | None:
@@ -216,7 +200,7 @@ def counterpart(kb: KnowledgeBase, obj: ObjectRecord | str | int) -> ObjectSpec:
         The object was observed from a real (or unknown) cloud: nothing to simulate.
     """
     record = kb.object(obj)
-    spec = _stored(kb, record.id) or _pack_spec(kb, record)
+    spec = _stored(kb, record) or _pack_spec(kb, record)
     if spec is None:
         raise SimulationError(
             f"object {record.name!r} has no simulated counterpart: it was not observed with "

@@ -4,15 +4,19 @@ Every write is one transaction that appends an event, writes the records it crea
 snapshots of the posteriors it changes. The in-memory models are a materialised view of the event
 log: before each call the knowledge base applies the events other processes appended, so several
 processes (or threads) can teach one knowledge base at once.
+
+Opening loads the models from the stored snapshots when they describe the end of the log
+(:mod:`gxprob.knowledge.loading`) and replays the whole log otherwise.
 """
 
 from __future__ import annotations
 
+import copy
 import json
 import logging
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,8 +37,14 @@ from gxprob.errors import (
 )
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.geometry.pointcloud import PointCloud
-from gxprob.knowledge import schema
-from gxprob.knowledge.records import Demonstration, Event, ObjectRecord, validate_name
+from gxprob.knowledge import loading, schema
+from gxprob.knowledge.records import (
+    Demonstration,
+    Event,
+    ObjectRecord,
+    validate_name,
+    validate_simulated,
+)
 from gxprob.knowledge.state import KnowledgeState, TaskState, snapshot_close
 from gxprob.knowledge.store import Store
 from gxprob.models.affordance import AffordanceBelief
@@ -54,16 +64,27 @@ class KnowledgeBase:
     Open one with :meth:`open`; use it as a context manager or call :meth:`close`.
     """
 
-    def __init__(self, store: Store, gripper: GripperSpec, attributes: Sequence[str]) -> None:
+    def __init__(
+        self,
+        store: Store,
+        gripper: GripperSpec,
+        attributes: Sequence[str],
+        *,
+        replay: bool = False,
+    ) -> None:
         self._store = store
         self._gripper = gripper
         self._attribute_names = list(attributes)
         self._attributes = attribute_registry.registered(self._attribute_names)
         self._lock = threading.RLock()
         self._state = KnowledgeState(self._attributes)
+        #: try the snapshots before replaying into the (empty) state
+        self._load_pending = not replay
         self._closed = False
         with self._store.read() as conn:
-            self._sync(conn)
+            loaded = self._sync(conn)
+        if not loaded and not replay and self._state.head > 0:
+            self._mark_snapshots()
 
     # -- opening and closing ----------------------------------------------------------------------
     @classmethod
@@ -73,8 +94,14 @@ class KnowledgeBase:
         *,
         gripper: GripperSpec | None = None,
         attributes: Sequence[str] | None = None,
+        replay: bool = False,
     ) -> KnowledgeBase:
         """Open (or create) a knowledge base.
+
+        The models are loaded from the stored snapshots when those describe the end of the event
+        log (reading the objects, tasks and current demonstrations, updating no model; see
+        :mod:`gxprob.knowledge.loading`); otherwise the whole log is replayed, and when that replay
+        agrees with the stored snapshots they are marked as current, so that the next open is fast.
 
         Parameters
         ----------
@@ -85,6 +112,8 @@ class KnowledgeBase:
             base; an existing one keeps its own and refuses a different one.
         attributes : sequence of str, optional
             Attribute names to measure (default: every registered attribute). Stored likewise.
+        replay : bool
+            Ignore the snapshots and replay the whole event log (as :meth:`rebuild` does).
 
         Raises
         ------
@@ -94,7 +123,7 @@ class KnowledgeBase:
         store = Store(path_or_url)
         try:
             gripper, names = cls._settings(store, gripper, attributes)
-            return cls(store, gripper, names)
+            return cls(store, gripper, names, replay=replay)
         except BaseException:
             store.dispose()
             raise
@@ -169,7 +198,16 @@ class KnowledgeBase:
         return list(self._attribute_names)
 
     # -- synchronisation --------------------------------------------------------------------------
-    def _sync(self, conn: sa.Connection) -> None:
+    def _sync(self, conn: sa.Connection) -> bool:
+        """Catch up with the log; an empty state is first loaded from the snapshots when they are
+        current. Returns whether it was so loaded."""
+        loaded = False
+        if self._load_pending:
+            self._load_pending = False
+            state, reason = loading.load_state(conn, self._attributes)
+            if state is not None:
+                self._state, loaded = state, True
+            log.info("%s: %s", self._store.url, reason)
         rows = conn.execute(
             sa.select(schema.events.c.id, schema.events.c.kind, schema.events.c.payload)
             .where(schema.events.c.id > self._state.head)
@@ -177,6 +215,42 @@ class KnowledgeBase:
         ).all()
         if rows:
             self._state.replay((int(r[0]), r[1], r[2]) for r in rows)
+            log.debug("%s: replayed events %d to %d", self._store.url, rows[0][0], rows[-1][0])
+        return loaded
+
+    def _mark_snapshots(self) -> None:
+        """After a full replay at open: when the stored snapshots equal the replayed state, record
+        them as current (a knowledge base written before the snapshot head existed, or by a writer
+        that did not keep it), so that the next open loads them. The head is kept only if loading
+        then succeeds; disagreeing snapshots are left alone for :meth:`verify` to report."""
+        state = self._state
+        replayed = state.snapshot(state.all_snapshot_keys())
+        stored = self.stored_snapshots()
+        if set(replayed) != set(stored) or not all(
+            snapshot_close(replayed[k], stored[k]) for k in replayed
+        ):
+            log.warning(
+                "%s: the stored snapshots differ from a replay of the event log; every open "
+                "replays the log until they agree (see KnowledgeBase.verify)",
+                self._store.url,
+            )
+            return
+        try:
+            with self._store.write() as conn:
+                if self._store.head(conn) != state.head:
+                    return  # another process wrote meanwhile; it marked its own snapshots
+                e = schema.events
+                row = conn.execute(
+                    sa.select(e.c.kind, e.c.payload).where(e.c.id == state.head)
+                ).one()
+                loading.write_head(conn, state.head, row.kind, row.payload)
+                loaded, reason = loading.load_state(conn, self._attributes)
+                if loaded is None:
+                    raise _Unmarked(reason)
+        except _Unmarked as exc:  # rolled back: the snapshots agree, the tables do not
+            log.warning("%s: every open replays the event log (%s)", self._store.url, exc)
+        except (KnowledgeBaseError, sa.exc.DBAPIError) as exc:  # e.g. a read-only file
+            log.info("%s: could not mark the snapshots as current (%s)", self._store.url, exc)
 
     def _check_open(self) -> None:
         if self._closed:
@@ -191,7 +265,14 @@ class KnowledgeBase:
         return _Writing(self)
 
     # -- observe ----------------------------------------------------------------------------------
-    def observe(self, cloud: PointCloud, name: str, *, segment: bool = False) -> ObjectRecord:
+    def observe(
+        self,
+        cloud: PointCloud,
+        name: str,
+        *,
+        segment: bool = False,
+        simulated: Mapping[str, Any] | Any | None = None,
+    ) -> ObjectRecord:
         """Add a view of an object (a new object, or another view of a known one).
 
         The view is voxelised (3 mm), its normals estimated towards the viewpoint when missing, its
@@ -206,10 +287,21 @@ class KnowledgeBase:
             The object's name; a known name adds a view to that object.
         segment : bool
             Remove the table plane and keep the largest cluster first.
+        simulated : mapping or dataclass, optional
+            The simulated object the view was taken of (e.g. a
+            :class:`gxprob.sim.jobs.ObjectSpec`), stored as its JSON object in the same transaction
+            (see :meth:`set_simulated`). A known object keeps one counterpart: observing it with
+            another one, or with one after views of none, is refused.
 
         Returns
         -------
         ObjectRecord
+
+        Raises
+        ------
+        ValidationError
+            Not a point cloud, or a counterpart that is not a JSON object with a ``kind``, or that
+            differs from the known object's.
         """
         self._check_open()
         if not isinstance(cloud, PointCloud):
@@ -218,6 +310,7 @@ class KnowledgeBase:
                 "gxprob.PointCloud(points, normals=None, viewpoint=...)"
             )
         name = validate_name(name, "object")
+        spec = None if simulated is None else validate_simulated(simulated)
         view = self._prepare_view(cloud, segment)
         frame = ObjectFrame.from_cloud(view)
         measurement = measure(view, frame=frame, gripper=self._gripper, names=self._attribute_names)
@@ -225,6 +318,13 @@ class KnowledgeBase:
         now = time.time()
         with self._writing() as (conn, state):
             oid = state.names.get(name)
+            if spec is not None and oid is not None and state.objects[oid].simulated != spec:
+                before = state.objects[oid].simulated
+                raise ValidationError(
+                    f"object {name!r} already has views of "
+                    f"{'another' if before else 'no'} simulated object; observe this one under "
+                    "a new name (or change the counterpart with kb.set_simulated)"
+                )
             if oid is None:
                 oid = int(
                     conn.execute(
@@ -249,9 +349,42 @@ class KnowledgeBase:
                 "view_id": view_id,
                 "measurement": {k: v.tolist() for k, v in measurement.items()},
                 "frame": frame.to_dict(),
+                **({} if spec is None else {"simulated": spec}),
             }
             self._commit_event(conn, state, "observe", payload)
             return self._record(state, oid)
+
+    # -- simulated counterparts -------------------------------------------------------------------
+    def set_simulated(self, obj: ObjectRecord | str | int, spec: Mapping[str, Any] | Any) -> None:
+        """Record the simulated object that ``obj``'s views were taken of (an event of the log).
+
+        Parameters
+        ----------
+        obj : ObjectRecord, str or int
+            A known object.
+        spec : mapping or dataclass
+            A JSON object with a ``kind`` (for :mod:`gxprob.sim`: an ``ObjectSpec`` or its
+            fields); it replaces any earlier counterpart.
+
+        Raises
+        ------
+        UnknownObjectError
+            ``obj`` was never observed.
+        ValidationError
+            ``spec`` is not a JSON object with a ``kind`` (nothing is written).
+        """
+        self._check_open()
+        data = validate_simulated(spec)
+        with self._writing() as (conn, state):
+            oid = self._object_id(state, obj)
+            self._commit_event(conn, state, "simulated", {"object_id": oid, "spec": data})
+
+    def simulated(self, obj: ObjectRecord | str | int) -> dict[str, Any] | None:
+        """The simulated counterpart of ``obj`` as stored (a copy), or None when it has none."""
+        self._check_open()
+        with self._reading() as state:
+            found = state.objects[self._object_id(state, obj)].simulated
+            return None if found is None else copy.deepcopy(found)
 
     def _prepare_view(self, cloud: PointCloud, segment: bool) -> PointCloud:
         if len(cloud) == 0:
@@ -359,6 +492,7 @@ class KnowledgeBase:
         event_id = self._store.append_event(conn, kind, payload)
         changed = state.apply(event_id, kind, payload)
         self._store.put_snapshots(conn, event_id, state.snapshot(changed))
+        loading.write_head(conn, event_id, kind, payload)
         return event_id
 
     # -- trials -----------------------------------------------------------------------------------
@@ -425,12 +559,32 @@ class KnowledgeBase:
             )
             return trial_id
 
-    def trials(self, *, task: str | None = None) -> list[dict[str, Any]]:
-        """Stored trial results (their ``to_dict()`` form with ``id``), oldest first."""
+    def trials(
+        self, *, task: str | None = None, object: ObjectRecord | str | int | None = None
+    ) -> list[dict[str, Any]]:
+        """Stored trial results (their ``to_dict()`` form with ``id``), oldest first.
+
+        Parameters
+        ----------
+        task : str, optional
+            Only the trials of this task.
+        object : ObjectRecord, str or int, optional
+            Only the trials of this object (by record, name or id): those recorded while an object
+            of their ``object_name`` was known.
+
+        Raises
+        ------
+        UnknownObjectError
+            ``object`` was never observed.
+        """
         self._check_open()
-        query = sa.select(schema.trials.c.id, schema.trials.c.result).order_by(schema.trials.c.id)
+        t = schema.trials
+        query = sa.select(t.c.id, t.c.result).order_by(t.c.id)
         if task is not None:
-            query = query.where(schema.trials.c.task == task)
+            query = query.where(t.c.task == task)
+        if object is not None:
+            with self._reading() as state:
+                query = query.where(t.c.object_id == self._object_id(state, object))
         with self._store.read() as conn:
             return [{"id": int(i), **r} for i, r in conn.execute(query).all()]
 
@@ -705,6 +859,10 @@ class KnowledgeBase:
         return load_pack(self, name, scenario=scenario)
 
 
+class _Unmarked(Exception):  # noqa: N818 (not an error: a reason to roll back)
+    """The snapshots agree with the log but would not load; the head is not written."""
+
+
 class _Reading:
     """Context: lock, catch up with the log, yield the state."""
 
@@ -768,3 +926,4 @@ class _Writing:
         # them from the log on the next call; a failure before that (a bad argument) costs nothing.
         if self.kb._state.head != self._synced_head:
             self.kb._state = KnowledgeState(self.kb._attributes)
+            self.kb._load_pending = True

@@ -2,8 +2,9 @@
 imports): every stored view as an ``.npz`` array file and the current demonstrations as the
 scenario ``exported``. Importing the pack into an empty knowledge base gives the same answers.
 
-Exported: objects with all their (voxelised) views, and the current label of every (object, task)
-with its grasp fraction. Not exported: superseded labels (the history) and trial results.
+Exported: objects with all their (voxelised) views and their simulated counterparts, and the
+current label of every (object, task) with its grasp fraction. Not exported: superseded labels (the
+history) and trial results.
 """
 
 from __future__ import annotations
@@ -56,10 +57,14 @@ def export_pack(kb: KnowledgeBase, folder: str | Path, name: str = "exported") -
             rel = f"views/{stem}_{index}.npz"
             kb.view(record, index).to_file(root / rel)
             views.append(rel)
-        objects.append({"name": record.name, "views": views})
+        entry: dict[str, object] = {"name": record.name, "views": views}
+        simulated = kb.simulated(record)
+        if simulated is not None:
+            entry["simulated"] = simulated
+        objects.append(entry)
     demos = []
     for d in kb.demonstrations(current=True):
-        entry: dict[str, object] = {"task": d["task"], "object": d["object"]}
+        entry = {"task": d["task"], "object": d["object"]}
         if not d["afforded"]:
             entry["afforded"] = False
         elif d["fraction"] is not None:

@@ -12,12 +12,18 @@ pack's folder. Packs shipped with gxprob live in ``kb/`` and are installed as ``
       - name: salt cylinder
         views: [views/salt_cylinder.npz]
         shape: {kind: cylinder, radius: 0.033, height: 0.141}   # optional, for simulation
+        simulated: {kind: box, size: [0.06, 0.06, 0.12], ...}  # optional: kb.simulated(obj)
     scenarios:                      # named sets of demonstrations
       fig6:
         demonstrations:
           - {task: shake, object: salt cylinder, fraction: 0.46}
           - {task: pour, object: mashed potato cuboid, afforded: false}
     default_scenario: fig6
+
+``simulated`` is the object's simulated counterpart as :meth:`KnowledgeBase.simulated
+<gxprob.knowledge.base.KnowledgeBase.simulated>` returns it (``kb export`` writes it); importing sets
+it. It is data for the simulator, not a file of the pack: a ``path`` in it (a mesh or URDF) names a
+file on the machine that exported the pack.
 """
 
 from __future__ import annotations
@@ -32,7 +38,7 @@ import yaml
 
 from gxprob.errors import FileFormatError, GxprobError, PackError
 from gxprob.geometry.pointcloud import PointCloud
-from gxprob.knowledge.records import Demonstration, validate_name
+from gxprob.knowledge.records import Demonstration, validate_name, validate_simulated
 
 if TYPE_CHECKING:
     from gxprob.knowledge.base import KnowledgeBase
@@ -48,12 +54,13 @@ MAX_PACK_YAML = 1 << 20
 
 @dataclass(frozen=True)
 class PackObject:
-    """One object of a pack: its name, view files and optional shape description."""
+    """One object of a pack: its name, view files, optional shape and simulated counterpart."""
 
     name: str
     views: tuple[Path, ...]
     shape: dict[str, Any] = field(default_factory=dict)
     info: dict[str, Any] = field(default_factory=dict)
+    simulated: dict[str, Any] | None = None
 
 
 @dataclass(frozen=True)
@@ -156,12 +163,19 @@ def read_pack(name: str | Path) -> Pack:
         if not isinstance(views, list) or not views:
             raise PackError(f"object {obj_name!r} needs a non-empty list of views")
         paths = tuple(_inside(root, v, f"view of {obj_name!r}") for v in views)
+        simulated = entry.get("simulated")
+        if simulated is not None:
+            try:
+                simulated = validate_simulated(_mapping(simulated, f"simulated of {obj_name!r}"))
+            except GxprobError as exc:
+                raise PackError(f"object {obj_name!r}: {exc}") from exc
         objects.append(
             PackObject(
                 name=obj_name,
                 views=paths,
                 shape=_mapping(entry.get("shape", {}), f"shape of {obj_name!r}"),
                 info=_mapping(entry.get("info", {}), f"info of {obj_name!r}"),
+                simulated=simulated,
             )
         )
     names = {o.name for o in objects}
@@ -241,6 +255,14 @@ def load_pack(kb: KnowledgeBase, name: str | Path, scenario: str | None = None) 
     # an object already holding n views gets the pack's views after the n-th: a second import adds
     # nothing, and an import interrupted between two views of one object resumes where it stopped
     known = {o.name: o.n_views for o in kb.objects()}
+    for obj in pack.objects:
+        before = kb.simulated(obj.name) if obj.name in known else None
+        if obj.simulated is not None and before is not None and before != obj.simulated:
+            raise PackError(
+                f"pack {pack.name!r}: object {obj.name!r} is already in the knowledge base with "
+                "another simulated counterpart; import the pack into a new knowledge base, or "
+                "change the counterpart with kb.set_simulated first"
+            )
     clouds: dict[str, list[PointCloud]] = {}
     for obj in pack.objects:
         missing = obj.views[known.get(obj.name, 0) :]
@@ -256,6 +278,8 @@ def load_pack(kb: KnowledgeBase, name: str | Path, scenario: str | None = None) 
             kb.observe(cloud, obj.name)
             counts["views"] += 1
         counts["objects"] += obj.name in clouds and obj.name not in known
+        if obj.simulated is not None and kb.simulated(obj.name) != obj.simulated:
+            kb.set_simulated(obj.name, obj.simulated)
     if scenario in (None, "none"):
         return counts
     before = len(kb.demonstrations(current=False))

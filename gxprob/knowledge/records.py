@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -15,10 +18,12 @@ from gxprob.geometry import se3
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.planning.grasp import Grasp
 
-__all__ = ["Demonstration", "Event", "ObjectRecord", "validate_name"]
+__all__ = ["Demonstration", "Event", "ObjectRecord", "validate_name", "validate_simulated"]
 
 #: Longest object or task name accepted (characters).
 MAX_NAME_LENGTH = 256
+#: Largest simulated-counterpart description accepted (bytes of JSON); a spec is a few fields.
+MAX_SIMULATED_JSON = 1 << 16
 
 
 def validate_name(name: object, what: str) -> str:
@@ -37,6 +42,57 @@ def validate_name(name: object, what: str) -> str:
             f"{what} name {stripped!r} holds control characters; use printable text"
         )
     return stripped
+
+
+def _text_keys(value: object) -> None:
+    """Refuse mapping keys that JSON would silently turn into text (numbers, None, booleans)."""
+    if isinstance(value, Mapping):
+        for key, item in value.items():
+            if not isinstance(key, str):
+                raise TypeError(f"key {key!r} is not text")
+            _text_keys(item)
+    elif isinstance(value, list | tuple):
+        for item in value:
+            _text_keys(item)
+
+
+def validate_simulated(spec: object) -> dict[str, Any]:
+    """An object's simulated counterpart as a plain JSON object.
+
+    Takes a mapping, anything with ``to_dict()``, or a dataclass instance (a
+    :class:`gxprob.sim.jobs.ObjectSpec`: its fields); the result must be JSON (text keys, finite
+    numbers) of at most 64 KiB with a non-empty text ``kind``. Tuples become lists.
+    """
+    if hasattr(spec, "to_dict") and not isinstance(spec, Mapping):
+        spec = spec.to_dict()
+    elif dataclasses.is_dataclass(spec) and not isinstance(spec, type):
+        spec = dataclasses.asdict(spec)
+    if not isinstance(spec, Mapping):
+        raise ValidationError(
+            "a simulated counterpart is a mapping (a JSON object) or a gxprob.sim ObjectSpec, "
+            f"got {type(spec).__name__}"
+        )
+    try:
+        _text_keys(spec)
+        text = json.dumps(dict(spec), allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise ValidationError(
+            "the simulated counterpart is not JSON (text keys; text, finite numbers, booleans, "
+            f"null, lists and objects as values): {exc}"
+        ) from exc
+    if len(text) > MAX_SIMULATED_JSON:
+        raise ValidationError(
+            f"the simulated counterpart is {len(text)} bytes of JSON; at most {MAX_SIMULATED_JSON} "
+            "(it describes an object for the simulator, it does not hold one)"
+        )
+    data = json.loads(text)
+    kind = data.get("kind")
+    if not isinstance(kind, str) or not kind.strip():
+        raise ValidationError(
+            "a simulated counterpart needs a 'kind' naming what the simulator builds (e.g. 'box'), "
+            f"got {kind!r}"
+        )
+    return data
 
 
 @dataclass(frozen=True)

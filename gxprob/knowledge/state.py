@@ -4,10 +4,15 @@
 inside the transaction that writes it (to compute the snapshots it stores beside the event) and
 replays the events other processes wrote before every query. Replaying the whole log into an empty
 state is the rebuild that must reproduce the stored snapshots.
+
+A state can also be assembled from the stored snapshots and the record tables
+(:func:`gxprob.knowledge.loading.load_state`); a task's rule is then built from its examples only
+when first used (:attr:`TaskState.affordance`), so that opening stays O(objects + tasks).
 """
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -21,7 +26,7 @@ from gxprob.models.attribute_belief import AttributeBelief
 from gxprob.models.robustness import EllipseRobustness
 from gxprob.models.task_constraint import TaskConstraintModel
 
-__all__ = ["KnowledgeState", "ObjectState", "TaskState", "snapshot_close"]
+__all__ = ["KnowledgeState", "ObjectState", "PendingExample", "TaskState", "snapshot_close"]
 
 
 @dataclass
@@ -35,14 +40,26 @@ class ObjectState:
     n_views: int = 0
     #: task name -> demonstration id of the current label
     labels: dict[str, int] = field(default_factory=dict)
+    #: the simulated object the views were taken of (a JSON object the sim layer reads), or None
+    simulated: dict[str, Any] | None = None
+
+
+#: A task's rule example waiting to be built: (object key, attribute values, afforded, ever negative)
+PendingExample = tuple[str, Mapping[str, Any], bool, bool]
 
 
 @dataclass
 class TaskState:
-    """The models of one task and its current demonstrations."""
+    """The models of one task and its current demonstrations.
+
+    The affordance model is either built (``_affordance``) or pending: the relevance statistics of
+    a snapshot and the rule's examples, built into a model on first access of :attr:`affordance`.
+    A pending example's values are the object's belief mean when the state was loaded; that stays
+    right until the task is built, because every event that moves the mean of a labelled object
+    (an observe) or relabels one (a teach) uses the task's model first.
+    """
 
     name: str
-    affordance: AffordanceModel
     constraint: TaskConstraintModel
     #: demonstration id -> (object id, afforded, fraction or None, length ratio or None)
     demos: dict[int, tuple[int, bool, float | None, float | None]] = field(default_factory=dict)
@@ -50,6 +67,29 @@ class TaskState:
     n_components: int = 0
     weight_total: float = 0.0
     weighted_fraction_total: float = 0.0
+    _affordance: AffordanceModel | None = field(default=None, repr=False)
+    _pending: tuple[Mapping[str, Any], list[PendingExample], list[Attribute]] | None = field(
+        default=None, repr=False
+    )
+
+    @property
+    def affordance(self) -> AffordanceModel:
+        """The task's affordance model (built from the pending snapshot on first access)."""
+        if self._affordance is None:
+            if self._pending is None:
+                raise RuntimeError(f"task {self.name!r} has neither a model nor a snapshot")
+            stats, examples, attributes = self._pending
+            self._affordance = AffordanceModel.from_stats(
+                stats, examples, attributes, task=self.name
+            )
+            self._pending = None
+        return self._affordance
+
+    def relevance_state(self) -> dict[str, Any]:
+        """The snapshot state of the relevance statistics (without building a pending model)."""
+        if self._affordance is None and self._pending is not None:
+            return copy.deepcopy(dict(self._pending[0]))
+        return self.affordance.stats_to_dict()
 
     def summary(self) -> dict[str, float]:
         return {
@@ -83,7 +123,12 @@ class KnowledgeState:
         """Apply one event; return the snapshot keys it changed."""
         if event_id <= self.head:
             return set()
-        handler = {"observe": self._observe, "teach": self._teach, "trial": self._trial}.get(kind)
+        handler = {
+            "observe": self._observe,
+            "teach": self._teach,
+            "trial": self._trial,
+            "simulated": self._simulated,
+        }.get(kind)
         changed = handler(payload) if handler is not None else set()
         self.head = event_id
         return changed
@@ -107,6 +152,9 @@ class KnowledgeState:
         obj.frame = ObjectFrame.from_dict(p["frame"])
         obj.n_views += 1
         changed = {f"belief/{oid}"}
+        if p.get("simulated") is not None:
+            obj.simulated = copy.deepcopy(dict(p["simulated"]))
+            changed.add(f"simulated/{oid}")
         mean = obj.belief.mean
         for task_name, demo_id in obj.labels.items():
             task = self.tasks[task_name]
@@ -121,8 +169,8 @@ class KnowledgeState:
         if task is None:
             task = TaskState(
                 name=name,
-                affordance=AffordanceModel(self.attributes, task=name),
                 constraint=TaskConstraintModel(),
+                _affordance=AffordanceModel(self.attributes, task=name),
             )
             self.tasks[name] = task
         oid = int(p["object_id"])
@@ -154,6 +202,11 @@ class KnowledgeState:
         task.weight_total += sign * weight
         task.weighted_fraction_total += sign * weight * fraction
 
+    def _simulated(self, p: Mapping[str, Any]) -> set[str]:
+        oid = int(p["object_id"])
+        self.objects[oid].simulated = copy.deepcopy(dict(p["spec"]))
+        return {f"simulated/{oid}"}
+
     def _trial(self, p: Mapping[str, Any]) -> set[str]:
         tag = p.get("decomposition")
         if not tag or tag.get("direction") is None:  # not a moved decomposition grasp
@@ -168,18 +221,20 @@ class KnowledgeState:
     # -- snapshots --------------------------------------------------------------------------------
     def snapshot(self, keys: Iterable[str]) -> dict[str, Any]:
         """The JSON state of each snapshot key (``belief/<id>``, ``relevance/<task>``, ``task/<task>``,
-        ``robustness/<decomposition model key>``)."""
+        ``robustness/<decomposition model key>``, ``simulated/<id>``)."""
         out: dict[str, Any] = {}
         for key in keys:
             kind, _, ident = key.partition("/")
             if kind == "belief":
                 out[key] = self.objects[int(ident)].belief.to_dict()
             elif kind == "relevance":
-                out[key] = self.tasks[ident].affordance.stats_to_dict()
+                out[key] = self.tasks[ident].relevance_state()
             elif kind == "task":
                 out[key] = self.tasks[ident].summary()
             elif kind == "robustness":
                 out[key] = self.robustness[ident].to_dict()
+            elif kind == "simulated":
+                out[key] = copy.deepcopy(self.objects[int(ident)].simulated)
         return out
 
     def all_snapshot_keys(self) -> list[str]:
@@ -187,6 +242,7 @@ class KnowledgeState:
         for name in self.tasks:
             keys += [f"relevance/{name}", f"task/{name}"]
         keys += [f"robustness/{key}" for key in self.robustness]
+        keys += [f"simulated/{oid}" for oid, obj in self.objects.items() if obj.simulated]
         return keys
 
 

@@ -6,6 +6,10 @@
 - ``teach`` and ``affords`` with 10, 1,000 and 10,000 demonstrations already stored (200 objects,
   up to 50 tasks); target 5 ms each, and teach flat: t(10,000) / t(10) at most 1.5. Baseline: the
   same call with 10 stored.
+- ``KnowledgeBase.open`` of a SQLite file holding 10, 1,000 and 10,000 events (up to 200 objects
+  observed, the rest teach events), loading the snapshots; target at 10,000 events at most a fifth
+  of a full replay. Baseline: the same open replaying the whole log (``open(replay=True)``, what
+  every open did before the snapshot head), measured on the same file in the same run.
 """
 
 from __future__ import annotations
@@ -138,4 +142,32 @@ def bench_teach_and_affords() -> list[dict[str, object]]:
                 "target_value": 5.0,
             }
         )
+    return rows
+
+
+def bench_open() -> list[dict[str, object]]:
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in (10, 1_000, 10_000):
+            path = Path(tmp) / f"open{n}.sqlite"
+            n_objects = min(200, n // 2)
+            with _populated(path, n - n_objects, n_objects) as kb:
+                assert kb.history(limit=1)[0].id == n
+            fast = _time(lambda path=path: gx.KnowledgeBase.open(path).close(), repeat=7)
+            full = _time(
+                lambda path=path: gx.KnowledgeBase.open(path, replay=True).close(), repeat=3
+            )
+            with gx.KnowledgeBase.open(path) as a, gx.KnowledgeBase.open(path, replay=True) as b:
+                assert a.verify() == [] and a._state.head == b._state.head == n
+            rows.append(
+                {
+                    "name": f"open, {n} events (from the snapshots)",
+                    "value": fast * 1e3,
+                    "unit": "ms",
+                    "baseline_name": "open replaying the whole log",
+                    "baseline_value": full * 1e3,
+                    "target": "at most 0.2 of the full replay" if n == 10_000 else "",
+                    "met": fast <= 0.2 * full if n == 10_000 else None,
+                }
+            )
     return rows

@@ -1,0 +1,224 @@
+"""Opening a knowledge base from its snapshots instead of replaying its whole event log.
+
+Every write transaction stores, beside its event and the snapshots it changed, the *snapshot head*
+in ``gx_meta``: the id of that event and a digest of it. While the head names the newest event of
+the log and the digest matches that event, the snapshots are the models' state at the end of the
+log, and :func:`load_state` assembles the in-memory state from them and the record tables, reading
+O(objects + tasks + current demonstrations) rows and updating no model:
+
+- an object's attribute belief (and its view count) from ``belief/<id>``, its frame from its
+  latest view row, its simulated counterpart from ``simulated/<id>``;
+- a task's relevance statistics from ``relevance/<task>`` and the running sums of its mixture from
+  ``task/<task>``; its current labels, grasp components and the rule's examples from the current
+  rows of the demonstrations table (the rule is built on first use, see
+  :attr:`~gxprob.knowledge.state.TaskState.affordance`);
+- the decomposition-trial evidence from ``robustness/<model>``.
+
+Anything else (no head, a head behind the log or naming another event, a snapshot missing, newer
+than the head or disagreeing with the tables) makes :func:`load_state` decline with the reason, and
+the knowledge base replays the whole log instead. ``kb.rebuild()`` and ``kb.verify()`` always
+replay.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+from collections import defaultdict
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import sqlalchemy as sa
+
+from gxprob.attributes import Attribute
+from gxprob.errors import GxprobError
+from gxprob.geometry.frame import ObjectFrame
+from gxprob.knowledge import schema
+from gxprob.knowledge.state import KnowledgeState, ObjectState, PendingExample, TaskState
+from gxprob.models.attribute_belief import AttributeBelief
+from gxprob.models.relevance import RelevanceModel
+from gxprob.models.robustness import EllipseRobustness
+from gxprob.models.task_constraint import TaskConstraintModel
+
+__all__ = ["HEAD_KEY", "event_digest", "load_state", "read_head", "write_head"]
+
+log = logging.getLogger(__name__)
+
+#: ``gx_meta`` key of the snapshot head: ``{"event_id": ..., "digest": ...}``.
+HEAD_KEY = "snapshot_head"
+
+
+class _StaleError(Exception):
+    """The stored snapshots do not describe the end of the log (the message says why)."""
+
+
+def event_digest(event_id: int, kind: str, payload: Mapping[str, Any]) -> str:
+    """A sha256 of one event (id, kind and canonical JSON payload)."""
+    text = json.dumps([int(event_id), str(kind), payload], sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def write_head(conn: sa.Connection, event_id: int, kind: str, payload: Mapping[str, Any]) -> None:
+    """Record that the snapshots are the state after ``event_id`` (inside its write transaction)."""
+    value = json.dumps({"event_id": int(event_id), "digest": event_digest(event_id, kind, payload)})
+    m = schema.meta
+    updated = conn.execute(m.update().where(m.c.key == HEAD_KEY).values(value=value)).rowcount
+    if not updated:
+        conn.execute(m.insert().values(key=HEAD_KEY, value=value))
+
+
+def read_head(conn: sa.Connection) -> tuple[int, str] | None:
+    """The stored snapshot head ``(event id, digest)``, or None (none stored, or unreadable)."""
+    m = schema.meta
+    text = conn.execute(sa.select(m.c.value).where(m.c.key == HEAD_KEY)).scalar()
+    if text is None:
+        return None
+    try:
+        data = json.loads(text)
+        return int(data["event_id"]), str(data["digest"])
+    except (ValueError, TypeError, KeyError):
+        return None
+
+
+def load_state(
+    conn: sa.Connection, attributes: Sequence[Attribute]
+) -> tuple[KnowledgeState | None, str]:
+    """The state at the end of the log, from the snapshots, when they describe it.
+
+    Parameters
+    ----------
+    conn : Connection
+        A read (or write) transaction: everything is read from one state of the database.
+    attributes : sequence of Attribute
+        The knowledge base's attributes.
+
+    Returns
+    -------
+    (KnowledgeState or None, str)
+        The state, or None and the reason the snapshots cannot be used.
+    """
+    head = read_head(conn)
+    if head is None:
+        return None, "no snapshot head is stored"
+    at, digest = head
+    last = int(conn.execute(sa.select(sa.func.max(schema.events.c.id))).scalar() or 0)
+    if at != last:
+        return None, f"the snapshots are as of event {at} but the log ends at event {last}"
+    e = schema.events
+    row = conn.execute(sa.select(e.c.kind, e.c.payload).where(e.c.id == at)).first()
+    if row is None or event_digest(at, row.kind, row.payload) != digest:
+        return None, f"event {at} of the log is not the one the snapshots were taken after"
+    try:
+        return _assemble(conn, attributes, at), f"loaded from the snapshots at event {at}"
+    except _StaleError as exc:
+        return None, str(exc)
+    except (GxprobError, KeyError, TypeError, ValueError, IndexError) as exc:
+        return None, f"a snapshot could not be read ({type(exc).__name__}: {exc})"
+
+
+def _snapshots(conn: sa.Connection, at: int) -> dict[str, dict[str, Any]]:
+    s = schema.snapshots
+    by_kind: dict[str, dict[str, Any]] = defaultdict(dict)
+    for key, event_id, state in conn.execute(sa.select(s.c.key, s.c.event_id, s.c.state)).all():
+        if int(event_id) > at:
+            raise _StaleError(f"snapshot {key!r} is newer (event {event_id}) than the head ({at})")
+        kind, _, ident = key.partition("/")
+        if kind not in {"belief", "relevance", "task", "robustness", "simulated"}:
+            raise _StaleError(f"unknown snapshot {key!r}")
+        by_kind[kind][ident] = state
+    return by_kind
+
+
+def _assemble(conn: sa.Connection, attributes: Sequence[Attribute], at: int) -> KnowledgeState:
+    snaps = _snapshots(conn, at)
+    o, v, t, d = schema.objects, schema.views, schema.tasks, schema.demonstrations
+    names = dict(conn.execute(sa.select(o.c.id, o.c.name)).all())
+    counts = dict(
+        conn.execute(sa.select(v.c.object_id, sa.func.count()).group_by(v.c.object_id)).all()
+    )
+    latest = (
+        sa.select(v.c.object_id, sa.func.max(v.c.id).label("view_id"))
+        .group_by(v.c.object_id)
+        .subquery()
+    )
+    frames = dict(
+        conn.execute(
+            sa.select(v.c.object_id, v.c.frame).join(latest, v.c.id == latest.c.view_id)
+        ).all()
+    )
+    beliefs = snaps.get("belief", {})
+    if set(beliefs) != {str(i) for i in counts}:
+        raise _StaleError("the belief snapshots and the objects with views differ")
+    state = KnowledgeState(attributes)
+    means: dict[int, Mapping[str, Any]] = {}
+    for oid in sorted(int(i) for i in counts):
+        belief = AttributeBelief.from_dict(beliefs[str(oid)], state.attributes)
+        if belief.n_views != counts[oid] or oid not in names:
+            raise _StaleError(f"object {oid}: its belief snapshot does not match its views")
+        obj = ObjectState(
+            id=oid,
+            name=str(names[oid]),
+            belief=belief,
+            frame=ObjectFrame.from_dict(frames[oid]),
+            n_views=int(counts[oid]),
+        )
+        state.objects[oid] = obj
+        state.names[obj.name] = oid
+        means[oid] = belief.mean
+    for ident, spec in snaps.get("simulated", {}).items():
+        if int(ident) not in state.objects or not isinstance(spec, dict):
+            raise _StaleError(f"snapshot simulated/{ident} names no observed object")
+        state.objects[int(ident)].simulated = spec
+
+    task_names = dict(conn.execute(sa.select(t.c.id, t.c.name)).all())
+    negatives = {
+        (task_id, oid)
+        for task_id, oid in conn.execute(
+            sa.select(d.c.task_id, d.c.object_id).where(sa.not_(d.c.afforded)).distinct()
+        ).all()
+    }
+    current = conn.execute(
+        sa.select(d.c.id, d.c.task_id, d.c.object_id, d.c.afforded, d.c.fraction, d.c.length_ratio)
+        .where(d.c.superseded_by.is_(None))
+        .order_by(d.c.id)
+    ).all()
+    by_task: dict[int, list[Any]] = defaultdict(list)
+    for r in current:
+        by_task[r[1]].append(r)
+    taught = {str(task_names[i]) for i in by_task}
+    relevance, summaries = snaps.get("relevance", {}), snaps.get("task", {})
+    if not taught == set(relevance) == set(summaries):
+        raise _StaleError("the task snapshots and the taught tasks differ")
+    for task_id in sorted(by_task):
+        name = str(task_names[task_id])
+        task = TaskState(name=name, constraint=TaskConstraintModel())
+        examples: list[PendingExample] = []
+        for demo_id, _, oid, afforded, fraction, ratio in by_task[task_id]:
+            obj = state.objects.get(oid)
+            if obj is None or name in obj.labels:
+                raise _StaleError(
+                    f"task {name!r}: demonstration {demo_id} does not fit the objects"
+                )
+            afforded = bool(afforded)
+            obj.labels[name] = demo_id
+            task.demos[demo_id] = (oid, afforded, fraction, ratio)
+            key = str(oid)
+            if fraction is not None:
+                task.constraint.update(key, fraction, ratio)
+            examples.append((key, means[oid], afforded, (task_id, oid) in negatives))
+        summary = summaries[name]
+        if int(summary["n_current"]) != len(task.demos) or int(summary["n_components"]) != len(
+            task.constraint
+        ):
+            raise _StaleError(f"task {name!r}: its snapshot does not match its demonstrations")
+        task.n_components = int(summary["n_components"])
+        task.weight_total = float(summary["weight_total"])
+        task.weighted_fraction_total = float(summary["weighted_fraction_total"])
+        RelevanceModel.from_dict(relevance[name], state.attributes)  # refuse a malformed one now
+        task._pending = (relevance[name], examples, state.attributes)
+        state.tasks[name] = task
+    for key, data in snaps.get("robustness", {}).items():
+        state.robustness[key] = EllipseRobustness.from_dict(data)
+    state.head = at
+    return state
