@@ -6,6 +6,7 @@ this script, run ``ruff format notebooks`` (``make test`` checks the notebooks' 
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import nbformat
@@ -309,6 +310,19 @@ NB04 = [
 ]
 
 
+#: a cell id as nbformat 4.5 allows it: 1-64 characters of letters, digits, ``-`` and ``_``
+CELL_ID = re.compile(r"[a-zA-Z0-9_-]{1,64}")
+
+
+def cell_id(name: str, index: int) -> str:
+    """The id of cell ``index`` of notebook ``name``: its stem and index, the same on every run
+    (nbformat's default is random, so every regeneration would rewrite every notebook)."""
+    found = f"{Path(name).stem}-{index:02d}"
+    if not CELL_ID.fullmatch(found):
+        raise ValueError(f"cell id {found!r} is not valid nbformat; rename the notebook {name!r}")
+    return found
+
+
 def write(name: str, cells: list[tuple[str, str]]) -> None:
     nb = nbformat.v4.new_notebook()
     nb.metadata["kernelspec"] = {
@@ -317,9 +331,12 @@ def write(name: str, cells: list[tuple[str, str]]) -> None:
         "language": "python",
     }
     nb.cells = [
-        nbformat.v4.new_markdown_cell(src) if kind == "md" else nbformat.v4.new_code_cell(src)
-        for kind, src in cells
+        (nbformat.v4.new_markdown_cell if kind == "md" else nbformat.v4.new_code_cell)(
+            src, id=cell_id(name, i)
+        )
+        for i, (kind, src) in enumerate(cells)
     ]
+    nbformat.validate(nb)
     nbformat.write(nb, HERE / name)
 
 

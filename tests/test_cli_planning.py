@@ -151,6 +151,27 @@ def test_observe_a_ycb_object_and_execute(kb):
     assert out.exit_code == 2 and "no YCB object 'YcbNoSuchThing'" in out.output
 
 
+REGION_ROW = re.compile(
+    r"^\s*\d+\s+\d+\s+\d\.\d{3}\s+\d+\s+[+-]\d\.\d{3} [+-]\d\.\d{3} [+-]\d\.\d{3}\s*$", re.M
+)
+
+
+def assert_prints_decomposition(output: str, d) -> None:
+    """``gxprob decompose`` printed exactly ``d``: its regions in order, or its reason."""
+    rows = REGION_ROW.findall(output)
+    if d.is_empty:
+        assert rows == [] and "no graspable region" in output, output
+        assert " ".join(d.reason.split()) in " ".join(output.split()), output  # rich wraps lines
+        return
+    assert len(rows) == len(d), output
+    for i, region in enumerate(d.regions, start=1):
+        x, y, z = region.grasp.pose[:3, 3]
+        pattern = (
+            rf"^\s*{i}\s+{region.cluster}\s+{region.probability:.3f}\s+{len(region.ellipses.a)}\s+"
+        )
+        assert re.search(pattern + re.escape(f"{x:+.3f} {y:+.3f} {z:+.3f}"), output, re.M), output
+
+
 def test_decompose_prints_the_regions_and_the_plot(kb, tmp_path):
     import matplotlib.image
 
@@ -160,17 +181,34 @@ def test_decompose_prints_the_regions_and_the_plot(kb, tmp_path):
     with gx.KnowledgeBase.open(kb) as base:
         d = base.decompose("carton")
     assert len(d) >= 1  # two opposite views show antipodal pairs
-    for i, region in enumerate(d.regions, start=1):
-        x, y, z = region.grasp.pose[:3, 3]
-        pattern = (
-            rf"^\s*{i}\s+{region.cluster}\s+{region.probability:.3f}\s+{len(region.ellipses.a)}\s+"
-        )
-        assert re.search(pattern + re.escape(f"{x:+.3f} {y:+.3f} {z:+.3f}"), out.output, re.M)
+    assert_prints_decomposition(out.output, d)
     image = matplotlib.image.imread(png)
     assert image.shape[0] > 300 and image.shape[1] > 300 and image[..., :3].std() > 0.01
-    single = run("decompose", "salt cylinder", "--kb", kb)  # one view: no antipodal pair
-    assert single.exit_code == 0 and "no graspable region" in single.output
-    assert "add a view from the other side" in single.output
+    # one view: whether the model finds a region there or not, the command prints the API's answer
+    single = run("decompose", "salt cylinder", "--kb", kb)
+    assert single.exit_code == 0, single.output
+    with gx.KnowledgeBase.open(kb) as base:
+        assert_prints_decomposition(single.output, base.decompose("salt cylinder"))
+
+
+def test_decompose_of_an_object_without_an_antipodal_pair_prints_the_reason(kb, tmp_path):
+    # one face of a plate, bent 5 mm over 10 cm: every normal lies within 23 deg of +z, so no two
+    # contacts face each other (an antipodal pair needs normals more than 90 deg apart)
+    x, y = np.meshgrid(np.arange(0.0, 0.10, 0.002), np.arange(0.0, 0.04, 0.002))
+    u = x.ravel() - 0.05
+    points = np.stack([x.ravel(), y.ravel(), 0.02 - 2.0 * u**2], axis=1)
+    normals = np.stack([4.0 * u, np.zeros_like(u), np.ones_like(u)], axis=1)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    path = tmp_path / "plate.npz"
+    gx.PointCloud(points, normals=normals, viewpoint=[0.05, 0.02, 0.6]).to_file(path)
+    assert run("observe", str(path), "plate", "--kb", kb).exit_code == 0
+    out = run("decompose", "plate", "--kb", kb)
+    assert out.exit_code == 0, out.output
+    with gx.KnowledgeBase.open(kb) as base:
+        d = base.decompose("plate")
+    assert d.is_empty and d.reason.startswith("no antipodal pair"), d.reason
+    assert_prints_decomposition(out.output, d)
+    assert "add a view from the other side" in " ".join(out.output.split())
 
 
 def test_unknown_names_and_bad_options_exit_2(kb):

@@ -1,0 +1,145 @@
+"""Grasp trials and robustness: storing trial results, and the decomposition (paper 001) whose
+``p(g | m_i, c)`` posterior is conditioned on the trials recorded against its clusters. A mixin of
+:class:`~gxprob.knowledge.base.KnowledgeBase`.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from typing import Any
+
+import sqlalchemy as sa
+
+from gxprob.errors import ValidationError
+from gxprob.knowledge import schema
+from gxprob.knowledge.access import KnowledgeBaseAccess
+from gxprob.knowledge.records import ObjectRecord
+
+__all__ = ["TrialsMixin"]
+
+
+class TrialsMixin(KnowledgeBaseAccess):
+    """``record_trial``, ``trials``, ``decompose`` and ``ellipse_robustness_model``."""
+
+    def record_trial(self, result: Any) -> int:
+        """Store a grasp-trial result (anything with ``to_dict()``, ``success`` and ``task``).
+
+        A trial whose ``info["decomposition"]`` names the ellipse cluster, direction and step it
+        tested (:mod:`gxprob.planning.decomposition.trials`) also updates the Beta-Bernoulli
+        posterior ``p(g | m_i, c)`` of that cell, which :meth:`decompose` then uses.
+
+        Returns
+        -------
+        int
+            The trial's id.
+        """
+        self._check_open()
+        to_dict = getattr(result, "to_dict", None)
+        if to_dict is None or not hasattr(result, "success"):
+            raise ValidationError(
+                "record_trial() takes a TrialResult (gxprob.sim), got " + type(result).__name__
+            )
+        data = to_dict()
+        try:
+            json.dumps(data, allow_nan=False)
+        except (TypeError, ValueError) as exc:
+            raise ValidationError(f"the trial result is not JSON-serialisable: {exc}") from exc
+        name = getattr(result, "object_name", None)
+        task = getattr(result, "task", None)
+        tag = (data.get("info") or {}).get("decomposition")
+        if tag is not None:
+            from gxprob.planning.decomposition.trials import check_tag
+
+            tag = check_tag(tag)
+        with self._writing() as (conn, state):
+            known = state.robustness.get(tag["model"]) if tag is not None else None
+            if known is not None and known.n_clusters != tag["n_clusters"]:
+                raise ValidationError(
+                    f"the trial's model {tag['model']} had {known.n_clusters} clusters before, "
+                    f"now {tag['n_clusters']}: a trial tag names its model's own clusters"
+                )
+            oid = state.names.get(name) if isinstance(name, str) else None
+            trial_id = int(
+                conn.execute(
+                    schema.trials.insert().values(
+                        object_id=oid,
+                        task=task,
+                        success=bool(result.success),
+                        result=data,
+                        created_at=time.time(),
+                    )
+                ).inserted_primary_key[0]
+            )
+            self._commit_event(
+                conn,
+                state,
+                "trial",
+                {
+                    "trial_id": trial_id,
+                    "object_id": oid,
+                    "task": task,
+                    "success": bool(result.success),
+                    **({} if tag is None else {"decomposition": tag}),
+                },
+            )
+            return trial_id
+
+    def trials(
+        self, *, task: str | None = None, object: ObjectRecord | str | int | None = None
+    ) -> list[dict[str, Any]]:
+        """Stored trial results (their ``to_dict()`` form with ``id``), oldest first.
+
+        Parameters
+        ----------
+        task : str, optional
+            Only the trials of this task.
+        object : ObjectRecord, str or int, optional
+            Only the trials of this object (by record, name or id): those recorded while an object
+            of their ``object_name`` was known.
+
+        Raises
+        ------
+        UnknownObjectError
+            ``object`` was never observed.
+        """
+        self._check_open()
+        t = schema.trials
+        query = sa.select(t.c.id, t.c.result).order_by(t.c.id)
+        if task is not None:
+            query = query.where(t.c.task == task)
+        if object is not None:
+            with self._reading() as state:
+                query = query.where(t.c.object_id == self._object_id(state, object))
+        with self._store.read() as conn:
+            return [{"id": int(i), **r} for i, r in conn.execute(query).all()]
+
+    def decompose(self, obj: ObjectRecord | str | int, **options: Any) -> Any:
+        """Graspable regions of ``obj`` and a gripper pose each (paper 001), from all its views.
+
+        A single view rarely shows an antipodal contact pair, so every stored view of the object is
+        merged first (views from opposite sides, as the paper's two cameras give). Returns a
+        :class:`~gxprob.planning.decomposition.decompose.Decomposition`; see
+        :func:`~gxprob.planning.decomposition.decompose.decompose` for the options.
+        """
+        from gxprob.planning.decomposition.decompose import decompose_views
+
+        model = self.ellipse_robustness_model(options.pop("model", None))
+        record = self.object(obj)
+        views = [self.view(record, i) for i in range(record.n_views)]
+        return decompose_views(views, model, gripper=self._gripper, **options)
+
+    def ellipse_robustness_model(self, model: Any = None) -> Any:
+        """A decomposition model (the shipped one by default) whose ``p(g | m_i, c)`` posterior is
+        also conditioned on the trials recorded here against its clusters (paper 001)."""
+        from gxprob.planning.decomposition.training import DecompositionModel
+
+        self._check_open()
+        model = DecompositionModel.default() if model is None else model
+        if not isinstance(model, DecompositionModel):
+            raise ValidationError(f"model must be a DecompositionModel, got {type(model).__name__}")
+        with self._reading() as state:
+            evidence = state.robustness.get(model.key)
+            if evidence is None:
+                return model
+            return model.with_robustness(model.robustness.conditioned_on(evidence))
