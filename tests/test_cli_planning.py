@@ -44,11 +44,11 @@ def kb(base_kb, tmp_path):
 
 
 def test_plan_prints_the_api_answer(kb):
-    out = run("plan", "salt cylinder", "--task", "shake", "-k", "2", "--proposals", PROPOSALS,
+    out = run("plan", "salt cuboid", "--task", "shake", "-k", "2", "--proposals", PROPOSALS,
               "--kb", kb)  # fmt: skip
     assert out.exit_code == 0, out.output
     with gx.KnowledgeBase.open(kb) as base:
-        plans = base.plan("salt cylinder", "shake", k=2, seed=0, proposals=int(PROPOSALS))
+        plans = base.plan("salt cuboid", "shake", k=2, seed=0, proposals=int(PROPOSALS))
         assert base.trials() == []  # planning alone records nothing
     # the same seed gives the same plans: the printed numbers are the API's
     assert f"ESS {plans.ess:.1f} of {PROPOSALS} proposals" in out.output
@@ -78,14 +78,14 @@ def test_execute_records_trials_that_trials_lists(kb):
     assert {t["task"] for t in stored} == {"shake"}
     assert sum(t["success"] for t in stored) == won
     # a pack object executes on its pack shape, with no simulated view taken
-    out = run("plan", "salt cylinder", "-k", "1", "--proposals", PROPOSALS, "--execute",
+    out = run("plan", "salt cuboid", "-k", "1", "--proposals", PROPOSALS, "--execute",
               "--kb", kb)  # fmt: skip
     assert out.exit_code == 0, out.output
     listed = run("trials", "--kb", kb)
     assert listed.exit_code == 0
     assert f"{n + 1} trials, oldest first" in listed.output
     only = run("trials", "--object", "carton", "--task", "shake", "--kb", kb)
-    assert f"{n} trials" in only.output and "salt cylinder" not in only.output
+    assert f"{n} trials" in only.output and "salt cuboid" not in only.output
     for t in stored:  # one row per trial, with its outcome
         outcome = "success" if t["success"] else t["stage"]
         assert re.search(rf"^\s*{t['id']}\s+carton\s+shake\s+{outcome}\s", only.output, re.M)

@@ -12,7 +12,8 @@ import numpy as np
 
 from gxprob.errors import ValidationError
 from gxprob.planning.graspset import GraspSet
-from gxprob.planning.planner import Planner, _nms
+from gxprob.planning.planner import Planner
+from gxprob.planning.se3_kernel import nms
 
 __all__ = ["plan_monte_carlo"]
 
@@ -27,7 +28,7 @@ def plan_monte_carlo(
     rng = np.random.default_rng(seed)
     x, ids, _ = planner.pair_centres(int(proposals), rng, tilt=0.0)
     lf1, lf2 = planner.evaluate(x, ids)
-    keep = _nms(x, lf1 + lf2, int(k), planner.config.nms_distance, planner.config.nms_angle)
+    keep = nms(x, lf1 + lf2, int(k), planner.config.nms_distance, planner.config.nms_angle)
     return GraspSet(
         poses=x[keep],
         scores=np.exp(lf1[keep] + lf2[keep]),

@@ -9,9 +9,25 @@ from numpy.typing import ArrayLike, NDArray
 from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
 from gxprob.errors import ShapeError
 
-__all__ = ["collision_free", "hand_boxes"]
+__all__ = ["closing_contacts", "collision_free", "hand_boxes", "symmetric_completion"]
 
 FloatArray = NDArray[np.float64]
+
+_BLOCK = 1 << 21  # poses x points evaluated at once (float32: 24 MiB of local coordinates)
+
+
+def _local_blocks(T: FloatArray, P: FloatArray):
+    """Yield ``(rows, local)``: a slice of the poses and the points in their hand frames,
+    ``R^T (p - t)``, as a float32 tensor ``(m, P, 3)`` (one batched matmul per block)."""
+    import torch
+
+    R = torch.from_numpy(np.ascontiguousarray(T[:, :3, :3], dtype=np.float32))
+    t = torch.from_numpy(np.ascontiguousarray(T[:, :3, 3], dtype=np.float32))
+    Pt = torch.from_numpy(np.ascontiguousarray(P, dtype=np.float32))
+    step = max(1, _BLOCK // max(P.shape[0], 1))
+    for a in range(0, T.shape[0], step):  # a few blocks bound the memory, not a loop per pose
+        rows = slice(a, min(a + step, T.shape[0]))
+        yield rows, torch.matmul(Pt[None] - t[rows, None], R[rows])
 
 
 def hand_boxes(gripper: GripperSpec = DEFAULT_GRIPPER, width: float | None = None) -> FloatArray:
@@ -29,6 +45,88 @@ def hand_boxes(gripper: GripperSpec = DEFAULT_GRIPPER, width: float | None = Non
     right = [[0.5 * w, -hy_f, z_root], [0.5 * w + g.finger_thickness, hy_f, z_tip]]
     left = [[-0.5 * w - g.finger_thickness, -hy_f, z_root], [-0.5 * w, hy_f, z_tip]]
     return np.array([palm, right, left], dtype=np.float64)
+
+
+def closing_contacts(
+    poses: ArrayLike,
+    points: ArrayLike,
+    normals: ArrayLike,
+    gripper: GripperSpec = DEFAULT_GRIPPER,
+    *,
+    width: float | None = None,
+    patch: float = 0.004,
+) -> tuple[NDArray[np.int64], FloatArray, FloatArray]:
+    """What the finger pads meet as they close: ``(count, cos_left, cos_right)``, ``(M,)`` each.
+
+    The closing region lies between the pads' inner faces (``|x| < width / 2``), as wide as a pad
+    along y and as deep as a pad along z; ``count`` is the number of ``points (P, 3)`` in it (none:
+    the hand closes on air). Each finger first meets the points of the region nearest to it: those
+    within ``patch`` (m) of the region's extreme along x. ``cos_right`` is the cosine between
+    their mean outward normal and +x, ``cos_left`` that with -x; a grasp is antipodal when both lie
+    within the friction cone (``cos >= cos(atan(mu))``, Nguyen 1988; the candidate test of grasp
+    pose detection, ten Pas et al. 2017). Empty regions give cosines of -1.
+    """
+    T = np.asarray(poses, dtype=np.float64)
+    if T.ndim != 3 or T.shape[1:] != (4, 4):
+        raise ShapeError(f"expected poses of shape (M, 4, 4), actual shape = {T.shape}")
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    N = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+    if N.shape != P.shape:
+        raise ShapeError(f"expected one normal per point {P.shape}, actual shape = {N.shape}")
+    g = gripper
+    w = g.stroke if width is None else float(width)
+    z_tip = 0.5 * g.pad_depth
+    lo = np.array([-0.5 * w, -0.5 * g.finger_width, z_tip - g.pad_depth])
+    hi = np.array([0.5 * w, 0.5 * g.finger_width, z_tip])
+    import torch
+
+    lo_t, hi_t = torch.from_numpy(lo.astype(np.float32)), torch.from_numpy(hi.astype(np.float32))
+    Nt = torch.from_numpy(np.ascontiguousarray(N, dtype=np.float32))
+    xs = torch.from_numpy(np.ascontiguousarray(T[:, :3, 0], dtype=np.float32))
+    count = np.zeros(T.shape[0], dtype=np.int64)
+    out = [np.full(T.shape[0], -1.0), np.full(T.shape[0], -1.0)]
+    for rows, local in _local_blocks(T, P):
+        inside = ((local > lo_t) & (local < hi_t)).all(dim=-1)  # (m, P)
+        count[rows] = inside.sum(dim=1).numpy()
+        nx = xs[rows] @ Nt.T  # normals along each closing axis, (m, P)
+        x = local[..., 0]
+        for i, sign in enumerate((-1.0, 1.0)):  # the left finger (x < 0), then the right one
+            sx = torch.where(inside, sign * x, torch.tensor(-torch.inf))
+            edge = sx.max(dim=1, keepdim=True).values
+            contact = inside & (sx >= edge - patch)
+            k = contact.sum(dim=1)
+            mean = torch.where(contact, sign * nx, torch.tensor(0.0)).sum(dim=1) / k.clamp_min(1)
+            out[i][rows] = torch.where(k > 0, mean, torch.tensor(-1.0)).double().numpy()
+    return count, out[0], out[1]
+
+
+def symmetric_completion(
+    points: ArrayLike, axis_point: ArrayLike, axis: ArrayLike, normals: ArrayLike | None = None
+) -> tuple[FloatArray, FloatArray | None]:
+    """The visible points and their half-turn about an axis line, ``(2P, 3)``, with normals.
+
+    A partial view shows the near side of an object; the far side, which the open fingers must
+    also clear, is guessed by the symmetry most household objects have about their main axis
+    (Bohg et al., "Mind the gap", ICRA 2011): a point ``p`` maps to ``2 a + 2 ((p - a) . m) m - p``
+    for the axis through ``a`` along the unit ``m``, and a normal ``n`` to ``2 (n . m) m - n``
+    (``(2P, 3)``, or None without ``normals``). A cylinder's visible half gives its far half; a box
+    seen on two faces gives the two hidden ones.
+    """
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    a = np.asarray(axis_point, dtype=np.float64).reshape(3)
+    m = np.asarray(axis, dtype=np.float64).reshape(3)
+    norm = float(np.linalg.norm(m))
+    if not np.isfinite(norm) or norm < 1e-12 or not np.all(np.isfinite(a)):
+        raise ShapeError(f"the axis needs a finite point and direction, got {a!r} and {m!r}")
+    m = m / norm
+    d = P - a
+    turned = a + 2.0 * (d @ m)[:, None] * m - d
+    if normals is None:
+        return np.concatenate([P, turned]), None
+    N = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+    if N.shape != P.shape:
+        raise ShapeError(f"expected one normal per point {P.shape}, actual shape = {N.shape}")
+    return np.concatenate([P, turned]), np.concatenate([N, 2.0 * (N @ m)[:, None] * m - N])
 
 
 def collision_free(
@@ -67,14 +165,18 @@ def collision_free(
         z = np.einsum("mj,cj->mc", R[:, 2, :], c) + t[:, 2, None]
         ok &= z.min(axis=1) > float(plane_z) + clearance
     if P.shape[0]:
-        # points in each hand frame: R^T (p - t), (M, P, 3)
-        local = np.einsum("mji,mpj->mpi", R, P[None, :, :] - t[:, None, :])
         lo, hi = boxes[:, 0] + margin, boxes[:, 1] - margin
         hi[2, 0] += margin + finger_clearance  # left finger (x < 0): its inner face moves inwards
         lo[1, 0] -= margin + finger_clearance  # right finger (x > 0)
-        inside = np.all(
-            (local[:, :, None, :] > lo[None, None]) & (local[:, :, None, :] < hi[None, None]),
-            axis=-1,
-        ).any(axis=-1)
-        ok &= inside.sum(axis=1) < int(min_hits)
+        import torch
+
+        centre = torch.from_numpy((0.5 * (lo + hi)).astype(np.float32))
+        half = torch.from_numpy((0.5 * (hi - lo)).astype(np.float32))
+        hits = np.zeros(T.shape[0], dtype=np.int64)
+        for rows, local in _local_blocks(T, P):
+            inside = torch.zeros(local.shape[:2], dtype=torch.bool)
+            for b in range(3):  # the palm and the two fingers
+                inside |= ((local - centre[b]).abs() < half[b]).all(dim=-1)
+            hits[rows] = inside.sum(dim=1).numpy()
+        ok &= hits < int(min_hits)
     return ok

@@ -37,22 +37,39 @@ import time
 from dataclasses import asdict, dataclass
 
 import numpy as np
-import torch
 from numpy.typing import NDArray
+from scipy.spatial import cKDTree
 
 from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
 from gxprob.errors import CloudError, ValidationError
-from gxprob.geometry import sphere
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.inference.importance import LogWeights
 from gxprob.models.prototypes import PrototypeDictionary
 from gxprob.models.task_constraint import TaskConstraint
-from gxprob.planning.collision import collision_free
+from gxprob.planning.antipodal import antipodal_poses
+from gxprob.planning.collision import (
+    closing_contacts,
+    collision_free,
+    symmetric_completion,
+)
 from gxprob.planning.graspset import GraspSet
 from gxprob.planning.scores import CrossCorrelation, log_f1, object_density
+from gxprob.planning.se3_kernel import (
+    as_pose_batch,
+    exp_so3,
+    inverse,
+    log_kernel,
+    log_so3,
+    logsumexp0,
+    nms,
+    point_frames,
+    rot_z,
+    rotation_angle,
+)
+from gxprob.planning.section import axis_point
 
-__all__ = ["Planner", "PlannerConfig", "point_frames", "rotation_angle"]
+__all__ = ["Planner", "PlannerConfig", "point_frames", "rotation_angle"]  # the latter re-exported
 
 logger = logging.getLogger(__name__)
 
@@ -65,8 +82,8 @@ class PlannerConfig:
 
     rounds: int = 3
     first_share: float = 0.5  # share of the proposal budget spent on round 0
-    sigma_t: float = 0.008  # isotropic kernel; also the tangential sd of the anisotropic one
-    sigma_r: float = 0.2  # isotropic kernel; also the sd about the normal of the anisotropic one
+    sigma_t: float = 0.003  # isotropic kernel; also the tangential sd of the anisotropic one
+    sigma_r: float = 0.08  # isotropic kernel; also the sd about the normal of the anisotropic one
     anisotropic: bool = (
         False  # kernel in the contact point frame (Planner.perturb); measured no better
     )
@@ -79,12 +96,18 @@ class PlannerConfig:
     ori_h: float = 0.3
     spacing: float = 0.005  # voxel of the object density's kernels
     score_points: int = 16  # prototype kernels used by f2
-    collision_voxel: float = 0.008  # the cloud the hand must clear, one point per voxel
+    collision_voxel: float = 0.004  # the cloud the hand must clear, one point per voxel
+    hand_clearance: float = 0.002  # palm and outer finger faces must clear that cloud by this
+    finger_clearance: float = 0.002  # the open pads' inner faces must clear it by this
+    min_hits: int = 3  # cloud points inside the hand that make a collision (one may be noise)
+    min_closing_points: int = 8  # completed-cloud points the closing pads must sweep
+    friction: float = 0.5  # contact normals within atan(friction) of the closing axis
+    antipodal: bool = True  # half the round-0 pool from antipodal pairs of the completed cloud
     nms_distance: float = 0.02
     nms_angle: float = 0.6
     pregrasp: float = 0.05  # the hand must also clear the cloud this far back along the approach
     centre_top: int = 48  # best particles re-centred on the object's axis before the NMS
-    max_view_angle: float | None = 1.2  # approach within this of the line of sight (None: any)
+    max_view_angle: float | None = 1.75  # approach within this of the line of sight (None: any)
     robust_draws: int = 4  # f2 of the re-centred particles averaged over this many jittered poses
     robust_t: float = 0.004
     robust_r: float = 0.1
@@ -94,72 +117,6 @@ class PlannerConfig:
             raise ValidationError(f"rounds must be >= 1, got {self.rounds}")
         if not 0.0 < self.first_share <= 1.0:
             raise ValidationError(f"first_share must lie in (0, 1], got {self.first_share}")
-
-
-def point_frames(points: FloatArray, normals: FloatArray) -> FloatArray:
-    """``(N, 4, 4)`` frames at surface points: z along the normal, x and y a tangent basis."""
-    n = torch.from_numpy(np.ascontiguousarray(normals, dtype=np.float64))
-    u, v = sphere.tangent_basis(n)
-    T = np.zeros((points.shape[0], 4, 4))
-    T[:, :3, 0], T[:, :3, 1], T[:, :3, 2] = u.numpy(), v.numpy(), n.numpy()
-    T[:, :3, 3] = points
-    T[:, 3, 3] = 1.0
-    return T
-
-
-def _rot_z(theta: FloatArray) -> FloatArray:
-    c, s = np.cos(theta), np.sin(theta)
-    R = np.zeros((theta.shape[0], 4, 4))
-    R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1] = c, -s, s, c
-    R[:, 2, 2] = R[:, 3, 3] = 1.0
-    return R
-
-
-def _inv(T: FloatArray) -> FloatArray:
-    out = np.zeros_like(T)
-    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
-    out[..., :3, :3] = Rt
-    out[..., :3, 3] = -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3])
-    out[..., 3, 3] = 1.0
-    return out
-
-
-def _exp_so3(w: FloatArray) -> FloatArray:
-    th = np.linalg.norm(w, axis=-1)[..., None, None]
-    K = np.zeros((*w.shape[:-1], 3, 3))
-    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
-    K = K - np.swapaxes(K, -1, -2)
-    safe = np.where(th < 1e-8, 1.0, th)
-    a = np.where(th < 1e-8, 1.0, np.sin(safe) / safe)
-    b = np.where(th < 1e-8, 0.5, (1.0 - np.cos(safe)) / (safe * safe))
-    return np.eye(3) + a * K + b * (K @ K)
-
-
-def _log_so3(R: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Rotation vectors ``(..., 3)`` and angles ``(...)`` of rotations ``(..., 3, 3)``."""
-    th = rotation_angle(R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2])
-    v = np.stack(
-        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
-        axis=-1,
-    )
-    s = np.sin(th)
-    scale = np.where(th < 1e-6, 0.5, th / (2.0 * np.where(np.abs(s) < 1e-12, 1e-12, s)))
-    return v * scale[..., None], th
-
-
-def rotation_angle(trace: FloatArray) -> FloatArray:
-    """Rotation angle (rad) from the trace of a rotation matrix."""
-    return np.arccos(np.clip(0.5 * (trace - 1.0), -1.0, 1.0))
-
-
-def _log_kernel(angle: FloatArray, d2: FloatArray, st: float, sr: float) -> FloatArray:
-    """log density of the SE(3) Gaussian kernel (Lebesgue x Haar of volume 8 pi^2)."""
-    lt = -0.5 * d2 / (st * st) - 1.5 * math.log(2.0 * math.pi * st * st)
-    th = angle
-    # Haar Jacobian of the exponential map, 2 (1 - cos th) / th^2 = sinc(th / 2)^2
-    log_j = 2.0 * np.log(np.sinc(th / (2.0 * math.pi)))
-    lr = -0.5 * th * th / (sr * sr) - 1.5 * math.log(2.0 * math.pi * sr * sr) - log_j
-    return lt + lr
 
 
 class Planner:
@@ -228,9 +185,19 @@ class Planner:
         self.density = q
         self.f2 = CrossCorrelation(q, dictionary.parts, max_points=cfg.score_points)
         self.usage = dictionary.usage
-        pts = q.locations
         self.plane_z = float(cloud.points[:, 2].min()) if plane_z is None else float(plane_z)
-        self.collision_cloud = PointCloud(pts).voxel_down_sample(cfg.collision_voxel).points
+        # the hand must clear the visible surface and its guessed far side (a half turn about
+        # the object's axis, estimated from the view)
+        hidden, normals = symmetric_completion(
+            cloud.points, self._axis_point(), frame.main_axis, cloud.normals
+        )
+        completed = PointCloud(hidden, normals).voxel_down_sample(cfg.collision_voxel)
+        # isolated points (flying pixels at depth edges) are noise, not surface
+        P = completed.points
+        near = cKDTree(P).query_ball_point(P, 2.5 * cfg.collision_voxel, return_length=True)
+        keep = near >= 4
+        self.collision_cloud, self.collision_normals = P[keep], completed.normals[keep]
+        self.relaxed = False  # True while plan() falls back to the closing test alone
         self.setup_time = time.perf_counter() - t0
 
     # -- target -----------------------------------------------------------------------------------
@@ -261,17 +228,64 @@ class Planner:
     def screened_centres(
         self, n: int, rng: np.random.Generator, pool: int = 4, defensive: float = 0.1
     ) -> tuple[FloatArray, NDArray[np.int64], FloatArray]:
-        """``n`` centres resampled from ``pool * n`` pairings by their cheap factors
-        (:meth:`screen`), mixed with a ``defensive`` share drawn uniformly from the pool. The
-        deterministic-mixture weights stay unbiased for any choice of centres."""
-        c, ids, anch = self.pair_centres(pool * n, rng)
+        """``n`` centres resampled from a pool of ``pool * n`` candidates by their cheap factors
+        (:meth:`screen`) and feasibility (the hand clears the completed cloud at the grasp and
+        the pre-grasp, and closes on antipodal contacts), mixed with a ``defensive`` share drawn
+        uniformly from the pool. Half the pool pairs object samples with prototype kernels (the
+        paper's proposal, :meth:`pair_centres`), half closes across antipodal pairs of the
+        completed cloud (:func:`~gxprob.planning.antipodal.antipodal_poses`) with a prototype drawn
+        by its usage. The deterministic-mixture weights stay unbiased for any choice of centres."""
+        half = pool * n // 2
+        c, ids, anch = self.pair_centres(pool * n - half, rng)
+        if self.config.antipodal:
+            w = self._seed_weights(self.collision_cloud)
+            a = antipodal_poses(
+                self.collision_cloud,
+                self.collision_normals,
+                half,
+                rng,
+                weights=w,
+                gripper=self.gripper,
+                friction=self.config.friction,
+                clearance=self.config.finger_clearance,
+            )
+            a_ids = rng.choice(len(self.usage), a.shape[0], p=self.usage).astype(np.int64)
+            c = np.concatenate([c, a])
+            ids = np.concatenate([ids, a_ids])
+            anch = np.concatenate([anch, np.broadcast_to(np.eye(4), a.shape).copy()])
         s = self.screen(c)
+        fin = np.isfinite(s)
+        if np.any(fin):
+            feasible = self._feasible(c[fin])
+            s[np.flatnonzero(fin)[~feasible]] = -np.inf
         if not np.any(np.isfinite(s)):
-            return c[:n], ids[:n], anch[:n]
+            pick = rng.choice(c.shape[0], n, replace=True)
+            return c[pick], ids[pick], anch[pick]
         w = np.exp(s - s[np.isfinite(s)].max())
         w = (1.0 - defensive) * w / w.sum() + defensive / w.shape[0]
         pick = rng.choice(w.shape[0], n, replace=True, p=w)
         return c[pick], ids[pick], anch[pick]
+
+    def _seed_weights(self, points: FloatArray) -> FloatArray | None:
+        """Seed-point probabilities ``(P,)`` tilted towards high ``f1`` (None without a task)."""
+        tilt = self.config.task_tilt
+        if self.constraint is None or tilt <= 0.0:
+            return None
+        lf = log_f1(self.frame, self.constraint, as_pose_batch(points))
+        f = np.exp(lf - lf.max())
+        return (1.0 - tilt) / points.shape[0] + tilt * f / f.sum()
+
+    def _feasible(self, poses: FloatArray) -> NDArray[np.bool_]:
+        """``(M,)`` True where the open hand clears the completed cloud at the grasp and at the
+        pre-grasp and closes on antipodal contacts (the factors of the target beyond f1 f2)."""
+        ok = self._clear(poses) & self._antipodal(poses)
+        if self.config.pregrasp > 0.0 and np.any(ok):
+            back = poses[ok].copy()
+            back[:, :3, 3] -= self.config.pregrasp * back[:, :3, 2]
+            sub = ok[ok]
+            sub &= self._clear(back)
+            ok[ok] = sub
+        return ok
 
     def evaluate(self, poses: FloatArray, ids: NDArray[np.int64]) -> tuple[FloatArray, FloatArray]:
         """``(log f1, log f2)`` ``(M,)`` each; ``log f2 = -inf`` where the hand collides."""
@@ -281,54 +295,41 @@ class Planner:
             lf2[ok] = self.f2(poses[ok], ids[ok])
         ok &= np.isfinite(lf2)  # only poses that touch the surface need the collision check
         if np.any(ok):
-            T = poses[ok]
-            free = collision_free(T, self.collision_cloud, self.plane_z, self.gripper, min_hits=1)
-            if self.config.pregrasp > 0.0:
-                back = T.copy()
-                back[:, :3, 3] -= self.config.pregrasp * T[:, :3, 2]
-                free &= collision_free(
-                    back, self.collision_cloud, self.plane_z, self.gripper, min_hits=1
-                )
             sub = lf2[ok]
-            sub[~free] = -np.inf
+            sub[~self._feasible(poses[ok])] = -np.inf
             lf2[ok] = sub
         return lf1, lf2
 
-    def _axis_point(self) -> FloatArray | None:
-        """A point on the object's symmetry axis estimated from the partial view, or None.
+    def _clear(self, poses: FloatArray) -> NDArray[np.bool_]:
+        """``(M,)`` True where the open hand clears the completed cloud and the plane."""
+        return collision_free(
+            poses,
+            self.collision_cloud,
+            self.plane_z,
+            self.gripper,
+            margin=-self.config.hand_clearance,
+            finger_clearance=self.config.finger_clearance,
+            min_hits=self.config.min_hits,
+        )
 
-        The least-squares meeting point of the lines along the flank normals (normals within 60
-        degrees of perpendicular to the main axis), in the plane perpendicular to the main axis:
-        the axis of a round object, the centre of the visible faces of a box. Weakly pulled (5%
-        of the points' weight) towards a prior for views that constrain only one direction (a box
-        seen face-on): midway between the lateral extremes, half their span behind the front.
-        """
-        vp = self.cloud.viewpoint
-        m = self.frame.main_axis
-        P, N = self.density.locations, self.density.normals
-        c = self.frame.centroid
-        prior = c.copy()
-        if vp is not None:
-            d = c - vp
-            d = d - (d @ m) * m
-            if np.linalg.norm(d) > 1e-6:
-                d /= np.linalg.norm(d)
-                u = np.cross(m, d)
-                lat, dep = (P - c) @ u, (P - c) @ d
-                lo, hi = np.quantile(lat, [0.02, 0.98])
-                front = np.quantile(dep, 0.02)
-                prior = c + 0.5 * (lo + hi) * u + (front + 0.5 * (hi - lo)) * d
-        side = np.abs(N @ m) < 0.5
-        if side.sum() < 10:
-            return prior
-        n = N[side] - (N[side] @ m)[:, None] * m
-        n /= np.linalg.norm(n, axis=1, keepdims=True)
-        proj = np.eye(3)[None] - n[:, :, None] * n[:, None, :]  # (S, 3, 3) I - n n^T
-        plane = np.eye(3) - np.outer(m, m)
-        lam = 0.05 * side.sum()
-        A = proj.sum(axis=0) + lam * plane + np.outer(m, m)
-        rhs = np.einsum("sij,sj->i", proj, P[side]) + lam * plane @ prior + np.outer(m, m) @ c
-        return np.linalg.solve(A, rhs)
+    def _antipodal(self, poses: FloatArray) -> NDArray[np.bool_]:
+        """``(M,)`` True where the closing pads meet the completed surface within the friction
+        cone on both sides (:func:`~gxprob.planning.collision.closing_contacts`)."""
+        count, left, right = closing_contacts(
+            poses, self.collision_cloud, self.collision_normals, self.gripper
+        )
+        closes = count >= self.config.min_closing_points
+        if self.relaxed:
+            return closes
+        cos = math.cos(math.atan(self.config.friction))
+        return closes & (left >= cos) & (right >= cos)
+
+    def _axis_point(self) -> FloatArray:
+        """The centre of the object's section (:func:`~gxprob.planning.section.axis_point`)."""
+        point, self.round_section = axis_point(
+            self.density.locations, self.density.normals, self.frame, self.cloud.viewpoint
+        )
+        return point
 
     def centred(self, poses: FloatArray) -> FloatArray:
         """Poses shifted along their closing axis so that it crosses the object's axis line
@@ -375,7 +376,7 @@ class Planner:
         tilt = self.config.task_tilt if tilt is None else tilt
         w = q.weights
         if self.constraint is not None and tilt > 0.0:
-            lf = log_f1(self.frame, self.constraint, _as_pose_batch(q.locations))
+            lf = log_f1(self.frame, self.constraint, as_pose_batch(q.locations))
             f = np.exp(lf - lf.max())
             w = (1.0 - tilt) * w + tilt * f / f.sum()
         j = rng.choice(len(q), n, p=w / w.sum())
@@ -387,8 +388,8 @@ class Planner:
         ell = (rng.random((n, 1)) * cdf[:, -1:] > cdf).sum(axis=1)
         ell = np.minimum(ell, u.shape[1] - 1)
         proto = point_frames(f2.points[ids, ell], f2.normals[ids, ell])
-        rz = _rot_z(rng.uniform(0.0, 2.0 * math.pi, n))
-        return obj @ rz @ _inv(proto), ids.astype(np.int64), proto
+        rz = rot_z(rng.uniform(0.0, 2.0 * math.pi, n))
+        return obj @ rz @ inverse(proto), ids.astype(np.int64), proto
 
     def _sigmas(self, st: float, sr: float) -> tuple[FloatArray, FloatArray]:
         """Per-axis kernel sds in the anchor frame (z = surface normal) for the round's scale."""
@@ -417,15 +418,15 @@ class Planner:
         n = centres.shape[0]
         if anchors is None or not self.config.anisotropic:
             out = centres.copy()
-            out[:, :3, :3] = centres[:, :3, :3] @ _exp_so3(sr * rng.standard_normal((n, 3)))
+            out[:, :3, :3] = centres[:, :3, :3] @ exp_so3(sr * rng.standard_normal((n, 3)))
             out[:, :3, 3] += st * rng.standard_normal((n, 3))
             return out
         sig_t, sig_r = self._sigmas(st, sr)
         E = np.zeros((n, 4, 4))
-        E[:, :3, :3] = _exp_so3(sig_r * rng.standard_normal((n, 3)))
+        E[:, :3, :3] = exp_so3(sig_r * rng.standard_normal((n, 3)))
         E[:, :3, 3] = sig_t * rng.standard_normal((n, 3))
         E[:, 3, 3] = 1.0
-        return centres @ anchors @ E @ _inv(anchors)
+        return centres @ anchors @ E @ inverse(anchors)
 
     def log_proposal(
         self,
@@ -441,10 +442,10 @@ class Planner:
         if anchors is None or not self.config.anisotropic:
             tr = poses[:, :3, :3].reshape(-1, 9) @ centres[:, :3, :3].reshape(-1, 9).T  # (N, M)
             d2 = ((poses[:, None, :3, 3] - centres[None, :, :3, 3]) ** 2).sum(-1)
-            lk = _log_kernel(rotation_angle(tr), d2, st, sr)
+            lk = log_kernel(rotation_angle(tr), d2, st, sr)
         else:
             sig_t, sig_r = self._sigmas(st, sr)
-            W = _inv(centres @ anchors)  # (M, 4, 4)
+            W = inverse(centres @ anchors)  # (M, 4, 4)
             Rw, tw, Ra, ta = W[:, :3, :3], W[:, :3, 3], anchors[:, :3, :3], anchors[:, :3, 3]
             const = -np.log(sig_t).sum() - np.log(sig_r).sum() - 3.0 * math.log(2.0 * math.pi)
             lk = np.empty((poses.shape[0], centres.shape[0]))
@@ -456,7 +457,7 @@ class Planner:
                 R = np.einsum("mij,njk,mkl->nmil", Rw, Rx, Ra, optimize=True)
                 t = np.einsum("mij,nmj->nmi", Rw, np.einsum("nij,mj->nmi", Rx, ta) + tx[:, None])
                 t += tw[None]
-                w, th = _log_so3(R)
+                w, th = log_so3(R)
                 lj = 2.0 * np.log(np.sinc(th / (2.0 * math.pi)))
                 lk[a : a + rows] = (
                     -0.5 * ((t / sig_t) ** 2).sum(-1)
@@ -466,7 +467,7 @@ class Planner:
                 )
         lk = np.where(ids[:, None] == cids[None, :], lk, -np.inf)
         with np.errstate(divide="ignore"):
-            return _logsumexp0(lk.T) - math.log(centres.shape[0])
+            return logsumexp0(lk.T) - math.log(centres.shape[0])
 
     # -- planning ---------------------------------------------------------------------------------
     def plan(self, k: int = 5, proposals: int = 1024, seed: int = 0) -> GraspSet:
@@ -512,11 +513,32 @@ class Planner:
             all_x.append(x), all_i.append(ids), all_f1.append(lf1), all_f2.append(lf2)
             if np.any(np.isfinite(lw.values)):
                 good = (x, ids, lw, anch)
+        if good is None and not self.relaxed and not self.round_section:
+            # the half-turn completion is a guess that fails on objects without that symmetry
+            # (a drill, a banana); search again asking only that the pads close on the surface.
+            # A round section's completion is reliable: no antipodal grasp means too wide.
+            logger.info("no antipodal grasp on the completed view; relaxing to a closing test")
+            self.relaxed = True
+            try:
+                return self.plan(k=k, proposals=proposals, seed=seed)
+            finally:
+                self.relaxed = False
+        if good is None and self.round_section:
+            axis = self._axis_point()
+            d = self.density.locations - axis
+            d -= (d @ self.frame.main_axis)[:, None] * self.frame.main_axis
+            across = 2.0 * float(np.median(np.linalg.norm(d, axis=1)))
+            raise ValidationError(
+                f"no antipodal grasp fits: the object's round section is about {across:.3f} m "
+                f"across and the gripper's stroke is {self.gripper.stroke} m (the open pads keep "
+                f"{self.config.finger_clearance} m clear of it); grasp it with a wider hand"
+            )
         if good is None:
             raise ValidationError(
                 "no collision-free pose matched a prototype on this view; check that the view "
-                "shows the object (with normals), that the object fits the gripper's stroke and "
-                "that the dictionary holds parts of a similar size, or raise proposals"
+                "shows the object (with normals), that the object fits the gripper's stroke "
+                f"({self.gripper.stroke} m) and that the dictionary holds parts of a similar "
+                "size, or raise proposals"
             )
         X, ID = np.concatenate(all_x), np.concatenate(all_i)
         LF1, LF2 = np.concatenate(all_f1), np.concatenate(all_f2)
@@ -527,21 +549,21 @@ class Planner:
                 for c, ci, s_t, s_r, an in all_c  # one term per round (a few)
             ]
         )
-        pooled = LogWeights(LF1 + LF2 - _logsumexp0(lq))
+        pooled = LogWeights(LF1 + LF2 - logsumexp0(lq))
         best_target = float(np.max(LF1 + LF2))
         # diverse candidates first (a wider NMS pass), then re-centred and robustly re-ranked
-        top = _nms(X, LF1 + LF2, max(cfg.centre_top, 4 * int(k)), cfg.nms_distance, cfg.nms_angle)
+        top = nms(X, LF1 + LF2, max(cfg.centre_top, 4 * int(k)), cfg.nms_distance, cfg.nms_angle)
         Xc = self.centred(X[top])
         lf1c, lf2c = self.evaluate(Xc, ID[top])
         Xc, IDc = np.concatenate([Xc, X[top]]), np.concatenate([ID[top], ID[top]])
         lf1c, lf2c = np.concatenate([lf1c, LF1[top]]), np.concatenate([lf2c, LF2[top]])
         rank = lf1c + self.robust_log_f2(Xc, IDc, lf2c, rng)
         if np.any(np.isfinite(rank)):
-            sel = _nms(Xc, rank, int(k), cfg.nms_distance, cfg.nms_angle)
+            sel = nms(Xc, rank, int(k), cfg.nms_distance, cfg.nms_angle)
             X, ID, LF1, LF2 = Xc[sel], IDc[sel], lf1c[sel], lf2c[sel]
             keep = np.arange(sel.shape[0])
         else:
-            keep = _nms(X, LF1 + LF2, int(k), cfg.nms_distance, cfg.nms_angle)
+            keep = nms(X, LF1 + LF2, int(k), cfg.nms_distance, cfg.nms_angle)
         elapsed = time.perf_counter() - t0
         return GraspSet(
             poses=X[keep],
@@ -555,6 +577,7 @@ class Planner:
             width=self.gripper.stroke,
             info={
                 "planner": "importance",
+                "feasibility": "closing" if self.relaxed else "antipodal",
                 "best_f1f2": math.exp(best_target) if np.isfinite(best_target) else 0.0,
                 "proposals": int(proposals),
                 "rounds": rounds,
@@ -566,19 +589,6 @@ class Planner:
         )
 
 
-def _as_pose_batch(points: FloatArray) -> FloatArray:
-    T = np.broadcast_to(np.eye(4), (points.shape[0], 4, 4)).copy()
-    T[:, :3, 3] = points
-    return T
-
-
-def _logsumexp0(a: FloatArray) -> FloatArray:
-    mx = a.max(axis=0)
-    safe = np.where(np.isfinite(mx), mx, 0.0)
-    with np.errstate(divide="ignore"):
-        return safe + np.log(np.exp(a - safe).sum(axis=0))
-
-
 def _split(n: int, parts: int) -> list[int]:
     if parts <= 0:
         return []
@@ -586,28 +596,3 @@ def _split(n: int, parts: int) -> list[int]:
     for i in range(n - sum(base)):
         base[i] += 1
     return base
-
-
-def _nms(
-    poses: FloatArray, score: FloatArray, k: int, distance: float, angle: float
-) -> NDArray[np.int64]:
-    """Greedy SE(3) non-maximum suppression: up to ``k`` indices, best first (finite scores only)."""
-    order = np.argsort(-score, kind="stable")
-    order = order[np.isfinite(score[order])]
-    cand = poses[order]
-    alive = np.ones(order.shape[0], dtype=bool)
-    flip = np.diag([-1.0, -1.0, 1.0])
-    keep: list[int] = []
-    while len(keep) < k and alive.any():  # one pass per kept grasp (k of them), vectorised
-        b = int(np.flatnonzero(alive)[0])
-        keep.append(int(order[b]))
-        Rb = cand[b, :3, :3]
-        rel = np.einsum("ji,mjk->mik", Rb, cand[:, :3, :3])
-        a = np.minimum(
-            rotation_angle(np.trace(rel, axis1=1, axis2=2)),
-            rotation_angle(np.einsum("mij,ji->m", rel, flip)),
-        )
-        d = np.linalg.norm(cand[:, :3, 3] - cand[b, :3, 3], axis=1)
-        alive &= ~((d < distance) & (a < angle))
-        alive[b] = False
-    return np.asarray(keep, dtype=np.int64)

@@ -18,7 +18,9 @@ bandwidth ``sqrt(ori_q^2 + ori_P^2)``) summed at the prototype kernels ``(v_l, m
 ``x = (R, t)``. The orientation factor of ``q'`` is the axial vMF of the combined bandwidth, the
 large-concentration form of the exact product integral (within 3% where the normals agree to 37
 degrees at ``ori_h = 0.3``; :func:`log_f2_exact` is the exact pairwise sum). :func:`log_f2_mc` is
-the paper's Monte Carlo estimate (eq. 11), ``mean_k P_i(x^-1 w_k)`` with ``w_k ~ q``.
+the paper's Monte Carlo estimate (eq. 11), ``mean_k P_i(x^-1 w_k)`` with ``w_k ~ q``;
+:func:`log_f2_is` the importance-sampling estimate that replaces it, which draws where the integrand
+lives (the prototype moved to ``x``) and reports its effective sample size.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ __all__ = [
     "CrossCorrelation",
     "log_f1",
     "log_f2_exact",
+    "log_f2_is",
     "log_f2_mc",
     "object_density",
 ]
@@ -220,3 +223,28 @@ def log_f2_mc(
     ny /= np.linalg.norm(ny, axis=-1, keepdims=True)
     lp = part.log_prob(y.reshape(-1, 3), ny.reshape(-1, 3), validate=False).reshape(y.shape[:2])
     return logsumexp(lp, axis=1) - math.log(int(n))
+
+
+def log_f2_is(
+    part: SurfaceDensity, density: SurfaceDensity, poses: ArrayLike, n: int, seed: int = 0
+) -> tuple[FloatArray, FloatArray]:
+    """Importance-sampling estimate of eq. (6) and its effective sample size, ``(M,)`` each.
+
+    The proposal is the prototype density moved to the pose, ``w_k = x v_k`` with
+    ``v_k ~ P_i``: it covers exactly the support of ``P_i(x^-1 w)``, so the weights are
+    ``P_i(x^-1 w_k) q(w_k) / P_i(x^-1 w_k) = q(w_k)`` and ``f2 ~ mean_k q(w_k)``. The paper's
+    estimate (:func:`log_f2_mc`) draws from the whole object instead, most of which lies outside
+    the hand. The ESS ``(sum q)^2 / sum q^2`` is high where the prototype lies on the surface (a
+    well-posed query) and falls towards 0 where the two barely overlap. ``density`` is prepared
+    here if it is not.
+    """
+    T = _poses(poses)
+    density.prepare()
+    v, m = part.sample(int(n), seed)
+    w = np.einsum("mij,kj->mki", T[:, :3, :3], v) + T[:, None, :3, 3]
+    nw = np.einsum("mij,kj->mki", T[:, :3, :3], m)
+    lq = density.log_prob(w.reshape(-1, 3), nw.reshape(-1, 3), validate=False).reshape(w.shape[:2])
+    log_f2 = logsumexp(lq, axis=1) - math.log(int(n))
+    with np.errstate(invalid="ignore"):
+        ess = np.exp(2.0 * logsumexp(lq, axis=1) - logsumexp(2.0 * lq, axis=1))
+    return log_f2, np.nan_to_num(ess, nan=0.0)

@@ -11,7 +11,8 @@ stages of :data:`~gxprob.sim.result.STAGES`:
    ``max_force`` (or ``grip_force``); they must end up touching the object from both sides.
 4. ``lift`` ``lift_height`` up, then ``hold`` for ``hold_time``; without a task the hold may end
    as soon as the rest of it cannot change the outcome (:mod:`gxprob.sim.hold`).
-5. The task's motion: ``pour`` tilts the hand by ``pour_angle`` about its closing axis and back,
+5. The task's motion: ``pour`` tilts the hand by ``pour_angle`` and back, about the horizontal axis
+   perpendicular to its closing axis (a wrist roll for a side grasp),
    ``shake`` moves it up and down by ``shake_amplitude`` at ``shake_frequency`` for
    ``shake_duration``, ``store`` carries the object over the shelf, lowers it onto the board and
    releases it.
@@ -327,8 +328,16 @@ def _pour(run: _Run) -> None:
     start = run.target.copy()
     n = _steps(cfg.pour_time)
     angles = cfg.pour_angle * _min_jerk(n)
-    # (n, 3, 3) rotations about the grasp's closing axis x, applied in the grasp frame
-    R = se3.rotation_about_axis(np.array([1.0, 0.0, 0.0]), angles)
+    # the wrist turns about the horizontal axis perpendicular to the closing axis (a side grasp
+    # rolls about its approach, a top grasp tips about its y axis), as a hand pours: the pads
+    # then resist the object's weight as a couple across the opening, not by torsional friction
+    R0 = start[:3, :3]
+    axis = np.cross(R0[:, 0], [0.0, 0.0, 1.0])
+    if np.linalg.norm(axis) < 1e-6:  # a vertical closing axis: turn about the approach
+        axis = R0[:, 2]
+    local = R0.T @ (axis / np.linalg.norm(axis))
+    # (n, 3, 3) rotations about that axis, applied in the grasp frame
+    R = se3.rotation_about_axis(local, angles)
     tilt = np.repeat(start[None], n, axis=0)
     tilt[:, :3, :3] = start[:3, :3] @ R
     run.follow(tilt)

@@ -13,10 +13,10 @@ from gxprob.geometry.pointcloud import PointCloud
 from gxprob.models.prototypes import PrototypeDictionary
 from gxprob.planning.api import plan
 from gxprob.planning.baseline import plan_monte_carlo
-from gxprob.planning.collision import collision_free
+from gxprob.planning.collision import closing_contacts, collision_free
 from gxprob.planning.grasp import Grasp
 from gxprob.planning.graspset import GraspSet
-from gxprob.planning.planner import Planner
+from gxprob.planning.planner import Planner, PlannerConfig
 from tests.planning.conftest import cylinder_view, side_grasp
 
 OBJECT = "cleaning spray cylinder"
@@ -52,9 +52,28 @@ def test_plans_are_seeded_and_clear_the_cloud_and_floor(kb) -> None:
     b = plan(kb, OBJECT, "pour", k=3, seed=4)
     np.testing.assert_array_equal(a.poses, b.poses)
     view = kb.view(OBJECT)
-    # checked against the view voxelised at the planner's kernel spacing (5 mm), as the planner does
-    pts = view.voxel_down_sample(0.005).points
-    assert collision_free(a.poses, pts, float(view.points[:, 2].min()), kb.gripper).all()
+    # the open hand clears the planner's completed cloud (the view and its guessed far side,
+    # without flying pixels) at the grasp and at the pre-grasp, and the floor
+    cfg = PlannerConfig()
+    planner = Planner(
+        view, kb.object(OBJECT).frame, PrototypeDictionary.builtin(), gripper=kb.gripper
+    )
+    back = a.poses.copy()
+    back[:, :3, 3] -= cfg.pregrasp * back[:, :3, :3][:, :, 2]
+    for poses in (a.poses, back):
+        free = collision_free(
+            poses,
+            planner.collision_cloud,
+            planner.plane_z,
+            kb.gripper,
+            margin=-cfg.hand_clearance,
+            finger_clearance=cfg.finger_clearance,
+            min_hits=cfg.min_hits,
+        )
+        assert free.all()
+    # and the pads close on visible surface
+    count, _, _ = closing_contacts(a.poses, view.points, view.normals, kb.gripper)
+    assert np.all(count > 0)
 
 
 def test_importance_planner_against_monte_carlo_at_equal_budget(kb) -> None:
@@ -67,6 +86,12 @@ def test_importance_planner_against_monte_carlo_at_equal_budget(kb) -> None:
         planner = Planner(
             kb.view(rec), rec.frame, d, kb.task_constraint("pour"), gripper=kb.gripper
         )
+        if rec.name == "salt cylinder":  # 7.9 cm across: no antipodal grasp in the 8 cm hand
+            with pytest.raises(ValidationError, match=r"round section is about 0\.0[78]\d m"):
+                planner.plan(1, 1024, seed=0)
+            x, ids, _ = planner.pair_centres(1024, np.random.default_rng(0))
+            assert not np.isfinite(np.add(*planner.evaluate(x, ids))).any()  # MC finds none
+            continue
         best_is = np.mean([planner.plan(1, 1024, seed=s).info["best_f1f2"] for s in range(2)])
         best_mc = np.mean(
             [plan_monte_carlo(planner, 1, 1024, seed=s).info["best_f1f2"] for s in range(2)]

@@ -10,8 +10,15 @@ from gxprob.geometry import se3
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.models.prototypes import extract_part
 from gxprob.models.task_constraint import TaskConstraint
-from gxprob.planning.planner import _exp_so3
-from gxprob.planning.scores import CrossCorrelation, log_f1, log_f2_exact, log_f2_mc, object_density
+from gxprob.planning.scores import (
+    CrossCorrelation,
+    log_f1,
+    log_f2_exact,
+    log_f2_is,
+    log_f2_mc,
+    object_density,
+)
+from gxprob.planning.se3_kernel import exp_so3 as _exp_so3
 from tests.planning.conftest import side_grasp
 
 
@@ -45,6 +52,11 @@ def test_f2_fast_and_monte_carlo_match_the_exact_cross_correlation(shape, reques
     sel = slice(1, 27, 3)
     mc = log_f2_mc(part, q, poses[sel], 40_000, seed=1)
     np.testing.assert_allclose(np.exp(mc - exact[sel]), 1.0, atol=0.05)
+    # importance sampling from the moved prototype, 4k draws: relative sd about 1% (ESS > 1k)
+    isf, ess = log_f2_is(part, q, poses, 4_000, seed=2)
+    np.testing.assert_allclose(np.exp(isf - exact), 1.0, atol=0.05)
+    # at the taught pose the prototype lies on the surface: a well-posed query, ESS >= 10%
+    assert ess[13] >= 0.1 * 4_000, ess[13]
     # the grasp pose itself scores best or nearly so: the cross-correlation peaks at the taught pose
     assert exact[13] >= exact.max() - np.log(1.3)
 
