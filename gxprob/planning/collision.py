@@ -3,20 +3,31 @@ the supporting plane (the planner's rejection of infeasible poses, paper 000 sec
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from typing import TYPE_CHECKING
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
 from gxprob.errors import ShapeError
 
-__all__ = ["closing_contacts", "collision_free", "hand_boxes", "symmetric_completion"]
+if TYPE_CHECKING:
+    import torch
+
+__all__ = [
+    "closing_contacts",
+    "collision_free",
+    "hand_boxes",
+    "symmetric_completion",
+]
 
 FloatArray = NDArray[np.float64]
 
 _BLOCK = 1 << 21  # poses x points evaluated at once (float32: 24 MiB of local coordinates)
 
 
-def _local_blocks(T: FloatArray, P: FloatArray):
+def _local_blocks(T: FloatArray, P: FloatArray) -> Iterator[tuple[slice, torch.Tensor]]:
     """Yield ``(rows, local)``: a slice of the poses and the points in their hand frames,
     ``R^T (p - t)``, as a float32 tensor ``(m, P, 3)`` (one batched matmul per block)."""
     import torch
@@ -45,6 +56,36 @@ def hand_boxes(gripper: GripperSpec = DEFAULT_GRIPPER, width: float | None = Non
     right = [[0.5 * w, -hy_f, z_root], [0.5 * w + g.finger_thickness, hy_f, z_tip]]
     left = [[-0.5 * w - g.finger_thickness, -hy_f, z_root], [-0.5 * w, hy_f, z_tip]]
     return np.array([palm, right, left], dtype=np.float64)
+
+
+def _hand_hits(local: torch.Tensor, lo: FloatArray, hi: FloatArray) -> torch.Tensor:
+    """``(m, P)`` bool: points ``local (m, P, 3)`` (hand frames) inside the palm ``lo[0], hi[0]``
+    or a finger box ``lo[1:], hi[1:]``.
+
+    The hand is symmetric about its y-z plane (the fingers mirror each other), so one pass over
+    ``|x|`` tests both fingers; the palm's and the fingers' slabs along z are tested once each.
+    Asymmetric boxes fall back to three box tests.
+    """
+    import torch
+
+    x, y, z = local[..., 0], local[..., 1], local[..., 2]
+    mirrored = np.allclose(lo[1], [-hi[2, 0], lo[2, 1], lo[2, 2]]) and np.allclose(
+        hi[1], [-lo[2, 0], hi[2, 1], hi[2, 2]]
+    )
+    centred = np.allclose(lo[:, 1], -hi[:, 1]) and np.isclose(lo[0, 0], -hi[0, 0])
+    if not (mirrored and centred):
+        inside = torch.zeros(local.shape[:2], dtype=torch.bool)
+        for b in range(3):  # the palm and the two fingers
+            lo_b = torch.from_numpy(lo[b].astype(np.float32))
+            hi_b = torch.from_numpy(hi[b].astype(np.float32))
+            inside |= ((local > lo_b) & (local < hi_b)).all(dim=-1)
+        return inside
+    ax, ay = x.abs(), y.abs()
+    palm = (z > float(lo[0, 2])) & (z < float(hi[0, 2])) & (ax < float(hi[0, 0]))
+    palm &= ay < float(hi[0, 1])
+    finger = (z > float(lo[1, 2])) & (z < float(hi[1, 2])) & (ay < float(hi[1, 1]))
+    finger &= (ax > float(lo[1, 0])) & (ax < float(hi[1, 0]))
+    return palm | finger
 
 
 def closing_contacts(
@@ -168,15 +209,8 @@ def collision_free(
         lo, hi = boxes[:, 0] + margin, boxes[:, 1] - margin
         hi[2, 0] += margin + finger_clearance  # left finger (x < 0): its inner face moves inwards
         lo[1, 0] -= margin + finger_clearance  # right finger (x > 0)
-        import torch
-
-        centre = torch.from_numpy((0.5 * (lo + hi)).astype(np.float32))
-        half = torch.from_numpy((0.5 * (hi - lo)).astype(np.float32))
         hits = np.zeros(T.shape[0], dtype=np.int64)
         for rows, local in _local_blocks(T, P):
-            inside = torch.zeros(local.shape[:2], dtype=torch.bool)
-            for b in range(3):  # the palm and the two fingers
-                inside |= ((local - centre[b]).abs() < half[b]).all(dim=-1)
-            hits[rows] = inside.sum(dim=1).numpy()
+            hits[rows] = _hand_hits(local, lo, hi).sum(dim=1).numpy()
         ok &= hits < int(min_hits)
     return ok

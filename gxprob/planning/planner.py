@@ -278,13 +278,13 @@ class Planner:
     def _feasible(self, poses: FloatArray) -> NDArray[np.bool_]:
         """``(M,)`` True where the open hand clears the completed cloud at the grasp and at the
         pre-grasp and closes on antipodal contacts (the factors of the target beyond f1 f2)."""
-        ok = self._clear(poses) & self._antipodal(poses)
+        ok = self._clear(poses)  # each test runs on the poses that passed the ones before
+        if np.any(ok):
+            ok[ok] = self._antipodal(poses[ok])
         if self.config.pregrasp > 0.0 and np.any(ok):
             back = poses[ok].copy()
             back[:, :3, 3] -= self.config.pregrasp * back[:, :3, 2]
-            sub = ok[ok]
-            sub &= self._clear(back)
-            ok[ok] = sub
+            ok[ok] = self._clear(back)
         return ok
 
     def evaluate(self, poses: FloatArray, ids: NDArray[np.int64]) -> tuple[FloatArray, FloatArray]:
