@@ -20,13 +20,20 @@ by ``f1 f2``; each is also re-centred so that its closing axis crosses the objec
 from the view (:meth:`Planner.centred`); all are ranked by ``f1`` times ``f2`` averaged over a few
 jittered poses (broad maxima survive execution noise), and a final suppression keeps ``k``.
 
-Feasibility, beyond the hand boxes against the cloud and plane (at the grasp and at the pre-grasp
-``pregrasp`` back along the approach): the approach must lie within ``max_view_angle`` of the line
-of sight, since the unseen side of a partial view cannot be checked for collisions; with a task,
-the fraction must lie in the admissible range (the palm stays on the object).
+Feasibility (``1[x feasible]``): the open hand, grown by ``hand_clearance``, clears the view and
+its guessed far side (a half turn about the section's centre, :mod:`.section`,
+:func:`~gxprob.planning.collision.symmetric_completion`) and the support plane, at the grasp and at
+the pre-grasp ``pregrasp`` back along the approach; the pads close on at least
+``min_closing_points`` of that surface and meet it within the friction cone on both sides
+(antipodal, :func:`~gxprob.planning.collision.closing_contacts`); the approach lies within
+``max_view_angle`` of the line of sight (nothing behind the object is checked); with a task, the
+fraction lies in the admissible range (the palm stays on the object). Round 0 draws half its pool
+from antipodal pairs of the completed surface (:mod:`.antipodal`) and keeps the feasible
+candidates. When no pose passes on a section that is not round (its completion is a guess), the
+planner falls back to the closing test alone; on a round one it says the object is too wide.
 
 The target's normaliser and ESS reported are those of all rounds pooled as one deterministic
-mixture (AMIS-style). Measured on the pack views: ESS of 1-50 out of 1024 (0.1-5%).
+mixture (AMIS-style). Measured on simulated views of 12 objects: ESS of 3-11% of 1024 proposals.
 """
 
 from __future__ import annotations
@@ -238,7 +245,7 @@ class Planner:
         half = pool * n // 2
         c, ids, anch = self.pair_centres(pool * n - half, rng)
         if self.config.antipodal:
-            w = self._seed_weights(self.collision_cloud)
+            w = self._seed_weights(self.collision_cloud, self.collision_normals)
             a = antipodal_poses(
                 self.collision_cloud,
                 self.collision_normals,
@@ -266,14 +273,19 @@ class Planner:
         pick = rng.choice(w.shape[0], n, replace=True, p=w)
         return c[pick], ids[pick], anch[pick]
 
-    def _seed_weights(self, points: FloatArray) -> FloatArray | None:
-        """Seed-point probabilities ``(P,)`` tilted towards high ``f1`` (None without a task)."""
+    def _seed_weights(self, points: FloatArray, normals: FloatArray) -> FloatArray:
+        """Seed-point probabilities ``(P,)`` of the antipodal sampler: half uniform, half on
+        points whose normals lie parallel to the support (their pairs close parallel to it, so
+        the hand can come from above, as the support leaves it room to), then tilted towards
+        high ``f1`` by ``task_tilt`` with a task."""
+        flank = np.clip(1.0 - np.abs(normals[:, 2]), 0.0, None)
+        w = 0.5 / points.shape[0] + 0.5 * flank / max(float(flank.sum()), 1e-12)
         tilt = self.config.task_tilt
         if self.constraint is None or tilt <= 0.0:
-            return None
+            return w
         lf = log_f1(self.frame, self.constraint, as_pose_batch(points))
         f = np.exp(lf - lf.max())
-        return (1.0 - tilt) / points.shape[0] + tilt * f / f.sum()
+        return (1.0 - tilt) * w + tilt * w * f / float((w * f).sum())
 
     def _feasible(self, poses: FloatArray) -> NDArray[np.bool_]:
         """``(M,)`` True where the open hand clears the completed cloud at the grasp and at the

@@ -367,8 +367,10 @@ def _carry_to_shelf(run: _Run) -> None:
         run.translate((0.0, 0.0, clearance), clearance / cfg.store_speed + 0.1)
     delta = np.array([SHELF_CENTRE[0] - centre[0], SHELF_CENTRE[1] - centre[1], 0.0])
     run.translate(delta, float(np.linalg.norm(delta)) / cfg.store_speed + 0.1)
+    # the gap to the board from the collision shapes: a mesh's AABB can be centimetres too large
+    gap = [pt[8] for pt in scene.client.call("getClosestPoints", run.obj, _shelf(scene), 0.5)]
     lo, _ = scene.aabb(run.obj)
-    drop = lo[2] - (scene.shelf_top + 0.005)
+    drop = (min(gap) if gap else lo[2] - scene.shelf_top) - 0.005
     run.translate((0.0, 0.0, -drop), abs(drop) / cfg.store_speed + 0.1)
 
 
@@ -389,8 +391,14 @@ def _on_shelf(scene: Scene, obj: int) -> bool:
     centre = (lo + hi) / 2.0
     half = np.asarray(SHELF_SIZE) / 2.0
     inside = bool(np.all(np.abs(centre[:2] - np.asarray(SHELF_CENTRE)) <= half))
-    resting = abs(lo[2] - scene.shelf_top) < 0.01
-    shelf = scene.fixtures["shelf"].body
-    touching = bool(scene.client.call("getContactPoints", obj, shelf))
+    # resting on the board: it touches the shelf only on its top face (contact heights, not the
+    # AABB, which a convex decomposition can inflate by centimetres)
+    contacts = scene.client.call("getContactPoints", obj, _shelf(scene))
+    touching = bool(contacts)
+    resting = touching and all(abs(pt[6][2] - scene.shelf_top) < 0.005 for pt in contacts)
     free = not scene.gripper.finger_contacts(obj)[0] and not scene.gripper.finger_contacts(obj)[1]
     return inside and resting and touching and free
+
+
+def _shelf(scene: Scene) -> int:
+    return scene.fixtures["shelf"].body
