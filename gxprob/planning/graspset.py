@@ -101,6 +101,9 @@ class GraspSet:
             )
         if isinstance(index, slice | list | np.ndarray):
             sel = np.arange(len(self))[index]
+            info = dict(self.info)
+            if "ranking" in info:  # one entry per grasp: select it with them
+                info["ranking"] = [info["ranking"][j] for j in sel]
             return GraspSet(
                 self.poses[sel],
                 self.scores[sel],
@@ -111,7 +114,7 @@ class GraspSet:
                 self.ess,
                 self.log_normalizer,
                 self.width,
-                dict(self.info),
+                info,
             )
         raise ValidationError(
             f"index a GraspSet with an int or a slice, got {type(index).__name__}"

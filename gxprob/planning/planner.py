@@ -574,8 +574,10 @@ class Planner:
             sel = nms(Xc, rank, int(k), cfg.nms_distance, cfg.nms_angle)
             X, ID, LF1, LF2 = Xc[sel], IDc[sel], lf1c[sel], lf2c[sel]
             keep = np.arange(sel.shape[0])
+            ranked = np.exp(rank[sel])
         else:
             keep = nms(X, LF1 + LF2, int(k), cfg.nms_distance, cfg.nms_angle)
+            ranked = np.exp(LF1[keep] + LF2[keep])
         elapsed = time.perf_counter() - t0
         return GraspSet(
             poses=X[keep],
@@ -591,6 +593,8 @@ class Planner:
                 "planner": "importance",
                 "feasibility": "closing" if self.relaxed else "antipodal",
                 "best_f1f2": math.exp(best_target) if np.isfinite(best_target) else 0.0,
+                # what the grasps are ranked by: f1 times f2 averaged over jittered poses
+                "ranking": ranked.tolist(),
                 "proposals": int(proposals),
                 "rounds": rounds,
                 "seed": int(seed),

@@ -31,7 +31,8 @@ def test_kb_plan_follows_the_task_constraint(fig5):
         fig5.plan("cleaning spray cylinder", "pour", k=1, seed=s).fractions[0] for s in range(3)
     ]
     assert sum(abs(float(f) - mode) <= 0.05 for f in tops) >= 2, (tops, mode)
-    assert np.all(np.diff(plans.scores) <= 1e-12)  # best first
+    # best first by the planner's ranking (f1 times f2 averaged over jittered poses)
+    assert np.all(np.diff(plans.info["ranking"]) <= 1e-12 * plans.info["ranking"][0])
 
 
 def test_kb_decompose_merges_the_views_of_an_object():

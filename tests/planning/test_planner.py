@@ -44,7 +44,8 @@ def test_without_a_task_plans_spread_along_the_object(kb) -> None:
     gs = plan(kb, OBJECT, None, k=5, seed=0)
     assert len(gs) == 5 and np.all(gs.f1 == 1.0)
     assert np.ptp(gs.fractions) > 0.2
-    assert np.all(np.diff(gs.scores) <= 1e-12 * gs.scores[0]) or True  # ranked by robust f2
+    ranking = np.asarray(gs.info["ranking"])  # f2 averaged over jittered poses, best first
+    assert ranking.shape == (5,) and np.all(np.diff(ranking) <= 1e-12 * ranking[0])
 
 
 def test_plans_are_seeded_and_clear_the_cloud_and_floor(kb) -> None:
@@ -108,6 +109,7 @@ def test_graspset_indexing(kb) -> None:
     )
     sub = gs[1:]
     assert isinstance(sub, GraspSet) and len(sub) == len(gs) - 1 and sub.ess == gs.ess
+    assert sub.info["ranking"] == gs.info["ranking"][1:]
     with pytest.raises(IndexError):
         gs[10]
     assert gs.to_dict()["poses"][0] == gs.poses[0].tolist()
