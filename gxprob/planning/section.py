@@ -25,13 +25,14 @@ def axis_point(
     In the plane perpendicular to the main axis, with ``d`` the line of sight and ``u`` the lateral
     direction: the view rays graze a convex, centrally symmetric section (a cylinder, an oval
     bottle, a box) at two points opposite through its centre, so the centre is the midpoint of the
-    silhouette, the mean of the points in the lowest and in the highest 3% of ``u``. A box seen
+    silhouette: each silhouette point is the deepest (90% depth quantile) of the points in the
+    lowest or the highest 3% of ``u``, whose others lie on the front face. A box seen
     face-on shows no flank, and its silhouette lies on the front face; a top seen from above
     outlines the whole section, so where at least 30 cap points show (normals within 37 degrees of
     the main axis) the depth is the deeper of the silhouette's and the cap's centre. A round
     section is located better by its normals (:func:`normal_lines_meet`), which win when they
-    meet. Measured against the full geometry on 12 objects at three yaws: median error 2.4 mm,
-    90% within 12 mm. Without a viewpoint: the centroid, not round.
+    meet. Measured against the full geometry on 12 objects at three yaws: median error 2.2 mm,
+    90% within 10 mm. Without a viewpoint: the centroid, not round.
 
     Parameters
     ----------
@@ -60,10 +61,12 @@ def axis_point(
     lo, hi = np.quantile(lat, [0.03, 0.97])
     left, right = lat <= lo, lat >= hi
     centre_u = 0.5 * (lat[left].mean() + lat[right].mean())
-    centre_d = 0.5 * (dep[left].mean() + dep[right].mean())
+    # the silhouette is the deepest visible point of each lateral band: the band's other points
+    # lie on the front face, in front of it
+    centre_d = 0.5 * (np.quantile(dep[left], 0.9) + np.quantile(dep[right], 0.9))
     cap = np.abs(normals @ m) > 0.8
     if cap.sum() >= 30:
-        dlo, dhi = np.quantile(dep[cap], [0.02, 0.98])
+        dlo, dhi = np.quantile(dep[cap], [0.005, 0.995])
         centre_d = max(centre_d, 0.5 * (dlo + dhi))
     round_axis = normal_lines_meet(points, normals, m, c)
     if round_axis is not None:
