@@ -350,6 +350,9 @@ def demo(
             trial = "success" if row["success"] else f"failed ({row['stage']})"
             tx.add_row(row["object"], row["task"], planned, inferred, f"{row['paper']:.2f}", trial)
         console.print(tx)
+        for row in report.executed:  # say why a grasp could not be planned
+            if row.get("reason"):
+                console.print(f"[dim]{row['object']} / {row['task']}: {row['reason']}[/]")
     console.print(f"report written to [bold]{folder}[/] (report.json and PNG figures)")
 
 
