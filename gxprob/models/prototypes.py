@@ -29,6 +29,7 @@ fit (:meth:`usage_from_assignments`). :meth:`model` is the Pyro model.
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 from collections.abc import Sequence
@@ -160,6 +161,9 @@ class PrototypeDictionary:
         Dirichlet prior concentration of the usage posterior.
     gripper : GripperSpec
         The hand the grasps were taught for.
+    metadata : dict, optional
+        Plain-Python provenance (e.g. the training objects and the settings of the script that
+        learned the dictionary); saved and loaded with it, never read by the planner.
     """
 
     def __init__(
@@ -170,6 +174,7 @@ class PrototypeDictionary:
         beta: float = 40.0,
         alpha0: float = 1.0,
         gripper: GripperSpec = DEFAULT_GRIPPER,
+        metadata: dict[str, Any] | None = None,
     ) -> None:
         if not 0.0 < float(tau) < 1.0:
             raise ValidationError(f"tau must lie in (0, 1), got {tau!r}")
@@ -179,6 +184,9 @@ class PrototypeDictionary:
         self.tau, self.alpha, self.beta = float(tau), float(alpha), float(beta)
         self.alpha0 = float(alpha0)
         self.gripper = gripper
+        if metadata is not None and not isinstance(metadata, dict):
+            raise ValidationError(f"metadata must be a dict, got {type(metadata).__name__}")
+        self.metadata: dict[str, Any] = copy.deepcopy(dict(metadata or {}))
         self._parts: list[SurfaceDensity] = []
         self._grasps: list[FloatArray] = []
         self._counts: list[int] = []
@@ -254,7 +262,12 @@ class PrototypeDictionary:
 
     def copy(self) -> PrototypeDictionary:
         out = PrototypeDictionary(
-            tau=self.tau, alpha=self.alpha, beta=self.beta, alpha0=self.alpha0, gripper=self.gripper
+            tau=self.tau,
+            alpha=self.alpha,
+            beta=self.beta,
+            alpha0=self.alpha0,
+            gripper=self.gripper,
+            metadata=self.metadata,
         )
         out._parts, out._grasps, out._counts = (
             list(self._parts),
@@ -301,6 +314,7 @@ class PrototypeDictionary:
             "beta": self.beta,
             "alpha0": self.alpha0,
             "gripper": self.gripper.to_dict(),
+            "metadata": dict(self.metadata),
             "prototypes": [
                 {
                     "count": int(n),
@@ -325,6 +339,7 @@ class PrototypeDictionary:
             beta=data["beta"],
             alpha0=data["alpha0"],
             gripper=GripperSpec.from_dict(data["gripper"]),
+            metadata=data.get("metadata") or {},
         )
         for p in data["prototypes"]:
             out._parts.append(

@@ -15,28 +15,221 @@ gripper:
   max_force: 70.0
   mass: 0.73
   name: franka-hand
+metadata:
+  script: scripts/make_prototypes.py
+  training_objects:
+  - box 0.045x0.100x0.170 m
+  - box 0.060x0.075x0.120 m
+  - box 0.040x0.060x0.220 m
+  - box 0.065x0.065x0.150 m
+  - cylinder r x h 0.025x0.160 m
+  - cylinder r x h 0.032x0.220 m
+  - cylinder r x h 0.038x0.120 m
+  - cylinder r x h 0.028x0.100 m
+  - YcbChipsCan
+  - YcbTennisBall
+  - YcbStrawberry
+  - YcbHammer
+  - YcbScissors
+  - YcbMasterChefCan
+  - YcbPottedMeatCan
+  objects:
+  - name: box 0.045x0.100x0.170 m
+    kind: box
+    size:
+    - 0.045
+    - 0.1
+    - 0.17
+    yaw: 0.0
+    candidates: 9
+    trials: 27
+    successes: 9
+    robust: 3
+    parts: 9
+  - name: box 0.060x0.075x0.120 m
+    kind: box
+    size:
+    - 0.06
+    - 0.075
+    - 0.12
+    yaw: 0.3
+    candidates: 8
+    trials: 24
+    successes: 20
+    robust: 7
+    parts: 19
+  - name: box 0.040x0.060x0.220 m
+    kind: box
+    size:
+    - 0.04
+    - 0.06
+    - 0.22
+    yaw: 0.6
+    candidates: 8
+    trials: 24
+    successes: 24
+    robust: 8
+    parts: 24
+  - name: box 0.065x0.065x0.150 m
+    kind: box
+    size:
+    - 0.065
+    - 0.065
+    - 0.15
+    yaw: 0.8999999999999999
+    candidates: 8
+    trials: 24
+    successes: 18
+    robust: 6
+    parts: 18
+  - name: cylinder r x h 0.025x0.160 m
+    kind: cylinder
+    size:
+    - 0.05
+    - 0.16
+    candidates: 11
+    trials: 33
+    successes: 33
+    robust: 11
+    parts: 33
+  - name: cylinder r x h 0.032x0.220 m
+    kind: cylinder
+    size:
+    - 0.064
+    - 0.22
+    candidates: 11
+    trials: 33
+    successes: 33
+    robust: 11
+    parts: 33
+  - name: cylinder r x h 0.038x0.120 m
+    kind: cylinder
+    size:
+    - 0.076
+    - 0.12
+    candidates: 11
+    trials: 33
+    successes: 31
+    robust: 11
+    parts: 31
+  - name: cylinder r x h 0.028x0.100 m
+    kind: cylinder
+    size:
+    - 0.056
+    - 0.1
+    candidates: 11
+    trials: 33
+    successes: 32
+    robust: 11
+    parts: 32
+  - name: YcbChipsCan
+    kind: ycb
+    yaw: 0.0
+    candidates: 11
+    trials: 33
+    successes: 29
+    robust: 11
+    parts: 29
+  - name: YcbTennisBall
+    kind: ycb
+    yaw: 0.5
+    candidates: 11
+    trials: 33
+    successes: 23
+    robust: 8
+    parts: 23
+  - name: YcbStrawberry
+    kind: ycb
+    yaw: 1.0
+    candidates: 11
+    trials: 33
+    successes: 7
+    robust: 2
+    parts: 5
+  - name: YcbHammer
+    kind: ycb
+    yaw: 1.5
+    candidates: 15
+    trials: 45
+    successes: 4
+    robust: 1
+    parts: 3
+  - name: YcbMediumClamp
+    kind: ycb
+    yaw: 2.0
+    candidates: 11
+    trials: 33
+    successes: 0
+    robust: 0
+    parts: 0
+  - name: YcbScissors
+    kind: ycb
+    yaw: 2.5
+    candidates: 15
+    trials: 45
+    successes: 6
+    robust: 2
+    parts: 6
+  - name: YcbMasterChefCan
+    kind: ycb
+    yaw: 3.0
+    candidates: 11
+    trials: 33
+    successes: 33
+    robust: 11
+    parts: 33
+  - name: YcbPottedMeatCan
+    kind: ycb
+    yaw: 3.5
+    candidates: 15
+    trials: 45
+    successes: 9
+    robust: 3
+    parts: 9
+  excluded_evaluation_objects:
+  - YcbCrackerBox
+  - YcbMustardBottle
+  - YcbTomatoSoupCan
+  - YcbGelatinBox
+  - YcbFoamBrick
+  - YcbPowerDrill
+  - YcbBanana
+  - YcbPear
+  settings:
+    seed: 0
+    seeds_per_grasp: 3
+    min_success: 0.5
+    min_count: 1
+    teach: nominal
+    noise:
+      position: 0.003
+      rotation: 0.08726646259971647
+  trials: 531
+  successes: 311
+  parts_taught: 307
+  run_time_s: 32.7
 prototypes:
-- count: 8
+- count: 30
   grasp:
-  - - 1.0
+  - - -0.999998777375343
+    - 0.0015637288188823473
     - 0.0
+    - -4.6383705361710344e-05
+  - - 0.0015637288188823473
+    - 0.999998777375343
     - 0.0
-    - 0.0
+    - -0.029662207469581668
   - - 0.0
-    - -1.0
-    - 0.0
-    - 0.0
-  - - 0.0
     - 0.0
     - -1.0
-    - 0.15500000000000003
+    - 0.1573658054977391
   - - 0.0
     - 0.0
     - 0.0
     - 1.0
   loc_h: 0.004
   ori_h: 0.3
-- count: 8
+- count: 13
   grasp:
   - - -0.29552020666133955
     - -0.0
@@ -56,7 +249,7 @@ prototypes:
     - 1.0
   loc_h: 0.004
   ori_h: 0.3
-- count: 8
+- count: 27
   grasp:
   - - 0.9553364891256061
     - 0.0
@@ -76,55 +269,35 @@ prototypes:
     - 1.0
   loc_h: 0.004
   ori_h: 0.3
-- count: 2
+- count: 12
   grasp:
-  - - 1.0
+  - - -0.5646424733950354
+    - -0.0
+    - -0.8253356149096783
     - 0.0
+  - - 0.8253356149096783
     - 0.0
+    - -0.5646424733950354
     - 0.0
   - - 0.0
     - -1.0
     - 0.0
-    - 0.0
-  - - 0.0
-    - 0.0
-    - -1.0
-    - 0.20500000000000002
+    - 0.08800000000000002
   - - 0.0
     - 0.0
     - 0.0
     - 1.0
   loc_h: 0.004
   ori_h: 0.3
-- count: 4
+- count: 32
   grasp:
-  - - 6.123233995736766e-17
-    - 1.0
-    - 0.0
+  - - -0.0
+    - -0.0
+    - -1.0
     - 0.0
   - - 1.0
-    - -6.123233995736766e-17
     - 0.0
-    - 0.0
-  - - 0.0
-    - 0.0
-    - -1.0
-    - 0.20500000000000002
-  - - 0.0
-    - 0.0
-    - 0.0
-    - 1.0
-  loc_h: 0.004
-  ori_h: 0.3
-- count: 15
-  grasp:
-  - - 0.479425538604203
-    - 0.0
-    - -0.8775825618903728
-    - 0.0
-  - - 0.8775825618903728
-    - 0.0
-    - 0.479425538604203
+    - -0.0
     - 0.0
   - - 0.0
     - -1.0
@@ -136,7 +309,27 @@ prototypes:
     - 1.0
   loc_h: 0.004
   ori_h: 0.3
-- count: 19
+- count: 12
+  grasp:
+  - - 0.002430063802785335
+    - 0.9999970473905982
+    - 0.0
+    - 0.0
+  - - 0.9999970473905982
+    - -0.002430063802785335
+    - 0.0
+    - 0.0
+  - - 0.0
+    - 0.0
+    - -1.0
+    - 0.148759200304305
+  - - 0.0
+    - 0.0
+    - 0.0
+    - 1.0
+  loc_h: 0.004
+  ori_h: 0.3
+- count: 123
   grasp:
   - - 0.479425538604203
     - 0.0
@@ -149,7 +342,67 @@ prototypes:
   - - 0.0
     - -1.0
     - 0.0
-    - 0.12100000000000002
+    - 0.08800000000000002
+  - - 0.0
+    - 0.0
+    - 0.0
+    - 1.0
+  loc_h: 0.004
+  ori_h: 0.3
+- count: 21
+  grasp:
+  - - -0.9999691771807111
+    - -0.007851413155077282
+    - 0.0
+    - 0.0
+  - - -0.007851413155077282
+    - 0.9999691771807111
+    - 0.0
+    - 0.0
+  - - 0.0
+    - 0.0
+    - -1.0
+    - 0.10802834552921743
+  - - 0.0
+    - 0.0
+    - 0.0
+    - 1.0
+  loc_h: 0.004
+  ori_h: 0.3
+- count: 14
+  grasp:
+  - - -0.0
+    - -0.0
+    - -1.0
+    - -0.0010001094710065314
+  - - 1.0
+    - 0.0
+    - -0.0
+    - 0.0015870846606337516
+  - - 0.0
+    - -1.0
+    - 0.0
+    - 0.03744688618895157
+  - - 0.0
+    - 0.0
+    - 0.0
+    - 1.0
+  loc_h: 0.004
+  ori_h: 0.3
+- count: 6
+  grasp:
+  - - -0.9999194570804961
+    - -0.012691704056028775
+    - 0.0
+    - -0.0010001094710065314
+  - - -0.012691704056028775
+    - 0.9999194570804961
+    - 0.0
+    - 0.0015870846606337516
+  - - 0.0
+    - 0.0
+    - -1.0
+    - 0.05240497204282864
   - - 0.0
     - 0.0
     - 0.0
@@ -158,18 +411,78 @@ prototypes:
   ori_h: 0.3
 - count: 2
   grasp:
-  - - 1.0
+  - - 0.479425538604203
     - 0.0
+    - -0.8775825618903728
+    - 0.0019208849301226363
+  - - 0.8775825618903728
     - 0.0
-    - 0.0
+    - 0.479425538604203
+    - -9.849119555131736e-05
   - - 0.0
     - -1.0
     - 0.0
+    - 0.034814738851506266
+  - - 0.0
     - 0.0
+    - 0.0
+    - 1.0
+  loc_h: 0.004
+  ori_h: 0.3
+- count: 3
+  grasp:
+  - - -0.33277546981567546
+    - 0.9430060904834902
+    - 0.0
+    - 0.0019208849301226363
+  - - 0.9430060904834902
+    - 0.33277546981567546
+    - 0.0
+    - -9.849119555131736e-05
   - - 0.0
     - 0.0
     - -1.0
-    - 0.105
+    - 0.032722254180941504
+  - - 0.0
+    - 0.0
+    - 0.0
+    - 1.0
+  loc_h: 0.004
+  ori_h: 0.3
+- count: 6
+  grasp:
+  - - -0.17030149309541823
+    - -0.9853920039504437
+    - 0.0
+    - -0.003975653898154519
+  - - -0.9853920039504437
+    - 0.17030149309541823
+    - 0.0
+    - -0.0187482382413003
+  - - 0.0
+    - 0.0
+    - -1.0
+    - 0.017
+  - - 0.0
+    - 0.0
+    - 0.0
+    - 1.0
+  loc_h: 0.004
+  ori_h: 0.3
+- count: 6
+  grasp:
+  - - -0.6790833421620448
+    - -0.7340611789204133
+    - 0.0
+    - -0.008334136540826279
+  - - -0.7340611789204133
+    - 0.6790833421620448
+    - 0.0
+    - -0.007220618816823801
+  - - 0.0
+    - 0.0
+    - -1.0
+    - 0.017
   - - 0.0
     - 0.0
     - 0.0

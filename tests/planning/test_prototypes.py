@@ -5,11 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+import yaml
 
+import gxprob.planning.api as planning_api
 from gxprob.errors import CloudError, FileFormatError, ValidationError
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.models.prototypes import PrototypeDictionary, extract_part, part_region, similarity
+from tests.conftest import ROOT
 from tests.planning.conftest import box_view, cylinder_view, side_grasp
+from tests.planning.test_sim_execution import YCB as EXECUTION_YCB
 
 
 @pytest.fixture(scope="module")
@@ -76,9 +80,46 @@ def test_save_load_round_trip(tmp_path, parts) -> None:
         PrototypeDictionary.load(tmp_path / "missing")
 
 
+def test_metadata_round_trips_and_is_copied(tmp_path, parts) -> None:
+    meta = {"training_objects": ["a", "b"], "settings": {"seed": 0}}
+    d = PrototypeDictionary.from_parts([p for p, _ in parts[:2]], [g for _, g in parts[:2]])
+    d.metadata = meta
+    assert PrototypeDictionary.load(d.save(tmp_path / "p")).metadata == meta
+    c = d.copy()
+    c.metadata["training_objects"].append("c")
+    assert d.metadata["training_objects"] == ["a", "b"]  # a copy owns its metadata
+    with pytest.raises(ValidationError, match="metadata"):
+        PrototypeDictionary(metadata=["a"])
+
+
 def test_builtin_dictionary_loads() -> None:
     d = PrototypeDictionary.builtin()
     assert len(d) >= 2 and d.n_parts >= len(d)
+    assert planning_api.builtin_dictionary().counts.tolist() == d.counts.tolist()  # the default
+
+
+def test_builtin_dictionary_is_learned_on_primitives_and_ycb_objects_apart_from_the_tests() -> None:
+    """Its training objects (recorded by scripts/make_prototypes.py) include YCB objects and
+    primitives, and none is an object that test_sim_execution executes plans on."""
+    meta = PrototypeDictionary.builtin().metadata
+    trained = set(meta["training_objects"])
+    tried = {o["name"] for o in meta["objects"]}
+    assert trained <= tried
+    assert any(n.startswith("Ycb") for n in trained)
+    assert any(o["kind"] in ("box", "cylinder") and o["parts"] > 0 for o in meta["objects"])
+    assert tried.isdisjoint(EXECUTION_YCB), tried & set(EXECUTION_YCB)
+    assert set(meta["excluded_evaluation_objects"]) >= set(EXECUTION_YCB)
+    # nor is a primitive one of the paper2014 pack's (within 5 mm on every extent)
+    pack = yaml.safe_load((ROOT / "kb" / "paper2014" / "pack.yaml").read_text())["objects"]
+    for o in meta["objects"]:
+        for p in pack:
+            if o["kind"] == p["shape"]["kind"]:
+                gap = np.abs(np.subtract(o["size"], p["shape"]["size"])).max()
+                assert gap > 0.005, (o["name"], p["name"])
+    # every part the dictionary counts came from a successful simulated trial
+    assert sum(o["parts"] for o in meta["objects"]) == meta["parts_taught"]
+    assert meta["parts_taught"] <= meta["successes"] <= meta["trials"]
+    assert PrototypeDictionary.builtin().n_parts <= meta["parts_taught"]
 
 
 def test_bad_input() -> None:

@@ -3,12 +3,16 @@
 a view with the simulated Kinect, observes it into a knowledge base holding the pack's tasks, plans
 and runs a trial with the task's motion.
 
-The eight YCB objects are those whose narrowest horizontal extent fits the 8 cm hand (the
-potted-meat and master-chef cans do not). Measured with this dictionary and planner (seed 0, scene
-seed 1), over five runs while the planner changed last: 5-9 of the 12 pack (object, task) pairs and
-13-15 of 24 YCB pairs succeed with the fraction criterion (16 of 36 before the completion and the
-antipodal test). The salt cylinder, 7.9 cm across, gets
-no plan: its completed view leaves no antipodal grasp inside the 8 cm stroke (the planner says so
+The eight YCB objects are the first session's eight with the potted-meat and master-chef cans
+replaced by the banana and the pear (the two cans, 8.4-9.9 cm across as their README lists them,
+joined the dictionary's training objects instead). None of them, and no pack object, is a training object of
+the built-in dictionary (test_prototypes checks its metadata). Measured with the dictionary learned
+on primitives and seven other YCB objects (14 prototypes from 307 successful noisy trials) and this
+planner (seed 0, scene seed 1): 9 of the 12 pack (object, task) pairs (9 within 0.1) and 15 of 24
+YCB pairs (23 within 0.1) succeed with the fraction criterion; the same planner with the earlier
+primitives-only dictionary (8 prototypes, 66 grasps): 6 of 12 (8) and 15 of 24 (21). Earlier
+planners with that dictionary: 5-9 of 12 and 13-16 of 24 (16 of 36 before the completion and the
+antipodal test). The salt cylinder, 7.9 cm across, gets no plan: its completed view leaves no antipodal grasp inside the 8 cm stroke (the planner says so
 rather than colliding). The acceptance target of 90% is NOT met; this test guards the measured
 level.
 """
@@ -71,9 +75,9 @@ def test_top_plans_execute_on_the_pack_objects() -> None:
     out = [run_pair(kb, o["name"], o["shape"], t) for o in pack["objects"] for t in TASKS]
     kb.close()
     fractions_ok = [abs(f - m) <= 0.1 for _, f, m in out]
-    assert np.sum(fractions_ok) >= 7, out  # measured 7-9 of 12 within 0.1 (3 salt: no plan)
+    assert np.sum(fractions_ok) >= 8, out  # measured 9 of 12 within 0.1 (3 salt: no plan)
     rate = np.mean([s and ok for (s, _, _), ok in zip(out, fractions_ok, strict=True)])
-    assert rate >= 5 / 12, out  # measured 5-9 / 12; the issue's target is 0.9
+    assert rate >= 7 / 12, out  # measured 9 / 12 (6 / 12 with the old dictionary); target 0.9
 
 
 @pytest.mark.slow
@@ -84,5 +88,5 @@ def test_top_plans_execute_on_eight_ycb_objects() -> None:
     out = [run_pair(kb, name, None, t) for name in YCB for t in TASKS]
     kb.close()
     ok = [s and abs(f - m) <= 0.1 for s, f, m in out]
-    assert sum(abs(f - m) <= 0.1 for _, f, m in out) >= 18, out  # measured 19-21 of 24
-    assert np.mean(ok) >= 11 / 24, out  # measured 13-15 / 24; the issue's target is 0.9
+    assert sum(abs(f - m) <= 0.1 for _, f, m in out) >= 21, out  # measured 23 of 24
+    assert np.mean(ok) >= 13 / 24, out  # measured 15 / 24; the issue's target is 0.9
