@@ -240,7 +240,7 @@ def retreat_grasps(
         k = min(max_points, len(pts) - 1)
         for block in _blocks(len(T), len(pts)):  # bounded (block, N, 3) temporaries
             Tb = T[block]
-            local = np.einsum("mji,mnj->mni", Tb[:, :3, :3], pts[None] - Tb[:, None, :3, 3])
+            local = np.matmul(pts[None] - Tb[:, None, :3, 3], Tb[:, :3, :3])  # R^T (p - t)
             foot = (np.abs(local[..., 0]) <= gripper.palm_width / 2.0 + margin) & (
                 np.abs(local[..., 1]) <= gripper.palm_height / 2.0 + margin
             )
@@ -301,7 +301,7 @@ def collision_free(
     above = low >= floor + clearance - 1e-9
     count = np.zeros(len(T), dtype=np.int64)
     for b in _blocks(len(T), len(pts)):  # bounded (block, N, 3) temporaries
-        local = np.einsum("mji,mnj->mni", T[b, :3, :3], pts[None] - T[b, None, :3, 3])
+        local = np.matmul(pts[None] - T[b, None, :3, 3], T[b, :3, :3])  # R^T (p - t)
         inside = np.all(
             (local[:, None] >= lo[b, :, None]) & (local[:, None] <= hi[b, :, None]), axis=-1
         ).any(axis=1)  # (block, N)
@@ -360,7 +360,7 @@ def shifted_areas(
     near = near[near["v"] <= radius[near["i"]]]
     e, q = near["i"].astype(np.int64), near["j"].astype(np.int64)
     rel = pts[q][:, None, :] - (ellipses.centre[e][:, None, :] + shift[e])  # (L, K, 3)
-    loc = np.einsum("lkj,lij->lki", rel, ellipses.axes[e])  # u, v, w coordinates
+    loc = np.matmul(rel, np.swapaxes(ellipses.axes[e], 1, 2))  # u, v, w coordinates
     ok = (
         (np.abs(loc[..., 2]) <= h)
         & (np.abs(loc[..., 1]) <= reach)
