@@ -19,6 +19,7 @@ import os
 import time
 import uuid
 from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -330,3 +331,17 @@ def wait_for(predicate: Callable[[], bool], timeout_s: float, what: str) -> None
         if time.monotonic() > deadline:
             pytest.fail(f"timed out after {timeout_s} s waiting for {what}")
         time.sleep(0.005)
+
+
+@dataclass
+class FakeTrial:
+    """The record_trial() protocol (to_dict, success, task, object_name) without the simulator."""
+
+    success: bool
+    task: str | None
+    object_name: str
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"success": self.success, "task": self.task, "object_name": self.object_name,
+                "info": self.info}  # fmt: skip

@@ -9,6 +9,7 @@ import pytest
 
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.geometry.synthetic import Primitive, primitive_view
+from tests.knowledge._support import BACKENDS, new_location
 
 
 @cache
@@ -36,3 +37,10 @@ def can(views):
 @pytest.fixture(scope="session")
 def carton(views):
     return views("box", (0.06, 0.15, 0.2), 25.0)
+
+
+@pytest.fixture(params=BACKENDS)
+def location(request, tmp_path):
+    """``(backend, location)`` for each backend: a SQLite file, or a fresh PostgreSQL schema
+    (skipped without ``GXPROB_TEST_POSTGRES_URL``)."""
+    return request.param, new_location(request.param, tmp_path, request)

@@ -19,11 +19,9 @@ import pytest
 import gxprob as gx
 from gxprob.knowledge.store import Store
 from tests.knowledge._support import (
-    BACKENDS,
     by_name,
     consistent_check,
     killed_on_exit,
-    new_location,
     posteriors_close,
     process_context,
     reader_worker,
@@ -37,11 +35,6 @@ N_WORKERS = 4
 N_TEACH = 20  # per worker, plus three observations
 TOL = 1e-9
 TASKS = ("pour", "shake", "store")
-
-
-@pytest.fixture(params=BACKENDS)
-def location(request, tmp_path):
-    return request.param, new_location(request.param, tmp_path, request)
 
 
 @pytest.fixture(scope="module")

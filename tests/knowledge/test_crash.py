@@ -18,12 +18,10 @@ import pytest
 
 import gxprob as gx
 from tests.knowledge._support import (
-    BACKENDS,
     by_name,
     consistent_check,
     crash_worker,
     killed_on_exit,
-    new_location,
     pack_worker,
     posteriors_close,
     process_context,
@@ -33,11 +31,6 @@ from tests.knowledge._support import (
 
 #: Kills per backend (seeded): SQLite is the embedded default and gets the most.
 KILLS = {"sqlite": 20, "postgres": 8}
-
-
-@pytest.fixture(params=BACKENDS)
-def location(request, tmp_path):
-    return request.param, new_location(request.param, tmp_path, request)
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,6 @@ import re
 import shutil
 import signal
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -21,10 +20,9 @@ import gxprob as gx
 from gxprob.knowledge import loading, schema
 from gxprob.knowledge.state import KnowledgeState
 from tests.knowledge._support import (
-    BACKENDS,
+    FakeTrial,
     crash_worker,
     killed_on_exit,
-    new_location,
     process_context,
     report,
     wait_for,
@@ -33,25 +31,6 @@ from tests.knowledge._support import (
 LOGGER = "gxprob.knowledge.base"
 LOADED = "loaded from the snapshots"
 FIXTURES = Path(__file__).parent / "fixtures"
-
-
-@pytest.fixture(params=BACKENDS)
-def location(request, tmp_path):
-    return request.param, new_location(request.param, tmp_path, request)
-
-
-@dataclass
-class FakeTrial:
-    """The record_trial() protocol (to_dict, success, task, object_name) without the simulator."""
-
-    success: bool
-    task: str | None
-    object_name: str
-    info: dict[str, Any] = field(default_factory=dict)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"success": self.success, "task": self.task, "object_name": self.object_name,
-                "info": self.info}  # fmt: skip
 
 
 def _tag(cluster: int, direction: str | None, step: int) -> dict[str, Any]:

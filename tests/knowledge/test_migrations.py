@@ -19,7 +19,6 @@ import sqlalchemy as sa
 import gxprob as gx
 from gxprob.errors import KnowledgeBaseError
 from gxprob.knowledge import migrations, schema
-from tests.knowledge._support import BACKENDS, new_location
 from tests.knowledge.fixtures.make_v1 import answers
 
 FIXTURES = Path(__file__).parent / "fixtures"
@@ -34,11 +33,6 @@ def v1(tmp_path) -> Path:
     path = tmp_path / "kb.sqlite"
     shutil.copy(FIXTURES / "kb_v1.gxkb", path)
     return path
-
-
-@pytest.fixture(params=BACKENDS)
-def location(request, tmp_path):
-    return request.param, new_location(request.param, tmp_path, request)
 
 
 def assert_close(got, want, path="answers"):

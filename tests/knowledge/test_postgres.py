@@ -27,11 +27,6 @@ from tests.knowledge._support import (
 )
 
 
-@pytest.fixture(params=BACKENDS)
-def location(request, tmp_path):
-    return request.param, new_location(request.param, tmp_path, request)
-
-
 @dataclass
 class FakeTrial:
     """The record_trial() protocol: to_dict(), success, task, object_name."""

@@ -21,7 +21,6 @@ import sqlalchemy as sa
 import gxprob as gx
 from gxprob.errors import FileFormatError, KnowledgeBaseError, PackError
 from gxprob.knowledge import read_pack, schema
-from tests.knowledge._support import BACKENDS, new_location
 
 LIBRARY = Path(gx.__file__).resolve().parent
 ROOT = LIBRARY.parent
@@ -168,11 +167,6 @@ def pickled_npz(marker: Path) -> bytes:
     buf = io.BytesIO()
     np.savez(buf, points=np.array([Boom(marker)] * 3, dtype=object))
     return buf.getvalue()
-
-
-@pytest.fixture(params=BACKENDS)
-def location(request, tmp_path):
-    return request.param, new_location(request.param, tmp_path, request)
 
 
 def test_sql_metacharacters_in_names_are_stored_verbatim(location, can):

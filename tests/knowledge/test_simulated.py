@@ -3,8 +3,7 @@ filtered by object: events of the log that rebuild, export/import and bad input 
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
-from typing import Any
+from dataclasses import asdict
 
 import pytest
 import yaml
@@ -13,26 +12,12 @@ import gxprob as gx
 from gxprob.errors import PackError, UnknownObjectError, ValidationError
 from gxprob.knowledge.export import export_pack
 from gxprob.sim.jobs import ObjectSpec
-from tests.knowledge._support import table_state
+from tests.knowledge._support import FakeTrial, table_state
 
 CAN = ObjectSpec.box((0.066, 0.066, 0.12), name="can")
 #: what the knowledge base stores of CAN: its fields as JSON (tuples become lists)
 CAN_JSON = {**asdict(CAN), "size": [0.066, 0.066, 0.12]}
 CARTON = {"kind": "box", "size": [0.06, 0.15, 0.2], "name": "carton", "mass": 0.3}
-
-
-@dataclass
-class FakeTrial:
-    """The record_trial() protocol (to_dict, success, task, object_name) without the simulator."""
-
-    success: bool
-    task: str | None
-    object_name: str
-    info: dict[str, Any] = field(default_factory=dict)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"success": self.success, "task": self.task, "object_name": self.object_name,
-                "info": self.info}  # fmt: skip
 
 
 @pytest.fixture
