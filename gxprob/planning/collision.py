@@ -62,25 +62,11 @@ def _hand_hits(local: torch.Tensor, lo: FloatArray, hi: FloatArray) -> torch.Ten
     """``(m, P)`` bool: points ``local (m, P, 3)`` (hand frames) inside the palm ``lo[0], hi[0]``
     or a finger box ``lo[1:], hi[1:]``.
 
-    The hand is symmetric about its y-z plane (the fingers mirror each other), so one pass over
-    ``|x|`` tests both fingers; the palm's and the fingers' slabs along z are tested once each.
-    Asymmetric boxes fall back to three box tests.
+    The boxes of :func:`hand_boxes`, grown or shrunk alike on both sides, are symmetric about the
+    hand's x = 0 and y = 0 planes (the fingers mirror each other), so one pass over ``|x|`` and
+    ``|y|`` tests both fingers; the palm's and the fingers' slabs along z are tested once each.
     """
-    import torch
-
-    x, y, z = local[..., 0], local[..., 1], local[..., 2]
-    mirrored = np.allclose(lo[1], [-hi[2, 0], lo[2, 1], lo[2, 2]]) and np.allclose(
-        hi[1], [-lo[2, 0], hi[2, 1], hi[2, 2]]
-    )
-    centred = np.allclose(lo[:, 1], -hi[:, 1]) and np.isclose(lo[0, 0], -hi[0, 0])
-    if not (mirrored and centred):
-        inside = torch.zeros(local.shape[:2], dtype=torch.bool)
-        for b in range(3):  # the palm and the two fingers
-            lo_b = torch.from_numpy(lo[b].astype(np.float32))
-            hi_b = torch.from_numpy(hi[b].astype(np.float32))
-            inside |= ((local > lo_b) & (local < hi_b)).all(dim=-1)
-        return inside
-    ax, ay = x.abs(), y.abs()
+    ax, ay, z = local[..., 0].abs(), local[..., 1].abs(), local[..., 2]
     palm = (z > float(lo[0, 2])) & (z < float(hi[0, 2])) & (ax < float(hi[0, 0]))
     palm &= ay < float(hi[0, 1])
     finger = (z > float(lo[1, 2])) & (z < float(hi[1, 2])) & (ay < float(hi[1, 1]))

@@ -11,7 +11,13 @@ import pytest
 from gxprob.constants import DEFAULT_GRIPPER
 from gxprob.errors import ShapeError
 from gxprob.planning.antipodal import antipodal_poses
-from gxprob.planning.collision import closing_contacts, symmetric_completion
+from gxprob.planning.collision import (
+    closing_contacts,
+    collision_free,
+    hand_boxes,
+    symmetric_completion,
+)
+from gxprob.planning.se3_kernel import exp_so3
 from tests.planning.conftest import box_view, cylinder_view
 
 
@@ -94,3 +100,31 @@ def test_box_pairs_close_across_opposite_faces() -> None:
     assert 100 < T.shape[0] < 250
     np.testing.assert_allclose(np.abs(T[:, 1, 0]), 1.0, atol=1e-9)
     np.testing.assert_allclose(T[:, 1, 3], 0.0, atol=0.003)
+
+
+def test_hand_collision_matches_a_box_by_box_test() -> None:
+    # the symmetric one-pass test against the three boxes of hand_boxes tested one by one: one
+    # point per random pose, placed uniformly over the hand's bounding box in the hand frame
+    # (about a third of them inside a box), with margins shrunk and grown
+    rng = np.random.default_rng(3)
+    n = 4000
+    boxes = hand_boxes(DEFAULT_GRIPPER)
+    u = rng.uniform(boxes[:, 0].min(0) - 0.01, boxes[:, 1].max(0) + 0.01, (n, 3))
+    half = n // 2  # and half of them around the fingers
+    u[:half, 0] = rng.uniform(0.03, 0.06, half) * rng.choice([-1.0, 1.0], half)
+    u[:half, 1] = rng.uniform(-0.015, 0.015, half)
+    u[:half, 2] = rng.uniform(-0.05, 0.015, half)
+    T = np.repeat(np.eye(4)[None], n, axis=0)
+    T[:, :3, :3] = exp_so3(rng.normal(0.0, 1.0, (n, 3)))
+    p = np.array([0.1, -0.2, 0.3])
+    T[:, :3, 3] = p - np.einsum("nij,nj->ni", T[:, :3, :3], u)  # the point sits at u in each hand
+    for margin, finger in ((0.002, 0.003), (-0.002, 0.002)):
+        lo, hi = boxes[:, 0] + margin, boxes[:, 1] - margin
+        hi[2, 0] += margin + finger
+        lo[1, 0] -= margin + finger
+        inside = ((u[:, None] > lo) & (u[:, None] < hi)).all(-1)  # (n, 3 boxes)
+        assert inside[:, 0].sum() > 100 and inside[:, 1].sum() > 100 and inside[:, 2].sum() > 100
+        got = collision_free(
+            T, p[None], None, DEFAULT_GRIPPER, margin=margin, finger_clearance=finger, min_hits=1
+        )
+        np.testing.assert_array_equal(got, ~inside.any(axis=1))
