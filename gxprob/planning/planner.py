@@ -193,10 +193,13 @@ class Planner:
         self.f2 = CrossCorrelation(q, dictionary.parts, max_points=cfg.score_points)
         self.usage = dictionary.usage
         self.plane_z = float(cloud.points[:, 2].min()) if plane_z is None else float(plane_z)
-        # the hand must clear the visible surface and its guessed far side (a half turn about
-        # the object's axis, estimated from the view)
+        # the hand must clear the visible surface and its guessed far side: a half turn about
+        # the centre of the object's section, estimated from the view (.section.axis_point)
+        self.section_centre, self.round_section = axis_point(
+            q.locations, q.normals, frame, cloud.viewpoint
+        )
         hidden, normals = symmetric_completion(
-            cloud.points, self._axis_point(), frame.main_axis, cloud.normals
+            cloud.points, self.section_centre, frame.main_axis, cloud.normals
         )
         completed = PointCloud(hidden, normals).voxel_down_sample(cfg.collision_voxel)
         # isolated points (flying pixels at depth edges) are noise, not surface
@@ -336,19 +339,10 @@ class Planner:
         cos = math.cos(math.atan(self.config.friction))
         return closes & (left >= cos) & (right >= cos)
 
-    def _axis_point(self) -> FloatArray:
-        """The centre of the object's section (:func:`~gxprob.planning.section.axis_point`)."""
-        point, self.round_section = axis_point(
-            self.density.locations, self.density.normals, self.frame, self.cloud.viewpoint
-        )
-        return point
-
     def centred(self, poses: FloatArray) -> FloatArray:
         """Poses shifted along their closing axis so that it crosses the object's axis line
-        (:meth:`_axis_point`); closing axes within 60 degrees of the main axis are left alone."""
-        a = self._axis_point()
-        if a is None:
-            return poses.copy()
+        (``section_centre``); closing axes within 60 degrees of the main axis are left alone."""
+        a = self.section_centre
         m = self.frame.main_axis
         x = poses[:, :3, 0]
         x_perp = x - (x @ m)[:, None] * m
@@ -536,8 +530,7 @@ class Planner:
             finally:
                 self.relaxed = False
         if good is None and self.round_section:
-            axis = self._axis_point()
-            d = self.density.locations - axis
+            d = self.density.locations - self.section_centre
             d -= (d @ self.frame.main_axis)[:, None] * self.frame.main_axis
             across = 2.0 * float(np.median(np.linalg.norm(d, axis=1)))
             raise ValidationError(
