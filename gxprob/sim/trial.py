@@ -369,8 +369,7 @@ def _carry_to_shelf(run: _Run) -> None:
     run.translate(delta, float(np.linalg.norm(delta)) / cfg.store_speed + 0.1)
     # the gap to the board from the collision shapes: a mesh's AABB can be centimetres too large
     gap = [pt[8] for pt in scene.client.call("getClosestPoints", run.obj, _shelf(scene), 0.5)]
-    lo, _ = scene.aabb(run.obj)
-    drop = (min(gap) if gap else lo[2] - scene.shelf_top) - 0.005
+    drop = (min(gap) if gap else scene.aabb(run.obj)[0, 2] - scene.shelf_top) - 0.005
     run.translate((0.0, 0.0, -drop), abs(drop) / cfg.store_speed + 0.1)
 
 
