@@ -10,7 +10,7 @@ import pytest
 from gxprob.sim.config import GraspNoise
 from gxprob.sim.scene import Scene
 
-from .conftest import side_grasp
+from .conftest import grasp_pose, side_grasp
 
 pytestmark = pytest.mark.shared
 
@@ -61,3 +61,28 @@ def test_ycb_folders_without_a_visual_mesh_load_with_their_collision_mesh(ycb_di
             body = ycb_object(ycb_dir, name).add_to(scene)
             lo, hi = scene.aabb(body)
             assert np.all(hi - lo > 0.01), name  # a real, solid body
+
+
+def test_store_judges_an_object_by_its_contacts_with_the_board_not_its_inflated_aabb(ycb_dir):
+    """The gelatin box's convex decomposition has an AABB about 2 cm larger than the box below
+    its base: lowered and judged by that AABB, every store trial failed. Grasped from above
+    (the box's extent from a merged four-view capture, not the AABB), it is set down on the board
+    and rests there."""
+    from gxprob.sim.ycb import ycb_object
+
+    with Scene(seed=0, shelf=True) as scene:
+        body = ycb_object(ycb_dir, "YcbGelatinBox").add_to(scene)
+        scene.reset()
+        lo, _ = scene.aabb(body)
+        assert lo[2] < scene.support_height - 0.01  # the inflated AABB this test is about
+        c = scene.pose(body)[:3, 3]
+        eyes = c + np.array(
+            [[0.5 * math.cos(a), 0.5 * math.sin(a), 0.4] for a in (0, 1.57, 3.14, 4.71)]
+        )
+        pts = scene.camera.capture_views(eyes, c, body, normals=False).points
+        mid, ext = (pts.min(0) + pts.max(0)) / 2.0, pts.max(0) - pts.min(0)
+        closing = np.array([1.0, 0.0, 0.0]) if ext[0] <= ext[1] else np.array([0.0, 1.0, 0.0])
+        centre = np.array([mid[0], mid[1], pts[:, 2].max() - 0.02])
+        pose = grasp_pose(centre, closing, np.array([0.0, 0.0, -1.0]))
+        results = [scene.trial(pose, task="store", seed=k) for k in range(3)]
+    assert all(r.success for r in results), [r.stage for r in results]
