@@ -296,8 +296,9 @@ def teaching_worker(
     Path(out_path).write_text(json.dumps(ids))
 
 
-def reader_worker(url: str, stop: Any, out_path: str) -> None:
-    """Check in one read transaction after another that the state is never half-written."""
+def reader_worker(url: str, stop: Any, out_path: str, ready: Any = None) -> None:
+    """Check in one read transaction after another that the state is never half-written; set
+    ``ready`` (an event) once the first check is about to run."""
     _single_thread()
     store = Store(url)
     with store.read() as conn:
@@ -308,6 +309,8 @@ def reader_worker(url: str, stop: Any, out_path: str) -> None:
         )
     attributes = attribute_registry.registered(names)
     reads, violations, max_demos = 0, [], 0
+    if ready is not None:
+        ready.set()
     while not stop.is_set():
         found = consistent_check(store, attributes)
         reads += 1

@@ -102,10 +102,12 @@ def test_four_processes_teach_one_knowledge_base_at_once(
     backend, url = location
     gx.KnowledgeBase.open(url).close()
     ctx = process_context()
-    go, stop = ctx.Event(), ctx.Event()
+    go, stop, reading = ctx.Event(), ctx.Event(), ctx.Event()
     with killed_on_exit() as started:
         reader = ctx.Process(
-            target=reader_worker, args=(url, stop, str(tmp_path / "reader.json")), daemon=True
+            target=reader_worker,
+            args=(url, stop, str(tmp_path / "reader.json"), reading),
+            daemon=True,
         )
         workers = [
             ctx.Process(
@@ -118,6 +120,9 @@ def test_four_processes_teach_one_knowledge_base_at_once(
             p.start()
             started.append(p)
         time.sleep(0.5)  # let every worker open the knowledge base and wait on go
+        # the reader must be checking before the writers start, or it can miss them all (a cold
+        # fresh clone once started it after the 80 demonstrations were in)
+        assert reading.wait(60), "the reader process did not start"
         t0 = time.perf_counter()
         go.set()
         for p in workers:
