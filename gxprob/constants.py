@@ -49,7 +49,13 @@ tol = Tolerances()
 
 @dataclass(frozen=True)
 class GripperSpec:
-    """Dimensions of a parallel-jaw gripper (defaults: a Franka Emika hand).
+    """Dimensions of a parallel-jaw gripper.
+
+    The defaults are gxprob's reference hand: the stroke and force of a Schunk WSG 50 (110 mm,
+    80 N) on a Franka-Hand-sized palm and fingers. The stroke has to take the widest of the paper's
+    four objects (the salt cylinder, 7.9 cm across, which the paper's robot grasped; the Franka
+    Hand's 8 cm stroke leaves no clearance for it), and the palm height fixes ``l_g``, by which the
+    paper2014 pack's objects are sized (Fig. 3, right column). See ``docs/architecture.md``.
 
     The grasp frame (see ``docs/architecture.md``) has its origin midway between the finger pads,
     +z the approach direction (palm towards fingertips), +x the closing axis and +y = z x x.
@@ -79,7 +85,7 @@ class GripperSpec:
         Mass of the hand with its fingers (kg).
     """
 
-    stroke: float = 0.08
+    stroke: float = 0.11
     palm_height: float = 0.07
     palm_width: float = 0.20
     palm_depth: float = 0.06
@@ -87,9 +93,9 @@ class GripperSpec:
     finger_width: float = 0.02
     finger_thickness: float = 0.012
     pad_depth: float = 0.02
-    max_force: float = 70.0
+    max_force: float = 80.0
     mass: float = 0.73
-    name: str = field(default="franka-hand")
+    name: str = field(default="gxprob-hand")
 
     def __post_init__(self) -> None:
         for key, value in asdict(self).items():

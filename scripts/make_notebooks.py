@@ -142,7 +142,7 @@ NB05 = [
     (
         "md",
         "# 05 · Grasp trials and robustness (PyBullet)\n\n"
-        "A box on the plane, a Franka-like parallel-jaw hand, seeded grasp trials with execution "
+        "A box on the plane, gxprob's parallel-jaw hand, seeded grasp trials with execution "
         "noise, the task motions, and a robustness sweep in six directions (paper 001, eq. 1-5).",
     ),
     (

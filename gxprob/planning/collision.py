@@ -34,6 +34,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "closing_contacts",
+    "closing_normal",
     "closing_span",
     "collision_free",
     "hand_boxes",
@@ -362,6 +363,46 @@ def closing_span(
     empty = ~(np.isfinite(first) & np.isfinite(last))
     first[empty], last[empty] = np.nan, np.nan
     return first, last
+
+
+def closing_normal(
+    poses: ArrayLike,
+    points: ArrayLike,
+    normals: ArrayLike,
+    gripper: GripperSpec = DEFAULT_GRIPPER,
+    *,
+    width: float | None = None,
+    min_cos: float = 0.7,
+) -> FloatArray:
+    """The mean direction of the surface the pads close on, ``(M, 3)`` unit vectors.
+
+    Over the points of ``points (P, 3)`` in the closing region of :func:`closing_contacts`
+    whose normals ``(P, 3)`` face the closing axis (``|n . x| >= min_cos``), the mean of
+    ``sign(n . x) n``: on two parallel faces, their common normal, to which a parallel jaw's
+    closing axis should be turned so that the pads lie flat on them. NaN rows where no point
+    qualifies.
+    """
+    T = np.asarray(poses, dtype=np.float64)
+    if T.ndim != 3 or T.shape[1:] != (4, 4):
+        raise ShapeError(f"expected poses of shape (M, 4, 4), actual shape = {T.shape}")
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    N = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+    if N.shape != P.shape:
+        raise ShapeError(f"expected one normal per point {P.shape}, actual shape = {N.shape}")
+    M = T.shape[0]
+    out = np.full((M, 3), np.nan)
+    if P.shape[0] == 0 or M == 0:
+        return out
+    i, j, _ = _slab_pairs(T, P, *_closing_box(gripper, width))
+    i, j = i.numpy(), j.numpy()
+    c = np.einsum("ki,ki->k", N[j], T[i, :3, 0])  # n . x of each (pose, point) pair
+    keep = np.abs(c) >= float(min_cos)
+    acc = np.zeros((M, 3))
+    np.add.at(acc, i[keep], np.sign(c[keep])[:, None] * N[j[keep]])
+    norm = np.linalg.norm(acc, axis=1)
+    ok = norm > 1e-9
+    out[ok] = acc[ok] / norm[ok, None]
+    return out
 
 
 def symmetric_completion(

@@ -51,6 +51,9 @@ class PlannerConfig:
     robust_infeasible: float = 1e-3  # weight of a jittered pose that is not feasible
     lever_scale: float = 0.03  # ranking prefers closing axes near the centroid (m; 0: off)
     round_miss: float = 0.004  # on a round section, closing lines this far off the axis rank last
+    align_max: float = 0.4  # candidates turn onto the faces they close on by at most this (0: off)
+    escalate: int = 2  # doublings of the budget allowed when the top plan misses the task ...
+    escalate_f1: float = 2.0  # ... by this many nats of f1 below its best admissible value
 
     def __post_init__(self) -> None:
         if self.rounds < 1:
@@ -61,6 +64,16 @@ class PlannerConfig:
             raise ValidationError(
                 f"robust_infeasible must lie in (0, 1], got {self.robust_infeasible}"
             )
+        if (
+            isinstance(self.escalate, bool)
+            or not isinstance(self.escalate, int)
+            or self.escalate < 0
+        ):
+            raise ValidationError(f"escalate must be an integer >= 0, got {self.escalate!r}")
+        if not 0.0 <= self.align_max < 1.5707963267948966:
+            raise ValidationError(f"align_max must be in [0, pi/2) rad, got {self.align_max}")
+        if not self.escalate_f1 > 0.0:
+            raise ValidationError(f"escalate_f1 must be > 0 (nats), got {self.escalate_f1}")
         if self.robust_draws < 0:
             raise ValidationError(f"robust_draws must be >= 0, got {self.robust_draws}")
         if not self.lever_scale >= 0.0:

@@ -23,8 +23,10 @@ from scipy.spatial import cKDTree
 from gxprob.constants import GripperSpec
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.geometry.pointcloud import PointCloud
+from gxprob.geometry.se3 import rotation_about_axis
 from gxprob.planning.collision import (
     closing_contacts,
+    closing_normal,
     closing_span,
     collision_free,
     symmetric_completion,
@@ -156,6 +158,31 @@ class ObjectModel:
         off = np.einsum("mi,mi->m", poses[:, :3, 3] - a, x_perp)
         shift = np.where(denom > 0.75, -off / np.maximum(denom, 1e-9), 0.0)
         return self.shifted(poses, shift)
+
+    def aligned(self, poses: FloatArray) -> FloatArray:
+        """Poses turned about their origin so that the closing axis lies along the mean normal of
+        the completed surface the pads close on (:func:`~gxprob.planning.collision.closing_normal`):
+        the pads then lie flat on a box's faces instead of meeting them on an edge, which holds
+        a turn about any axis by the pads' width. A turn of more than ``config.align_max`` (rad),
+        a round section (its centring already points the closing axis at the axis line) or
+        nothing to close on leaves the pose as it is."""
+        out = poses.copy()
+        max_angle = self.config.align_max
+        if self.round_section or max_angle <= 0.0 or poses.shape[0] == 0:
+            return out
+        x = poses[:, :3, 0]
+        d = closing_normal(poses, self.points, self.normals, self.gripper)
+        ok = np.isfinite(d).all(axis=1)
+        d = np.where(ok[:, None], d, x)
+        d = np.where((np.einsum("mi,mi->m", d, x) < 0.0)[:, None], -d, d)  # keep x's sense
+        k = np.cross(x, d)
+        sin, cos = np.linalg.norm(k, axis=1), np.einsum("mi,mi->m", x, d)
+        angle = np.arctan2(sin, cos)
+        turn = ok & (sin > 1e-9) & (angle <= max_angle)
+        if np.any(turn):
+            R = rotation_about_axis(k[turn], angle[turn])
+            out[turn, :3, :3] = R @ poses[turn, :3, :3]
+        return out
 
     def axis_miss(self, poses: FloatArray) -> FloatArray:
         """``(M,)`` how far (m) each pose's closing line passes from the object's axis line,

@@ -382,7 +382,16 @@ class Planner:
 
     # -- planning ---------------------------------------------------------------------------------
     def plan(self, k: int = 5, proposals: int = 1024, seed: int = 0) -> GraspSet:
-        """Top ``k`` grasps after importance sampling with ``proposals`` scored poses in all."""
+        """Top ``k`` grasps after importance sampling with ``proposals`` scored poses in all.
+
+        When the top grasp's ``log f1`` lies more than ``config.escalate_f1`` below the best
+        ``log f1`` over the admissible fractions, the search was too thin where the task wants
+        the hand (a narrow feasible band, such as a low grasp just above the table): the search
+        runs again with twice the budget, at most ``config.escalate`` times, and the run whose top
+        grasp has the highest ``f1`` is returned (``info["escalations"]``, ``info["proposals"]``).
+        A grasp the geometry rules out near the mode costs the whole budget and returns the
+        first run's best.
+        """
         if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
             raise ValidationError(f"k must be a positive integer, got {k!r}")
         if isinstance(proposals, bool) or not isinstance(proposals, int | np.integer):
@@ -390,6 +399,38 @@ class Planner:
         cfg = self.config
         if proposals < 16 * cfg.rounds:
             raise ValidationError(f"proposals must be at least {16 * cfg.rounds}, got {proposals}")
+        t0 = time.perf_counter()
+        best = self._plan_once(int(k), int(proposals), seed)
+        runs, budget = 0, int(proposals)
+        if self.constraint is not None:
+            want = self.best_log_f1() - cfg.escalate_f1
+            while runs < cfg.escalate and math.log(max(float(best.f1[0]), 1e-300)) < want:
+                runs, budget = runs + 1, 2 * budget
+                again = self._plan_once(int(k), budget, seed)
+                logger.info(
+                    "top f1 %.3g far below the task's best: %d proposals gave %.3g",
+                    best.f1[0],
+                    budget,
+                    again.f1[0],
+                )
+                if again.f1[0] > best.f1[0]:
+                    best = again
+        best.info["escalations"] = runs
+        best.info["plan_time"] = time.perf_counter() - t0
+        return best
+
+    def best_log_f1(self, grid: int = 201) -> float:
+        """Largest ``log f1`` over the admissible fractions ``[l_g / (2 a), 1 - l_g / (2 a)]``
+        (0 without a task), on ``grid`` fractions."""
+        if self.constraint is None:
+            return 0.0
+        half = min(0.5, 0.5 * self.gripper.palm_height / float(self.frame.extents[0]))
+        f = np.linspace(half, 1.0 - half, int(grid))
+        return float(np.max(np.asarray(self.constraint.log_prob(f), dtype=np.float64)))
+
+    def _plan_once(self, k: int, proposals: int, seed: int) -> GraspSet:
+        """One importance-sampling search with ``proposals`` scored poses (see :meth:`plan`)."""
+        cfg = self.config
         t0 = time.perf_counter()
         rng = np.random.default_rng(seed)
         n0 = round(int(proposals) * (cfg.first_share if cfg.rounds > 1 else 1.0))
@@ -433,7 +474,7 @@ class Planner:
             logger.info("no antipodal grasp on the completed view; relaxing to a closing test")
             self.model.relaxed = True
             try:
-                return self.plan(k=k, proposals=proposals, seed=seed)
+                return self._plan_once(k, proposals, seed)
             finally:
                 self.model.relaxed = False
         if good is None and self.model.round_section:
@@ -472,23 +513,29 @@ class Planner:
         best_target = float(np.max(LF1 + LF2))
         # diverse candidates first (a wider NMS pass), then re-centred and robustly re-ranked
         top = nms(X, LF1 + LF2, max(cfg.centre_top, 4 * int(k)), cfg.nms_distance, cfg.nms_angle)
-        # each candidate centred on the object's axis and, failing that, between its contacts;
-        # the raw particle competes only where neither centred pose is feasible
-        Xa, Xb = self.model.centred(X[top]), self.model.contact_centred(X[top])
-        lf1ab, lf2ab = self.evaluate(np.concatenate([Xa, Xb]), np.concatenate([ID[top], ID[top]]))
-        (lf1a, lf1b), (lf2a, lf2b) = np.split(lf1ab, 2), np.split(lf2ab, 2)
-        # the best target value found counts the centred poses too: they were scored
-        best_target = max(best_target, float(np.max(lf1a + lf2a)), float(np.max(lf1b + lf2b)))
-        use_a = np.isfinite(lf1a + lf2a)
-        use_b = ~use_a & np.isfinite(lf1b + lf2b)
-        raw = ~use_a & ~use_b
-        Xc = np.where(use_a[:, None, None], Xa, np.where(use_b[:, None, None], Xb, X[top]))
-        lf1c = np.where(use_a, lf1a, np.where(use_b, lf1b, LF1[top]))
-        lf2c = np.where(use_a, lf2a, np.where(use_b, lf2b, LF2[top]))
-        IDc = ID[top]
-        logger.debug(
-            "centred %d on the axis, %d on contacts, %d raw", use_a.sum(), use_b.sum(), raw.sum()
-        )
+        # each candidate turned square onto the faces it closes on, then centred on the axis
+        # and, failing that, between its contacts; the unturned variants come next, and the raw
+        # particle competes only where no variant is feasible
+        Xt, it = X[top], ID[top]
+        turned = self.model.aligned(Xt)
+        variants = [
+            self.model.centred(turned),
+            self.model.contact_centred(turned),
+            self.model.centred(Xt),
+            self.model.contact_centred(Xt),
+        ]
+        lf1v, lf2v = self.evaluate(np.concatenate(variants), np.tile(it, len(variants)))
+        lf1v, lf2v = lf1v.reshape(len(variants), -1), lf2v.reshape(len(variants), -1)
+        # the best target value found counts the variants too: they were scored
+        best_target = max(best_target, float(np.max(lf1v + lf2v)))
+        feasible = np.isfinite(lf1v + lf2v)  # (variants, candidates)
+        choice = np.where(feasible.any(axis=0), feasible.argmax(axis=0), -1)
+        pick, cols, raw = np.maximum(choice, 0), np.arange(Xt.shape[0]), choice < 0
+        Xc = np.where(raw[:, None, None], Xt, np.stack(variants)[pick, cols])
+        lf1c = np.where(raw, LF1[top], lf1v[pick, cols])
+        lf2c = np.where(raw, LF2[top], lf2v[pick, cols])
+        IDc = it
+        logger.debug("variants chosen (raw first): %s", np.bincount(choice + 1, minlength=5))
         rank = lf1c + self.robust_log_f2(Xc, IDc, lf2c, rng) + self.model.log_lever(Xc)
         if self.model.round_section and cfg.round_miss > 0.0:
             # a parallel jaw that closes off a round section's axis squeezes the object out

@@ -43,7 +43,7 @@ FINGER_SPEED = 0.2
 """Closing and opening speed of one finger (m/s)."""
 HOLD_FORCE = 2000.0
 """Force limit of the constraint that carries the hand (N); far above what a grasp needs."""
-_ASSET = "franka_hand.urdf"
+_ASSET = "gxprob_hand.urdf"
 
 
 def _box_inertia(mass: float, size: tuple[float, float, float]) -> tuple[float, float, float]:

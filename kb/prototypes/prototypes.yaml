@@ -4,7 +4,7 @@ alpha: 1.0
 beta: 40.0
 alpha0: 1.0
 gripper:
-  stroke: 0.08
+  stroke: 0.11
   palm_height: 0.07
   palm_width: 0.2
   palm_depth: 0.06
@@ -12,9 +12,9 @@ gripper:
   finger_width: 0.02
   finger_thickness: 0.012
   pad_depth: 0.02
-  max_force: 70.0
+  max_force: 80.0
   mass: 0.73
-  name: franka-hand
+  name: gxprob-hand
 metadata:
   script: scripts/make_prototypes.py
   training_objects:
@@ -30,6 +30,7 @@ metadata:
   - YcbTennisBall
   - YcbStrawberry
   - YcbHammer
+  - YcbMediumClamp
   - YcbScissors
   - YcbMasterChefCan
   - YcbPottedMeatCan
@@ -43,9 +44,9 @@ metadata:
     yaw: 0.0
     candidates: 9
     trials: 27
-    successes: 9
-    robust: 3
-    parts: 9
+    successes: 21
+    robust: 7
+    parts: 21
   - name: box 0.060x0.075x0.120 m
     kind: box
     size:
@@ -55,9 +56,9 @@ metadata:
     yaw: 0.3
     candidates: 8
     trials: 24
-    successes: 20
-    robust: 7
-    parts: 19
+    successes: 24
+    robust: 8
+    parts: 24
   - name: box 0.040x0.060x0.220 m
     kind: box
     size:
@@ -79,9 +80,9 @@ metadata:
     yaw: 0.8999999999999999
     candidates: 8
     trials: 24
-    successes: 18
-    robust: 6
-    parts: 18
+    successes: 24
+    robust: 8
+    parts: 24
   - name: cylinder r x h 0.025x0.160 m
     kind: cylinder
     size:
@@ -109,9 +110,9 @@ metadata:
     - 0.12
     candidates: 11
     trials: 33
-    successes: 31
+    successes: 33
     robust: 11
-    parts: 31
+    parts: 33
   - name: cylinder r x h 0.028x0.100 m
     kind: cylinder
     size:
@@ -127,9 +128,9 @@ metadata:
     yaw: 0.0
     candidates: 11
     trials: 33
-    successes: 29
+    successes: 33
     robust: 11
-    parts: 29
+    parts: 33
   - name: YcbTennisBall
     kind: ycb
     yaw: 0.5
@@ -143,7 +144,7 @@ metadata:
     yaw: 1.0
     candidates: 11
     trials: 33
-    successes: 7
+    successes: 5
     robust: 2
     parts: 5
   - name: YcbHammer
@@ -151,7 +152,7 @@ metadata:
     yaw: 1.5
     candidates: 15
     trials: 45
-    successes: 4
+    successes: 5
     robust: 1
     parts: 3
   - name: YcbMediumClamp
@@ -159,17 +160,17 @@ metadata:
     yaw: 2.0
     candidates: 11
     trials: 33
-    successes: 0
-    robust: 0
-    parts: 0
+    successes: 5
+    robust: 2
+    parts: 5
   - name: YcbScissors
     kind: ycb
     yaw: 2.5
     candidates: 15
     trials: 45
-    successes: 6
-    robust: 2
-    parts: 6
+    successes: 9
+    robust: 3
+    parts: 9
   - name: YcbMasterChefCan
     kind: ycb
     yaw: 3.0
@@ -183,9 +184,9 @@ metadata:
     yaw: 3.5
     candidates: 15
     trials: 45
-    successes: 9
-    robust: 3
-    parts: 9
+    successes: 12
+    robust: 4
+    parts: 12
   excluded_evaluation_objects:
   - YcbCrackerBox
   - YcbMustardBottle
@@ -205,11 +206,31 @@ metadata:
       position: 0.003
       rotation: 0.08726646259971647
   trials: 531
-  successes: 311
-  parts_taught: 307
-  run_time_s: 32.7
+  successes: 349
+  parts_taught: 347
+  run_time_s: 135.6
 prototypes:
-- count: 30
+- count: 15
+  grasp:
+  - - -0.0
+    - -0.0
+    - -1.0
+    - 0.0
+  - - 1.0
+    - 0.0
+    - -0.0
+    - 0.0
+  - - 0.0
+    - -1.0
+    - 0.0
+    - 0.068
+  - - 0.0
+    - 0.0
+    - 0.0
+    - 1.0
+  loc_h: 0.004
+  ori_h: 0.3
+- count: 24
   grasp:
   - - -0.999998777375343
     - 0.0015637288188823473
@@ -229,7 +250,27 @@ prototypes:
     - 1.0
   loc_h: 0.004
   ori_h: 0.3
-- count: 13
+- count: 9
+  grasp:
+  - - 0.001563728818882286
+    - 0.999998777375343
+    - 0.0
+    - 0.0
+  - - 0.999998777375343
+    - -0.001563728818882286
+    - 0.0
+    - 0.0
+  - - 0.0
+    - 0.0
+    - -1.0
+    - 0.15832548172528904
+  - - 0.0
+    - 0.0
+    - 0.0
+    - 1.0
+  loc_h: 0.004
+  ori_h: 0.3
+- count: 24
   grasp:
   - - -0.29552020666133955
     - -0.0
@@ -249,7 +290,7 @@ prototypes:
     - 1.0
   loc_h: 0.004
   ori_h: 0.3
-- count: 27
+- count: 30
   grasp:
   - - 0.9553364891256061
     - 0.0
@@ -269,67 +310,27 @@ prototypes:
     - 1.0
   loc_h: 0.004
   ori_h: 0.3
-- count: 12
+- count: 45
   grasp:
-  - - -0.5646424733950354
-    - -0.0
-    - -0.8253356149096783
+  - - -0.9961982174278204
+    - -0.08711550719379946
     - 0.0
-  - - 0.8253356149096783
     - 0.0
-    - -0.5646424733950354
+  - - -0.08711550719379946
+    - 0.9961982174278204
+    - 0.0
     - 0.0
   - - 0.0
-    - -1.0
     - 0.0
-    - 0.08800000000000002
+    - -1.0
+    - 0.13724644487605375
   - - 0.0
     - 0.0
     - 0.0
     - 1.0
   loc_h: 0.004
   ori_h: 0.3
-- count: 32
-  grasp:
-  - - -0.0
-    - -0.0
-    - -1.0
-    - 0.0
-  - - 1.0
-    - 0.0
-    - -0.0
-    - 0.0
-  - - 0.0
-    - -1.0
-    - 0.0
-    - 0.064
-  - - 0.0
-    - 0.0
-    - 0.0
-    - 1.0
-  loc_h: 0.004
-  ori_h: 0.3
-- count: 12
-  grasp:
-  - - 0.002430063802785335
-    - 0.9999970473905982
-    - 0.0
-    - 0.0
-  - - 0.9999970473905982
-    - -0.002430063802785335
-    - 0.0
-    - 0.0
-  - - 0.0
-    - 0.0
-    - -1.0
-    - 0.148759200304305
-  - - 0.0
-    - 0.0
-    - 0.0
-    - 1.0
-  loc_h: 0.004
-  ori_h: 0.3
-- count: 123
+- count: 59
   grasp:
   - - 0.479425538604203
     - 0.0
@@ -342,27 +343,27 @@ prototypes:
   - - 0.0
     - -1.0
     - 0.0
-    - 0.08800000000000002
+    - 0.064
   - - 0.0
     - 0.0
     - 0.0
     - 1.0
   loc_h: 0.004
   ori_h: 0.3
-- count: 21
+- count: 96
   grasp:
-  - - -0.9999691771807111
-    - -0.007851413155077282
+  - - 0.479425538604203
     - 0.0
+    - -0.8775825618903728
     - 0.0
-  - - -0.007851413155077282
-    - 0.9999691771807111
+  - - 0.8775825618903728
     - 0.0
+    - 0.479425538604203
     - 0.0
   - - 0.0
-    - 0.0
     - -1.0
-    - 0.10802834552921743
+    - 0.0
+    - 0.154
   - - 0.0
     - 0.0
     - 0.0
@@ -449,7 +450,7 @@ prototypes:
     - 1.0
   loc_h: 0.004
   ori_h: 0.3
-- count: 6
+- count: 3
   grasp:
   - - -0.17030149309541823
     - -0.9853920039504437
@@ -459,6 +460,66 @@ prototypes:
     - 0.17030149309541823
     - 0.0
     - -0.0187482382413003
+  - - 0.0
+    - 0.0
+    - -1.0
+    - 0.017
+  - - 0.0
+    - 0.0
+    - 0.0
+    - 1.0
+  loc_h: 0.004
+  ori_h: 0.3
+- count: 3
+  grasp:
+  - - -0.9931814589423673
+    - 0.11657868421418584
+    - 0.0
+    - 0.008751577462596232
+  - - 0.11657868421418584
+    - 0.9931814589423673
+    - 0.0
+    - -0.013250404908668734
+  - - 0.0
+    - 0.0
+    - -1.0
+    - 0.017
+  - - 0.0
+    - 0.0
+    - 0.0
+    - 1.0
+  loc_h: 0.004
+  ori_h: 0.3
+- count: 2
+  grasp:
+  - - 0.11657868421418556
+    - 0.9931814589423673
+    - 0.0
+    - 0.008751577462596232
+  - - 0.9931814589423673
+    - -0.11657868421418556
+    - 0.0
+    - -0.013250404908668734
+  - - 0.0
+    - 0.0
+    - -1.0
+    - 0.017
+  - - 0.0
+    - 0.0
+    - 0.0
+    - 1.0
+  loc_h: 0.004
+  ori_h: 0.3
+- count: 3
+  grasp:
+  - - -0.6790833421620448
+    - -0.7340611789204133
+    - 0.0
+    - 0.03596883404210491
+  - - -0.7340611789204133
+    - 0.6790833421620448
+    - 0.0
+    - -0.048205498817439546
   - - 0.0
     - 0.0
     - -1.0
@@ -483,6 +544,26 @@ prototypes:
     - 0.0
     - -1.0
     - 0.017
+  - - 0.0
+    - 0.0
+    - 0.0
+    - 1.0
+  loc_h: 0.004
+  ori_h: 0.3
+- count: 3
+  grasp:
+  - - 0.21461931063942405
+    - -0.9766977789985285
+    - 0.0
+    - 0.030341322965641855
+  - - -0.9766977789985285
+    - -0.21461931063942405
+    - 0.0
+    - 0.005916793941015872
+  - - 0.0
+    - -0.0
+    - -1.0
+    - 0.06835723511630294
   - - 0.0
     - 0.0
     - 0.0

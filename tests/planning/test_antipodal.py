@@ -111,7 +111,8 @@ def test_hand_collision_matches_a_box_by_box_test() -> None:
     boxes = hand_boxes(DEFAULT_GRIPPER)
     u = rng.uniform(boxes[:, 0].min(0) - 0.01, boxes[:, 1].max(0) + 0.01, (n, 3))
     half = n // 2  # and half of them around the fingers
-    u[:half, 0] = rng.uniform(0.03, 0.06, half) * rng.choice([-1.0, 1.0], half)
+    s = 0.5 * DEFAULT_GRIPPER.stroke  # the open fingers' inner faces, 1.2 cm thick
+    u[:half, 0] = rng.uniform(s - 0.01, s + 0.02, half) * rng.choice([-1.0, 1.0], half)
     u[:half, 1] = rng.uniform(-0.015, 0.015, half)
     u[:half, 2] = rng.uniform(-0.05, 0.015, half)
     T = np.repeat(np.eye(4)[None], n, axis=0)

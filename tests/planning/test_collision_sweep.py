@@ -9,7 +9,7 @@ import pytest
 
 from gxprob.constants import DEFAULT_GRIPPER
 from gxprob.errors import ShapeError
-from gxprob.planning.collision import closing_span, collision_free, hand_boxes
+from gxprob.planning.collision import closing_normal, closing_span, collision_free, hand_boxes
 from gxprob.planning.se3_kernel import exp_so3
 
 G = DEFAULT_GRIPPER
@@ -175,3 +175,58 @@ def test_closing_span_of_no_points_is_nan() -> None:
     # the docstring: NaN where the closing region is empty; with no points at all it is empty
     lo, hi = closing_span(np.eye(4)[None], np.zeros((0, 3)))
     assert np.isnan(lo).all() and np.isnan(hi).all()
+
+
+def _box_surface(n: int, half: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` points on a box's surface (half extents ``half``) and their outward normals."""
+    rng = np.random.default_rng(seed)
+    face = rng.integers(0, 3, n)
+    P = rng.uniform(-1.0, 1.0, (n, 3))
+    sign = np.sign(P[np.arange(n), face])
+    P[np.arange(n), face] = sign
+    N = np.zeros((n, 3))
+    N[np.arange(n), face] = sign
+    return P * half, N
+
+
+def test_closing_normal_against_a_loop_over_points() -> None:
+    # 40 random hands about a 6 x 4 x 10 cm box: the mean of sign(n . x) n over the points in the
+    # closing region whose normals face the closing axis, point by point
+    P, N = _box_surface(3000, np.array([0.03, 0.02, 0.05]), seed=2)
+    T = _poses(40, seed=5, spread=0.06)
+    got = closing_normal(T, P, N)
+    want = np.full((len(T), 3), np.nan)
+    for i in range(len(T)):
+        local = (P - T[i, :3, 3]) @ T[i, :3, :3]
+        z_tip = 0.5 * G.pad_depth
+        lo = np.array([-0.5 * G.stroke, -0.5 * G.finger_width, z_tip - G.pad_depth])
+        hi = np.array([0.5 * G.stroke, 0.5 * G.finger_width, z_tip])
+        inside = np.all((local > lo) & (local < hi), axis=1)
+        c = N[inside] @ T[i, :3, 0]
+        face = np.abs(c) >= 0.7
+        if face.any():
+            s = (np.sign(c[face])[:, None] * N[inside][face]).sum(axis=0)
+            want[i] = s / np.linalg.norm(s)
+    empty = np.isnan(want[:, 0])
+    assert 0 < empty.sum() < len(T)  # both cases occur
+    np.testing.assert_allclose(got, want, atol=1e-6, equal_nan=True)
+
+
+def test_closing_normal_by_hand() -> None:
+    # two walls at x = -0.03 and x = +0.025 with normals -x and +x, and a hand turned by 0.2
+    # rad about its approach (z): the common normal is +x, seen from the hand as (cos, -sin, 0)
+    y, z = np.meshgrid(np.linspace(-0.009, 0.009, 7), np.linspace(-0.009, 0.009, 7))
+    wall = np.c_[np.zeros(y.size), y.ravel(), z.ravel()]
+    P = np.concatenate([wall + np.array([-0.03, 0, 0]), wall + np.array([0.025, 0, 0])])
+    N = np.concatenate([np.tile([-1.0, 0, 0], (y.size, 1)), np.tile([1.0, 0, 0], (y.size, 1))])
+    T = np.tile(np.eye(4), (3, 1, 1))
+    T[1, :3, :3] = exp_so3(np.array([[0.0, 0.0, 0.2]]))[0]
+    T[2, :3, :3] = exp_so3(np.array([[0.0, 0.0, 0.9]]))[0]  # |n . x| = cos 0.9 < 0.7: ignored
+    d = closing_normal(T, P, N)
+    np.testing.assert_allclose(d[:2], [[1.0, 0, 0], [1.0, 0, 0]], atol=1e-12)
+    assert np.isnan(d[2]).all()
+    flipped = T[:1].copy()
+    flipped[0, :3, :2] *= -1.0  # x the other way: the sign follows it
+    np.testing.assert_allclose(closing_normal(flipped, P, N), [[-1.0, 0, 0]], atol=1e-12)
+    with pytest.raises(ShapeError, match="one normal per point"):
+        closing_normal(T, P, N[:3])

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import gxprob as gx
+from gxprob.constants import GripperSpec
 from gxprob.errors import CloudError, UnknownTaskError, ValidationError
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.geometry.pointcloud import PointCloud
@@ -78,27 +79,59 @@ def test_plans_are_seeded_and_clear_the_cloud_and_floor(kb) -> None:
 
 
 def test_importance_planner_against_monte_carlo_at_equal_budget(kb) -> None:
-    # best f1 f2 found with 1024 scored poses, mean of 2 seeds, on the four pack objects (pour).
-    # Measured: IS / MC = 5.4 on the cuboid, 0.87-1.04 on the others: IS is never much worse
-    # (>= 0.7) and better overall.
+    # best f1 f2 found with 1024 scored poses (no escalation), mean of 2 seeds, on the four pack
+    # objects (pour). IS is never much worse (>= 0.7) and better overall.
     d = PrototypeDictionary.builtin()
+    once = PlannerConfig(escalate=0)
     ratios = []
     for rec in kb.objects():
         planner = Planner(
-            kb.view(rec), rec.frame, d, kb.task_constraint("pour"), gripper=kb.gripper
+            kb.view(rec), rec.frame, d, kb.task_constraint("pour"), gripper=kb.gripper, config=once
         )
-        if rec.name == "salt cylinder":  # 7.9 cm across: no antipodal grasp in the 8 cm hand
-            with pytest.raises(ValidationError, match=r"round section is about 0\.0[78]\d m"):
-                planner.plan(1, 1024, seed=0)
-            x, ids, _ = planner.pair_centres(1024, np.random.default_rng(0))
-            assert not np.isfinite(np.add(*planner.evaluate(x, ids))).any()  # MC finds none
-            continue
         best_is = np.mean([planner.plan(1, 1024, seed=s).info["best_f1f2"] for s in range(2)])
         best_mc = np.mean(
             [plan_monte_carlo(planner, 1, 1024, seed=s).info["best_f1f2"] for s in range(2)]
         )
         ratios.append(best_is / best_mc)
     assert min(ratios) >= 0.7 and np.mean(ratios) > 1.0
+
+
+def test_a_round_section_wider_than_the_stroke_gets_no_plan_and_says_so(kb) -> None:
+    # the salt cylinder, 7.9 cm across, in an 8 cm hand (a Franka Hand): the open pads cannot
+    # clear it by finger_clearance, the planner says why, and plain Monte Carlo finds nothing
+    rec = kb.object("salt cylinder")
+    narrow = GripperSpec(stroke=0.08, max_force=70.0, name="franka-hand")
+    planner = Planner(
+        kb.view(rec),
+        rec.frame,
+        PrototypeDictionary.builtin(),
+        kb.task_constraint("pour"),
+        gripper=narrow,
+    )
+    with pytest.raises(ValidationError, match=r"round section is about 0\.0[78]\d m"):
+        planner.plan(1, 1024, seed=0)
+    x, ids, _ = planner.pair_centres(1024, np.random.default_rng(0))
+    assert not np.isfinite(np.add(*planner.evaluate(x, ids))).any()
+
+
+def test_a_thin_search_escalates_its_budget_until_the_task_is_met(kb) -> None:
+    # Planner.plan doubles its budget while the top grasp's log f1 lies more than escalate_f1
+    # below the best admissible log f1; with escalate=0 it never does
+    rec = kb.object("salt cuboid")
+    args = (kb.view(rec), rec.frame, PrototypeDictionary.builtin(), kb.task_constraint("shake"))
+    strict = Planner(*args, gripper=kb.gripper, config=PlannerConfig(escalate_f1=1e-9))
+    # the mode 0.46 is inside the admissible range: no grasp lands within 1e-9 nats of it
+    gs = strict.plan(1, 256, seed=0)
+    assert gs.info["escalations"] == 2 and gs.info["proposals"] in (256, 512, 1024)
+    lf1 = np.log(gs.f1[0])
+    assert lf1 <= strict.best_log_f1() + 1e-9
+    once = Planner(*args, gripper=kb.gripper, config=PlannerConfig(escalate=0, escalate_f1=1e-9))
+    assert once.plan(1, 256, seed=0).info["escalations"] == 0
+    # the best admissible log f1 by brute force over the admissible fractions
+    lo, hi = rec.admissible_fractions(kb.gripper)
+    f = np.linspace(lo, hi, 2001)
+    brute = float(np.max(kb.task_constraint("shake").log_prob(f)))
+    assert strict.best_log_f1() == pytest.approx(brute, abs=1e-3)
 
 
 def test_graspset_indexing(kb) -> None:

@@ -55,9 +55,10 @@ def test_sweep_poses_move_along_each_axis_both_ways_in_equal_steps():
 
 
 def test_sweep_of_a_centred_box_grasp_follows_the_clearances():
-    """6 x 6 x 12 cm box, 8 cm opening, steps of 1 cm along the grasp's x, y, z (4 steps).
+    """6 x 6 x 12 cm box, 11 cm opening (the full stroke), steps of 1 cm along the grasp's x, y,
+    z (4 steps).
 
-    +-x (closing axis): 1 cm of clearance a side, so from 2 cm on a finger lands in the box.
+    +-x (closing axis): 2.5 cm of clearance a side, so from 3 cm on a finger lands in the box.
     +y (up the box): the 2 cm pads stay on the 12 cm box for all 4 cm: every step holds.
     -y (down): the 7 cm palm reaches the plane once the grasp centre is below 3.5 cm (step 3).
     +z (deeper): the palm is 1.4 cm from the box, so from 2 cm on it hits the box.
@@ -69,11 +70,12 @@ def test_sweep_of_a_centred_box_grasp_follows_the_clearances():
         assert pose[2, 1] == 1.0  # the grasp's y axis points up
         result = sweep(scene, pose, step=0.01, steps=4)
     assert result.p_step.shape == (6, 4) and len(result.results) == 24
-    expected = [[1, 0, 0, 0], [1, 0, 0, 0], [1, 1, 1, 1], [1, 1, 0, 0], [1, 0, 0, 0], [1, 1, 1, 0]]
+    expected = [[1, 1, 0, 0], [1, 1, 0, 0], [1, 1, 1, 1], [1, 1, 0, 0], [1, 0, 0, 0], [1, 1, 1, 0]]
     np.testing.assert_array_equal(result.p_step, expected)
-    np.testing.assert_allclose(result.p_direction, [0.25, 0.25, 1.0, 0.5, 0.25, 0.75])  # eq. (4)
+    np.testing.assert_allclose(result.p_direction, [0.5, 0.5, 1.0, 0.5, 0.25, 0.75])  # eq. (4)
     stages = [r.stage for r in result.results]
-    assert stages[1:4] == ["collision"] * 3 and stages[-1] == "close"
+    assert stages[1] == "done" and stages[2:4] == ["collision"] * 2
+    assert stages[-1] in ("close", "lift")  # the fingertips barely reach the box: not held
     np.testing.assert_allclose(result.offsets, [0.01, 0.02, 0.03, 0.04])
     np.testing.assert_allclose(result.p_direction, result.p_step.mean(axis=1))
     data = json.loads(json.dumps(result.to_dict()))
