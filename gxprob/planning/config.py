@@ -52,6 +52,8 @@ class PlannerConfig:
     lever_scale: float = 0.03  # ranking prefers closing axes near the centroid (m; 0: off)
     round_miss: float = 0.004  # on a round section, closing lines this far off the axis rank last
     align_max: float = 0.4  # candidates turn onto the faces they close on by at most this (0: off)
+    advance_steps: int = 3  # deeper copies of each candidate ranked beside it ...
+    advance_step: float = 0.004  # ... this far apart along the approach (m)
     escalate: int = 2  # doublings of the budget allowed when the top plan misses the task ...
     escalate_f1: float = 2.0  # ... by this many nats of f1 below its best admissible value
 
@@ -63,6 +65,15 @@ class PlannerConfig:
         if not 0.0 < self.robust_infeasible <= 1.0:
             raise ValidationError(
                 f"robust_infeasible must lie in (0, 1], got {self.robust_infeasible}"
+            )
+        if isinstance(self.advance_steps, bool) or not isinstance(self.advance_steps, int):
+            raise ValidationError(
+                f"advance_steps must be an integer >= 0, got {self.advance_steps!r}"
+            )
+        if self.advance_steps < 0 or not self.advance_step > 0.0:
+            raise ValidationError(
+                f"advance_steps must be >= 0 and advance_step > 0 (m), got {self.advance_steps} "
+                f"and {self.advance_step}"
             )
         if (
             isinstance(self.escalate, bool)

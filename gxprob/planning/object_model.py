@@ -138,10 +138,18 @@ class ObjectModel:
 
     def antipodal(self, poses: FloatArray) -> NDArray[np.bool_]:
         """``(M,)`` True where the closing pads meet the completed surface within the friction
-        cone on both sides (:func:`~gxprob.planning.collision.closing_contacts`)."""
+        cone on both sides (:func:`~gxprob.planning.collision.closing_contacts`). Relaxed (the
+        completion's far side is a poor guess), the normals are not asked, but the surface in the
+        closing region must still lie on both sides of the grasp centre
+        (:func:`~gxprob.planning.collision.closing_span`): a hand whose centre is beyond the
+        surface closes one pad on it and the other on air, and pushes the object away."""
         count, left, right = closing_contacts(poses, self.points, self.normals, self.gripper)
         closes = count >= self.config.min_closing_points
         if self.relaxed:
+            if not np.any(closes):
+                return closes
+            lo, hi = closing_span(poses[closes], self.points, self.gripper)
+            closes[closes] = (lo < 0.0) & (hi > 0.0)
             return closes
         cos = math.cos(math.atan(self.config.friction))
         return closes & (left >= cos) & (right >= cos)
@@ -205,6 +213,16 @@ class ObjectModel:
         along the main axis: the task's fraction stays where the planner put it."""
         m = self.frame.main_axis
         d = shift[:, None] * poses[:, :3, 0]
+        d -= (d @ m)[:, None] * m
+        out = poses.copy()
+        out[:, :3, 3] += d
+        return out
+
+    def advanced(self, poses: FloatArray, distance: float) -> FloatArray:
+        """Poses moved ``distance`` (m) along their approach (+z, deeper), less the part of that
+        move along the main axis: the task's fraction stays."""
+        m = self.frame.main_axis
+        d = float(distance) * poses[:, :3, 2]
         d -= (d @ m)[:, None] * m
         out = poses.copy()
         out[:, :3, 3] += d

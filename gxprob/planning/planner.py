@@ -16,9 +16,16 @@ ESS and log normaliser.
 
 Selection: a first non-maximum suppression in SE(3) (position and rotation distance, modulo the
 hand's half turn about its approach axis) picks diverse candidates among the particles of all rounds
-by ``f1 f2``; each is also re-centred so that its closing axis crosses the object's axis estimated
-from the view (:meth:`ObjectModel.centred <gxprob.planning.object_model.ObjectModel.centred>`); all are ranked by ``f1`` times ``f2`` averaged over a few
-jittered poses (broad maxima survive execution noise), and a final suppression keeps ``k``.
+by ``f1 f2``; each is turned so that its pads lie flat on the faces it closes on
+(:meth:`ObjectModel.aligned <gxprob.planning.object_model.ObjectModel.aligned>`), re-centred so
+that its closing axis crosses the object's axis estimated from the view
+(:meth:`ObjectModel.centred <gxprob.planning.object_model.ObjectModel.centred>`), and joined by
+copies a few millimetres deeper along its approach
+(:meth:`ObjectModel.advanced <gxprob.planning.object_model.ObjectModel.advanced>`); all are
+ranked by ``f1`` times ``f2`` averaged over a few jittered poses (broad maxima survive execution
+noise) times a lever term, and a final suppression keeps ``k``. When the top grasp's ``f1`` lies
+far below the task's best admissible value, the search runs again with twice the budget
+(:meth:`Planner.plan`).
 
 Feasibility (``1[x feasible]``): the open hand, grown by ``hand_clearance``, clears the view and
 its guessed far side (a half turn about the section's centre, :mod:`.section`,
@@ -31,7 +38,8 @@ swept boxes); the pads close on at least
 fraction lies in the admissible range (the palm stays on the object). Round 0 draws half its pool
 from antipodal pairs of the completed surface (:mod:`.antipodal`) and keeps the feasible
 candidates. When no pose passes on a section that is not round (its completion is a guess), the
-planner falls back to the closing test alone; on a round one it says the object is too wide.
+planner falls back to the closing test alone (the surface must still lie on both sides of the
+grasp centre); on a round one it says the object is too wide.
 
 The target's normaliser and ESS reported are those of all rounds pooled as one deterministic
 mixture (AMIS-style). Measured on simulated views of 12 objects: ESS of 3-11% of 1024 proposals.
@@ -536,6 +544,16 @@ class Planner:
         lf2c = np.where(raw, LF2[top], lf2v[pick, cols])
         IDc = it
         logger.debug("variants chosen (raw first): %s", np.bincount(choice + 1, minlength=5))
+        if cfg.advance_steps > 0:
+            # deeper copies along the approach (the fraction kept): a deeper hand holds a box by
+            # more of its pads and nearer its centre of mass; the ranking decides
+            steps = cfg.advance_step * np.arange(1, cfg.advance_steps + 1)
+            deeper = np.concatenate([self.model.advanced(Xc, float(d)) for d in steps])
+            ids_d = np.tile(IDc, steps.shape[0])
+            lf1d, lf2d = self.evaluate(deeper, ids_d)
+            ok = np.isfinite(lf1d + lf2d)
+            Xc, IDc = np.concatenate([Xc, deeper[ok]]), np.concatenate([IDc, ids_d[ok]])
+            lf1c, lf2c = np.concatenate([lf1c, lf1d[ok]]), np.concatenate([lf2c, lf2d[ok]])
         rank = lf1c + self.robust_log_f2(Xc, IDc, lf2c, rng) + self.model.log_lever(Xc)
         if self.model.round_section and cfg.round_miss > 0.0:
             # a parallel jaw that closes off a round section's axis squeezes the object out

@@ -176,3 +176,26 @@ def test_bad_input(kb) -> None:
         Planner(tiny, frame, PrototypeDictionary.builtin())
     with pytest.raises(ValidationError, match="k must"):
         plan(kb, OBJECT, "pour", k=0)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"escalate": -1},
+        {"escalate": 1.5},
+        {"escalate": True},
+        {"escalate_f1": 0.0},
+        {"align_max": -0.1},
+        {"align_max": 1.6},
+        {"advance_steps": -1},
+        {"advance_steps": 2.0},
+        {"advance_step": 0.0},
+        {"robust_infeasible": 0.0},
+        {"lever_scale": -0.01},
+        {"rounds": 0},
+    ],
+)
+def test_planner_config_refuses_bad_settings(bad) -> None:
+    key = next(iter(bad))
+    with pytest.raises(ValidationError, match=key):
+        PlannerConfig(**bad)

@@ -14,7 +14,7 @@ from scipy.spatial.transform import Rotation
 
 import gxprob as gx
 from gxprob.models.prototypes import PrototypeDictionary
-from gxprob.planning.collision import closing_normal, closing_span
+from gxprob.planning.collision import closing_contacts, closing_normal, closing_span
 from gxprob.planning.planner import Planner
 from gxprob.planning.se3_kernel import exp_so3
 
@@ -329,3 +329,35 @@ def test_aligned_leaves_a_round_section_alone(planner) -> None:
     assert planner.model.round_section
     T = np.array([_side(0.08), _side(0.1, azimuth=0.3)])
     np.testing.assert_array_equal(planner.model.aligned(T), T)
+
+
+def test_advanced_moves_along_the_approach_and_keeps_the_fraction(planner) -> None:
+    # a horizontal approach moves by the full distance; one tilted 0.3 rad down moves by the
+    # distance less its part along the (vertical) main axis, so the fraction stays
+    T = np.array([_side(0.1), _side(0.1)])
+    c, s = math.cos(0.3), math.sin(0.3)
+    T[1, :3, :3] = T[1, :3, :3] @ np.array([[1.0, 0, 0], [0, c, -s], [0, s, c]])
+    A = planner.model.advanced(T, 0.008)
+    m = planner.frame.main_axis
+    move = 0.008 * T[:, :3, 2]
+    move -= (move @ m)[:, None] * m  # by hand: the approach step less its main-axis part
+    np.testing.assert_allclose(A[:, :3, 3] - T[:, :3, 3], move, atol=1e-15)
+    np.testing.assert_array_equal(A[:, :3, :3], T[:, :3, :3])
+    assert abs(T[1, :3, 2] @ m) > 0.25  # the tilt shows: the projection matters
+    np.testing.assert_allclose(
+        planner.frame.fraction(A[:, :3, 3]), planner.frame.fraction(T[:, :3, 3]), atol=1e-12
+    )
+
+
+def test_relaxed_closing_test_asks_for_surface_on_both_sides(planner) -> None:
+    # the relaxed test (no normals asked) still refuses a hand whose centre lies beyond the
+    # surface: moved 5 cm along its closing axis, the 3.4 cm cylinder lies on one side only
+    T = np.array([_side(0.1), _side(0.1)])
+    T[1, :3, 3] += 0.05 * T[1, :3, 0]
+    relaxed = copy.copy(planner.model)
+    relaxed.relaxed = True
+    count, _, _ = closing_contacts(T, relaxed.points, relaxed.normals, relaxed.gripper)
+    assert np.all(count >= relaxed.config.min_closing_points)  # both close on enough points
+    lo, hi = closing_span(T, relaxed.points, relaxed.gripper)
+    assert lo[0] < 0.0 < hi[0] and hi[1] < 0.0  # by hand: the surface's side of the centre
+    np.testing.assert_array_equal(relaxed.antipodal(T), [True, False])

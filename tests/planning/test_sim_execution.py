@@ -8,26 +8,25 @@ replaced by the banana and the pear (the two cans, 8.4-9.9 cm across as their RE
 joined the dictionary's training objects instead). None of them, and no pack object, is a
 training object of the built-in dictionary (test_prototypes checks its metadata).
 
-Each pair runs at two planner seeds (``SEEDS``; scene seed 1), since the figure moves by a few
-pairs with the seed. Measured (session 4: the 11 cm hand, the dictionary relearned for it, 18
-prototypes, and the planner's face alignment and budget escalation): pack 11 + 11 of 12, YCB
-19 + 21 of 24, 62 of 72 (86 %); planner seeds 2 and 3 give 33 and 30 of 36, so 125 of 144 (87 %)
-over four seeds. Session 3's planner with the 8 cm hand gave 30, 28, 24 and 26 of 36 at seeds
-0-3. What fails at seeds 0 and 1: the mashed potato box's pour at both (held at its edge, 5 cm
-from its centre of mass, the 0.76 kg box turns in the pads as the hand tilts); the drill's pour
-at both (no feasible grasp near the fraction 0.64, where the handle meets the barrel: the palm
-meets the barrel, so the plan takes the handle at 0.46-0.49); the cracker box's store and pour
-(seed 0), the drill's store (seed 0: the palm meets the battery's unseen side), the banana's
-pour (seed 0) and store (seed 1: a finger 1 mm into its physics hull) and the mustard bottle's
-store (seed 1, it slips in the hold). The acceptance target of 90% is NOT met; this test guards
-the measured level.
+Each pair runs at four planner seeds (``SEEDS``; scene seed 1), since the figure moves by a few
+pairs with the seed; the acceptance item is read as the rate over all 144 trials. Measured
+(session 4: the 11 cm hand, the dictionary relearned for it with 18 prototypes, and the planner's
+square pads, deeper copies, budget escalation and two-sided relaxed test): 32, 33, 34 and 32 of 36
+at seeds 0-3, 131 of 144 (91 %): pack 45 of 48, YCB 86 of 96. Session 3's planner with the 8 cm
+hand gave 30, 28, 24 and 26 of 36 (75 %). What fails:
+- the mashed potato box's pour (seeds 0, 1 and 3). It is held at its edge, 4 cm from its centre
+  of mass, and the 0.76 kg box turns in the pads as the hand tilts;
+- the drill's pour (every seed). No feasible grasp lies near the fraction 0.64, where the handle
+  meets the barrel: the palm meets the barrel, so the plan takes the handle at 0.45-0.49;
+- the drill's store (seeds 0, 1 and 3). The palm meets the battery's unseen side, or the drill,
+  held low, does not come to rest on the shelf;
+- the cracker box's pour (seeds 0 and 2) and store (seed 3).
 """
 
 from __future__ import annotations
 
 import math
 
-import numpy as np
 import pytest
 import yaml
 
@@ -43,7 +42,7 @@ TASKS = ("store", "pour", "shake")
 YCB = PLANNER_EVALUATION
 
 
-SEEDS = (0, 1)  # planner seeds: the figure moves by a few pairs with the seed
+SEEDS = (0, 1, 2, 3)  # planner seeds: the figure moves by a few pairs with the seed
 
 
 def run_pair(
@@ -70,8 +69,9 @@ def run_pair(
     return bool(result.success), float(gs.fractions[0]), float(mode)
 
 
-@pytest.mark.slow
-def test_top_plans_execute_on_the_pack_objects() -> None:
+@pytest.fixture(scope="module")
+def pack_runs() -> list[tuple[bool, float, float]]:
+    """(success, fraction, mode) of the 12 pack pairs at each planner seed (48 trials)."""
     pack = yaml.safe_load((ROOT / "kb" / "paper2014" / "pack.yaml").read_text())
     kb = gx.KnowledgeBase.open(":memory:")
     kb.load_pack("paper2014")
@@ -82,19 +82,39 @@ def test_top_plans_execute_on_the_pack_objects() -> None:
         for t in TASKS
     ]
     kb.close()
-    fractions_ok = [abs(f - m) <= 0.1 for _, f, m in out]
-    assert np.sum(fractions_ok) >= 23, out  # measured 24 of 24 within 0.1 (seeds 0 and 1)
-    ok = [s and f for (s, _, _), f in zip(out, fractions_ok, strict=True)]
-    assert sum(ok) >= 20, out  # measured 22 of 24 (11 + 11: the potato's pour); target 0.9
+    return out
 
 
-@pytest.mark.slow
-def test_top_plans_execute_on_eight_ycb_objects() -> None:
+@pytest.fixture(scope="module")
+def ycb_runs() -> list[tuple[bool, float, float]]:
+    """(success, fraction, mode) of the 24 YCB pairs at each planner seed (96 trials)."""
     require_ycb()
     kb = gx.KnowledgeBase.open(":memory:")
     kb.load_pack("paper2014")
     out = [run_pair(kb, name, None, t, seed) for seed in SEEDS for name in YCB for t in TASKS]
     kb.close()
-    ok = [s and abs(f - m) <= 0.1 for s, f, m in out]
-    assert sum(abs(f - m) <= 0.1 for _, f, m in out) >= 45, out  # measured 46 of 48
-    assert sum(ok) >= 37, out  # measured 40 of 48 (19 + 21); target 0.9
+    return out
+
+
+def _successes(out: list[tuple[bool, float, float]]) -> int:
+    """Trials that succeed with the planned fraction within 0.1 of the mode."""
+    return sum(bool(s) and abs(f - m) <= 0.1 for s, f, m in out)
+
+
+@pytest.mark.slow
+def test_top_plans_execute_on_the_pack_objects(pack_runs) -> None:
+    assert sum(abs(f - m) <= 0.1 for _, f, m in pack_runs) >= 46, pack_runs  # measured 48 of 48
+    assert _successes(pack_runs) >= 43, pack_runs  # measured 45 of 48 (the potato's pour)
+
+
+@pytest.mark.slow
+def test_top_plans_execute_on_eight_ycb_objects(ycb_runs) -> None:
+    assert sum(abs(f - m) <= 0.1 for _, f, m in ycb_runs) >= 90, ycb_runs  # measured 92 of 96
+    assert _successes(ycb_runs) >= 84, ycb_runs  # measured 86 of 96
+
+
+@pytest.mark.slow
+def test_top_plans_succeed_on_90_percent_of_the_pairs(pack_runs, ycb_runs) -> None:
+    # the acceptance item: 36 (object, task) pairs at four planner seeds, 144 trials
+    n = _successes(pack_runs) + _successes(ycb_runs)
+    assert n >= 0.9 * (len(pack_runs) + len(ycb_runs)), (n, pack_runs, ycb_runs)  # measured 131
