@@ -76,7 +76,6 @@ from gxprob.planning.se3_kernel import (
     log_so3,
     logsumexp0,
     logsumexp_pairs,
-    nms,
     pair_distances,
     point_frames,
     random_offsets,
@@ -84,6 +83,7 @@ from gxprob.planning.se3_kernel import (
     rotation_angle,
     same_id_pairs,
 )
+from gxprob.planning.selection import select
 
 __all__ = ["Planner", "PlannerConfig", "point_frames", "rotation_angle"]  # the latter re-exported
 
@@ -519,64 +519,16 @@ class Planner:
         )
         pooled = LogWeights(LF1 + LF2 - logsumexp0(lq))
         best_target = float(np.max(LF1 + LF2))
-        # diverse candidates first (a wider NMS pass), then re-centred and robustly re-ranked
-        top = nms(X, LF1 + LF2, max(cfg.centre_top, 4 * int(k)), cfg.nms_distance, cfg.nms_angle)
-        # each candidate turned square onto the faces it closes on, then centred on the axis
-        # and, failing that, between its contacts; the unturned variants come next, and the raw
-        # particle competes only where no variant is feasible
-        Xt, it = X[top], ID[top]
-        turned = self.model.aligned(Xt)
-        variants = [
-            self.model.centred(turned),
-            self.model.contact_centred(turned),
-            self.model.centred(Xt),
-            self.model.contact_centred(Xt),
-        ]
-        lf1v, lf2v = self.evaluate(np.concatenate(variants), np.tile(it, len(variants)))
-        lf1v, lf2v = lf1v.reshape(len(variants), -1), lf2v.reshape(len(variants), -1)
-        # the best target value found counts the variants too: they were scored
-        best_target = max(best_target, float(np.max(lf1v + lf2v)))
-        feasible = np.isfinite(lf1v + lf2v)  # (variants, candidates)
-        choice = np.where(feasible.any(axis=0), feasible.argmax(axis=0), -1)
-        pick, cols, raw = np.maximum(choice, 0), np.arange(Xt.shape[0]), choice < 0
-        Xc = np.where(raw[:, None, None], Xt, np.stack(variants)[pick, cols])
-        lf1c = np.where(raw, LF1[top], lf1v[pick, cols])
-        lf2c = np.where(raw, LF2[top], lf2v[pick, cols])
-        IDc = it
-        logger.debug("variants chosen (raw first): %s", np.bincount(choice + 1, minlength=5))
-        if cfg.advance_steps > 0:
-            # deeper copies along the approach (the fraction kept): a deeper hand holds a box by
-            # more of its pads and nearer its centre of mass; the ranking decides
-            steps = cfg.advance_step * np.arange(1, cfg.advance_steps + 1)
-            deeper = np.concatenate([self.model.advanced(Xc, float(d)) for d in steps])
-            ids_d = np.tile(IDc, steps.shape[0])
-            lf1d, lf2d = self.evaluate(deeper, ids_d)
-            ok = np.isfinite(lf1d + lf2d)
-            Xc, IDc = np.concatenate([Xc, deeper[ok]]), np.concatenate([IDc, ids_d[ok]])
-            lf1c, lf2c = np.concatenate([lf1c, lf1d[ok]]), np.concatenate([lf2c, lf2d[ok]])
-        rank = lf1c + self.robust_log_f2(Xc, IDc, lf2c, rng) + self.model.log_lever(Xc)
-        if self.model.round_section and cfg.round_miss > 0.0:
-            # a parallel jaw that closes off a round section's axis squeezes the object out
-            # along its curve: such poses rank only when no centred one is left
-            off = self.model.axis_miss(Xc) > cfg.round_miss
-            if np.any(np.isfinite(rank) & ~off):
-                rank = np.where(off, -np.inf, rank)
-        if np.any(np.isfinite(rank)):
-            sel = nms(Xc, rank, int(k), cfg.nms_distance, cfg.nms_angle)
-            X, ID, LF1, LF2 = Xc[sel], IDc[sel], lf1c[sel], lf2c[sel]
-            keep = np.arange(sel.shape[0])
-            ranked = np.exp(rank[sel])
-        else:
-            keep = nms(X, LF1 + LF2, int(k), cfg.nms_distance, cfg.nms_angle)
-            ranked = np.exp(LF1[keep] + LF2[keep])
+        picked = select(self, X, ID, LF1, LF2, int(k), rng)
+        best_target = max(best_target, picked.best)
         elapsed = time.perf_counter() - t0
         return GraspSet(
-            poses=X[keep],
-            scores=np.exp(LF1[keep] + LF2[keep]),
-            f1=np.exp(LF1[keep]),
-            f2=np.exp(LF2[keep]),
-            fractions=self.frame.fraction(X[keep][:, :3, 3]).reshape(-1),
-            prototypes=ID[keep],
+            poses=picked.poses,
+            scores=np.exp(picked.log_f1 + picked.log_f2),
+            f1=np.exp(picked.log_f1),
+            f2=np.exp(picked.log_f2),
+            fractions=self.frame.fraction(picked.poses[:, :3, 3]).reshape(-1),
+            prototypes=picked.ids,
             ess=pooled.ess,
             log_normalizer=pooled.log_normalizer,
             width=self.gripper.stroke,
@@ -585,7 +537,7 @@ class Planner:
                 "feasibility": "closing" if self.model.relaxed else "antipodal",
                 "best_f1f2": math.exp(best_target) if np.isfinite(best_target) else 0.0,
                 # what the grasps are ranked by: f1 times f2 averaged over jittered poses
-                "ranking": ranked.tolist(),
+                "ranking": picked.ranking.tolist(),
                 "proposals": int(proposals),
                 "rounds": rounds,
                 "seed": int(seed),
