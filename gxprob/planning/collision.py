@@ -289,6 +289,20 @@ def _hit_counts(
     return hits
 
 
+def _oriented_cloud(
+    poses: ArrayLike, points: ArrayLike, normals: ArrayLike
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``poses (M, 4, 4)``, ``points (P, 3)`` and one normal per point, checked, as float64."""
+    T = np.asarray(poses, dtype=np.float64)
+    if T.ndim != 3 or T.shape[1:] != (4, 4):
+        raise ShapeError(f"expected poses of shape (M, 4, 4), actual shape = {T.shape}")
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    N = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+    if N.shape != P.shape:
+        raise ShapeError(f"expected one normal per point {P.shape}, actual shape = {N.shape}")
+    return T, P, N
+
+
 def closing_contacts(
     poses: ArrayLike,
     points: ArrayLike,
@@ -308,13 +322,7 @@ def closing_contacts(
     within the friction cone (``cos >= cos(atan(mu))``, Nguyen 1988; the candidate test of grasp
     pose detection, ten Pas et al. 2017). Empty regions give cosines of -1.
     """
-    T = np.asarray(poses, dtype=np.float64)
-    if T.ndim != 3 or T.shape[1:] != (4, 4):
-        raise ShapeError(f"expected poses of shape (M, 4, 4), actual shape = {T.shape}")
-    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    N = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
-    if N.shape != P.shape:
-        raise ShapeError(f"expected one normal per point {P.shape}, actual shape = {N.shape}")
+    T, P, N = _oriented_cloud(poses, points, normals)
     M = T.shape[0]
     count = np.zeros(M, dtype=np.int64)
     out = [np.full(M, -1.0), np.full(M, -1.0)]
@@ -382,13 +390,7 @@ def closing_normal(
     closing axis should be turned so that the pads lie flat on them. NaN rows where no point
     qualifies.
     """
-    T = np.asarray(poses, dtype=np.float64)
-    if T.ndim != 3 or T.shape[1:] != (4, 4):
-        raise ShapeError(f"expected poses of shape (M, 4, 4), actual shape = {T.shape}")
-    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    N = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
-    if N.shape != P.shape:
-        raise ShapeError(f"expected one normal per point {P.shape}, actual shape = {N.shape}")
+    T, P, N = _oriented_cloud(poses, points, normals)
     M = T.shape[0]
     out = np.full((M, 3), np.nan)
     if P.shape[0] == 0 or M == 0:

@@ -23,18 +23,23 @@ OBJECT = "cleaning spray cylinder"  # 6.8 cm across, upright, seen from (0.8, 0,
 
 @pytest.fixture(scope="module")
 def planner():
+    return _pack_planner(OBJECT, "pour")
+
+
+def _pack_planner(name: str, task: str) -> Planner:
+    """A planner on the paper2014 pack's view of ``name`` for ``task``, built-in dictionary."""
     kb = gx.KnowledgeBase.open(":memory:")
     kb.load_pack("paper2014")
-    rec = kb.object(OBJECT)
+    rec = kb.object(name)
     p = Planner(
-        kb.view(OBJECT),
+        kb.view(rec),
         rec.frame,
         PrototypeDictionary.builtin(),
-        kb.task_constraint("pour"),
+        kb.task_constraint(task),
         gripper=kb.gripper,
     )
-    yield p
     kb.close()
+    return p
 
 
 def _side(height: float, azimuth: float = 0.0, centre=(0.0, 0.0)) -> np.ndarray:
@@ -282,19 +287,9 @@ def test_aligned_turns_the_closing_axis_onto_a_box_face() -> None:
     # closing across its thinnest extent, each turned 0.25 rad off square about its approach.
     # Aligned, the closing axis lies along the faces' mean normal (closing_normal), the origin
     # stays, the turn is the smallest one (about x cross d), and beyond align_max nothing turns
-    kb = gx.KnowledgeBase.open(":memory:")
-    kb.load_pack("paper2014")
-    rec = kb.object("salt cuboid")
-    box = Planner(
-        kb.view(rec),
-        rec.frame,
-        PrototypeDictionary.builtin(),
-        kb.task_constraint("shake"),
-        gripper=kb.gripper,
-    )
-    kb.close()
+    box = _pack_planner("salt cuboid", "shake")
     assert not box.model.round_section
-    thin = rec.frame.axes[:, 2]  # the box's thinnest axis, horizontal
+    thin = box.frame.axes[:, 2]  # the box's thinnest axis, horizontal
     up = np.array([0.0, 0.0, 1.0])
     T = []
     for sign, turn in ((1.0, 0.25), (-1.0, -0.25), (1.0, 0.0)):
@@ -305,7 +300,7 @@ def test_aligned_turns_the_closing_axis_onto_a_box_face() -> None:
         x /= np.linalg.norm(x)
         R = np.c_[x, np.cross(z, x), z]
         R = R @ exp_so3(np.array([[0.0, 0.0, turn]]))[0]  # turned about the approach
-        T.append(np.r_[np.c_[R, rec.frame.centroid], [[0, 0, 0, 1]]])
+        T.append(np.r_[np.c_[R, box.frame.centroid], [[0, 0, 0, 1]]])
     T = np.array(T)
     A = box.model.aligned(T)
     d = closing_normal(T, box.model.points, box.model.normals, box.gripper)
