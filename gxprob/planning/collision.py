@@ -389,6 +389,24 @@ def closing_normal(
     ``sign(n . x) n``: on two parallel faces, their common normal, to which a parallel jaw's
     closing axis should be turned so that the pads lie flat on them. NaN rows where no point
     qualifies.
+
+    Parameters
+    ----------
+    poses : (M, 4, 4) float array
+        Grasp poses (world frame).
+    points, normals : (P, 3) float arrays
+        The surface and its unit normals.
+    gripper : GripperSpec
+        The hand, for its closing region.
+    width : float, optional
+        Opening (m); default the stroke.
+    min_cos : float
+        Smallest ``|n . x|`` of a point that counts.
+
+    Returns
+    -------
+    (M, 3) float array
+        Unit directions, in the sense of each pose's x axis; NaN rows where none.
     """
     T, P, N = _oriented_cloud(poses, points, normals)
     M = T.shape[0]

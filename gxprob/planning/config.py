@@ -3,7 +3,8 @@ model (:class:`~gxprob.planning.object_model.ObjectModel`)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import numbers
+from dataclasses import dataclass, fields
 
 from gxprob.errors import ValidationError
 
@@ -58,6 +59,16 @@ class PlannerConfig:
     escalate_f1: float = 2.0  # ... by this many nats of f1 below its best admissible value
 
     def __post_init__(self) -> None:
+        for f in fields(self):  # each number is a real number of its default's kind
+            value, default = getattr(self, f.name), f.default
+            if isinstance(default, bool) or (value is None and "None" in str(f.type)):
+                continue
+            kind = numbers.Integral if isinstance(default, int) else numbers.Real
+            if isinstance(value, bool) or not isinstance(value, kind):
+                raise ValidationError(
+                    f"{f.name} must be {'an integer' if kind is numbers.Integral else 'a number'}"
+                    f", got {value!r}"
+                )
         if self.rounds < 1:
             raise ValidationError(f"rounds must be >= 1, got {self.rounds}")
         if not 0.0 < self.first_share <= 1.0:
@@ -66,20 +77,12 @@ class PlannerConfig:
             raise ValidationError(
                 f"robust_infeasible must lie in (0, 1], got {self.robust_infeasible}"
             )
-        if isinstance(self.advance_steps, bool) or not isinstance(self.advance_steps, int):
-            raise ValidationError(
-                f"advance_steps must be an integer >= 0, got {self.advance_steps!r}"
-            )
         if self.advance_steps < 0 or not self.advance_step > 0.0:
             raise ValidationError(
                 f"advance_steps must be >= 0 and advance_step > 0 (m), got {self.advance_steps} "
                 f"and {self.advance_step}"
             )
-        if (
-            isinstance(self.escalate, bool)
-            or not isinstance(self.escalate, int)
-            or self.escalate < 0
-        ):
+        if self.escalate < 0:
             raise ValidationError(f"escalate must be an integer >= 0, got {self.escalate!r}")
         if not 0.0 <= self.align_max < 1.5707963267948966:
             raise ValidationError(f"align_max must be in [0, pi/2) rad, got {self.align_max}")

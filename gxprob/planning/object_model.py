@@ -173,7 +173,18 @@ class ObjectModel:
         the pads then lie flat on a box's faces instead of meeting them on an edge, which holds
         a turn about any axis by the pads' width. A turn of more than ``config.align_max`` (rad),
         a round section (its centring already points the closing axis at the axis line) or
-        nothing to close on leaves the pose as it is."""
+        nothing to close on leaves the pose as it is.
+
+        Parameters
+        ----------
+        poses : (M, 4, 4) float array
+            Grasp poses (world frame).
+
+        Returns
+        -------
+        (M, 4, 4) float array
+            The turned poses, origins unchanged.
+        """
         out = poses.copy()
         max_angle = self.config.align_max
         if self.round_section or max_angle <= 0.0 or poses.shape[0] == 0:
@@ -220,7 +231,21 @@ class ObjectModel:
 
     def advanced(self, poses: FloatArray, distance: float) -> FloatArray:
         """Poses moved ``distance`` (m) along their approach (+z, deeper), less the part of that
-        move along the main axis: the task's fraction stays."""
+        move along the main axis: the task's fraction stays. An approach along the main axis
+        does not move.
+
+        Parameters
+        ----------
+        poses : (M, 4, 4) float array
+            Grasp poses (world frame).
+        distance : float
+            How far to move (m); negative backs the hand off.
+
+        Returns
+        -------
+        (M, 4, 4) float array
+            The moved poses, rotations unchanged.
+        """
         m = self.frame.main_axis
         d = float(distance) * poses[:, :3, 2]
         d -= (d @ m)[:, None] * m

@@ -392,13 +392,16 @@ class Planner:
     def plan(self, k: int = 5, proposals: int = 1024, seed: int = 0) -> GraspSet:
         """Top ``k`` grasps after importance sampling with ``proposals`` scored poses in all.
 
-        When the top grasp's ``log f1`` lies more than ``config.escalate_f1`` below the best
-        ``log f1`` over the admissible fractions, the search was too thin where the task wants
-        the hand (a narrow feasible band, such as a low grasp just above the table): the search
-        runs again with twice the budget, at most ``config.escalate`` times, and the run whose top
-        grasp has the highest ``f1`` is returned (``info["escalations"]``, ``info["proposals"]``).
-        A grasp the geometry rules out near the mode costs the whole budget and returns the
-        first run's best.
+        When the top grasp's ``log f1`` lies more than ``config.escalate_f1`` below
+        :meth:`best_log_f1`, the search was too thin where the task wants the hand (a narrow
+        feasible band, such as a low grasp just above the table): it runs again with twice the
+        budget, at most ``config.escalate`` times, and stops as soon as a run's top grasp is near
+        enough. Of the runs, the one whose top grasp has the highest ``f1`` is returned; a run
+        that finds no grasp at all is skipped. A grasp the geometry rules out near the mode costs
+        the whole budget (1 + 2 + 4 = 7 times the first with two doublings).
+        ``info["escalations"]`` counts the extra runs, ``info["proposals"]`` is the returned
+        run's budget, ``info["proposals_total"]`` what all runs scored, and
+        ``info["plan_time"]`` their time.
         """
         if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
             raise ValidationError(f"k must be a positive integer, got {k!r}")
@@ -409,31 +412,40 @@ class Planner:
             raise ValidationError(f"proposals must be at least {16 * cfg.rounds}, got {proposals}")
         t0 = time.perf_counter()
         best = self._plan_once(int(k), int(proposals), seed)
-        runs, budget = 0, int(proposals)
+        runs, budget, total = 0, int(proposals), int(proposals)
         if self.constraint is not None:
             want = self.best_log_f1() - cfg.escalate_f1
-            while runs < cfg.escalate and math.log(max(float(best.f1[0]), 1e-300)) < want:
+            top = float(best.f1[0])
+            while runs < cfg.escalate and math.log(max(top, 1e-300)) < want:
                 runs, budget = runs + 1, 2 * budget
-                again = self._plan_once(int(k), budget, seed)
+                total += budget
+                try:
+                    again = self._plan_once(int(k), budget, seed)
+                except ValidationError as exc:  # a larger search found nothing: keep the first
+                    logger.info("escalated search with %d proposals failed: %s", budget, exc)
+                    continue
                 logger.info(
                     "top f1 %.3g far below the task's best: %d proposals gave %.3g",
-                    best.f1[0],
+                    top,
                     budget,
                     again.f1[0],
                 )
                 if again.f1[0] > best.f1[0]:
                     best = again
+                top = max(top, float(again.f1[0]))
         best.info["escalations"] = runs
+        best.info["proposals_total"] = total
         best.info["plan_time"] = time.perf_counter() - t0
         return best
 
     def best_log_f1(self, grid: int = 201) -> float:
-        """Largest ``log f1`` over the admissible fractions ``[l_g / (2 a), 1 - l_g / (2 a)]``
-        (0 without a task), on ``grid`` fractions."""
+        """Largest ``log f1`` over the planner's admissible fractions (those ``log f1`` is cut
+        to, :attr:`admissible`, within [0, 1]) on ``grid`` evenly spaced fractions; 0 without a
+        task. A grasp between grid points can lie up to about 1e-3 nats above it."""
         if self.constraint is None:
             return 0.0
-        half = min(0.5, 0.5 * self.gripper.palm_height / float(self.frame.extents[0]))
-        f = np.linspace(half, 1.0 - half, int(grid))
+        lo, hi = np.clip(self.admissible, 0.0, 1.0)
+        f = np.linspace(lo, hi, int(grid))
         return float(np.max(np.asarray(self.constraint.log_prob(f), dtype=np.float64)))
 
     def _plan_once(self, k: int, proposals: int, seed: int) -> GraspSet:

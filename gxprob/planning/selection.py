@@ -38,7 +38,7 @@ class Selection(NamedTuple):
     log_f1: FloatArray  # (K,)
     log_f2: FloatArray  # (K,)
     ranking: FloatArray  # (K,) what they are ranked by (exp of the rank)
-    best: float  # the best log f1 f2 among the variants scored (-inf: none)
+    best: float  # the best log f1 f2 among the variants and deeper copies scored (-inf: none)
 
 
 def select(
@@ -88,6 +88,7 @@ def select(
         ok = np.isfinite(lf1d + lf2d)
         Xc, IDc = np.concatenate([Xc, deeper[ok]]), np.concatenate([IDc, ids_d[ok]])
         lf1c, lf2c = np.concatenate([lf1c, lf1d[ok]]), np.concatenate([lf2c, lf2d[ok]])
+        best = max(best, float(np.max(lf1d + lf2d, initial=-np.inf)))
     rank = lf1c + planner.robust_log_f2(Xc, IDc, lf2c, rng) + planner.model.log_lever(Xc)
     if planner.model.round_section and cfg.round_miss > 0.0:
         # a parallel jaw that closes off a round section's axis squeezes the object out

@@ -116,22 +116,32 @@ def test_a_round_section_wider_than_the_stroke_gets_no_plan_and_says_so(kb) -> N
 
 def test_a_thin_search_escalates_its_budget_until_the_task_is_met(kb) -> None:
     # Planner.plan doubles its budget while the top grasp's log f1 lies more than escalate_f1
-    # below the best admissible log f1; with escalate=0 it never does
+    # below the best admissible log f1, keeps the run with the highest top f1, and stops once a
+    # run is near enough; with escalate=0 it never runs again
     rec = kb.object("salt cuboid")
     args = (kb.view(rec), rec.frame, PrototypeDictionary.builtin(), kb.task_constraint("shake"))
-    strict = Planner(*args, gripper=kb.gripper, config=PlannerConfig(escalate_f1=1e-9))
+    adm = rec.admissible_fractions(kb.gripper)
+
+    def planner(**changes) -> Planner:
+        return Planner(*args, gripper=kb.gripper, admissible=adm, config=PlannerConfig(**changes))
+
     # the mode 0.46 is inside the admissible range: no grasp lands within 1e-9 nats of it
-    gs = strict.plan(1, 256, seed=0)
-    assert gs.info["escalations"] == 2 and gs.info["proposals"] in (256, 512, 1024)
-    lf1 = np.log(gs.f1[0])
-    assert lf1 <= strict.best_log_f1() + 1e-9
-    once = Planner(*args, gripper=kb.gripper, config=PlannerConfig(escalate=0, escalate_f1=1e-9))
-    assert once.plan(1, 256, seed=0).info["escalations"] == 0
+    gs = planner(escalate_f1=1e-9).plan(1, 256, seed=0)
+    assert gs.info["escalations"] == 2 and gs.info["proposals_total"] == 256 + 512 + 1024
+    # each run is reproducible alone: the kept one has the highest top f1 of the three
+    tops = [planner(escalate=0).plan(1, n, seed=0) for n in (256, 512, 1024)]
+    best = int(np.argmax([t.f1[0] for t in tops]))
+    assert gs.f1[0] == tops[best].f1[0] and gs.info["proposals"] == (256, 512, 1024)[best]
+    assert np.log(gs.f1[0]) <= planner().best_log_f1() + 1e-3  # the grid's resolution
+    # a bar of 50 nats is met at once; escalate=0 never runs again
+    easy = planner(escalate_f1=50.0).plan(1, 256, seed=0)
+    assert easy.info["escalations"] == 0 and easy.info["proposals_total"] == 256
+    assert easy.f1[0] == tops[0].f1[0]
+    assert planner(escalate=0, escalate_f1=1e-9).plan(1, 256, seed=0).info["escalations"] == 0
     # the best admissible log f1 by brute force over the admissible fractions
-    lo, hi = rec.admissible_fractions(kb.gripper)
-    f = np.linspace(lo, hi, 2001)
+    f = np.linspace(*adm, 2001)
     brute = float(np.max(kb.task_constraint("shake").log_prob(f)))
-    assert strict.best_log_f1() == pytest.approx(brute, abs=1e-3)
+    assert planner().best_log_f1() == pytest.approx(brute, abs=1e-3)
 
 
 def test_graspset_indexing(kb) -> None:
@@ -184,6 +194,9 @@ def test_bad_input(kb) -> None:
         {"escalate": -1},
         {"escalate": 1.5},
         {"escalate": True},
+        {"align_max": "0.4"},
+        {"advance_step": None},
+        {"sigma_t": "3 mm"},
         {"escalate_f1": 0.0},
         {"align_max": -0.1},
         {"align_max": 1.6},
@@ -199,3 +212,8 @@ def test_planner_config_refuses_bad_settings(bad) -> None:
     key = next(iter(bad))
     with pytest.raises(ValidationError, match=key):
         PlannerConfig(**bad)
+
+
+def test_planner_config_takes_numpy_numbers_and_no_view_limit() -> None:
+    cfg = PlannerConfig(escalate=np.int64(1), advance_step=np.float32(0.005), max_view_angle=None)
+    assert cfg.escalate == 1 and cfg.max_view_angle is None
