@@ -18,8 +18,8 @@ hand gave 30, 28, 24 and 26 of 36 (75 %). What fails:
   of mass, and the 0.76 kg box turns in the pads as the hand tilts;
 - the drill's pour (every seed). No feasible grasp lies near the fraction 0.64, where the handle
   meets the barrel: the palm meets the barrel, so the plan takes the handle at 0.45-0.49;
-- the drill's store (seeds 0, 1 and 3). The palm meets the battery's unseen side, or the drill,
-  held low, does not come to rest on the shelf;
+- the drill's store (seeds 0, 1 and 3). At seed 0 the palm meets the battery's unseen side; at
+  seed 1 the drill stands on the shelf, but a finger still touches it after the hand backs off;
 - the cracker box's pour (seeds 0 and 2) and store (seed 3).
 """
 
