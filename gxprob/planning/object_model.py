@@ -222,12 +222,7 @@ class ObjectModel:
     def shifted(self, poses: FloatArray, shift: FloatArray) -> FloatArray:
         """Poses moved by ``shift (M,)`` (m) along their closing axes, less the part of that move
         along the main axis: the task's fraction stays where the planner put it."""
-        m = self.frame.main_axis
-        d = shift[:, None] * poses[:, :3, 0]
-        d -= (d @ m)[:, None] * m
-        out = poses.copy()
-        out[:, :3, 3] += d
-        return out
+        return self._moved(poses, shift[:, None] * poses[:, :3, 0])
 
     def advanced(self, poses: FloatArray, distance: float) -> FloatArray:
         """Poses moved ``distance`` (m) along their approach (+z, deeper), less the part of that
@@ -246,11 +241,14 @@ class ObjectModel:
         (M, 4, 4) float array
             The moved poses, rotations unchanged.
         """
+        return self._moved(poses, float(distance) * poses[:, :3, 2])
+
+    def _moved(self, poses: FloatArray, d: FloatArray) -> FloatArray:
+        """Poses translated by ``d (M, 3)`` less its part along the main axis (the fraction
+        stays); rotations unchanged."""
         m = self.frame.main_axis
-        d = float(distance) * poses[:, :3, 2]
-        d -= (d @ m)[:, None] * m
         out = poses.copy()
-        out[:, :3, 3] += d
+        out[:, :3, 3] += d - (d @ m)[:, None] * m
         return out
 
     def contact_centred(self, poses: FloatArray) -> FloatArray:

@@ -415,8 +415,7 @@ class Planner:
         runs, budget, total = 0, int(proposals), int(proposals)
         if self.constraint is not None:
             want = self.best_log_f1() - cfg.escalate_f1
-            top = float(best.f1[0])
-            while runs < cfg.escalate and math.log(max(top, 1e-300)) < want:
+            while runs < cfg.escalate and math.log(max(float(best.f1[0]), 1e-300)) < want:
                 runs, budget = runs + 1, 2 * budget
                 total += budget
                 try:
@@ -426,13 +425,12 @@ class Planner:
                     continue
                 logger.info(
                     "top f1 %.3g far below the task's best: %d proposals gave %.3g",
-                    top,
+                    best.f1[0],
                     budget,
                     again.f1[0],
                 )
                 if again.f1[0] > best.f1[0]:
                     best = again
-                top = max(top, float(again.f1[0]))
         best.info["escalations"] = runs
         best.info["proposals_total"] = total
         best.info["plan_time"] = time.perf_counter() - t0
