@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 
+from gxprob import _compat
 from gxprob._lazy import lazy_exports
 
 __version__ = "0.1.0"
@@ -16,9 +17,11 @@ __version__ = "0.1.0"
 # public name -> module that defines it
 _EXPORTS: dict[str, str] = {
     "AffordanceBelief": "gxprob.models.affordance",
-    "DEFAULT_GRIPPER": "gxprob.constants",
+    "DEFAULT_GRIPPER": "gxprob.hand",
     "Demonstration": "gxprob.knowledge.records",
-    "GripperSpec": "gxprob.constants",
+    "GripperSpec": "gxprob.hand",
+    "Grasp": "gxprob.grasp",
+    "GraspSet": "gxprob.grasp",
     "KnowledgeBase": "gxprob.knowledge.base",
     "ObjectFrame": "gxprob.geometry.frame",
     "ObjectRecord": "gxprob.knowledge.records",
@@ -32,6 +35,7 @@ _EXPORTS: dict[str, str] = {
 __all__ = sorted([*_EXPORTS, "__version__"])
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())
+_compat.install()
 
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())

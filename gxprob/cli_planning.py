@@ -131,7 +131,7 @@ def decompose(
                 )
             console.print(table)
         if plot is not None:
-            from gxprob.planning.decomposition.plot import plot_decomposition, save
+            from gxprob.decomposition.plot import plot_decomposition, save
 
             title = f"{record.name}: {len(d)} regions"
             path = save(plot_decomposition(d, gripper=base.gripper, title=title), plot)

@@ -26,9 +26,9 @@ import numpy as np
 from gxprob.errors import FileFormatError, SimulationError, ValidationError
 
 if TYPE_CHECKING:
+    from gxprob.grasp import GraspSet
     from gxprob.knowledge.base import KnowledgeBase
     from gxprob.knowledge.records import ObjectRecord
-    from gxprob.planning.graspset import GraspSet
     from gxprob.sim.jobs import ObjectSpec
     from gxprob.sim.result import TrialResult
 

@@ -15,11 +15,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
+from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 
 if TYPE_CHECKING:
     from gxprob.demo import DemoReport
-    from gxprob.planning.grasp import Grasp
+    from gxprob.grasp import Grasp
     from gxprob.sim.scene import Scene
 
 __all__ = [

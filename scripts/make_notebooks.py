@@ -254,8 +254,8 @@ NB04 = [
         "matplotlib.use('Agg')\n"
         "import gxprob as gx\n"
         "from gxprob.geometry.synthetic import Primitive, primitive_view\n"
-        "from gxprob.planning.decomposition.plot import plot_decomposition, plot_stages\n"
-        "from gxprob.planning.decomposition.training import camera_azimuths\n"
+        "from gxprob.decomposition.plot import plot_decomposition, plot_stages\n"
+        "from gxprob.decomposition.training import camera_azimuths\n"
         "SMALL = bool(os.environ.get('GXPROB_SMALL'))\n"
         "kb = gx.KnowledgeBase.open(':memory:')\n"
         "box = Primitive('box', (0.05, 0.07, 0.12))\n"
@@ -277,7 +277,7 @@ NB04 = [
         "md",
         "## Table 2: planning, grasp-ellipse and overall success on novel objects\n\n"
         "The evaluation of `tests/decomposition/test_table2.py` "
-        "(`gxprob.planning.decomposition.evaluation.table2`): six primitives of sizes not in "
+        "(`gxprob.decomposition.evaluation.table2`): six primitives of sizes not in "
         "training and the eleven test YCB objects (from `../shared/datasets/ycb`, or `GXPROB_YCB`), "
         "upright at seeded yaws, seen by the training rig, decomposed, and the best region's grasp "
         "tried (lift and hold, 3 mm / 5 degrees execution noise). The paper's figures are from a "
@@ -286,8 +286,8 @@ NB04 = [
     ),
     (
         "code",
-        "from gxprob.planning.decomposition.evaluation import PAPER_TABLE2, RATES, holdout_objects, table2\n"
-        "from gxprob.planning.decomposition.training import DecompositionModel\n"
+        "from gxprob.decomposition.evaluation import PAPER_TABLE2, RATES, holdout_objects, table2\n"
+        "from gxprob.decomposition.training import DecompositionModel\n"
         "model = DecompositionModel.default()\n"
         "ycb = Path(os.environ.get('GXPROB_YCB') or Path(gx.__file__).resolve().parents[2] / 'shared' / 'datasets' / 'ycb')\n"
         "objects = holdout_objects(ycb if ycb.is_dir() else None)\n"

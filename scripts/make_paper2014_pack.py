@@ -30,11 +30,11 @@ import numpy as np
 import yaml
 
 from gxprob.attributes.shape import measure
-from gxprob.constants import DEFAULT_GRIPPER
 from gxprob.geometry.camera import DepthNoise
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.geometry.synthetic import Primitive, primitive_view
+from gxprob.hand import DEFAULT_GRIPPER
 from gxprob.knowledge.base import VIEW_VOXEL
 
 log = logging.getLogger("make_paper2014_pack")

@@ -19,7 +19,7 @@ import logging
 import time
 from pathlib import Path
 
-from gxprob.planning.decomposition.training import CAMERA_PAIRS, train, training_objects
+from gxprob.decomposition.training import CAMERA_PAIRS, train, training_objects
 
 logger = logging.getLogger("train_decomposition")
 

@@ -17,9 +17,9 @@ from numpy.typing import NDArray
 from gxprob.errors import ValidationError
 
 if TYPE_CHECKING:
-    from gxprob.constants import GripperSpec
     from gxprob.geometry.frame import ObjectFrame
     from gxprob.geometry.pointcloud import PointCloud
+    from gxprob.hand import GripperSpec
 
 __all__ = ["Attribute", "euclidean", "get", "names", "register", "registered"]
 

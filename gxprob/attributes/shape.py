@@ -27,10 +27,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gxprob.attributes.registry import Attribute, register, registered
-from gxprob.constants import DEFAULT_GRIPPER, GripperSpec, tol
+from gxprob.constants import tol
 from gxprob.errors import CloudError, ValidationError
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.geometry.pointcloud import PointCloud
+from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 
 __all__ = ["ELONGATION", "ROUNDNESS", "SIZE", "elongation", "measure", "roundness", "size"]
 

@@ -17,7 +17,6 @@ import numpy as np
 import sqlalchemy as sa
 
 from gxprob.attributes.registry import Attribute
-from gxprob.constants import GripperSpec
 from gxprob.errors import (
     GxprobError,
     KnowledgeBaseError,
@@ -25,6 +24,7 @@ from gxprob.errors import (
     UnknownTaskError,
     ValidationError,
 )
+from gxprob.hand import GripperSpec
 from gxprob.knowledge import loading
 from gxprob.knowledge.records import ObjectRecord, validate_name
 from gxprob.knowledge.state import KnowledgeState, TaskState

@@ -27,8 +27,8 @@ from typing import Any
 import sqlalchemy as sa
 
 from gxprob import attributes as attribute_registry
-from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
 from gxprob.errors import KnowledgeBaseError
+from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 from gxprob.knowledge import loading, schema
 from gxprob.knowledge.observing import (
     VIEW_VOXEL,  # noqa: F401 (scripts import it from here)

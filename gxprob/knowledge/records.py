@@ -12,11 +12,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gxprob.constants import GripperSpec
 from gxprob.errors import ValidationError
 from gxprob.geometry import se3
 from gxprob.geometry.frame import ObjectFrame
-from gxprob.planning.grasp import Grasp
+from gxprob.grasp import Grasp
+from gxprob.hand import GripperSpec
 
 __all__ = ["Demonstration", "Event", "ObjectRecord", "validate_name", "validate_simulated"]
 

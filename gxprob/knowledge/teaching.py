@@ -190,7 +190,7 @@ class TeachingMixin(KnowledgeBaseAccess):
     ) -> Any:
         """Grasps on ``obj`` for ``task`` by importance sampling of f1 * f2 (paper 000, eq. 8-11).
 
-        Returns a :class:`~gxprob.planning.graspset.GraspSet` (best first); without a task the
+        Returns a :class:`~gxprob.grasp.GraspSet` (best first); without a task the
         grasps are ranked by the gripper constraint f2 alone. See :func:`gxprob.planning.api.plan`
         for the options (``dictionary``, ``config``, ``plane_z``).
         """

@@ -26,7 +26,7 @@ class TrialsMixin(KnowledgeBaseAccess):
         """Store a grasp-trial result (anything with ``to_dict()``, ``success`` and ``task``).
 
         A trial whose ``info["decomposition"]`` names the ellipse cluster, direction and step it
-        tested (:mod:`gxprob.planning.decomposition.trials`) also updates the Beta-Bernoulli
+        tested (:mod:`gxprob.decomposition.trials`) also updates the Beta-Bernoulli
         posterior ``p(g | m_i, c)`` of that cell, which :meth:`decompose` then uses.
 
         Returns
@@ -49,7 +49,7 @@ class TrialsMixin(KnowledgeBaseAccess):
         task = getattr(result, "task", None)
         tag = (data.get("info") or {}).get("decomposition")
         if tag is not None:
-            from gxprob.planning.decomposition.trials import check_tag
+            from gxprob.decomposition.trials import check_tag
 
             tag = check_tag(tag)
         with self._writing() as (conn, state):
@@ -119,10 +119,10 @@ class TrialsMixin(KnowledgeBaseAccess):
 
         A single view rarely shows an antipodal contact pair, so every stored view of the object is
         merged first (views from opposite sides, as the paper's two cameras give). Returns a
-        :class:`~gxprob.planning.decomposition.decompose.Decomposition`; see
-        :func:`~gxprob.planning.decomposition.decompose.decompose` for the options.
+        :class:`~gxprob.decomposition.decompose.Decomposition`; see
+        :func:`~gxprob.decomposition.decompose.decompose` for the options.
         """
-        from gxprob.planning.decomposition.decompose import decompose_views
+        from gxprob.decomposition.decompose import decompose_views
 
         model = self.ellipse_robustness_model(options.pop("model", None))
         record = self.object(obj)
@@ -132,7 +132,7 @@ class TrialsMixin(KnowledgeBaseAccess):
     def ellipse_robustness_model(self, model: Any = None) -> Any:
         """A decomposition model (the shipped one by default) whose ``p(g | m_i, c)`` posterior is
         also conditioned on the trials recorded here against its clusters (paper 001)."""
-        from gxprob.planning.decomposition.training import DecompositionModel
+        from gxprob.decomposition.training import DecompositionModel
 
         self._check_open()
         model = DecompositionModel.default() if model is None else model

@@ -44,12 +44,12 @@ import torch
 import yaml
 from numpy.typing import ArrayLike, NDArray
 
-from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
 from gxprob.distributions.surface_density import SurfaceDensity
 from gxprob.errors import CloudError, FileFormatError, ValidationError
 from gxprob.geometry import se3
 from gxprob.geometry.pointcloud import PointCloud
-from gxprob.planning.grasp import Grasp, as_grasp
+from gxprob.grasp import Grasp, as_grasp
+from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 
 __all__ = [
     "MIN_PART_POINTS",

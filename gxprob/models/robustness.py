@@ -1,7 +1,7 @@
 """Ellipse robustness clusters: per cluster and direction a Beta-Bernoulli posterior (paper 001).
 
 Paper 001 (sec. 3-4) describes each ellipse cluster ``c`` by its grasp probability along each of the
-six movement directions ``m_i`` (:data:`~gxprob.planning.decomposition.robustness.DIRECTIONS`),
+six movement directions ``m_i`` (:data:`~gxprob.decomposition.robustness.DIRECTIONS`),
 ``p(g | m_i, c)``, and marginalises them into ``p(g | c)`` (eq. 12-16). gxprob learns them from
 trials: a robustness sweep moves a grasp of an ellipse of cluster ``c`` along ``m_i`` and each
 trial's outcome is one Bernoulli draw. Generative model, per cluster ``c`` and direction ``i``::
@@ -37,7 +37,7 @@ __all__ = ["DIRECTIONS", "EllipseRobustness"]
 IntArray = NDArray[np.int64]
 
 DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
-"""The movement directions ``m_i`` (the order of :mod:`gxprob.planning.decomposition.robustness`)."""
+"""The movement directions ``m_i`` (the order of :mod:`gxprob.decomposition.robustness`)."""
 
 
 class EllipseRobustness(StreamingPosterior):
@@ -207,7 +207,7 @@ class EllipseRobustness(StreamingPosterior):
 
     def grasp_probability(self, direction_weights: ArrayLike | None = None) -> FloatArray:
         """(C,) ``p(g | c) = sum_i p(g | m_i, c) p(m_i | c)``, eq. (12)-(16) on the posterior means."""
-        from gxprob.planning.decomposition.regions import cluster_grasp_probability
+        from gxprob.decomposition.regions import cluster_grasp_probability
 
         return cluster_grasp_probability(self.mean, direction_weights)
 

@@ -18,8 +18,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
 from gxprob.errors import ShapeError
+from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 
 __all__ = ["antipodal_poses"]
 

@@ -6,8 +6,8 @@ import logging
 from typing import Any
 
 from gxprob.errors import ValidationError
+from gxprob.grasp import GraspSet
 from gxprob.models.prototypes import PrototypeDictionary
-from gxprob.planning.graspset import GraspSet
 from gxprob.planning.planner import Planner, PlannerConfig
 
 __all__ = ["builtin_dictionary", "plan"]

@@ -11,7 +11,7 @@ import time
 import numpy as np
 
 from gxprob.errors import ValidationError
-from gxprob.planning.graspset import GraspSet
+from gxprob.grasp import GraspSet
 from gxprob.planning.planner import Planner
 from gxprob.planning.se3_kernel import nms
 

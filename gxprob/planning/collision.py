@@ -26,8 +26,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
 from gxprob.errors import ShapeError, ValidationError
+from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 
 if TYPE_CHECKING:
     import torch

@@ -20,10 +20,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from gxprob.constants import GripperSpec
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.geometry.se3 import rotation_about_axis
+from gxprob.hand import GripperSpec
 from gxprob.planning.collision import (
     closing_contacts,
     closing_normal,

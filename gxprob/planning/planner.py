@@ -55,17 +55,17 @@ from dataclasses import asdict
 import numpy as np
 from numpy.typing import NDArray
 
-from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
 from gxprob.errors import CloudError, ValidationError
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.geometry.pointcloud import PointCloud
+from gxprob.grasp import GraspSet
+from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 from gxprob.inference.importance import LogWeights
 from gxprob.models.prototypes import PrototypeDictionary
 from gxprob.models.task_constraint import TaskConstraint
 from gxprob.planning.antipodal import antipodal_poses
 from gxprob.planning.collision import collision_free
 from gxprob.planning.config import PlannerConfig
-from gxprob.planning.graspset import GraspSet
 from gxprob.planning.object_model import ObjectModel
 from gxprob.planning.scores import CrossCorrelation, log_f1, object_density
 from gxprob.planning.se3_kernel import (

@@ -26,9 +26,9 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
 from gxprob.errors import ValidationError
 from gxprob.geometry import se3
+from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 from gxprob.sim.client import Client
 
 __all__ = ["FINGER_FRICTION", "Gripper", "default_urdf_path", "gripper_urdf", "urdf_path_for"]
@@ -120,7 +120,7 @@ def gripper_urdf(spec: GripperSpec = DEFAULT_GRIPPER) -> str:
 
 
 def default_urdf_path() -> Path:
-    """Path of the shipped URDF of :data:`~gxprob.constants.DEFAULT_GRIPPER`."""
+    """Path of the shipped URDF of :data:`~gxprob.hand.DEFAULT_GRIPPER`."""
     return Path(str(resources.files("gxprob.sim") / "assets" / _ASSET))
 
 

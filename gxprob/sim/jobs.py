@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
 from gxprob.errors import GxprobError, ValidationError
-from gxprob.planning.grasp import Grasp, as_grasp
+from gxprob.grasp import Grasp, as_grasp
+from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 from gxprob.sim.config import GraspNoise, TrialConfig
 from gxprob.sim.result import TASKS, TrialResult
 from gxprob.sim.scene import DEFAULT_FRICTION, Scene

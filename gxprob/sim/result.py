@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gxprob.errors import ValidationError
-from gxprob.planning.grasp import Grasp
+from gxprob.grasp import Grasp
 
 __all__ = ["STAGES", "TASKS", "TrialResult"]
 

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gxprob.errors import ShapeError, ValidationError
-from gxprob.planning.grasp import Grasp, as_grasp
+from gxprob.grasp import Grasp, as_grasp
 from gxprob.sim.config import GraspNoise
 from gxprob.sim.result import TrialResult
 

@@ -24,16 +24,16 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
 from gxprob.errors import DependencyError, FileFormatError, PoseError, ValidationError
 from gxprob.geometry import se3
+from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 from gxprob.sim import mesh as _mesh
 from gxprob.sim.client import Client
 from gxprob.sim.config import TrialConfig
 from gxprob.sim.gripper import Gripper, urdf_path_for
 
 if TYPE_CHECKING:
-    from gxprob.planning.grasp import Grasp
+    from gxprob.grasp import Grasp
     from gxprob.sim.camera import Camera
     from gxprob.sim.config import GraspNoise
     from gxprob.sim.result import TrialResult

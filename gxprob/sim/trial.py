@@ -41,7 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from gxprob.errors import SimulationError, ValidationError
 from gxprob.geometry import se3
-from gxprob.planning.grasp import Grasp, as_grasp
+from gxprob.grasp import Grasp, as_grasp
 from gxprob.sim.approach import APPROACH_REST, approach_motion, swept_clear
 from gxprob.sim.config import GraspNoise
 from gxprob.sim.gripper import HOLD_FORCE

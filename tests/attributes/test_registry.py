@@ -10,10 +10,10 @@ import pytest
 import gxprob.attributes.shape  # noqa: F401  (the built-ins, registered before any test runs)
 from gxprob.attributes import Attribute, euclidean, get, names, register, registered
 from gxprob.attributes import registry as registry_module
-from gxprob.constants import DEFAULT_GRIPPER
 from gxprob.errors import ValidationError
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.geometry.synthetic import Primitive, primitive_view
+from gxprob.hand import DEFAULT_GRIPPER
 
 BUILTINS = ["elongation", "roundness", "size"]
 

@@ -13,7 +13,6 @@ from scipy.spatial.transform import Rotation
 
 from gxprob.attributes import get
 from gxprob.attributes.shape import measure, roundness
-from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
 from gxprob.errors import CloudError, ValidationError
 from gxprob.geometry import se3
 from gxprob.geometry.camera import DepthNoise, Intrinsics
@@ -21,6 +20,7 @@ from gxprob.geometry.frame import ObjectFrame
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.geometry.raycast import capture, plane_mesh
 from gxprob.geometry.synthetic import Primitive, orbit_pose, primitive_view
+from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 
 UP = np.array([0.0, 0.0, 1.0])
 # the paper's salt cylinder and salt cuboid (Fig. 2), and a square cuboid of the cylinder's size

@@ -18,10 +18,10 @@ from typing import Any
 
 import numpy as np
 
+from gxprob.decomposition import candidate_ellipses, contact_pairs, fit_ellipses
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.geometry.supervoxels import supervoxels
 from gxprob.geometry.synthetic import Primitive, primitive_view
-from gxprob.planning.decomposition import candidate_ellipses, contact_pairs, fit_ellipses
 
 TARGET = "decompose <= 300 ms at 20k points, trained model, 2 cores (whole pipeline)"
 

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from gxprob.planning.decomposition import candidate_ellipses
-from gxprob.planning.decomposition.decompose import decompose
-from gxprob.planning.decomposition.training import DecompositionModel
+from gxprob.decomposition import candidate_ellipses
+from gxprob.decomposition.decompose import decompose
+from gxprob.decomposition.training import DecompositionModel
 from tests.benchmarks.bench_decomposition import _time, two_kinect_view
 
 TARGET = "decompose <= 300 ms at 20k points, trained model, 2 cores"

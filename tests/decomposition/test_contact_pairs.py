@@ -8,11 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from gxprob.errors import ValidationError
-from gxprob.geometry.pointcloud import PointCloud
-from gxprob.geometry.supervoxels import supervoxels
-from gxprob.geometry.synthetic import Primitive
-from gxprob.planning.decomposition.contact_pairs import (
+from gxprob.decomposition.contact_pairs import (
     DEFAULT_T_COLLI,
     DEFAULT_T_THETA,
     collinearity,
@@ -21,6 +17,10 @@ from gxprob.planning.decomposition.contact_pairs import (
     normal_angle,
     pair_score,
 )
+from gxprob.errors import ValidationError
+from gxprob.geometry.pointcloud import PointCloud
+from gxprob.geometry.supervoxels import supervoxels
+from gxprob.geometry.synthetic import Primitive
 
 from .conftest import two_kinect_view
 

@@ -7,11 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from gxprob.errors import ValidationError
-from gxprob.geometry.pointcloud import PointCloud
-from gxprob.geometry.synthetic import Primitive, primitive_view
-from gxprob.planning import decomposition as dec
-from gxprob.planning.decomposition.decompose import (
+from gxprob.decomposition.decompose import (
     collision_free,
     decompose,
     decompose_views,
@@ -21,7 +17,11 @@ from gxprob.planning.decomposition.decompose import (
     robustness_features,
     shifted_areas,
 )
-from gxprob.planning.decomposition.training import DecompositionModel
+from gxprob.decomposition.training import DecompositionModel
+from gxprob.errors import ValidationError
+from gxprob.geometry.pointcloud import PointCloud
+from gxprob.geometry.synthetic import Primitive, primitive_view
+from gxprob import decomposition as dec
 
 from .conftest import CYLINDER
 
@@ -190,7 +190,7 @@ def test_bad_input_is_a_typed_error(cylinder_pair_view, model):
 
 
 def test_plots_like_fig_2_and_fig_8(cylinder_pair_view, model, tmp_path):
-    from gxprob.planning.decomposition.plot import plot_decomposition, plot_stages, save
+    from gxprob.decomposition.plot import plot_decomposition, plot_stages, save
 
     d = decompose(cylinder_pair_view, model)
     fig = plot_decomposition(d)

@@ -8,22 +8,22 @@ import math
 import numpy as np
 import pytest
 
-from gxprob.errors import ShapeError, ValidationError
-from gxprob.geometry.pointcloud import PointCloud
-from gxprob.geometry.supervoxels import supervoxels
-from gxprob.planning.decomposition.contact_pairs import ContactPairs, contact_pairs
-from gxprob.planning.decomposition.elevation import ElevationPrior, plane_elevation
-from gxprob.planning.decomposition.ellipses import (
+from gxprob.decomposition.contact_pairs import ContactPairs, contact_pairs
+from gxprob.decomposition.elevation import ElevationPrior, plane_elevation
+from gxprob.decomposition.ellipses import (
     ellipse_membership,
     fit_ellipses,
     fit_score,
     minimal_ellipse,
 )
-from gxprob.planning.decomposition.features import (
+from gxprob.decomposition.features import (
     FEATURE_NAMES,
     ROBUSTNESS_COLUMNS,
     ellipse_features,
 )
+from gxprob.errors import ShapeError, ValidationError
+from gxprob.geometry.pointcloud import PointCloud
+from gxprob.geometry.supervoxels import supervoxels
 
 
 def _pairs(c1, c2) -> ContactPairs:

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from gxprob.geometry.pointcloud import PointCloud
-from gxprob.planning import decomposition as dec
+from gxprob import decomposition as dec
 
 
 def test_candidates_of_a_two_kinect_cylinder_view(cylinder_pair_view):

@@ -5,19 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gxprob.constants import DEFAULT_GRIPPER
-from gxprob.errors import DegenerateGeometryError
-from gxprob.geometry import se3
-from gxprob.geometry.supervoxels import supervoxels
-from gxprob.planning.decomposition.contact_pairs import contact_pairs
-from gxprob.planning.decomposition.ellipses import fit_ellipses
-from gxprob.planning.decomposition.pose import (
+from gxprob.decomposition.contact_pairs import contact_pairs
+from gxprob.decomposition.ellipses import fit_ellipses
+from gxprob.decomposition.pose import (
     GRAVITY,
     grasp_from_ellipse,
     grasp_poses,
     paper_axes,
 )
-from gxprob.planning.grasp import Grasp
+from gxprob.errors import DegenerateGeometryError
+from gxprob.geometry import se3
+from gxprob.geometry.supervoxels import supervoxels
+from gxprob.grasp import Grasp
+from gxprob.hand import DEFAULT_GRIPPER
 
 
 def test_eq17_to_eq21_by_hand_with_the_sign_flip():
@@ -91,7 +91,7 @@ def test_grasp_from_a_real_view(cylinder_pair_view):
 
 def test_the_elevation_of_a_grasp_is_that_of_its_ellipse_plane(box_pair_view):
     """Training measures p(phi | g) on trial grasps: their y axis is the ellipse plane's normal."""
-    from gxprob.planning.decomposition.elevation import plane_elevation
+    from gxprob.decomposition.elevation import plane_elevation
 
     sv = supervoxels(box_pair_view)
     el = fit_ellipses(sv.voxel_points, contact_pairs(sv))

@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
+from gxprob.decomposition.regions import cluster_grasp_probability
+from gxprob.decomposition.training import DecompositionModel
+from gxprob.decomposition.trials import TAG, tag_sweep, tag_trial, trial_tag
 from gxprob.errors import ValidationError
 from gxprob.geometry.synthetic import Primitive, primitive_view
 from gxprob.knowledge.base import KnowledgeBase
 from gxprob.models.robustness import DIRECTIONS, EllipseRobustness
-from gxprob.planning.decomposition.regions import cluster_grasp_probability
-from gxprob.planning.decomposition.training import DecompositionModel
-from gxprob.planning.decomposition.trials import TAG, tag_sweep, tag_trial, trial_tag
 from gxprob.sim.result import TrialResult, nested
 
 N_TRIALS = 240

@@ -7,9 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from gxprob.errors import ShapeError, ValidationError
-from gxprob.planning.decomposition.ellipses import Ellipses
-from gxprob.planning.decomposition.regions import (
+from gxprob.decomposition.ellipses import Ellipses
+from gxprob.decomposition.regions import (
     assign_clusters,
     class_posterior,
     cluster_grasp_probability,
@@ -18,6 +17,7 @@ from gxprob.planning.decomposition.regions import (
     overlap_matrix,
     remove_overlaps,
 )
+from gxprob.errors import ShapeError, ValidationError
 
 
 def _ellipses(centres, a, b, axes=None) -> Ellipses:

@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gxprob.errors import ShapeError, ValidationError
-from gxprob.planning.decomposition.robustness import (
+from gxprob.decomposition.robustness import (
     DIRECTIONS,
     area_difference,
     direction_probability,
     learn_threshold,
     step_success,
 )
+from gxprob.errors import ShapeError, ValidationError
 
 
 def test_directions_match_the_simulation_sweep():

@@ -9,10 +9,8 @@ import numpy as np
 import pytest
 from sklearn.svm import SVC
 
-from gxprob.errors import FileFormatError, ValidationError
-from gxprob.models.robustness import EllipseRobustness
-from gxprob.planning.decomposition.elevation import ElevationPrior
-from gxprob.planning.decomposition.training import (
+from gxprob.decomposition.elevation import ElevationPrior
+from gxprob.decomposition.training import (
     CAMERA_PAIRS,
     TEST_YCB,
     TRAIN_YCB,
@@ -25,6 +23,8 @@ from gxprob.planning.decomposition.training import (
     training_objects,
     youden_threshold,
 )
+from gxprob.errors import FileFormatError, ValidationError
+from gxprob.models.robustness import EllipseRobustness
 from gxprob.sim.jobs import ObjectSpec
 
 

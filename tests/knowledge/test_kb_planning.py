@@ -9,7 +9,7 @@ import pytest
 
 import gxprob as gx
 from gxprob.geometry.synthetic import Primitive, primitive_view
-from gxprob.planning.graspset import GraspSet
+from gxprob.grasp import GraspSet
 
 
 @pytest.fixture(scope="module")

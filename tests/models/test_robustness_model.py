@@ -9,9 +9,9 @@ import pytest
 import torch
 from scipy import stats
 
+from gxprob.decomposition.robustness import DIRECTIONS as PLANNER_DIRECTIONS
 from gxprob.errors import ShapeError, ValidationError
 from gxprob.models.robustness import DIRECTIONS, EllipseRobustness
-from gxprob.planning.decomposition.robustness import DIRECTIONS as PLANNER_DIRECTIONS
 
 
 def _trials(n: int, seed: int, n_clusters: int = 3):

@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from gxprob.constants import DEFAULT_GRIPPER
 from gxprob.errors import ShapeError
+from gxprob.hand import DEFAULT_GRIPPER
 from gxprob.planning.antipodal import antipodal_poses
 from gxprob.planning.collision import (
     closing_contacts,

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gxprob.constants import DEFAULT_GRIPPER
+from gxprob.hand import DEFAULT_GRIPPER
 from gxprob.planning import collision
 from gxprob.planning.antipodal import antipodal_poses
 from gxprob.planning.collision import (

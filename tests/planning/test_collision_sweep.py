@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gxprob.constants import DEFAULT_GRIPPER
 from gxprob.errors import ShapeError
+from gxprob.hand import DEFAULT_GRIPPER
 from gxprob.planning.collision import closing_normal, closing_span, collision_free, hand_boxes
 from gxprob.planning.se3_kernel import exp_so3
 

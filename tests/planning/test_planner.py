@@ -7,16 +7,15 @@ import numpy as np
 import pytest
 
 import gxprob as gx
-from gxprob.constants import GripperSpec
 from gxprob.errors import CloudError, UnknownTaskError, ValidationError
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.geometry.pointcloud import PointCloud
+from gxprob.grasp import Grasp, GraspSet
+from gxprob.hand import GripperSpec
 from gxprob.models.prototypes import PrototypeDictionary
 from gxprob.planning.api import plan
 from gxprob.planning.baseline import plan_monte_carlo
 from gxprob.planning.collision import closing_contacts, collision_free
-from gxprob.planning.grasp import Grasp
-from gxprob.planning.graspset import GraspSet
 from gxprob.planning.planner import Planner, PlannerConfig
 from tests.planning.conftest import cylinder_view, side_grasp
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gxprob.errors import ValidationError
-from gxprob.planning.grasp import Grasp
+from gxprob.grasp import Grasp
 from gxprob.sim.approach import APPROACH_REST, approach_motion, swept_clear
 from gxprob.sim.config import GraspNoise, TrialConfig
 from gxprob.sim.scene import TIME_STEP, Scene

@@ -7,8 +7,8 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
 from gxprob.geometry import se3
+from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 from gxprob.sim.gripper import default_urdf_path, gripper_urdf
 from gxprob.sim.scene import Scene
 

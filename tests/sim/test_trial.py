@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from gxprob.constants import DEFAULT_GRIPPER
 from gxprob.errors import PoseError, SimulationError, ValidationError
-from gxprob.planning.grasp import Grasp
+from gxprob.grasp import Grasp
+from gxprob.hand import DEFAULT_GRIPPER
 from gxprob.sim.config import GraspNoise, TrialConfig
 from gxprob.sim.result import TrialResult
 from gxprob.sim.scene import Scene

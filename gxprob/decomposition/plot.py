@@ -17,11 +17,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
+from gxprob.decomposition.decompose import Decomposition
+from gxprob.decomposition.ellipses import Ellipses
 from gxprob.errors import ValidationError
-from gxprob.planning.decomposition.decompose import Decomposition
-from gxprob.planning.decomposition.ellipses import Ellipses
-from gxprob.planning.grasp import Grasp
+from gxprob.grasp import Grasp
+from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 
 __all__ = ["plot_decomposition", "plot_stages", "save"]
 

@@ -17,9 +17,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from gxprob.decomposition.ellipses import Ellipses
+from gxprob.decomposition.robustness import DIRECTIONS
 from gxprob.errors import ShapeError, ValidationError
-from gxprob.planning.decomposition.ellipses import Ellipses
-from gxprob.planning.decomposition.robustness import DIRECTIONS
 
 __all__ = ["FEATURE_NAMES", "GEOMETRY_COLUMNS", "ROBUSTNESS_COLUMNS", "ellipse_features"]
 

@@ -39,11 +39,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
-from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
-from gxprob.errors import ValidationError
-from gxprob.geometry.pointcloud import PointCloud
-from gxprob.planning.decomposition.elevation import UP
-from gxprob.planning.decomposition.ellipses import (
+from gxprob.decomposition.elevation import UP
+from gxprob.decomposition.ellipses import (
     Candidates,
     Ellipses,
     best_per_pair,
@@ -51,24 +48,27 @@ from gxprob.planning.decomposition.ellipses import (
     ellipse_membership,
     minimal_ellipse,
 )
-from gxprob.planning.decomposition.features import ellipse_features
-from gxprob.planning.decomposition.pose import GRAVITY, grasp_from_ellipse, grasp_poses, grasp_width
-from gxprob.planning.decomposition.regions import (
+from gxprob.decomposition.features import ellipse_features
+from gxprob.decomposition.pose import GRAVITY, grasp_from_ellipse, grasp_poses, grasp_width
+from gxprob.decomposition.regions import (
     assign_clusters,
     merge_regions,
     middle_ellipses,
     overlap_matrix,
     remove_overlaps,
 )
-from gxprob.planning.decomposition.robustness import (
+from gxprob.decomposition.robustness import (
     area_difference,
     direction_probability,
     step_success,
 )
-from gxprob.planning.grasp import Grasp
+from gxprob.errors import ValidationError
+from gxprob.geometry.pointcloud import PointCloud
+from gxprob.grasp import Grasp
+from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 
 if TYPE_CHECKING:
-    from gxprob.planning.decomposition.training import DecompositionModel
+    from gxprob.decomposition.training import DecompositionModel
 
 __all__ = [
     "Decomposition",
@@ -519,7 +519,7 @@ def decompose(
     -------
     Decomposition
     """
-    from gxprob.planning.decomposition.training import DecompositionModel
+    from gxprob.decomposition.training import DecompositionModel
 
     if model is None:
         model = DecompositionModel.default()

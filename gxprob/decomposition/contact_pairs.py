@@ -33,9 +33,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
-from gxprob.constants import DEFAULT_GRIPPER
 from gxprob.errors import ShapeError, ValidationError
 from gxprob.geometry.supervoxels import Supervoxels
+from gxprob.hand import DEFAULT_GRIPPER
 
 __all__ = [
     "ALPHA",

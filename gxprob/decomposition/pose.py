@@ -21,10 +21,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
+from gxprob.decomposition.ellipses import Ellipses
 from gxprob.errors import DegenerateGeometryError, ShapeError, ValidationError
-from gxprob.planning.decomposition.ellipses import Ellipses
-from gxprob.planning.grasp import Grasp
+from gxprob.grasp import Grasp
+from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 
 __all__ = [
     "GRAVITY",

@@ -7,7 +7,7 @@ ellipse fitted at the moved grasp differs from the original by less than the sen
 threshold ``t`` is, as the paper defines it, the largest area difference seen in a successful
 trial (:func:`learn_threshold`).
 
-Directions are labelled in the grasp frame of :mod:`gxprob.planning.decomposition.pose`: ``x`` the
+Directions are labelled in the grasp frame of :mod:`gxprob.decomposition.pose`: ``x`` the
 closing axis (the ellipse's ``u``), ``y`` the plane normal (the ellipse's ``w``), ``z`` the approach
 (minus the ellipse's ``v``); the same order as the simulation's robustness sweep
 (:data:`gxprob.sim.robustness.DIRECTIONS`), so its ``p_step`` arrays plug in unchanged.

@@ -10,7 +10,7 @@ robustness. :func:`fit` learns from the outcomes:
 
 - ``t`` (eq. 5): the area difference whose pass / fail best separates the successful sweep trials
   from the failed ones (Youden's J, ``TPR - FPR``). The paper takes the largest difference of a
-  successful moved grasp (:func:`~gxprob.planning.decomposition.robustness.learn_threshold`, kept
+  successful moved grasp (:func:`~gxprob.decomposition.robustness.learn_threshold`, kept
   in ``info["t_paper_max"]``); in simulation one successful large move makes that maximum exceed
   most failing differences, and then every step passes eq. (5) and robustness carries no
   information;
@@ -49,25 +49,25 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gxprob.constants import DEFAULT_GRIPPER, GripperSpec
-from gxprob.errors import FileFormatError, GxprobError, ValidationError
-from gxprob.geometry.pointcloud import PointCloud
-from gxprob.geometry.supervoxels import supervoxels
-from gxprob.models.robustness import EllipseRobustness
-from gxprob.planning.decomposition.contact_pairs import contact_pairs
-from gxprob.planning.decomposition.decompose import (
+from gxprob.decomposition.contact_pairs import contact_pairs
+from gxprob.decomposition.decompose import (
     collision_free,
     ellipse_grasp_poses,
     retreat_grasps,
     shifted_areas,
 )
-from gxprob.planning.decomposition.elevation import ElevationPrior
-from gxprob.planning.decomposition.ellipses import Ellipses, best_per_pair, fit_ellipses
-from gxprob.planning.decomposition.features import FEATURE_NAMES
-from gxprob.planning.decomposition.pose import GRAVITY, grasp_width
-from gxprob.planning.decomposition.regions import assign_clusters
-from gxprob.planning.decomposition.robustness import area_difference, learn_threshold
-from gxprob.planning.grasp import Grasp
+from gxprob.decomposition.elevation import ElevationPrior
+from gxprob.decomposition.ellipses import Ellipses, best_per_pair, fit_ellipses
+from gxprob.decomposition.features import FEATURE_NAMES
+from gxprob.decomposition.pose import GRAVITY, grasp_width
+from gxprob.decomposition.regions import assign_clusters
+from gxprob.decomposition.robustness import area_difference, learn_threshold
+from gxprob.errors import FileFormatError, GxprobError, ValidationError
+from gxprob.geometry.pointcloud import PointCloud
+from gxprob.geometry.supervoxels import supervoxels
+from gxprob.grasp import Grasp
+from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
+from gxprob.models.robustness import EllipseRobustness
 from gxprob.sim.ycb import ycb_object
 
 __all__ = [
@@ -112,7 +112,7 @@ pair the faces seen edge-on by both cameras give no contact pair (docs/architect
 # -- the model ------------------------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
 class DecompositionModel:
-    """Everything :func:`~gxprob.planning.decomposition.decompose.decompose` learns in training.
+    """Everything :func:`~gxprob.decomposition.decompose.decompose` learns in training.
 
     Attributes
     ----------

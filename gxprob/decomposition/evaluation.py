@@ -26,15 +26,15 @@ from typing import Any
 
 import numpy as np
 
-from gxprob.errors import ValidationError
-from gxprob.planning.decomposition.decompose import decompose
-from gxprob.planning.decomposition.training import (
+from gxprob.decomposition.decompose import decompose
+from gxprob.decomposition.training import (
     TEST_YCB,
     TRAIN_YCB,
     DecompositionModel,
     capture_views,
     holdout_primitives,
 )
+from gxprob.errors import ValidationError
 
 __all__ = [
     "PAPER_TABLE2",

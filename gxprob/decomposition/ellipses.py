@@ -45,12 +45,12 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import sparse
 from scipy.spatial import cKDTree
 
-from gxprob.constants import DEFAULT_GRIPPER
+from gxprob.decomposition.contact_pairs import ALPHA, ContactPairs, contact_pairs
+from gxprob.decomposition.elevation import UP, PriorLike, plane_elevation, prior_values
 from gxprob.errors import DegenerateGeometryError, ShapeError, ValidationError
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.geometry.supervoxels import Supervoxels, supervoxels
-from gxprob.planning.decomposition.contact_pairs import ALPHA, ContactPairs, contact_pairs
-from gxprob.planning.decomposition.elevation import UP, PriorLike, plane_elevation, prior_values
+from gxprob.hand import DEFAULT_GRIPPER
 
 __all__ = [
     "Candidates",

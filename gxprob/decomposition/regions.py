@@ -35,11 +35,11 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 from scipy.special import log_softmax
 
-from gxprob.constants import DEFAULT_GRIPPER
+from gxprob.decomposition.ellipses import Ellipses
+from gxprob.decomposition.features import ROBUSTNESS_COLUMNS
+from gxprob.decomposition.robustness import DIRECTIONS
 from gxprob.errors import ShapeError, ValidationError
-from gxprob.planning.decomposition.ellipses import Ellipses
-from gxprob.planning.decomposition.features import ROBUSTNESS_COLUMNS
-from gxprob.planning.decomposition.robustness import DIRECTIONS
+from gxprob.hand import DEFAULT_GRIPPER
 
 __all__ = [
     "assign_clusters",

@@ -5,7 +5,7 @@ The elevation ``phi`` of a plane is its angle to the horizontal plane, ``arccos 
 object), pi/2 for a vertical one. A grasp's plane contains its closing axis and its approach, so its
 normal is the grasp frame's y axis: ``plane_elevation(grasp.pose[:3, 1])`` is the elevation of a
 trial grasp, and :meth:`ElevationPrior.from_elevations` turns the elevations of successful trials
-into the prior that :func:`~gxprob.planning.decomposition.ellipses.fit_ellipses` uses.
+into the prior that :func:`~gxprob.decomposition.ellipses.fit_ellipses` uses.
 """
 
 from __future__ import annotations

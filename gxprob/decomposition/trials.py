@@ -14,7 +14,7 @@ A trial says so in ``TrialResult.info["decomposition"]`` (a JSON dict, :func:`tr
 ``step`` counts from 1 (``j`` steps of the model's ``step`` along ``direction`` of the grasp frame).
 A trial of the unmoved grasp (``direction`` None, ``step`` 0) is stored with its tag but updates no
 cell: it is evidence for the grasp, not for a movement. The grasps of
-:func:`~gxprob.planning.decomposition.decompose.decompose` carry ``model``, ``n_clusters`` and
+:func:`~gxprob.decomposition.decompose.decompose` carry ``model``, ``n_clusters`` and
 ``cluster`` in their ``info``, so :func:`tag_trial` and :func:`tag_sweep` tag the trials of a region's
 grasp from the grasp alone.
 """

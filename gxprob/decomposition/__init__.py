@@ -9,7 +9,7 @@ regions, ``p(g | c)`` (eq. 12-16) and the grasp pose (eq. 17-21). Ellipse featur
 layout of :data:`FEATURE_NAMES`.
 """
 
-from gxprob.planning.decomposition.contact_pairs import (
+from gxprob.decomposition.contact_pairs import (
     ALPHA,
     DEFAULT_T_COLLI,
     DEFAULT_T_THETA,
@@ -20,14 +20,14 @@ from gxprob.planning.decomposition.contact_pairs import (
     normal_angle,
     pair_score,
 )
-from gxprob.planning.decomposition.decompose import (
+from gxprob.decomposition.decompose import (
     Decomposition,
     Region,
     decompose,
     decompose_views,
 )
-from gxprob.planning.decomposition.elevation import UP, ElevationPrior, plane_elevation
-from gxprob.planning.decomposition.ellipses import (
+from gxprob.decomposition.elevation import UP, ElevationPrior, plane_elevation
+from gxprob.decomposition.ellipses import (
     Candidates,
     Ellipses,
     candidate_ellipses,
@@ -36,20 +36,20 @@ from gxprob.planning.decomposition.ellipses import (
     fit_score,
     minimal_ellipse,
 )
-from gxprob.planning.decomposition.features import (
+from gxprob.decomposition.features import (
     FEATURE_NAMES,
     GEOMETRY_COLUMNS,
     ROBUSTNESS_COLUMNS,
     ellipse_features,
 )
-from gxprob.planning.decomposition.pose import (
+from gxprob.decomposition.pose import (
     GRAVITY,
     grasp_from_ellipse,
     grasp_poses,
     grasp_width,
     paper_axes,
 )
-from gxprob.planning.decomposition.regions import (
+from gxprob.decomposition.regions import (
     assign_clusters,
     class_posterior,
     cluster_grasp_probability,
@@ -58,7 +58,7 @@ from gxprob.planning.decomposition.regions import (
     overlap_matrix,
     remove_overlaps,
 )
-from gxprob.planning.decomposition.robustness import (
+from gxprob.decomposition.robustness import (
     DIRECTIONS,
     area_difference,
     direction_probability,
@@ -118,7 +118,7 @@ __all__ = [
 def __getattr__(name: str) -> object:
     # the trained model pulls in the training pipeline (scikit-learn): load it on first use
     if name == "DecompositionModel":
-        from gxprob.planning.decomposition.training import DecompositionModel
+        from gxprob.decomposition.training import DecompositionModel
 
         return DecompositionModel
-    raise AttributeError(f"module 'gxprob.planning.decomposition' has no attribute {name!r}")
+    raise AttributeError(f"module 'gxprob.decomposition' has no attribute {name!r}")
