@@ -6,9 +6,12 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
 from gxprob.errors import ValidationError
 
-__all__ = ["DEFAULT_GRIPPER", "GripperSpec"]
+__all__ = ["DEFAULT_GRIPPER", "GripperSpec", "hand_boxes"]
 
 
 @dataclass(frozen=True)
@@ -88,3 +91,48 @@ class GripperSpec:
 
 
 DEFAULT_GRIPPER = GripperSpec()
+
+
+def hand_boxes(
+    gripper: GripperSpec, width: float | ArrayLike | None = None, sweep: float = 0.0
+) -> NDArray[np.float64]:
+    """The one geometric model of the hand: boxes ``[lo, hi]`` of the palm and the two open
+    fingers in the grasp frame, read by the collision tests, the decomposition and the URDF.
+
+    The fingertips lie half a pad ahead of the origin (``+z``), the fingers are
+    ``finger_length`` long with their inner faces ``width / 2`` from the centre on ``+x`` (the
+    right finger, box 1) and ``-x`` (the left finger, box 2), and the palm sits behind them.
+
+    Parameters
+    ----------
+    gripper : GripperSpec
+        The hand.
+    width : float or (M,) array_like, optional
+        Opening between the pads (m); the full stroke when omitted.
+    sweep : float
+        Length (m) by which every box reaches back along ``-z``: the volume the hand sweeps on
+        its way in from a pre-grasp ``sweep`` behind the grasp.
+
+    Returns
+    -------
+    (3, 2, 3) float64, or (M, 3, 2, 3) for an array of widths
+        ``boxes[..., b, 0]`` is the lower and ``boxes[..., b, 1]`` the upper corner of box ``b``
+        (palm, right finger, left finger).
+    """
+    g = gripper
+    w = np.asarray(g.stroke if width is None else width, dtype=np.float64)
+    z_tip = 0.5 * g.pad_depth
+    z_root = z_tip - g.finger_length
+    hy_p, hy_f = 0.5 * g.palm_height, 0.5 * g.finger_width
+    out = np.empty((*w.shape, 3, 2, 3), dtype=np.float64)
+    out[..., 0, 0, :] = [-0.5 * g.palm_width, -hy_p, z_root - g.palm_depth - sweep]
+    out[..., 0, 1, :] = [0.5 * g.palm_width, hy_p, z_root]
+    half = 0.5 * w
+    for b, lo_x, hi_x in (
+        (1, half, half + g.finger_thickness),
+        (2, -half - g.finger_thickness, -half),
+    ):
+        out[..., b, 0, 0], out[..., b, 1, 0] = lo_x, hi_x
+        out[..., b, 0, 1:] = [-hy_f, z_root - sweep]
+        out[..., b, 1, 1:] = [hy_f, z_tip]
+    return out
