@@ -16,16 +16,8 @@ percentile and 11% at worst at cut 3, 0.5% at worst at cut 4. A query further th
 from every kernel gets ``-inf``. :meth:`SurfaceDensity.log_prob_dense` is the exact, untruncated
 brute-force sum.
 
-The density has an explicit *prepared state* (as nuklei densities do): :meth:`SurfaceDensity.prepare`
-builds a uniform-grid neighbour index, a cell list: for every grid cell (side ``cut * loc_h / 2`` by
-default) that a query can fall in, the kernels whose distance to the cell is at most ``cut * loc_h``.
-Every mutation (:meth:`SurfaceDensity.set_weights`, :meth:`SurfaceDensity.append`) bumps a version
-counter and drops the index; evaluating an unprepared or stale density raises
-:class:`DensityNotPreparedError`. For each query the candidate kernels of its cell form one row of an
-``(M, K)`` neighbour matrix; the kernel sums are torch tensor maths over blocks of such rows, with the
-exact ``cut * loc_h`` ball applied as a mask, so the result does not depend on the grid. The cell list
-replaces the k-d tree of nuklei: on a 20k-kernel surface with about 50 kernels within the cut of each
-query, scipy's ``cKDTree`` ball search alone took as long as this whole evaluation.
+The density has an explicit *prepared state* (as nuklei densities do), a cell list built by
+:meth:`SurfaceDensity.prepare` and dropped by every change: see :mod:`gxprob.distributions.cell_list`.
 """
 
 from __future__ import annotations
@@ -33,13 +25,19 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 from numpy.typing import ArrayLike, NDArray
 from pyro.distributions import Categorical, MixtureSameFamily
 
+from gxprob.distributions._inputs import as_rows, as_weights, check_unit, positive, query_rows
+from gxprob.distributions.cell_list import (
+    CellIndex,
+    build_cell_index,
+    dense_log_sums,
+    indexed_log_sums,
+)
 from gxprob.distributions.kernels import R3xS2PKernel
 from gxprob.errors import CloudError, DensityNotPreparedError, ShapeError, ValidationError
 from gxprob.geometry import se3, sphere
@@ -57,100 +55,7 @@ DEFAULT_CUT = 3.0
 DEFAULT_CELLS_PER_RADIUS = 2.0
 """Default grid resolution of the prepared state: cell side ``cut * loc_h / 2``."""
 
-_MAX_GRID_CELLS = 1 << 21  # the dense cell -> row map never exceeds this many cells (coarser cells)
-_PAIRS_PER_BLOCK = 1 << 17  # (query, kernel) pairs evaluated per torch block
-_MIN_ROWS_PER_BLOCK = 64
-_PRUNE_SLACK = 1e-5  # relative slack on the pruning radius (float32 gaps, rounding of cell coords)
-_PRUNE_BLOCK = 1 << 22  # (offset, kernel) pairs tested at once while building the cell list
-_FAR = 1e18  # position of the padding kernel (its squared distance stays finite in float32)
-# exp() of any value above -_SAFE_EXP is a normal number, in the dtype (margin to the limit)
-_SAFE_EXP = {torch.float32: 80.0, torch.float64: 700.0}
 _LOG_2PI = math.log(2.0 * math.pi)
-
-
-@dataclass(frozen=True)
-class _CellIndex:
-    """Prepared state: the cell list and the packed kernel table of one density version."""
-
-    version: int
-    cells_per_radius: float
-    lo: FloatArray  # (3,) grid origin (m)
-    cell: float  # cell side (m)
-    dims: tuple[int, int, int]
-    row_of_cell: NDArray[np.int32]  # (G,) row of each grid cell, -1 when no kernel is within reach
-    row_start: torch.Tensor  # (R + 1,) int64 start of each row in ``flat``; row R is empty
-    row_count: NDArray[np.int64]  # (R + 1,) candidates per row
-    flat: torch.Tensor  # (P + 1,) int32 kernel ids of all rows, then the padding kernel id N
-    packed_t: torch.Tensor  # (7, N + 1): rows p - centre, n, log w - offset; column N pads
-    offset: float  # max log w + kappa, subtracted from the stored log weights
-    shift: bool  # whether the kernel sums need the row-max shift (see _log_kernel_sum)
-    centre: FloatArray  # (3,) subtracted from positions before the torch maths
-
-
-def _as_rows(x: ArrayLike | torch.Tensor, name: str) -> FloatArray:
-    if isinstance(x, torch.Tensor):
-        x = x.detach().cpu().numpy()
-    try:
-        arr = np.asarray(x, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValidationError(
-            f"{name} must be a numeric (N, 3) array, got {type(x).__name__}"
-        ) from exc
-    if arr.ndim != 2 or arr.shape[1] != 3:
-        raise ShapeError(f"expected {name} of shape (N, 3), actual shape = {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValidationError(f"{name} contains NaN or inf; give finite values")
-    return arr
-
-
-def _check_unit(n: FloatArray, name: str) -> None:
-    err = np.abs(np.linalg.norm(n, axis=-1) - 1.0)
-    if err.size and float(err.max()) > sphere.UNIT_NORM_ATOL:
-        raise ValidationError(
-            f"{name} must be unit vectors (max | |n| - 1 | = {float(err.max()):.3g} > "
-            f"{sphere.UNIT_NORM_ATOL:g}); normalise them first"
-        )
-
-
-def _positive(x: object, name: str, unit: str) -> float:
-    try:
-        v = float(x)  # type: ignore[arg-type]
-    except (TypeError, ValueError) as exc:
-        raise ValidationError(f"{name} must be a positive number ({unit}), got {x!r}") from exc
-    if not (math.isfinite(v) and v > 0.0):
-        raise ValidationError(f"{name} must be positive and finite ({unit}), got {x!r}")
-    return v
-
-
-def _as_weights(w: ArrayLike | torch.Tensor | None, n: int) -> FloatArray:
-    if w is None:
-        return np.ones(n)
-    if isinstance(w, torch.Tensor):
-        w = w.detach().cpu().numpy()
-    arr = np.asarray(w, dtype=np.float64)
-    if arr.shape != (n,):
-        raise ShapeError(f"expected weights of shape ({n},), actual shape = {arr.shape}")
-    if not np.all(np.isfinite(arr)) or np.any(arr < 0.0):
-        raise ValidationError("weights must be finite and non-negative")
-    return arr
-
-
-def _log_kernel_sum(
-    e: torch.Tensor, t: torch.Tensor, kappa: float, shift: bool = True
-) -> torch.Tensor:
-    """``log sum_j exp(e_j) (1 + exp(-2 kappa t_j))`` over the last dim.
-
-    ``e`` holds ``log w_j - d_j^2 / (2 h^2) - kappa (1 - t_j)`` (up to a constant) with
-    ``t_j = |n . n_j|``; the factor is the antipodal vMF term. With ``shift`` the exponentials are
-    taken relative to the row maximum (safe for any range); without, the caller guarantees that
-    every finite ``e_j`` lies in ``[-_SAFE_EXP, 0]`` for the dtype. Rows without a finite entry
-    give ``-inf``. ``e`` and ``t`` are consumed.
-    """
-    if shift:
-        mx = e.amax(-1, keepdim=True).nan_to_num_(neginf=0.0)
-        e.sub_(mx)
-    v = e.exp_().mul_(t.mul_(-2.0 * kappa).exp_().add_(1.0)).sum(-1).log_()
-    return v.add_(mx[..., 0]) if shift else v
 
 
 class SurfaceDensity:
@@ -205,25 +110,25 @@ class SurfaceDensity:
         cut: float = DEFAULT_CUT,
         dtype: torch.dtype = torch.float32,
     ) -> None:
-        p = _as_rows(locations, "locations")
-        n = _as_rows(normals, "normals")
+        p = as_rows(locations, "locations")
+        n = as_rows(normals, "normals")
         if n.shape != p.shape:
             raise ShapeError(f"normals must match locations: got {n.shape} for {p.shape}")
         if p.shape[0] == 0:
             raise CloudError("a SurfaceDensity needs at least one kernel; the cloud is empty")
-        _check_unit(n, "normals")
-        self._loc_h = _positive(loc_h, "loc_h", "metres")
-        self._ori_h = _positive(ori_h, "ori_h", "radians")
-        self._cut = _positive(cut, "cut", "a multiple of loc_h")
+        check_unit(n, "normals")
+        self._loc_h = positive(loc_h, "loc_h", "metres")
+        self._ori_h = positive(ori_h, "ori_h", "radians")
+        self._cut = positive(cut, "cut", "a multiple of loc_h")
         if dtype not in (torch.float32, torch.float64):
             raise ValidationError(f"dtype must be torch.float32 or torch.float64, got {dtype}")
         self._dtype = dtype
         self._locations, self._normals = p, n
-        self._raw_weights = self._checked_total(_as_weights(weights, p.shape[0]))
+        self._raw_weights = self._checked_total(as_weights(weights, p.shape[0]))
         for a in (self._locations, self._normals, self._raw_weights):
             a.setflags(write=False)
         self._version = 0
-        self._index: _CellIndex | None = None
+        self._index: CellIndex | None = None
         self._prepared_version: int | None = None
 
     # -- construction ---------------------------------------------------------------------------
@@ -332,7 +237,7 @@ class SurfaceDensity:
 
     def set_weights(self, weights: ArrayLike | torch.Tensor) -> None:
         """Replace the kernel weights ``(N,)`` (non-negative, any scale); invalidates the prepared state."""
-        w = self._checked_total(_as_weights(weights, len(self)))
+        w = self._checked_total(as_weights(weights, len(self)))
         w.setflags(write=False)
         self._raw_weights = w
         self._bump()
@@ -345,12 +250,12 @@ class SurfaceDensity:
     ) -> None:
         """Add kernels ``(K, 3)`` with raw weights ``(K,)`` (default 1 each, as the constructor's
         default); invalidates the prepared state."""
-        p = _as_rows(locations, "locations")
-        n = _as_rows(normals, "normals")
+        p = as_rows(locations, "locations")
+        n = as_rows(normals, "normals")
         if n.shape != p.shape:
             raise ShapeError(f"normals must match locations: got {n.shape} for {p.shape}")
-        _check_unit(n, "normals")
-        w = _as_weights(weights, p.shape[0])
+        check_unit(n, "normals")
+        w = as_weights(weights, p.shape[0])
         self._locations = np.concatenate([self._locations, p])
         self._normals = np.concatenate([self._normals, n])
         self._raw_weights = np.concatenate([self._raw_weights, w])
@@ -413,9 +318,20 @@ class SurfaceDensity:
         """
         if self.is_prepared:
             return self
-        resolution = _positive(cells_per_radius, "cells_per_radius", "cells per cut radius")
+        resolution = positive(cells_per_radius, "cells_per_radius", "cells per cut radius")
         t0 = time.perf_counter()
-        self._index = self._build_index(resolution)
+        lw, offset = self._shifted_log_weights()
+        self._index = build_cell_index(
+            self._locations,
+            self._normals,
+            lw,
+            offset,
+            self.radius,
+            self._cut,
+            self._dtype,
+            self._version,
+            resolution,
+        )
         self._prepared_version = self._version
         logger.debug(
             "prepared %r: %d cells, %d candidate pairs in %.1f ms",
@@ -426,79 +342,6 @@ class SurfaceDensity:
         )
         return self
 
-    def _build_index(self, cells_per_radius: float) -> _CellIndex:
-        P, N = self._locations, len(self)
-        r = self.radius
-        extent = np.ptp(P, axis=0)
-        cell = r / cells_per_radius
-        while True:  # coarsen until the dense cell map fits (a few rounds at most)
-            m = math.floor(r / cell) + 1  # largest useful offset along an axis
-            dims = np.floor(extent / cell).astype(np.int64) + 2 * m + 3
-            total = int(np.prod(dims))
-            if total <= _MAX_GRID_CELLS:
-                break
-            cell *= 1.05 * (total / _MAX_GRID_CELLS) ** (1.0 / 3.0)
-        lo = P.min(axis=0) - (m + 1) * cell
-        c = np.floor((P - lo) / cell).astype(np.int64)
-        key = ((c[:, 0] * dims[1] + c[:, 1]) * dims[2] + c[:, 2]).astype(np.int32)
-        # Position of each kernel inside its cell, (3, N); float32 is enough for the pruning.
-        frac = np.clip(P - lo - c * cell, 0.0, cell).T.astype(np.float32)
-        o = np.arange(-m, m + 1)
-        oc = o[:, None].astype(np.float32)
-        oo = np.stack(np.meshgrid(o, o, o, indexing="ij"), axis=-1).reshape(-1, 3)
-        off_key = ((oo[:, 0] * dims[1] + oo[:, 1]) * dims[2] + oo[:, 2]).astype(np.int32)
-        reach_r2 = np.float32((r * (1.0 + _PRUNE_SLACK)) ** 2)
-        width = 2 * m + 1
-        block = max(1, _PRUNE_BLOCK // width**3)
-        targets, kids = [], []
-        for k0 in range(0, N, block):  # blocks of kernels bound the (W^3, block) masks
-            f = frac[:, k0 : k0 + block]
-            # squared gap along each axis between a kernel and the cell at each offset, (W, n)
-            ga2 = [
-                np.square(
-                    np.where(oc > 0, oc * cell - fa, np.where(oc < 0, fa - (oc + 1) * cell, 0))
-                )
-                for fa in f
-            ]
-            gxy = ga2[0][:, None, :] + ga2[1][None, :, :]
-            near = np.flatnonzero(gxy[:, :, None, :] + ga2[2][None, None, :, :] <= reach_r2)
-            oi, ki = np.divmod(near, f.shape[1])
-            targets.append(key[k0 + ki] + off_key[oi])
-            kids.append((k0 + ki).astype(np.int32))
-        target, kid = np.concatenate(targets), np.concatenate(kids)
-        order = np.argsort(target)  # group the pairs by target cell (order inside a cell is free)
-        target, kid = target[order], kid[order]
-
-        starts = np.flatnonzero(np.r_[True, target[1:] != target[:-1]])
-        counts = np.diff(np.r_[starts, target.shape[0]])
-        row_of_cell = np.full(total, -1, dtype=np.int32)
-        row_of_cell[target[starts]] = np.arange(starts.shape[0], dtype=np.int32)
-
-        centre = P.mean(axis=0)
-        lw, offset = self._shifted_log_weights()
-        # within the cut, e = lw - d^2 / (2 h^2) + kappa t lies in [-spread - cut^2 / 2, 0]
-        spread = -float(lw[np.isfinite(lw)].min())
-        packed = np.zeros((N + 1, 7))
-        packed[:N, :3] = P - centre
-        packed[:N, 3:6] = self._normals
-        packed[:N, 6] = lw
-        packed[N] = (_FAR, _FAR, _FAR, 0.0, 0.0, 0.0, -np.inf)
-        return _CellIndex(
-            version=self._version,
-            cells_per_radius=cells_per_radius,
-            lo=lo,
-            cell=float(cell),
-            dims=(int(dims[0]), int(dims[1]), int(dims[2])),
-            row_of_cell=row_of_cell,
-            row_start=torch.from_numpy(np.r_[starts, target.shape[0]].astype(np.int64)),
-            row_count=np.r_[counts, 0].astype(np.int64),
-            flat=torch.from_numpy(np.r_[kid, np.int32(N)].astype(np.int32)),
-            packed_t=torch.tensor(packed.T, dtype=self._dtype),
-            offset=offset,
-            shift=spread + 0.5 * self._cut**2 > _SAFE_EXP[self._dtype],
-            centre=centre,
-        )
-
     def _shifted_log_weights(self) -> tuple[FloatArray, float]:
         """``log w_j - offset`` (N,) with ``offset = max_j log w_j + kappa``, and the offset."""
         with np.errstate(divide="ignore"):
@@ -506,7 +349,7 @@ class SurfaceDensity:
         offset = float(lw.max()) + self.concentration
         return lw - offset, offset
 
-    def _require_index(self) -> _CellIndex:
+    def _require_index(self) -> CellIndex:
         if self._index is None or self._index.version != self._version:
             if self._prepared_version is None:
                 state = f"was never prepared (version {self._version})"
@@ -522,31 +365,6 @@ class SurfaceDensity:
         return self._index
 
     # -- evaluation -----------------------------------------------------------------------------
-    def _queries(
-        self, points: ArrayLike | torch.Tensor, normals: ArrayLike | torch.Tensor, validate: bool
-    ) -> tuple[FloatArray, FloatArray, tuple[int, ...]]:
-        def rows(x: ArrayLike | torch.Tensor, name: str) -> FloatArray:
-            if isinstance(x, torch.Tensor):
-                x = x.detach().cpu().numpy()
-            try:
-                return np.asarray(x, dtype=np.float64)
-            except (TypeError, ValueError) as exc:
-                raise ValidationError(f"{name} must be a numeric (..., 3) array") from exc
-
-        q, n = rows(points, "points"), rows(normals, "normals")
-        if q.ndim < 1 or q.shape[-1] != 3 or n.shape != q.shape:
-            raise ShapeError(
-                "expected points and normals of the same shape (M, 3) (or (..., 3)), actual shapes = "
-                f"{q.shape}, {n.shape}"
-            )
-        shape = q.shape[:-1]
-        q, n = q.reshape(-1, 3), n.reshape(-1, 3)
-        if validate:
-            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(n))):
-                raise ValidationError("points or normals contain NaN or inf; give finite values")
-            _check_unit(n, "query normals")
-        return q, n, shape
-
     def _constant(self) -> float:
         """Log normalising constant shared by every kernel: Gaussian times axial vMF.
 
@@ -589,7 +407,7 @@ class SurfaceDensity:
             Bad query arrays.
         """
         index = self._require_index()
-        q, n, shape = self._queries(points, normals, validate)
+        q, n, shape = query_rows(points, normals, validate)
         M = q.shape[0]
         out = np.full(M, -np.inf)
         if M == 0:
@@ -607,42 +425,17 @@ class SurfaceDensity:
         order = order[first:]
         if order.shape[0] == 0:
             return out.reshape(shape)
-        count_s = count[order]
-        dt = self._dtype
-        qt = torch.from_numpy(q[order] - index.centre).to(dt)
-        nt = torch.from_numpy(n[order]).to(dt)
-        row_t = torch.from_numpy(row[order])
-        cnt_t = torch.from_numpy(count_s)
-        res = torch.empty(order.shape[0], dtype=dt)
-        inv2h2 = 0.5 / (self._loc_h * self._loc_h)
-        r2 = self.radius**2
-        kappa = self.concentration
-        pad = index.flat.shape[0] - 1
-        S = order.shape[0]
-        a = 0
-        while a < S:  # blocks of queries with similar candidate counts
-            # the most rows a..b-1 that, padded to the last one's count (ascending), fit a block
-            head = count_s[a : a + _PAIRS_PER_BLOCK // int(count_s[a]) + 1]
-            fit = int(
-                np.searchsorted(np.arange(1, head.shape[0] + 1) * head, _PAIRS_PER_BLOCK, "right")
-            )
-            b = min(S, a + max(_MIN_ROWS_PER_BLOCK, fit))
-            C = int(count_s[b - 1])
-            slot = torch.arange(C)
-            idx = index.row_start[row_t[a:b], None] + slot
-            idx.masked_fill_(slot >= cnt_t[a:b, None], pad)
-            # (7, m, C) gathered kernel table, one contiguous plane per field
-            G = index.packed_t.index_select(1, index.flat[idx].view(-1)).view(7, b - a, C)
-            qa, na = qt[a:b], nt[a:b]
-            d2 = (G[0] - qa[:, 0, None]).square_()
-            d2 += (G[1] - qa[:, 1, None]).square_()
-            d2 += (G[2] - qa[:, 2, None]).square_()
-            t = G[3] * na[:, 0, None]
-            t.addcmul_(G[4], na[:, 1, None]).addcmul_(G[5], na[:, 2, None]).abs_()
-            e = torch.add(G[6], d2, alpha=-inv2h2).add_(t, alpha=kappa)
-            e.masked_fill_(d2 > r2, -math.inf)
-            res[a:b] = _log_kernel_sum(e, t, kappa, index.shift)
-            a = b
+        res = indexed_log_sums(
+            index,
+            q[order],
+            n[order],
+            row[order],
+            count[order],
+            self._loc_h,
+            self.radius,
+            self.concentration,
+            self._dtype,
+        )
         out[order] = res.double().numpy() + (self._constant() + index.offset)
         return out.reshape(shape)
 
@@ -657,26 +450,11 @@ class SurfaceDensity:
 
         Same arguments and result as :meth:`log_prob`; needs no prepared state. Costs ``O(M N)``.
         """
-        q, n, shape = self._queries(points, normals, validate)
-        dt = self._dtype
-        centre = self._locations.mean(axis=0)
-        p = torch.tensor(self._locations - centre, dtype=dt)
-        nu = torch.tensor(self._normals, dtype=dt)
-        lw_np, offset = self._shifted_log_weights()
-        lw = torch.tensor(lw_np, dtype=dt)
-        p2 = (p * p).sum(-1)
-        qt = torch.from_numpy(q - centre).to(dt)
-        nt = torch.from_numpy(n).to(dt)
-        inv2h2 = 0.5 / (self._loc_h * self._loc_h)
-        kappa = self.concentration
-        rows = max(1, _PAIRS_PER_BLOCK * 16 // len(self))
-        res = torch.empty(q.shape[0], dtype=dt)
-        for a in range(0, q.shape[0], rows):  # blocks of queries bound the memory
-            qa = qt[a : a + rows]
-            d2 = ((qa * qa).sum(-1, keepdim=True) + p2).addmm_(qa, p.T, alpha=-2.0).clamp_min_(0.0)
-            t = (nt[a : a + rows] @ nu.T).abs_()
-            e = torch.add(lw, d2, alpha=-inv2h2).add_(t, alpha=kappa)
-            res[a : a + rows] = _log_kernel_sum(e, t, kappa)
+        q, n, shape = query_rows(points, normals, validate)
+        lw, offset = self._shifted_log_weights()
+        res = dense_log_sums(
+            self._locations, self._normals, lw, q, n, self._loc_h, self.concentration, self._dtype
+        )
         return (res.double().numpy() + (self._constant() + offset)).reshape(shape)
 
     # -- sampling -------------------------------------------------------------------------------

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from gxprob import decomposition as dec
 from gxprob.decomposition.decompose import (
     collision_free,
     decompose,
@@ -21,7 +22,6 @@ from gxprob.decomposition.training import DecompositionModel
 from gxprob.errors import ValidationError
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.geometry.synthetic import Primitive, primitive_view
-from gxprob import decomposition as dec
 
 from .conftest import CYLINDER
 

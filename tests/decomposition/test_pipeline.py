@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from gxprob.geometry.pointcloud import PointCloud
 from gxprob import decomposition as dec
+from gxprob.geometry.pointcloud import PointCloud
 
 
 def test_candidates_of_a_two_kinect_cylinder_view(cylinder_pair_view):

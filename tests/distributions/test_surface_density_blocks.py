@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gxprob.distributions import surface_density
+from gxprob.distributions import cell_list
 from tests.distributions.test_surface_density import density, reference_truncated
 
 
@@ -21,7 +21,7 @@ def test_blocks_of_mixed_candidate_counts_give_the_reference_sums(monkeypatch) -
     nq = np.concatenate([n, n[:600], n[:300]])
     order = rng.permutation(q.shape[0])  # counts in no particular order
     q, nq = q[order], nq[order]
-    monkeypatch.setattr(surface_density, "_PAIRS_PER_BLOCK", 1 << 12)  # dozens of blocks
+    monkeypatch.setattr(cell_list, "_PAIRS_PER_BLOCK", 1 << 12)  # dozens of blocks
     got = d.log_prob(q, nq)
     ref = reference_truncated(d, q, nq)
     assert np.array_equal(np.isinf(got), np.isinf(ref)) and np.isinf(got).sum() >= 300
