@@ -232,6 +232,141 @@ def _grow(
     return labels
 
 
+def _checked_settings(
+    cloud: object,
+    voxel_size: float,
+    seed_size: float,
+    spatial_importance: float,
+    normal_importance: float,
+    refine_iterations: int,
+    normal_radius: float | None,
+) -> tuple[float, float, float, float, float]:
+    """The settings of :func:`supervoxels` checked: ``(voxel_size, seed_size, spatial weight,
+    normal weight, normal radius)``; a :class:`ValidationError` says what is wrong."""
+    if not isinstance(cloud, PointCloud):
+        raise ValidationError(f"supervoxels takes a PointCloud, got {type(cloud).__name__}")
+    voxel_size = positive_number(voxel_size, "voxel_size (m)")
+    seed_size = positive_number(seed_size, "seed_size (m)")
+    ws = positive_number(spatial_importance, "spatial_importance")
+    wn = positive_number(normal_importance, "normal_importance")
+    if seed_size < 2.0 * voxel_size:
+        raise ValidationError(
+            f"seed_size ({seed_size} m) must be at least twice voxel_size ({voxel_size} m): a "
+            "supervoxel spans several voxels"
+        )
+    if (
+        isinstance(refine_iterations, bool)
+        or not isinstance(refine_iterations, int | np.integer)
+        or refine_iterations < 0
+    ):
+        raise ValidationError(
+            f"refine_iterations must be an integer >= 0, got {refine_iterations!r}"
+        )
+    radius = (
+        3.0 * voxel_size
+        if normal_radius is None
+        else positive_number(normal_radius, "normal_radius")
+    )
+    return voxel_size, seed_size, ws, wn, radius
+
+
+def _seed_voxels(
+    pos: FloatArray, tree: cKDTree, voxel_size: float, seed_size: float
+) -> tuple[NDArray[np.int64], float]:
+    """Seeds ``(S,)`` among the voxels at ``pos (V, 3)``: per occupied seed cell, the voxel nearest
+    the mean of the cell's voxels, kept when at least the returned number of voxels lie within
+    ``seed_size / 2`` of it (PCL's noise filter)."""
+    _, cell = np.unique(_cell_keys(pos, seed_size), return_inverse=True)
+    n_cells = int(cell.max()) + 1
+    cell_mean = np.stack([np.bincount(cell, pos[:, k], minlength=n_cells) for k in range(3)], 1)
+    cell_mean /= np.bincount(cell, minlength=n_cells)[:, None]
+    seeds = _first_per_group(cell, np.linalg.norm(pos - cell_mean[cell], axis=1))
+    search = seed_size / 2.0
+    min_voxels = _SEED_NOISE_FRACTION * (4.0 / 3.0) * math.pi * search**3 / voxel_size**3
+    support = tree.query_ball_point(pos[seeds], search, return_length=True)
+    seeds = np.sort(seeds[support >= min_voxels])
+    return seeds, min_voxels
+
+
+def _reseed(
+    labels: NDArray[np.int64], n_seeds: int, pos: FloatArray, weight: FloatArray
+) -> NDArray[np.int64]:
+    """New seeds ``(S',)``: the voxel nearest the weighted centre of each grown supervoxel of
+    ``labels (V,)`` (``-1`` for unassigned voxels) among ``n_seeds``; empty ones are dropped."""
+    own = labels >= 0
+    lab = labels[own]
+    k = n_seeds
+    total = np.bincount(lab, weight[own], minlength=k)
+    alive = total > 0
+    centre = (
+        np.stack([np.bincount(lab, weight[own] * pos[own, a], minlength=k) for a in range(3)], 1)[
+            alive
+        ]
+        / total[alive, None]
+    )
+    relabel = np.full(k, -1, dtype=np.int64)
+    relabel[alive] = np.arange(int(alive.sum()))
+    lab = relabel[lab]
+    idx = np.flatnonzero(own)
+    seeds = idx[_first_per_group(lab, np.linalg.norm(pos[idx] - centre[lab], axis=1))]
+    return seeds
+
+
+def _result(
+    cloud: PointCloud,
+    labels: NDArray[np.int64],
+    seeds: NDArray[np.int64],
+    pos: FloatArray,
+    nrm: FloatArray,
+    point_voxel: NDArray[np.int64],
+    counts: NDArray[np.int64],
+    edges: tuple[NDArray[np.int64], NDArray[np.int64]],
+    voxel_size: float,
+    seed_size: float,
+) -> Supervoxels:
+    """The :class:`Supervoxels` of grown voxel ``labels (V,)``: compact labels, per-supervoxel
+    sizes, centroids and mean normals (a seed voxel's normal where they cancel), adjacency."""
+    used = np.unique(labels[labels >= 0])
+    relabel = np.full(len(seeds), -1, dtype=np.int64)
+    relabel[used] = np.arange(len(used))
+    voxel_labels = np.where(labels >= 0, relabel[np.maximum(labels, 0)], -1)
+    point_labels = voxel_labels[point_voxel]
+    k = len(used)
+    own = voxel_labels >= 0
+    lab = voxel_labels[own]
+    sizes = np.bincount(lab, counts[own], minlength=k).astype(np.int64)
+    centroids = (
+        np.stack([np.bincount(lab, counts[own] * pos[own, a], minlength=k) for a in range(3)], 1)
+        / sizes[:, None]
+    )
+    normals = np.stack(
+        [np.bincount(lab, counts[own] * nrm[own, a], minlength=k) for a in range(3)], 1
+    )
+    norm = np.linalg.norm(normals, axis=1)
+    weak = norm < 1e-6  # the normals of a supervoxel cancelled: keep its seed voxel's normal
+    if np.any(weak):
+        normals[weak] = nrm[seeds[used[weak]]]
+        norm[weak] = 1.0
+    normals /= norm[:, None]
+    a, b = voxel_labels[edges[0]], voxel_labels[edges[1]]
+    touch = (a >= 0) & (b >= 0) & (a < b)
+    adjacency = np.unique(np.stack([a[touch], b[touch]], axis=1), axis=0).reshape(-1, 2)
+    logger.debug("supervoxels: %d points, %d voxels, %d supervoxels", len(cloud), len(pos), k)
+    return Supervoxels(
+        labels=point_labels,
+        centroids=centroids,
+        normals=normals,
+        sizes=sizes,
+        adjacency=adjacency.astype(np.int64),
+        voxel_points=pos,
+        voxel_normals=nrm,
+        voxel_labels=voxel_labels,
+        voxel_size=voxel_size,
+        seed_size=seed_size,
+        reason="",
+    )
+
+
 def supervoxels(
     cloud: PointCloud,
     voxel_size: float = 0.004,
@@ -273,29 +408,14 @@ def supervoxels(
     CloudError
         No normals and no viewpoint to orient estimated ones (from :meth:`estimate_normals`).
     """
-    if not isinstance(cloud, PointCloud):
-        raise ValidationError(f"supervoxels takes a PointCloud, got {type(cloud).__name__}")
-    voxel_size = positive_number(voxel_size, "voxel_size (m)")
-    seed_size = positive_number(seed_size, "seed_size (m)")
-    ws = positive_number(spatial_importance, "spatial_importance")
-    wn = positive_number(normal_importance, "normal_importance")
-    if seed_size < 2.0 * voxel_size:
-        raise ValidationError(
-            f"seed_size ({seed_size} m) must be at least twice voxel_size ({voxel_size} m): a "
-            "supervoxel spans several voxels"
-        )
-    if (
-        isinstance(refine_iterations, bool)
-        or not isinstance(refine_iterations, int | np.integer)
-        or refine_iterations < 0
-    ):
-        raise ValidationError(
-            f"refine_iterations must be an integer >= 0, got {refine_iterations!r}"
-        )
-    radius = (
-        3.0 * voxel_size
-        if normal_radius is None
-        else positive_number(normal_radius, "normal_radius")
+    voxel_size, seed_size, ws, wn, radius = _checked_settings(
+        cloud,
+        voxel_size,
+        seed_size,
+        spatial_importance,
+        normal_importance,
+        refine_iterations,
+        normal_radius,
     )
     if len(cloud) < _MIN_NORMAL_POINTS:
         return _empty(
@@ -321,16 +441,8 @@ def supervoxels(
         np.concatenate([pairs[:, 1], pairs[:, 0]]).astype(np.int64),
     )
 
-    # seeds: per occupied seed cell, the voxel nearest the mean of the cell's voxels
-    _, cell = np.unique(_cell_keys(pos, seed_size), return_inverse=True)
-    n_cells = int(cell.max()) + 1
-    cell_mean = np.stack([np.bincount(cell, pos[:, k], minlength=n_cells) for k in range(3)], 1)
-    cell_mean /= np.bincount(cell, minlength=n_cells)[:, None]
-    seeds = _first_per_group(cell, np.linalg.norm(pos - cell_mean[cell], axis=1))
+    seeds, min_voxels = _seed_voxels(pos, tree, voxel_size, seed_size)
     search = seed_size / 2.0
-    min_voxels = _SEED_NOISE_FRACTION * (4.0 / 3.0) * math.pi * search**3 / voxel_size**3
-    support = tree.query_ball_point(pos[seeds], search, return_length=True)
-    seeds = np.sort(seeds[support >= min_voxels])
     if len(seeds) == 0:
         return _empty(
             cloud, voxel_size, seed_size,
@@ -343,61 +455,9 @@ def supervoxels(
     weight = counts.astype(np.float64)
     labels = _grow(seeds, pos, nrm, weight, edges, rounds, ws / seed_size, wn)
     for _ in range(int(refine_iterations)):
-        own = labels >= 0
-        lab = labels[own]
-        k = len(seeds)
-        total = np.bincount(lab, weight[own], minlength=k)
-        alive = total > 0
-        centre = (
-            np.stack(
-                [np.bincount(lab, weight[own] * pos[own, a], minlength=k) for a in range(3)], 1
-            )[alive]
-            / total[alive, None]
-        )
-        relabel = np.full(k, -1, dtype=np.int64)
-        relabel[alive] = np.arange(int(alive.sum()))
-        lab = relabel[lab]
-        idx = np.flatnonzero(own)
-        seeds = idx[_first_per_group(lab, np.linalg.norm(pos[idx] - centre[lab], axis=1))]
+        seeds = _reseed(labels, len(seeds), pos, weight)
         labels = _grow(seeds, pos, nrm, weight, edges, rounds, ws / seed_size, wn)
 
-    # compact labels, per-supervoxel statistics
-    used = np.unique(labels[labels >= 0])
-    relabel = np.full(len(seeds), -1, dtype=np.int64)
-    relabel[used] = np.arange(len(used))
-    voxel_labels = np.where(labels >= 0, relabel[np.maximum(labels, 0)], -1)
-    point_labels = voxel_labels[point_voxel]
-    k = len(used)
-    own = voxel_labels >= 0
-    lab = voxel_labels[own]
-    sizes = np.bincount(lab, counts[own], minlength=k).astype(np.int64)
-    centroids = (
-        np.stack([np.bincount(lab, counts[own] * pos[own, a], minlength=k) for a in range(3)], 1)
-        / sizes[:, None]
-    )
-    normals = np.stack(
-        [np.bincount(lab, counts[own] * nrm[own, a], minlength=k) for a in range(3)], 1
-    )
-    norm = np.linalg.norm(normals, axis=1)
-    weak = norm < 1e-6  # the normals of a supervoxel cancelled: keep its seed voxel's normal
-    if np.any(weak):
-        normals[weak] = nrm[seeds[used[weak]]]
-        norm[weak] = 1.0
-    normals /= norm[:, None]
-    a, b = voxel_labels[edges[0]], voxel_labels[edges[1]]
-    touch = (a >= 0) & (b >= 0) & (a < b)
-    adjacency = np.unique(np.stack([a[touch], b[touch]], axis=1), axis=0).reshape(-1, 2)
-    logger.debug("supervoxels: %d points, %d voxels, %d supervoxels", len(cloud), len(pos), k)
-    return Supervoxels(
-        labels=point_labels,
-        centroids=centroids,
-        normals=normals,
-        sizes=sizes,
-        adjacency=adjacency.astype(np.int64),
-        voxel_points=pos,
-        voxel_normals=nrm,
-        voxel_labels=voxel_labels,
-        voxel_size=voxel_size,
-        seed_size=seed_size,
-        reason="",
+    return _result(
+        cloud, labels, seeds, pos, nrm, point_voxel, counts, edges, voxel_size, seed_size
     )
