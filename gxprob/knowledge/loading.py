@@ -131,8 +131,23 @@ def _snapshots(conn: sa.Connection, at: int) -> dict[str, dict[str, Any]]:
 
 
 def _assemble(conn: sa.Connection, attributes: Sequence[Attribute], at: int) -> KnowledgeState:
+    """The models at event ``at`` from the snapshots and the record tables (fast open)."""
     snaps = _snapshots(conn, at)
-    o, v, t, d = schema.objects, schema.views, schema.tasks, schema.demonstrations
+    state = KnowledgeState(attributes)
+    means = _assemble_objects(conn, state, snaps)
+    _assemble_tasks(conn, state, snaps, means)
+    for key, data in snaps.get("robustness", {}).items():
+        state.robustness[key] = EllipseRobustness.from_dict(data)
+    state.head = at
+    return state
+
+
+def _assemble_objects(
+    conn: sa.Connection, state: KnowledgeState, snaps: dict[str, dict[str, Any]]
+) -> dict[int, Mapping[str, Any]]:
+    """Put the observed objects (beliefs, latest frames, simulated counterparts) into ``state``;
+    returns each object's mean attributes."""
+    o, v = schema.objects, schema.views
     names = dict(conn.execute(sa.select(o.c.id, o.c.name)).all())
     counts = dict(
         conn.execute(sa.select(v.c.object_id, sa.func.count()).group_by(v.c.object_id)).all()
@@ -150,7 +165,6 @@ def _assemble(conn: sa.Connection, attributes: Sequence[Attribute], at: int) -> 
     beliefs = snaps.get("belief", {})
     if set(beliefs) != {str(i) for i in counts}:
         raise _StaleError("the belief snapshots and the objects with views differ")
-    state = KnowledgeState(attributes)
     means: dict[int, Mapping[str, Any]] = {}
     for oid in sorted(int(i) for i in counts):
         belief = AttributeBelief.from_dict(beliefs[str(oid)], state.attributes)
@@ -171,6 +185,17 @@ def _assemble(conn: sa.Connection, attributes: Sequence[Attribute], at: int) -> 
             raise _StaleError(f"snapshot simulated/{ident} names no observed object")
         state.objects[int(ident)].simulated = spec
 
+    return means
+
+
+def _assemble_tasks(
+    conn: sa.Connection,
+    state: KnowledgeState,
+    snaps: dict[str, dict[str, Any]],
+    means: dict[int, Mapping[str, Any]],
+) -> None:
+    """Put the taught tasks (current labels, mixtures, pending relevance) into ``state``."""
+    t, d = schema.tasks, schema.demonstrations
     task_names = dict(conn.execute(sa.select(t.c.id, t.c.name)).all())
     negatives = {
         (task_id, oid)
@@ -218,7 +243,3 @@ def _assemble(conn: sa.Connection, attributes: Sequence[Attribute], at: int) -> 
         RelevanceModel.from_dict(relevance[name], state.attributes)  # refuse a malformed one now
         task._pending = (relevance[name], examples, state.attributes)
         state.tasks[name] = task
-    for key, data in snaps.get("robustness", {}).items():
-        state.robustness[key] = EllipseRobustness.from_dict(data)
-    state.head = at
-    return state

@@ -128,59 +128,34 @@ def _mapping(value: object, what: str) -> dict[str, Any]:
     return value
 
 
-def read_pack(name: str | Path) -> Pack:
-    """Parse and validate a pack without importing it.
-
-    Raises
-    ------
-    PackError
-        Malformed YAML, a wrong format tag, paths that leave the pack, unknown objects in a
-        scenario, or bad demonstration fields.
-    """
-    root = _resolve_root(name)
-    raw = (root / "pack.yaml").read_bytes()
-    if len(raw) > MAX_PACK_YAML:
-        raise PackError(f"{root / 'pack.yaml'} is larger than {MAX_PACK_YAML} bytes; is it a pack?")
+def _pack_object(root: Path, i: int, entry: object) -> PackObject:
+    """The ``i``-th entry of a pack's ``objects`` list, checked."""
+    entry = _mapping(entry, f"objects[{i}]")
     try:
-        doc = yaml.safe_load(raw)
-    except yaml.YAMLError as exc:
-        raise PackError(f"{root / 'pack.yaml'} is not valid YAML: {exc}") from exc
-    doc = _mapping(doc, "pack.yaml")
-    if doc.get("format") != PACK_FORMAT:
-        raise PackError(f"pack.yaml must declare format: {PACK_FORMAT}, got {doc.get('format')!r}")
-    pack_name = validate_name(doc.get("name", root.name), "pack")
-    objects: list[PackObject] = []
-    raw_objects = doc.get("objects", [])
-    if not isinstance(raw_objects, list):
-        raise PackError("objects must be a list")
-    for i, entry in enumerate(raw_objects):
-        entry = _mapping(entry, f"objects[{i}]")
+        obj_name = validate_name(entry.get("name"), "object")
+    except GxprobError as exc:
+        raise PackError(f"objects[{i}]: {exc}") from exc
+    views = entry.get("views", [])
+    if not isinstance(views, list) or not views:
+        raise PackError(f"object {obj_name!r} needs a non-empty list of views")
+    paths = tuple(_inside(root, v, f"view of {obj_name!r}") for v in views)
+    simulated = entry.get("simulated")
+    if simulated is not None:
         try:
-            obj_name = validate_name(entry.get("name"), "object")
+            simulated = validate_simulated(_mapping(simulated, f"simulated of {obj_name!r}"))
         except GxprobError as exc:
-            raise PackError(f"objects[{i}]: {exc}") from exc
-        views = entry.get("views", [])
-        if not isinstance(views, list) or not views:
-            raise PackError(f"object {obj_name!r} needs a non-empty list of views")
-        paths = tuple(_inside(root, v, f"view of {obj_name!r}") for v in views)
-        simulated = entry.get("simulated")
-        if simulated is not None:
-            try:
-                simulated = validate_simulated(_mapping(simulated, f"simulated of {obj_name!r}"))
-            except GxprobError as exc:
-                raise PackError(f"object {obj_name!r}: {exc}") from exc
-        objects.append(
-            PackObject(
-                name=obj_name,
-                views=paths,
-                shape=_mapping(entry.get("shape", {}), f"shape of {obj_name!r}"),
-                info=_mapping(entry.get("info", {}), f"info of {obj_name!r}"),
-                simulated=simulated,
-            )
-        )
-    names = {o.name for o in objects}
-    if len(names) != len(objects):
-        raise PackError("object names in a pack must be unique")
+            raise PackError(f"object {obj_name!r}: {exc}") from exc
+    return PackObject(
+        name=obj_name,
+        views=paths,
+        shape=_mapping(entry.get("shape", {}), f"shape of {obj_name!r}"),
+        info=_mapping(entry.get("info", {}), f"info of {obj_name!r}"),
+        simulated=simulated,
+    )
+
+
+def _scenarios(doc: dict[str, Any], names: set[str]) -> dict[str, tuple[dict[str, Any], ...]]:
+    """The pack's scenarios, each a tuple of checked demonstrations of the objects ``names``."""
     scenarios: dict[str, tuple[dict[str, Any], ...]] = {}
     for key, body in _mapping(doc.get("scenarios", {}), "scenarios").items():
         body = _mapping(body, f"scenario {key!r}")
@@ -210,6 +185,38 @@ def read_pack(name: str | Path) -> Pack:
                 raise PackError(f"scenario {key!r} demonstration {j}: {exc}") from exc
             checked.append(demo)
         scenarios[str(key)] = tuple(checked)
+    return scenarios
+
+
+def read_pack(name: str | Path) -> Pack:
+    """Parse and validate a pack without importing it.
+
+    Raises
+    ------
+    PackError
+        Malformed YAML, a wrong format tag, paths that leave the pack, unknown objects in a
+        scenario, or bad demonstration fields.
+    """
+    root = _resolve_root(name)
+    raw = (root / "pack.yaml").read_bytes()
+    if len(raw) > MAX_PACK_YAML:
+        raise PackError(f"{root / 'pack.yaml'} is larger than {MAX_PACK_YAML} bytes; is it a pack?")
+    try:
+        doc = yaml.safe_load(raw)
+    except yaml.YAMLError as exc:
+        raise PackError(f"{root / 'pack.yaml'} is not valid YAML: {exc}") from exc
+    doc = _mapping(doc, "pack.yaml")
+    if doc.get("format") != PACK_FORMAT:
+        raise PackError(f"pack.yaml must declare format: {PACK_FORMAT}, got {doc.get('format')!r}")
+    pack_name = validate_name(doc.get("name", root.name), "pack")
+    raw_objects = doc.get("objects", [])
+    if not isinstance(raw_objects, list):
+        raise PackError("objects must be a list")
+    objects = [_pack_object(root, i, entry) for i, entry in enumerate(raw_objects)]
+    names = {o.name for o in objects}
+    if len(names) != len(objects):
+        raise PackError("object names in a pack must be unique")
+    scenarios = _scenarios(doc, names)
     default = doc.get("default_scenario")
     if default is not None and default not in scenarios:
         raise PackError(f"default_scenario {default!r} is not one of {sorted(scenarios)}")
