@@ -1,0 +1,299 @@
+"""Grasp success from trial outcomes: a Beta-Bernoulli posterior per (prototype, task) and a memory
+of the poses tried on each object, the evidence that closes the learning loop (paper 000 plans
+with ``f1 f2``; this adds ``P(success | prototype, task, nearby outcomes)``).
+
+Generative model, per prototype ``i`` and task ``t``, and trial ``k`` of a grasp of prototype
+``i_k`` for task ``t_k`` on object ``o_k`` at pose features ``x_k``::
+
+    theta_it ~ Beta(alpha0, beta0)                            the cell's success rate
+    y_k ~ Bernoulli(theta_{i_k t_k})                          the trial's outcome
+
+The cell posterior ``Beta(alpha0 + s_it, beta0 + f_it)`` depends on the trials only through their
+counts (:meth:`GraspSuccess.update` in O(1), :meth:`~GraspSuccess.remove` exact, any order).
+
+The memory: a grasp near one that failed on the same object for the same task should not be planned
+again unchanged. The predictive success of a candidate at features ``x`` adds the outcomes of the
+object's earlier trials of the task, each weighted by a kernel ``k(x, x_j)`` in ``[0, 1]``, as
+pseudo-counts (a kernel-regression Beta, as in the Beta-process bandits of the grasp-learning
+literature)::
+
+    P(y = 1 | x) = (a_it + sum_j k(x, x_j) y_j) / (a_it + b_it + sum_j k(x, x_j))
+
+The features (:func:`pose_features`) are the grasp's pose relative to the object's main axis:
+height along the axis (m), distance of the grasp centre from the axis (m), the angle of the
+approach to the axis and the angle of the closing axis to it (rad, folded by the hand's
+half-turn symmetry). They are SE(3) modulo turns about the main axis, under which the placements
+of an object resting on a table differ, so the memory carries over to new views of the object.
+The kernel is Gaussian with bandwidths :data:`POSITION_BANDWIDTH` (1 cm) and
+:data:`ANGLE_BANDWIDTH` (0.25 rad).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from gxprob._validate import positive_number
+from gxprob.errors import ShapeError, ValidationError
+from gxprob.geometry.frame import ObjectFrame
+from gxprob.models.base import FloatArray, StreamingPosterior
+
+__all__ = [
+    "ANGLE_BANDWIDTH",
+    "POSITION_BANDWIDTH",
+    "GraspSuccess",
+    "pose_features",
+    "pose_kernel",
+]
+
+POSITION_BANDWIDTH = 0.01
+"""Bandwidth (m) of the memory kernel along the axis and across it."""
+ANGLE_BANDWIDTH = 0.25
+"""Bandwidth (rad) of the memory kernel on the approach and closing angles."""
+
+_SCALES = np.array([POSITION_BANDWIDTH, POSITION_BANDWIDTH, ANGLE_BANDWIDTH, ANGLE_BANDWIDTH])
+
+
+def pose_features(frame: ObjectFrame, poses: ArrayLike) -> FloatArray:
+    """``(M, 4)`` features of grasp poses ``(M, 4, 4)`` (or one ``(4, 4)``) relative to the main
+    axis of ``frame``: height along the axis from the centroid (m), distance from the axis (m),
+    angle between approach and axis in ``[0, pi]``, angle between closing axis and axis in
+    ``[0, pi / 2]`` (the hand's half turn flips the closing axis)."""
+    T = np.asarray(poses, dtype=np.float64)
+    T = T[None] if T.ndim == 2 else T
+    if T.ndim != 3 or T.shape[1:] != (4, 4) or not np.all(np.isfinite(T)):
+        raise ShapeError(f"expected finite poses of shape (M, 4, 4), actual shape = {T.shape}")
+    axis = frame.main_axis
+    d = T[:, :3, 3] - frame.centroid
+    h = d @ axis
+    r = np.linalg.norm(d - h[:, None] * axis, axis=1)
+    approach = np.arccos(np.clip(T[:, :3, 2] @ axis, -1.0, 1.0))
+    closing = np.arccos(np.clip(np.abs(T[:, :3, 0] @ axis), 0.0, 1.0))
+    return np.column_stack([h, r, approach, closing])
+
+
+def pose_kernel(a: ArrayLike, b: ArrayLike) -> FloatArray:
+    """``(M, N)`` Gaussian kernel in ``[0, 1]`` between features ``a (M, 4)`` and ``b (N, 4)``."""
+    x = np.asarray(a, dtype=np.float64).reshape(-1, 4) / _SCALES
+    y = np.asarray(b, dtype=np.float64).reshape(-1, 4) / _SCALES
+    d2 = np.square(x[:, None, :] - y[None, :, :]).sum(-1)
+    return np.exp(-0.5 * d2)
+
+
+class GraspSuccess(StreamingPosterior):
+    """Success posteriors per (prototype, task) and the per-object memory of tried poses.
+
+    Parameters
+    ----------
+    alpha0, beta0 : float
+        Beta prior of every cell (1, 1: uniform, a predictive of 0.5 before any trial).
+
+    Examples
+    --------
+    >>> s = GraspSuccess()
+    >>> s.update(prototype=3, task="pour", object_id=1, features=[0.0, 0.0, 1.6, 1.5], success=False)
+    >>> float(s.cell_mean(3, "pour"))
+    0.3333333333333333
+    """
+
+    def __init__(self, alpha0: float = 1.0, beta0: float = 1.0) -> None:
+        self.alpha0 = positive_number(alpha0, "alpha0")
+        self.beta0 = positive_number(beta0, "beta0")
+        #: (prototype, task) -> [successes, failures]
+        self._cells: dict[tuple[int, str], list[int]] = {}
+        #: (object id, task) -> list of (4 features, success)
+        self._memory: dict[tuple[int, str], list[tuple[tuple[float, ...], bool]]] = {}
+
+    # ------------------------------------------------------------------ input
+    @staticmethod
+    def _trial(
+        prototype: Any, task: Any, object_id: Any, features: ArrayLike, success: Any
+    ) -> tuple[int, str, int, tuple[float, ...], bool]:
+        if isinstance(prototype, bool) or not isinstance(prototype, int | np.integer):
+            raise ValidationError(f"prototype must be an integer id, got {prototype!r}")
+        if not isinstance(task, str) or not task:
+            raise ValidationError(f"task must be a non-empty name, got {task!r}")
+        if isinstance(object_id, bool) or not isinstance(object_id, int | np.integer):
+            raise ValidationError(f"object_id must be an integer id, got {object_id!r}")
+        if not isinstance(success, bool | np.bool_):
+            raise ValidationError(f"success must be True or False, got {success!r}")
+        x = np.asarray(features, dtype=np.float64).reshape(-1)
+        if x.shape != (4,) or not np.all(np.isfinite(x)):
+            raise ShapeError(f"features must be 4 finite numbers (pose_features), got {x.shape}")
+        return int(prototype), task, int(object_id), tuple(float(v) for v in x), bool(success)
+
+    # ------------------------------------------------------------------ contract
+    def update(
+        self, prototype: int, task: str, object_id: int, features: ArrayLike, success: bool
+    ) -> None:
+        """Condition on one trial (in place, O(1))."""
+        i, t, o, x, y = self._trial(prototype, task, object_id, features, success)
+        cell = self._cells.setdefault((i, t), [0, 0])
+        cell[0 if y else 1] += 1
+        self._memory.setdefault((o, t), []).append((x, y))
+
+    def remove(
+        self, prototype: int, task: str, object_id: int, features: ArrayLike, success: bool
+    ) -> None:
+        """Exactly undo :meth:`update` with the same trial."""
+        i, t, o, x, y = self._trial(prototype, task, object_id, features, success)
+        cell = self._cells.get((i, t))
+        tried = self._memory.get((o, t), [])
+        if cell is None or cell[0 if y else 1] == 0 or (x, y) not in tried:
+            raise ValidationError("cannot remove a trial that was never added to the posterior")
+        cell[0 if y else 1] -= 1
+        tried.remove((x, y))
+
+    def merge(self, other: GraspSuccess) -> GraspSuccess:
+        """A new posterior conditioned on the trials of both (same prior)."""
+        self._check_same_kind(other)
+        if (other.alpha0, other.beta0) != (self.alpha0, self.beta0):
+            raise ValidationError("cannot merge success posteriors with different priors")
+        out = GraspSuccess(self.alpha0, self.beta0)
+        for src in (self, other):
+            for key, (s, f) in src._cells.items():
+                cell = out._cells.setdefault(key, [0, 0])
+                cell[0] += s
+                cell[1] += f
+            for key, tried in src._memory.items():
+                out._memory.setdefault(key, []).extend(tried)
+        return out
+
+    def get(self) -> dict[tuple[int, str], tuple[float, float]]:
+        """The cell posteriors: ``(prototype, task) -> (alpha, beta)`` of every tried cell."""
+        return {k: (self.alpha0 + s, self.beta0 + f) for k, (s, f) in self._cells.items()}
+
+    # ------------------------------------------------------------------ reading
+    def counts(self, prototype: int, task: str) -> tuple[int, int]:
+        """``(successes, failures)`` of one cell."""
+        s, f = self._cells.get((int(prototype), str(task)), (0, 0))
+        return int(s), int(f)
+
+    def cell_mean(self, prototype: int, task: str) -> float:
+        """Posterior mean success of one cell."""
+        s, f = self.counts(prototype, task)
+        return (self.alpha0 + s) / (self.alpha0 + self.beta0 + s + f)
+
+    def tried(self, object_id: int, task: str) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """``(T, 4)`` features and ``(T,)`` outcomes of the object's trials of ``task``."""
+        rows = self._memory.get((int(object_id), str(task)), [])
+        x = np.array([r[0] for r in rows], dtype=np.float64).reshape(-1, 4)
+        return x, np.array([r[1] for r in rows], dtype=bool)
+
+    def posterior(
+        self, prototypes: ArrayLike, task: str, object_id: int | None, features: ArrayLike
+    ) -> tuple[FloatArray, FloatArray]:
+        """``(alpha, beta)``, each ``(M,)``, of the success of ``M`` candidates: their cells'
+        posteriors plus the kernel-weighted outcomes of the object's tried poses (module
+        docstring). ``object_id=None`` uses the cells only."""
+        ids = np.asarray(prototypes, dtype=np.int64).reshape(-1)
+        x = np.asarray(features, dtype=np.float64).reshape(-1, 4)
+        if x.shape[0] != ids.shape[0]:
+            raise ShapeError(f"{ids.shape[0]} prototypes but {x.shape[0]} feature rows")
+        sf = np.array([self.counts(int(i), task) for i in ids], dtype=np.float64).reshape(-1, 2)
+        a, b = self.alpha0 + sf[:, 0], self.beta0 + sf[:, 1]
+        if object_id is not None:
+            tx, ty = self.tried(object_id, task)
+            if len(ty):
+                k = pose_kernel(x, tx)  # (M, T)
+                a = a + k @ ty.astype(np.float64)
+                b = b + k @ (~ty).astype(np.float64)
+        return a, b
+
+    def predictive(
+        self, prototypes: ArrayLike, task: str, object_id: int | None, features: ArrayLike
+    ) -> FloatArray:
+        """``(M,)`` posterior predictive success ``alpha / (alpha + beta)`` of the candidates."""
+        a, b = self.posterior(prototypes, task, object_id, features)
+        return a / (a + b)
+
+    def thompson(
+        self,
+        prototypes: ArrayLike,
+        task: str,
+        object_id: int | None,
+        features: ArrayLike,
+        seed: int,
+    ) -> FloatArray:
+        """``(M,)`` draws of the candidates' success from their posteriors (Thompson sampling)."""
+        a, b = self.posterior(prototypes, task, object_id, features)
+        return np.random.default_rng(seed).beta(a, b)
+
+    def model(
+        self, prototype: ArrayLike, success: ArrayLike | None = None, n_cells: int = 1
+    ) -> Any:
+        """The cell model as a Pyro program: ``theta ~ Beta`` per cell, ``y ~ Bernoulli``.
+
+        Parameters
+        ----------
+        prototype : (T,) array_like of int
+            Cell index of each trial in ``0 .. n_cells - 1``.
+        success : (T,) array_like of bool, optional
+            Observed outcomes (sampled when omitted).
+        """
+        import pyro
+        import pyro.distributions as dist
+        import torch
+
+        cells = torch.as_tensor(np.asarray(prototype, dtype=np.int64))
+        with pyro.plate("cells", int(n_cells)):
+            theta = pyro.sample(
+                "theta",
+                dist.Beta(
+                    torch.tensor(self.alpha0, dtype=torch.float64),
+                    torch.tensor(self.beta0, dtype=torch.float64),
+                ),
+            )
+        obs = None if success is None else torch.as_tensor(np.asarray(success, dtype=np.float64))
+        with pyro.plate("trials", int(cells.shape[0])):
+            return pyro.sample("y", dist.Bernoulli(theta[..., cells]), obs=obs)
+
+    # ------------------------------------------------------------------ snapshots
+    def cell_state(self, prototype: int, task: str) -> dict[str, int]:
+        """The snapshot of one cell."""
+        s, f = self.counts(prototype, task)
+        return {"successes": s, "failures": f}
+
+    def memory_state(self, object_id: int, task: str) -> list[list[float]]:
+        """The snapshot of one object's memory for ``task``: rows of 4 features and 0 / 1."""
+        return [[*x, float(y)] for x, y in self._memory.get((int(object_id), str(task)), [])]
+
+    def keys(self) -> tuple[list[tuple[int, str]], list[tuple[int, str]]]:
+        """The tried cells and the (object, task) pairs with a memory."""
+        return sorted(self._cells), sorted(self._memory)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "alpha0": self.alpha0,
+            "beta0": self.beta0,
+            "cells": [[i, t, s, f] for (i, t), (s, f) in sorted(self._cells.items())],
+            "memory": [[o, t, self.memory_state(o, t)] for (o, t) in sorted(self._memory)],
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> GraspSuccess:
+        out = cls(data.get("alpha0", 1.0), data.get("beta0", 1.0))
+        for i, t, s, f in data.get("cells", []):
+            out.set_cell(int(i), str(t), int(s), int(f))
+        for o, t, rows in data.get("memory", []):
+            out.set_memory(int(o), str(t), rows)
+        return out
+
+    def set_cell(self, prototype: int, task: str, successes: int, failures: int) -> None:
+        """Restore one cell from its snapshot."""
+        if successes < 0 or failures < 0:
+            raise ValidationError("a cell's counts cannot be negative")
+        self._cells[(int(prototype), str(task))] = [int(successes), int(failures)]
+
+    def set_memory(self, object_id: int, task: str, rows: Any) -> None:
+        """Restore one object's memory from its snapshot (:meth:`memory_state`)."""
+        out = []
+        for row in rows:
+            if len(row) != 5 or not all(math.isfinite(float(v)) for v in row):
+                raise ValidationError("a memory row is 4 features and an outcome")
+            out.append((tuple(float(v) for v in row[:4]), bool(row[4])))
+        self._memory[(int(object_id), str(task))] = out
