@@ -220,12 +220,12 @@ def executable(kb: KnowledgeBase, obj: ObjectRecord | str | int, task: str | Non
     SimulationError
         No counterpart (:func:`counterpart`).
     """
-    from gxprob.sim.result import TASKS
+    from gxprob.sim.tasks import task_names
 
-    if task is not None and task not in TASKS:
+    if task is not None and task not in task_names():
         raise ValidationError(
-            f"the simulator runs the tasks {TASKS} (or none: lift and hold); {task!r} is not one, "
-            "so plan it without --execute"
+            f"the simulator runs the tasks {tuple(task_names())} (or none: lift and hold); "
+            f"{task!r} is not one, so plan it without --execute"
         )
     return counterpart(kb, obj)
 
@@ -241,10 +241,11 @@ def execute_plans(
         In the plans' order; each result's ``info`` names its rank, fraction and scores.
     """
     from gxprob.sim.scene import Scene
+    from gxprob.sim.tasks import needs_shelf
 
     spec = executable(kb, obj, task)
     out = []
-    with Scene(seed=seed, shelf=task == "store") as scene:
+    with Scene(seed=seed, shelf=needs_shelf(task)) as scene:
         body = spec.add_to(scene)
         for rank, grasp in enumerate(plans, start=1):
             result = scene.trial(grasp, task=task, target=body, seed=seed)

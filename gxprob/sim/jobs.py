@@ -21,8 +21,9 @@ from gxprob.errors import GxprobError, ValidationError
 from gxprob.grasp import Grasp, as_grasp
 from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 from gxprob.sim.config import GraspNoise, TrialConfig
-from gxprob.sim.result import TASKS, TrialResult
+from gxprob.sim.result import TrialResult
 from gxprob.sim.scene import DEFAULT_FRICTION, Scene
+from gxprob.sim.tasks import get_task
 
 __all__ = ["ObjectSpec", "SceneCache", "SceneSpec", "TrialJob"]
 
@@ -150,7 +151,8 @@ class TrialJob:
         Seed of the execution noise.
     noise : GraspNoise or None
     scene : SceneSpec
-        ``shelf`` is switched on automatically for the ``store`` task.
+        ``shelf`` is switched on automatically for a task that needs it (``store``: its
+        :attr:`~gxprob.sim.tasks.SimTask.needs_shelf`).
     """
 
     object: ObjectSpec
@@ -166,11 +168,10 @@ class TrialJob:
                 f"TrialJob.object must be an ObjectSpec, got {type(self.object).__name__}"
             )
         object.__setattr__(self, "grasp", as_grasp(self.grasp))
-        if self.task is not None and self.task not in TASKS:
-            raise ValidationError(f"unknown task {self.task!r}; trials know {TASKS} (or None)")
+        needs = get_task(self.task)  # ValidationError for an unknown task, naming the known ones
         if isinstance(self.seed, bool) or not isinstance(self.seed, int | np.integer):
             raise ValidationError(f"TrialJob.seed must be an integer, got {self.seed!r}")
-        if self.task == "store" and not self.scene.shelf:
+        if needs.needs_shelf and not self.scene.shelf:
             object.__setattr__(
                 self,
                 "scene",

@@ -138,7 +138,8 @@ class Scene:
         Add a table (top at :data:`TABLE_HEIGHT`); objects then stand on it.
     shelf : bool
         Add a shelf (a board :data:`SHELF_HEIGHT` above the support, centred at :data:`SHELF_CENTRE`),
-        needed by the ``"store"`` task.
+        needed by the tasks whose :attr:`~gxprob.sim.tasks.SimTask.needs_shelf` is set (``"store"``;
+        ``Scene(shelf=gxprob.sim.tasks.needs_shelf(task))`` builds the scene a task needs).
     gripper : GripperSpec
         The hand; the shipped URDF for the default, a generated one otherwise.
     config : TrialConfig, optional

@@ -19,21 +19,24 @@ stages of :data:`~gxprob.sim.result.STAGES`:
    ``max_force`` (or ``grip_force``); they must end up touching the object from both sides.
 4. ``lift`` ``lift_height`` up, then ``hold`` for ``hold_time``; without a task the hold may end
    as soon as the rest of it cannot change the outcome (:mod:`gxprob.sim.hold`).
-5. The task's motion: ``pour`` tilts the hand by ``pour_angle`` and back, about the horizontal axis
-   perpendicular to its closing axis (a wrist roll for a side grasp),
-   ``shake`` moves it up and down by ``shake_amplitude`` at ``shake_frequency`` for
-   ``shake_duration``, ``store`` carries the object over the shelf, lowers it onto the board and
-   releases it.
+5. The task's motion, from the task registry (:mod:`gxprob.sim.tasks`): ``pour`` tilts the hand by
+   ``pour_angle`` and back, about the horizontal axis perpendicular to its closing axis (a wrist
+   roll for a side grasp), ``shake`` moves it up and down by ``shake_amplitude`` at
+   ``shake_frequency`` for ``shake_duration``, ``store`` carries the object over the shelf, lowers
+   it onto the board and releases it.
 
-Success: the object is still between the fingers at the end (both fingers touch it and nothing else
-holds it up), and for ``pour`` it has not turned in the hand by more than ``max_pour_slip``; for
-``store`` it rests on the shelf. ``stage`` names where a trial failed, ``"done"`` when it succeeded.
+Success is the task's test (:meth:`SimTask.succeeded <gxprob.sim.tasks.SimTask.succeeded>`): the
+object is still between the fingers at the end (both fingers touch it and nothing else holds it up),
+and for ``pour`` it has not turned in the hand by more than ``max_pour_slip``; for ``store`` it rests
+on the shelf. ``stage`` names where a trial failed (the task's name when its motion failed),
+``"done"`` when it succeeded.
 Physics is deterministic, so the same scene, grasp, task and seed give the same :class:`TrialResult`.
 """
 
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -46,8 +49,11 @@ from gxprob.sim.approach import APPROACH_REST, approach_motion, swept_clear
 from gxprob.sim.config import GraspNoise
 from gxprob.sim.gripper import HOLD_FORCE
 from gxprob.sim.hold import hold
-from gxprob.sim.result import TASKS, TrialResult, nested
-from gxprob.sim.scene import SHELF_CENTRE, SHELF_SIZE, TIME_STEP
+from gxprob.sim.result import TrialResult, nested
+from gxprob.sim.scene import TIME_STEP
+from gxprob.sim.tasks import SimTask, get_task
+from gxprob.sim.tasks.motion import min_jerk as _min_jerk
+from gxprob.sim.tasks.motion import steps as _steps
 
 if TYPE_CHECKING:
     from gxprob.sim.config import TrialConfig
@@ -58,18 +64,8 @@ __all__ = ["run_trial"]
 log = logging.getLogger(__name__)
 
 
-def _min_jerk(n: int) -> NDArray[np.float64]:
-    """(n,) smooth profile from 0 (exclusive) to 1 (inclusive)."""
-    s = np.arange(1, n + 1, dtype=np.float64) / n
-    return s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
-
-
-def _steps(seconds: float) -> int:
-    return max(1, round(seconds / TIME_STEP))
-
-
 class _Run:
-    """The state of one trial in progress."""
+    """The state of one trial in progress (the :class:`~gxprob.sim.tasks.TrialContext` of a task)."""
 
     def __init__(self, scene: Scene, obj: int, cfg: TrialConfig) -> None:
         self.scene, self.obj, self.cfg = scene, obj, cfg
@@ -77,6 +73,8 @@ class _Run:
         self.grip = scene.gripper
         self.n_steps = 0
         self.target = scene.gripper.pose()
+        # the object's slip in the hand since the fingers closed, bound then (in _execute)
+        self.slip: Callable[[], dict[str, float]] = dict
 
     def follow(self, poses: ArrayLike) -> None:
         """Step once per pose (n, 4, 4) with the hand's target moved there (grasp frame, world)."""
@@ -142,6 +140,19 @@ def _collisions(
     return hit
 
 
+def _rejected(
+    scene: Scene,
+    pre: NDArray[np.float64],
+    pose: NDArray[np.float64],
+    width: float,
+    tolerance: float,
+) -> list[str]:
+    """Bodies the open hand penetrates at the pre-grasp or the grasp (sorted), in the saved world."""
+    scene.reset()
+    hit = sorted(set(_collisions(scene, pre, width, tolerance)))
+    return sorted(set(hit) | set(_collisions(scene, pose, width, tolerance)))
+
+
 def _resolve_target(scene: Scene, target: str | int | None) -> tuple[int, str]:
     if target is None:
         if len(scene.objects) != 1:
@@ -177,8 +188,9 @@ def run_trial(
     scene : Scene
     grasp : Grasp or (4, 4) array_like
         Grasp pose in the world frame (a bare pose opens the hand to the full stroke).
-    task : {"pour", "shake", "store"} or None
-        The motion after lift and hold; None stops after the hold.
+    task : str or None
+        The motion after lift and hold, a registered task (:func:`gxprob.sim.tasks.task_names`:
+        ``"pour"``, ``"shake"``, ``"store"``); None stops after the hold.
     target : str or int, optional
         Name or body id of the grasped object; needed when the scene holds several.
     seed : int, optional
@@ -195,7 +207,8 @@ def run_trial(
     PoseError
         The pose has NaN, is not a rotation or has a bad shape.
     ValidationError
-        Opening wider than the stroke, an unknown task, an ambiguous target, ``store`` without a shelf.
+        Opening wider than the stroke, an unknown task, an ambiguous target, a task whose scene
+        needs are not met (``store`` without a shelf).
     SimulationError
         The scene is closed. A failure of PyBullet during the trial is not raised: it becomes a
         result with ``stage == "error"``.
@@ -209,20 +222,14 @@ def run_trial(
             f"grasp width {g.width:.4f} m is wider than the gripper stroke {spec.stroke:.4f} m; "
             f"open at most {spec.stroke} m"
         )
-    if task is not None and task not in TASKS:
-        raise ValidationError(
-            f"unknown task {task!r}; trials know {TASKS} (or None for lift and hold)"
-        )
-    if task == "store" and scene.shelf_top is None:
-        raise ValidationError(
-            "the store task needs a shelf: build the scene with Scene(..., shelf=True)"
-        )
+    sim_task = get_task(task)
+    sim_task.check_scene(scene)
     if noise is not None and not isinstance(noise, GraspNoise):
         raise ValidationError(f"noise must be a GraspNoise or None, got {type(noise).__name__}")
     seed = scene.seed if seed is None else int(seed)
     obj, name = _resolve_target(scene, target)
     try:
-        return _execute(scene, g, task, obj, name, seed, noise)
+        return _execute(scene, g, task, sim_task, obj, name, seed, noise)
     except (SimulationError, scene.client.p.error) as exc:
         log.warning("trial on %r failed in the simulator: %s", name, exc)
         return TrialResult.failure(g, task, name, seed, str(exc))
@@ -232,6 +239,7 @@ def _execute(
     scene: Scene,
     g: Grasp,
     task: str | None,
+    sim_task: SimTask,
     obj: int,
     name: str,
     seed: int,
@@ -242,21 +250,12 @@ def _execute(
     approach = pose[:3, 2]
     pre = pose.copy()
     pre[:3, 3] = pose[:3, 3] - cfg.pregrasp_distance * approach
-    base = {
-        "success": False,
-        "task": task,
-        "object_name": name,
-        "seed": seed,
-        "grasp": nested(g.pose),
-        "width": g.width,
-        "executed": nested(pose),
-    }
+    base = {"success": False, "task": task, "object_name": name, "seed": seed}
+    base.update(grasp=nested(g.pose), width=g.width, executed=nested(pose))
     # the approach's steps: the hand's move, then a pause for it to come to rest
     approach_steps = _steps(cfg.pregrasp_distance / cfg.approach_speed) + _steps(0.02)
     motion = approach_motion(scene, approach_steps) if cfg.kinematic_approach else None
-    scene.reset()
-    hit = sorted(set(_collisions(scene, pre, g.width, cfg.collision_tolerance)))
-    hit = sorted(set(hit) | set(_collisions(scene, pose, g.width, cfg.collision_tolerance)))
+    hit = _rejected(scene, pre, pose, g.width, cfg.collision_tolerance)
     if hit:
         scene.reset()
         return TrialResult(stage="collision", collisions=tuple(hit), **base)
@@ -276,34 +275,9 @@ def _execute(
             **extra,
         )
 
-    # approach: kinematic when the hand meets nothing on its way and no object moves meanwhile
-    # (the physics of a free path), else simulated, so that whatever it pushes moves as it would
-    if (
-        motion is not None
-        and max(motion.values()) <= APPROACH_REST
-        and swept_clear(scene, pre, pose, cfg.approach_clearance, motion)
-    ):
-        scene.gripper.teleport(pose, g.width)
-        run.target = pose.copy()
-        info["approach_kinematic"] = approach_steps * TIME_STEP  # not simulated, as hold_predicted
-    else:
-        scene.gripper.teleport(pre, g.width)
-        run.translate(pose[:3, 3] - pre[:3, 3], cfg.pregrasp_distance / cfg.approach_speed)
-        run.wait(0.02)
-        if np.linalg.norm(scene.gripper.pose()[:3, 3] - pose[:3, 3]) > cfg.track_tolerance:
-            return result("approach")
-    # close until the fingers stop
-    scene.gripper.close(cfg.grip_force)
-    last, still = scene.gripper.opening(), 0
-    for _ in range(_steps(cfg.close_timeout)):
-        run.wait(TIME_STEP)
-        now = scene.gripper.opening()
-        still = still + 1 if abs(now - last) < 1e-5 else 0
-        last = now
-        if still >= 6:
-            break
-    run.wait(cfg.settle_time)
-    opening = scene.gripper.opening()
+    if not _approach(run, pre, g, pose, motion, approach_steps, info):
+        return result("approach")
+    opening = _close(run)
     left, right = scene.gripper.finger_contacts(obj)
     if left == 0 or right == 0 or opening < 1e-3:
         return result("close", opening=opening)
@@ -323,7 +297,7 @@ def _execute(
     if not run.held():
         return result("lift", opening=opening, **slip())
     # a lift-and-hold trial may end its hold once the rest of it cannot change the outcome (hold.py)
-    tolerance = cfg.hold_tolerance if task is None else 0.0
+    tolerance = sim_task.hold_tolerance(cfg)
     predicted = hold(scene, obj, cfg.hold_time, tolerance, run.step, run.object_in_hand)
     if predicted > 0.0:
         info["hold_predicted"] = predicted
@@ -331,99 +305,55 @@ def _execute(
     if not run.held():
         return result("hold", opening=opening, lift_height=lift, **slip())
     measured = {"opening": opening, "lift_height": lift}
-    if task == "pour":
-        _pour(run)
-        s = slip()
-        ok = run.held() and s["slip_angle"] <= cfg.max_pour_slip
-        return result("done" if ok else "pour", ok, **measured, **s)
-    if task == "shake":
-        _shake(run)
-        ok = run.held()
-        return result("done" if ok else "shake", ok, **measured, **slip())
-    if task == "store":
-        _carry_to_shelf(run)
-        s = slip()
-        _release(run)
-        ok = _on_shelf(scene, obj)
-        return result("done" if ok else "store", ok, **measured, **s)
-    return result("done", True, **measured, **slip())
+    # the task's motion and success test (gxprob.sim.tasks); its stage names a failed motion
+    run.slip = slip
+    s = sim_task.run(run)
+    ok = sim_task.succeeded(run, s)
+    return result("done" if ok else sim_task.stage, ok, **measured, **s)
 
 
-def _pour(run: _Run) -> None:
-    cfg = run.cfg
-    start = run.target.copy()
-    n = _steps(cfg.pour_time)
-    angles = cfg.pour_angle * _min_jerk(n)
-    # the wrist turns about the horizontal axis perpendicular to the closing axis (a side grasp
-    # rolls about its approach, a top grasp tips about its y axis), as a hand pours: the pads
-    # then resist the object's weight as a couple across the opening, not by torsional friction
-    R0 = start[:3, :3]
-    axis = np.cross(R0[:, 0], [0.0, 0.0, 1.0])
-    if np.linalg.norm(axis) < 1e-6:  # a vertical closing axis: turn about the approach
-        axis = R0[:, 2]
-    local = R0.T @ (axis / np.linalg.norm(axis))
-    # (n, 3, 3) rotations about that axis, applied in the grasp frame
-    R = se3.rotation_about_axis(local, angles)
-    tilt = np.repeat(start[None], n, axis=0)
-    tilt[:, :3, :3] = start[:3, :3] @ R
-    run.follow(tilt)
-    run.wait(cfg.pour_pause)
-    run.follow(np.concatenate([tilt[::-1][1:], start[None]]))
+def _approach(
+    run: _Run,
+    pre: NDArray[np.float64],
+    g: Grasp,
+    pose: NDArray[np.float64],
+    motion: dict[int, float] | None,
+    approach_steps: int,
+    info: dict[str, float],
+) -> bool:
+    """Move the hand from the pre-grasp ``pre`` to the grasp ``pose`` (both (4, 4)); False when it
+    ends further than ``track_tolerance`` from it.
 
-
-def _shake(run: _Run) -> None:
-    cfg = run.cfg
-    start = run.target.copy()
-    n = _steps(cfg.shake_duration)
-    t = np.arange(1, n + 1) * TIME_STEP
-    dz = cfg.shake_amplitude * np.sin(2.0 * np.pi * cfg.shake_frequency * t)
-    poses = np.repeat(start[None], n, axis=0)
-    poses[:, 2, 3] += dz
-    run.follow(np.concatenate([poses, start[None]]))
-
-
-def _carry_to_shelf(run: _Run) -> None:
-    """Carry the object over the shelf and lower it to just above the board."""
+    Kinematic when the hand meets nothing on its way and no object moves meanwhile (the physics of
+    a free path), else simulated, so that whatever it pushes moves as it would.
+    """
     scene, cfg = run.scene, run.cfg
-    assert scene.shelf_top is not None
-    lo, hi = scene.aabb(run.obj)
-    centre = (lo + hi) / 2.0
-    clearance = scene.shelf_top + 0.02 - lo[2]
-    if clearance > 0.0:
-        run.translate((0.0, 0.0, clearance), clearance / cfg.store_speed + 0.1)
-    delta = np.array([SHELF_CENTRE[0] - centre[0], SHELF_CENTRE[1] - centre[1], 0.0])
-    run.translate(delta, float(np.linalg.norm(delta)) / cfg.store_speed + 0.1)
-    # the gap to the board from the collision shapes: a mesh's AABB can be centimetres too large
-    gap = [pt[8] for pt in scene.client.call("getClosestPoints", run.obj, _shelf(scene), 0.5)]
-    drop = (min(gap) if gap else scene.aabb(run.obj)[0, 2] - scene.shelf_top) - 0.005
-    run.translate((0.0, 0.0, -drop), abs(drop) / cfg.store_speed + 0.1)
+    if (
+        motion is not None
+        and max(motion.values()) <= APPROACH_REST
+        and swept_clear(scene, pre, pose, cfg.approach_clearance, motion)
+    ):
+        scene.gripper.teleport(pose, g.width)
+        run.target = pose.copy()
+        info["approach_kinematic"] = approach_steps * TIME_STEP  # not simulated, as hold_predicted
+        return True
+    scene.gripper.teleport(pre, g.width)
+    run.translate(pose[:3, 3] - pre[:3, 3], cfg.pregrasp_distance / cfg.approach_speed)
+    run.wait(0.02)
+    return not np.linalg.norm(scene.gripper.pose()[:3, 3] - pose[:3, 3]) > cfg.track_tolerance
 
 
-def _release(run: _Run) -> None:
-    """Open the fingers, back off along the approach and up, and let the object settle."""
+def _close(run: _Run) -> float:
+    """Close the fingers until they stop, let them settle; the opening (m) then."""
     scene, cfg = run.scene, run.cfg
-    scene.gripper.open()
-    run.wait(cfg.release_time)
-    back = -cfg.pregrasp_distance * run.target[:3, 2] + np.array([0.0, 0.0, 0.05])
-    run.translate(back, 0.3)
-    run.wait(cfg.store_settle)
-
-
-def _on_shelf(scene: Scene, obj: int) -> bool:
-    """The object rests on the shelf board, inside its footprint, touching nothing but the shelf."""
-    assert scene.shelf_top is not None
-    lo, hi = scene.aabb(obj)
-    centre = (lo + hi) / 2.0
-    half = np.asarray(SHELF_SIZE) / 2.0
-    inside = bool(np.all(np.abs(centre[:2] - np.asarray(SHELF_CENTRE)) <= half))
-    # resting on the board: it touches the shelf only on its top face (contact heights, not the
-    # AABB, which a convex decomposition can inflate by centimetres)
-    contacts = scene.client.call("getContactPoints", obj, _shelf(scene))
-    touching = bool(contacts)
-    resting = touching and all(abs(pt[6][2] - scene.shelf_top) < 0.005 for pt in contacts)
-    free = not scene.gripper.finger_contacts(obj)[0] and not scene.gripper.finger_contacts(obj)[1]
-    return inside and resting and touching and free
-
-
-def _shelf(scene: Scene) -> int:
-    return scene.fixtures["shelf"].body
+    scene.gripper.close(cfg.grip_force)
+    last, still = scene.gripper.opening(), 0
+    for _ in range(_steps(cfg.close_timeout)):
+        run.wait(TIME_STEP)
+        now = scene.gripper.opening()
+        still = still + 1 if abs(now - last) < 1e-5 else 0
+        last = now
+        if still >= 6:
+            break
+    run.wait(cfg.settle_time)
+    return scene.gripper.opening()
