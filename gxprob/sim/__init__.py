@@ -1,5 +1,5 @@
-"""PyBullet simulation for grasp evaluation: scenes, a parallel-jaw hand, a depth camera, trials,
-robustness sweeps and trial campaigns.
+"""PyBullet simulation for grasp evaluation: scenes, a parallel-jaw hand, a depth camera, trials and
+their registry of tasks, robustness sweeps and trial campaigns.
 
 ``from gxprob import sim`` is light: the names below load on first use, and pybullet only when a
 scene is built.
@@ -20,13 +20,18 @@ _EXPORTS: dict[str, str] = {
     "SceneCache": "gxprob.sim.jobs",
     "SceneObject": "gxprob.sim.scene",
     "SceneSpec": "gxprob.sim.jobs",
+    "SimTask": "gxprob.sim.tasks",
     "SweepResult": "gxprob.sim.robustness",
     "TrialConfig": "gxprob.sim.config",
     "TrialJob": "gxprob.sim.jobs",
     "TrialResult": "gxprob.sim.result",
+    "get_task": "gxprob.sim.tasks",
+    "register_task": "gxprob.sim.tasks",
     "run_trials": "gxprob.sim.campaign",
     "sweep": "gxprob.sim.robustness",
     "sweep_jobs": "gxprob.sim.robustness",
+    "task_names": "gxprob.sim.tasks",
+    "unregister_task": "gxprob.sim.tasks",
     "ycb_object": "gxprob.sim.ycb",
 }
 

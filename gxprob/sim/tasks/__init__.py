@@ -9,7 +9,8 @@ without a task (``task=None``) runs :data:`~gxprob.sim.tasks.lift.LIFT_AND_HOLD`
 registered under a name.
 
 Adding a task is one module that subclasses :class:`SimTask` and calls :func:`register_task` at
-import (see ``docs/concepts/simulation.md`` or the module of a built-in task for the pattern).
+import, plus its test (the API page of ``gxprob.sim`` walks through it; the built-in modules show
+the pattern).
 
 Examples
 --------
@@ -160,16 +161,25 @@ class SimTask:
 
 _REGISTRY: dict[str, SimTask] = {}
 _BUILTINS_LOADED = False
+#: The built-in tasks, their module's names under gxprob.sim.tasks, in registration order.
+_BUILTINS = ("pour", "shake", "store")
+_BUILTIN_MODULES = frozenset(f"gxprob.sim.tasks.{m}" for m in _BUILTINS)
 
 
 def _ensure_builtins() -> None:
     global _BUILTINS_LOADED
     if not _BUILTINS_LOADED:
         _BUILTINS_LOADED = True
-        # registers the built-in tasks, in this order
         import gxprob.sim.tasks.pour
         import gxprob.sim.tasks.shake
-        import gxprob.sim.tasks.store  # noqa: F401
+        import gxprob.sim.tasks.store  # noqa: F401  (they register the built-in tasks)
+
+        # the built-in ones first, in their order, whichever module was imported first
+        order = [n for n in _BUILTINS if n in _REGISTRY]
+        order += [n for n in _REGISTRY if n not in _BUILTINS]
+        reordered = {n: _REGISTRY[n] for n in order}
+        _REGISTRY.clear()
+        _REGISTRY.update(reordered)
 
 
 def register_task(task: SimTask, *, replace: bool = False) -> SimTask:
@@ -184,7 +194,8 @@ def register_task(task: SimTask, *, replace: bool = False) -> SimTask:
         raise ValidationError(f"register_task takes a SimTask, got {type(task).__name__}")
     if not isinstance(task.name, str) or not task.name:
         raise ValidationError(f"{type(task).__name__}.name must be a non-empty string")
-    _ensure_builtins()  # built-ins first, so that registration order is stable
+    if type(task).__module__ not in _BUILTIN_MODULES:
+        _ensure_builtins()  # built-ins first, so that registration order is stable
     if task.name in _REGISTRY and not replace:
         raise ValidationError(f"task {task.name!r} is already registered; pass replace=True")
     _REGISTRY[task.name] = task
