@@ -22,6 +22,11 @@ __all__ = ["Grasp", "GraspSet", "as_grasp"]
 
 FloatArray = NDArray[np.float64]
 
+PROVENANCE = "provenance"
+"""Key of a planned grasp's provenance in ``Grasp.info`` and ``TrialResult.info``: a JSON dict
+naming the knowledge base, object, task, prototype, planner seed and pose features it came from,
+by which ``KnowledgeBase.record_trial`` attributes a trial's outcome."""
+
 
 @dataclass(frozen=True)
 class Grasp:

@@ -40,6 +40,7 @@ class KnowledgeBaseAccess:
     _gripper: GripperSpec
     _attribute_names: list[str]
     _attributes: list[Attribute]
+    _prototypes: str
     _lock: threading.RLock
     _state: KnowledgeState
     _load_pending: bool
@@ -50,6 +51,10 @@ class KnowledgeBaseAccess:
         def _sync(self, conn: sa.Connection) -> bool:
             """Catch up with the log (:meth:`gxprob.knowledge.base.KnowledgeBase._sync`)."""
             ...
+
+    def _new_state(self) -> KnowledgeState:
+        """An empty state with this knowledge base's attributes and prototype start."""
+        return KnowledgeState(self._attributes, self._prototypes)
 
     def _check_open(self) -> None:
         if self._closed:
@@ -180,5 +185,5 @@ class _Writing:
         # The transaction rolled back. If the in-memory models already applied its event, rebuild
         # them from the log on the next call; a failure before that (a bad argument) costs nothing.
         if self.kb._state.head != self._synced_head:
-            self.kb._state = KnowledgeState(self.kb._attributes)
+            self.kb._state = self.kb._new_state()
             self.kb._load_pending = True

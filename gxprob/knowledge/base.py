@@ -27,16 +27,17 @@ from typing import Any
 import sqlalchemy as sa
 
 from gxprob import attributes as attribute_registry
-from gxprob.errors import KnowledgeBaseError
+from gxprob.errors import KnowledgeBaseError, ValidationError
 from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 from gxprob.knowledge import loading, schema
 from gxprob.knowledge.observing import (
     VIEW_VOXEL,  # noqa: F401 (scripts import it from here)
     ObservingMixin,
 )
+from gxprob.knowledge.prototype_book import PROTOTYPE_STARTS
 from gxprob.knowledge.records import Event
 from gxprob.knowledge.simulated import SimulatedMixin
-from gxprob.knowledge.state import KnowledgeState, snapshot_close
+from gxprob.knowledge.state import snapshot_close
 from gxprob.knowledge.store import Store
 from gxprob.knowledge.teaching import TeachingMixin
 from gxprob.knowledge.trials import TrialsMixin
@@ -59,13 +60,15 @@ class KnowledgeBase(TrialsMixin, TeachingMixin, SimulatedMixin, ObservingMixin):
         attributes: Sequence[str],
         *,
         replay: bool = False,
+        prototypes: str = "builtin",
     ) -> None:
         self._store = store
         self._gripper = gripper
         self._attribute_names = list(attributes)
         self._attributes = attribute_registry.registered(self._attribute_names)
+        self._prototypes = prototypes
         self._lock = threading.RLock()
-        self._state = KnowledgeState(self._attributes)
+        self._state = self._new_state()
         #: try the snapshots before replaying into the (empty) state
         self._load_pending = not replay
         self._closed = False
@@ -83,6 +86,7 @@ class KnowledgeBase(TrialsMixin, TeachingMixin, SimulatedMixin, ObservingMixin):
         gripper: GripperSpec | None = None,
         attributes: Sequence[str] | None = None,
         replay: bool = False,
+        prototypes: str | None = None,
     ) -> KnowledgeBase:
         """Open (or create) a knowledge base.
 
@@ -102,6 +106,11 @@ class KnowledgeBase(TrialsMixin, TeachingMixin, SimulatedMixin, ObservingMixin):
             Attribute names to measure (default: every registered attribute). Stored likewise.
         replay : bool
             Ignore the snapshots and replay the whole event log (as :meth:`rebuild` does).
+        prototypes : {"builtin", "empty"}, optional
+            What a new knowledge base's prototype dictionary starts from: the shipped one
+            (the default) or none, so that only the grasps taught here shape ``f2``. Stored
+            likewise; a knowledge base made before this setting existed starts from the
+            built-in one.
 
         Raises
         ------
@@ -110,21 +119,29 @@ class KnowledgeBase(TrialsMixin, TeachingMixin, SimulatedMixin, ObservingMixin):
         """
         store = Store(path_or_url)
         try:
-            gripper, names = cls._settings(store, gripper, attributes)
-            return cls(store, gripper, names, replay=replay)
+            gripper, names, start = cls._settings(store, gripper, attributes, prototypes)
+            return cls(store, gripper, names, replay=replay, prototypes=start)
         except BaseException:
             store.dispose()
             raise
 
     @staticmethod
     def _settings(
-        store: Store, gripper: GripperSpec | None, attributes: Sequence[str] | None
-    ) -> tuple[GripperSpec, list[str]]:
+        store: Store,
+        gripper: GripperSpec | None,
+        attributes: Sequence[str] | None,
+        prototypes: str | None = None,
+    ) -> tuple[GripperSpec, list[str], str]:
         with store.read() as conn:
             rows = dict(conn.execute(sa.select(schema.meta.c.key, schema.meta.c.value)).all())
         wanted_names = None if attributes is None else [str(a) for a in attributes]
         if wanted_names is not None:
             attribute_registry.registered(wanted_names)  # unknown names raise here
+        if prototypes is not None and prototypes not in PROTOTYPE_STARTS:
+            raise ValidationError(
+                f"prototypes must be one of {PROTOTYPE_STARTS} (what a new knowledge base's "
+                f"prototype dictionary starts from), got {prototypes!r}"
+            )
         if "gripper" in rows:
             stored = GripperSpec.from_dict(json.loads(rows["gripper"]))
             names = json.loads(rows["attributes"])
@@ -138,8 +155,15 @@ class KnowledgeBase(TrialsMixin, TeachingMixin, SimulatedMixin, ObservingMixin):
                     f"this knowledge base measures the attributes {names}; open it without an "
                     "attributes argument, or start a new one"
                 )
-            return stored, names
+            start = str(rows.get("prototypes", "builtin"))
+            if prototypes is not None and prototypes != start:
+                raise KnowledgeBaseError(
+                    f"this knowledge base's prototype dictionary started {start!r}; open it "
+                    "without a prototypes argument, or start a new knowledge base"
+                )
+            return stored, names, start
         chosen = gripper or DEFAULT_GRIPPER
+        start = prototypes or "builtin"
         names = wanted_names or attribute_registry.names()
         try:
             with store.write() as conn:
@@ -148,11 +172,12 @@ class KnowledgeBase(TrialsMixin, TeachingMixin, SimulatedMixin, ObservingMixin):
                     [
                         {"key": "gripper", "value": json.dumps(chosen.to_dict())},
                         {"key": "attributes", "value": json.dumps(names)},
+                        {"key": "prototypes", "value": start},
                     ],
                 )
         except sa.exc.IntegrityError:  # another process stored its settings first: check those
-            return KnowledgeBase._settings(store, gripper, attributes)
-        return chosen, names
+            return KnowledgeBase._settings(store, gripper, attributes, prototypes)
+        return chosen, names, start
 
     def close(self) -> None:
         """Release the database; further calls raise."""
@@ -192,7 +217,7 @@ class KnowledgeBase(TrialsMixin, TeachingMixin, SimulatedMixin, ObservingMixin):
         loaded = False
         if self._load_pending:
             self._load_pending = False
-            state, reason = loading.load_state(conn, self._attributes)
+            state, reason = loading.load_state(conn, self._attributes, self._prototypes)
             if state is not None:
                 self._state, loaded = state, True
             log.info("%s: %s", self._store.url, reason)
@@ -232,7 +257,7 @@ class KnowledgeBase(TrialsMixin, TeachingMixin, SimulatedMixin, ObservingMixin):
                     sa.select(e.c.kind, e.c.payload).where(e.c.id == state.head)
                 ).one()
                 loading.write_head(conn, state.head, row.kind, row.payload)
-                loaded, reason = loading.load_state(conn, self._attributes)
+                loaded, reason = loading.load_state(conn, self._attributes, self._prototypes)
                 if loaded is None:
                     raise _Unmarked(reason)
         except _Unmarked as exc:  # rolled back: the snapshots agree, the tables do not
@@ -259,7 +284,7 @@ class KnowledgeBase(TrialsMixin, TeachingMixin, SimulatedMixin, ObservingMixin):
     def rebuild(self) -> dict[str, Any]:
         """Replay the whole event log into fresh models; return their snapshot states."""
         self._check_open()
-        fresh = KnowledgeState(self._attributes)
+        fresh = self._new_state()
         with self._store.read() as conn:
             rows = conn.execute(
                 sa.select(

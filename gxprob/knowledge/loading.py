@@ -82,7 +82,7 @@ def read_head(conn: sa.Connection) -> tuple[int, str] | None:
 
 
 def load_state(
-    conn: sa.Connection, attributes: Sequence[Attribute]
+    conn: sa.Connection, attributes: Sequence[Attribute], prototypes: str = "builtin"
 ) -> tuple[KnowledgeState | None, str]:
     """The state at the end of the log, from the snapshots, when they describe it.
 
@@ -92,6 +92,8 @@ def load_state(
         A read (or write) transaction: everything is read from one state of the database.
     attributes : sequence of Attribute
         The knowledge base's attributes.
+    prototypes : {"builtin", "empty"}
+        What its prototype dictionary starts from.
 
     Returns
     -------
@@ -110,11 +112,24 @@ def load_state(
     if row is None or event_digest(at, row.kind, row.payload) != digest:
         return None, f"event {at} of the log is not the one the snapshots were taken after"
     try:
-        return _assemble(conn, attributes, at), f"loaded from the snapshots at event {at}"
+        state = _assemble(conn, KnowledgeState(attributes, prototypes), at)
+        return state, f"loaded from the snapshots at event {at}"
     except _StaleError as exc:
         return None, str(exc)
     except (GxprobError, KeyError, TypeError, ValueError, IndexError) as exc:
         return None, f"a snapshot could not be read ({type(exc).__name__}: {exc})"
+
+
+_SNAPSHOT_KINDS = {
+    "belief",
+    "relevance",
+    "task",
+    "robustness",
+    "simulated",
+    "prototype",
+    "success",
+    "memory",
+}
 
 
 def _snapshots(conn: sa.Connection, at: int) -> dict[str, dict[str, Any]]:
@@ -124,22 +139,40 @@ def _snapshots(conn: sa.Connection, at: int) -> dict[str, dict[str, Any]]:
         if int(event_id) > at:
             raise _StaleError(f"snapshot {key!r} is newer (event {event_id}) than the head ({at})")
         kind, _, ident = key.partition("/")
-        if kind not in {"belief", "relevance", "task", "robustness", "simulated"}:
+        if kind not in _SNAPSHOT_KINDS:
             raise _StaleError(f"unknown snapshot {key!r}")
         by_kind[kind][ident] = state
     return by_kind
 
 
-def _assemble(conn: sa.Connection, attributes: Sequence[Attribute], at: int) -> KnowledgeState:
-    """The models at event ``at`` from the snapshots and the record tables (fast open)."""
+def _assemble(conn: sa.Connection, state: KnowledgeState, at: int) -> KnowledgeState:
+    """The models at event ``at`` from the snapshots and the record tables (fast open), into the
+    empty ``state``."""
     snaps = _snapshots(conn, at)
-    state = KnowledgeState(attributes)
     means = _assemble_objects(conn, state, snaps)
     _assemble_tasks(conn, state, snaps, means)
     for key, data in snaps.get("robustness", {}).items():
         state.robustness[key] = EllipseRobustness.from_dict(data)
+    _assemble_grasping(state, snaps)
     state.head = at
     return state
+
+
+def _assemble_grasping(state: KnowledgeState, snaps: dict[str, dict[str, Any]]) -> None:
+    """The taught prototypes and the grasp-success evidence, from their snapshots."""
+    try:
+        if snaps.get("prototype"):
+            state.book.restore(snaps["prototype"])
+        for ident, data in snaps.get("success", {}).items():
+            k, _, task = ident.partition("/")
+            state.success.set_cell(int(k), task, int(data["successes"]), int(data["failures"]))
+        for ident, rows in snaps.get("memory", {}).items():
+            oid, _, task = ident.partition("/")
+            if int(oid) not in state.objects:
+                raise _StaleError(f"snapshot memory/{ident} names no observed object")
+            state.success.set_memory(int(oid), task, rows)
+    except (KeyError, TypeError, ValueError, GxprobError) as exc:
+        raise _StaleError(f"a prototype or grasp-success snapshot does not load: {exc}") from exc
 
 
 def _assemble_objects(

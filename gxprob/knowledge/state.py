@@ -21,8 +21,10 @@ import numpy as np
 
 from gxprob.attributes import Attribute
 from gxprob.geometry.frame import ObjectFrame
+from gxprob.knowledge.prototype_book import PrototypeBook, part_from_payload
 from gxprob.models.affordance import AffordanceModel
 from gxprob.models.attribute_belief import AttributeBelief
+from gxprob.models.grasp_success import GraspSuccess
 from gxprob.models.robustness import EllipseRobustness
 from gxprob.models.task_constraint import TaskConstraintModel
 
@@ -109,14 +111,26 @@ class KnowledgeState:
         The attributes the knowledge base measures, in order.
     """
 
-    def __init__(self, attributes: Sequence[Attribute]) -> None:
+    def __init__(self, attributes: Sequence[Attribute], prototypes: str = "builtin") -> None:
         self.attributes = list(attributes)
+        #: what the prototype dictionary starts from ("builtin" or "empty")
+        self.prototype_start = prototypes
+        self._book: PrototypeBook | None = None
+        #: success per (prototype, task) and the tried poses per (object, task)
+        self.success = GraspSuccess()
         self.objects: dict[int, ObjectState] = {}
         self.names: dict[str, int] = {}
         self.tasks: dict[str, TaskState] = {}
         #: decomposition-model key -> p(g | m_i, c) evidence of the recorded trials (paper 001)
         self.robustness: dict[str, EllipseRobustness] = {}
         self.head = 0
+
+    @property
+    def book(self) -> PrototypeBook:
+        """The knowledge base's prototype dictionary (loaded on first use)."""
+        if self._book is None:
+            self._book = PrototypeBook(self.prototype_start)
+        return self._book
 
     # -- events -----------------------------------------------------------------------------------
     def apply(self, event_id: int, kind: str, payload: Mapping[str, Any]) -> set[str]:
@@ -193,7 +207,12 @@ class KnowledgeState:
         if fraction is not None:
             task.constraint.update(key, fraction, ratio)
             self._count(task, fraction, ratio, +1)
-        return {f"relevance/{name}", f"task/{name}"}
+        changed = {f"relevance/{name}", f"task/{name}"}
+        if p.get("part") is not None:  # a pose: the part under the hand joins the dictionary
+            pose = np.asarray(p["pose"], dtype=np.float64).reshape(4, 4)
+            k = self.book.add(part_from_payload(p["part"]), pose, demo_id)
+            changed.add(f"prototype/{k}")
+        return changed
 
     @staticmethod
     def _count(task: TaskState, fraction: float, ratio: float | None, sign: int) -> None:
@@ -208,20 +227,31 @@ class KnowledgeState:
         return {f"simulated/{oid}"}
 
     def _trial(self, p: Mapping[str, Any]) -> set[str]:
+        changed = self._grasp_outcome(p)
         tag = p.get("decomposition")
         if not tag or tag.get("direction") is None:  # not a moved decomposition grasp
-            return set()
+            return changed
         key = str(tag["model"])
         rob = self.robustness.get(key)
         if rob is None:
             rob = self.robustness[key] = EllipseRobustness(int(tag["n_clusters"]))
         rob.update(int(tag["cluster"]), str(tag["direction"]), bool(p["success"]))
-        return {f"robustness/{key}"}
+        return changed | {f"robustness/{key}"}
+
+    def _grasp_outcome(self, p: Mapping[str, Any]) -> set[str]:
+        """A planned grasp's trial: evidence for its prototype and the object's memory."""
+        g = p.get("grasp")
+        if not g or p.get("task") is None or p.get("object_id") is None:
+            return set()
+        k, task, oid = int(g["prototype"]), str(p["task"]), int(p["object_id"])
+        self.success.update(k, task, oid, g["features"], bool(p["success"]))
+        return {f"success/{k}/{task}", f"memory/{oid}/{task}"}
 
     # -- snapshots --------------------------------------------------------------------------------
     def snapshot(self, keys: Iterable[str]) -> dict[str, Any]:
         """The JSON state of each snapshot key (``belief/<id>``, ``relevance/<task>``, ``task/<task>``,
-        ``robustness/<decomposition model key>``, ``simulated/<id>``)."""
+        ``robustness/<decomposition model key>``, ``simulated/<id>``, ``prototype/<k>``,
+        ``success/<prototype>/<task>``, ``memory/<object id>/<task>``)."""
         out: dict[str, Any] = {}
         for key in keys:
             kind, _, ident = key.partition("/")
@@ -235,6 +265,14 @@ class KnowledgeState:
                 out[key] = self.robustness[ident].to_dict()
             elif kind == "simulated":
                 out[key] = copy.deepcopy(self.objects[int(ident)].simulated)
+            elif kind == "prototype":
+                out[key] = self.book.snapshot(int(ident))
+            elif kind == "success":
+                k, _, task = ident.partition("/")
+                out[key] = self.success.cell_state(int(k), task)
+            elif kind == "memory":
+                oid, _, task = ident.partition("/")
+                out[key] = self.success.memory_state(int(oid), task)
         return out
 
     def all_snapshot_keys(self) -> list[str]:
@@ -243,6 +281,11 @@ class KnowledgeState:
             keys += [f"relevance/{name}", f"task/{name}"]
         keys += [f"robustness/{key}" for key in self.robustness]
         keys += [f"simulated/{oid}" for oid, obj in self.objects.items() if obj.simulated]
+        if self._book is not None:
+            keys += [f"prototype/{k}" for k in self._book.touched()]
+        cells, memories = self.success.keys()
+        keys += [f"success/{k}/{task}" for k, task in cells]
+        keys += [f"memory/{oid}/{task}" for oid, task in memories]
         return keys
 
 

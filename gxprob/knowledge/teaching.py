@@ -11,9 +11,11 @@ from typing import Any
 import sqlalchemy as sa
 from numpy.typing import ArrayLike
 
-from gxprob.errors import UnknownTaskError, ValidationError
+from gxprob.errors import CloudError, UnknownTaskError, ValidationError
+from gxprob.geometry.pointcloud import PointCloud
 from gxprob.knowledge import schema
 from gxprob.knowledge.access import KnowledgeBaseAccess
+from gxprob.knowledge.prototype_book import part_payload
 from gxprob.knowledge.records import Demonstration, ObjectRecord
 from gxprob.models.affordance import AffordanceBelief
 from gxprob.models.task_constraint import TaskConstraint
@@ -54,8 +56,10 @@ class TeachingMixin(KnowledgeBaseAccess):
             oid = self._object_id(state, d.object)
             obj = state.objects[oid]
             fraction = d.fraction
+            part = None
             if d.pose is not None:
                 fraction = float(obj.frame.fraction(d.pose[:3, 3][None])[0])
+                part = self._part_under_hand(conn, oid, d)
             ratio = None if fraction is None else obj.frame.extents[0] / self._gripper.palm_height
             task_id = conn.execute(
                 sa.select(schema.tasks.c.id).where(schema.tasks.c.name == d.task)
@@ -94,8 +98,32 @@ class TeachingMixin(KnowledgeBaseAccess):
                 "length_ratio": None if ratio is None else float(ratio),
                 "supersedes": previous,
             }
+            if part is not None:
+                payload["pose"] = d.pose.tolist()
+                payload["part"] = part_payload(part)
             self._commit_event(conn, state, "teach", payload)
             return demo_id
+
+    def _part_under_hand(self, conn: sa.Connection, oid: int, d: Demonstration) -> Any:
+        """The surface of the object's latest view within the hand at the demonstration's pose
+        (grasp frame; :func:`~gxprob.models.prototypes.extract_part`). A pose with too little
+        surface under the hand is refused with a :class:`~gxprob.errors.CloudError`."""
+        from gxprob.models.prototypes import extract_part
+
+        blob = conn.execute(
+            sa.select(schema.views.c.cloud)
+            .where(schema.views.c.object_id == oid)
+            .order_by(schema.views.c.id.desc())
+            .limit(1)
+        ).scalar_one()
+        try:
+            return extract_part(PointCloud.from_bytes(blob), d.pose, self._gripper)
+        except CloudError as exc:
+            raise CloudError(
+                f"the grasp taught on {d.object if isinstance(d.object, str) else oid!r} for "
+                f"{d.task!r} has no object surface under the hand ({exc}); check that the pose is "
+                "in the world frame of the object's latest view, or teach a fraction instead"
+            ) from exc
 
     def demonstrations(
         self, task: str | None = None, *, current: bool = True

@@ -251,6 +251,37 @@ class PrototypeDictionary:
             self._counts[k] += 1
         return k
 
+    def assign_from_similarities(self, s: ArrayLike) -> int:
+        """The prototype the rule picks for a part of similarities ``s (K,)`` to the
+        representatives (``len(self)`` = a new one); :meth:`assign` computes ``s`` itself."""
+        s = np.asarray(s, dtype=np.float64).reshape(-1)
+        if s.shape != (len(self),):
+            raise ValidationError(f"expected {len(self)} similarities, got {s.shape}")
+        with np.errstate(divide="ignore"):
+            score = np.log(self.counts) + self.beta * np.log(np.maximum(s, 0.0))
+        new = math.log(self.alpha) + self.beta * math.log(self.tau)
+        if s.size and float(score.max()) >= new:
+            return int(np.argmax(score))
+        return len(self._parts)
+
+    def add_assigned(self, k: int, part: SurfaceDensity, pose: ArrayLike) -> None:
+        """Count a part assigned to prototype ``k``, or open prototype ``k = len(self)`` with it
+        as its representative and ``pose (4, 4)`` as its grasp."""
+        if k == len(self._parts):
+            self._parts.append(part)
+            self._grasps.append(np.array(pose, dtype=np.float64).reshape(4, 4))
+            self._counts.append(1)
+        elif 0 <= k < len(self._parts):
+            self._counts[k] += 1
+        else:
+            raise ValidationError(f"prototype {k} does not exist (0 .. {len(self._parts)})")
+
+    def set_count(self, k: int, n: int) -> None:
+        """Set prototype ``k``'s count (restoring a snapshot)."""
+        if not 0 <= k < len(self._parts) or n < 1:
+            raise ValidationError(f"cannot set prototype {k}'s count to {n}")
+        self._counts[k] = int(n)
+
     def merge(self, other: PrototypeDictionary) -> PrototypeDictionary:
         """A new dictionary: this one's prototypes, then ``other``'s assigned by the same rule
         (their counts carried over). Pure."""

@@ -35,6 +35,8 @@ Physics is deterministic, so the same scene, grasp, task and seed give the same 
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import logging
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
@@ -44,7 +46,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from gxprob.errors import SimulationError, ValidationError
 from gxprob.geometry import se3
-from gxprob.grasp import Grasp, as_grasp
+from gxprob.grasp import PROVENANCE, Grasp, as_grasp
 from gxprob.sim.approach import APPROACH_REST, approach_motion, swept_clear
 from gxprob.sim.config import GraspNoise
 from gxprob.sim.gripper import HOLD_FORCE
@@ -229,10 +231,15 @@ def run_trial(
     seed = scene.seed if seed is None else int(seed)
     obj, name = _resolve_target(scene, target)
     try:
-        return _execute(scene, g, task, sim_task, obj, name, seed, noise)
+        result = _execute(scene, g, task, sim_task, obj, name, seed, noise)
     except (SimulationError, scene.client.p.error) as exc:
         log.warning("trial on %r failed in the simulator: %s", name, exc)
-        return TrialResult.failure(g, task, name, seed, str(exc))
+        result = TrialResult.failure(g, task, name, seed, str(exc))
+    provenance = g.info.get(PROVENANCE)
+    if provenance is None:
+        return result
+    # a planned grasp's provenance goes with its outcome, so that record_trial can attribute it
+    return dataclasses.replace(result, info={**result.info, PROVENANCE: copy.deepcopy(provenance)})
 
 
 def _execute(

@@ -1,0 +1,162 @@
+"""A knowledge base's own prototype dictionary, with the provenance of every prototype: the
+gripper constraints of paper 000 (sec. III-C, IV-C) learned from the grasps the teacher shows.
+
+A knowledge base starts from the built-in dictionary (``kb/prototypes``) or from none
+(``KnowledgeBase.open(..., prototypes="empty")``). Every demonstration with a pose adds the part
+under the hand (:func:`~gxprob.models.prototypes.extract_part`, carried in its ``teach`` event) by
+the dictionary's assignment rule: it joins the most similar prototype or opens a new one. The
+similarities are batched (:mod:`gxprob.models.part_similarity`), the prototypes' own correlation
+terms cached, so a teach costs one density preparation and one evaluation.
+
+Snapshots: ``prototype/<k>`` for every prototype a demonstration touched: its count, the
+demonstration that opened it (``None`` for a built-in one) and those that joined it, and, for one
+a demonstration opened, its part and grasp. A built-in prototype no demonstration joined has no
+snapshot: it is the package's.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from gxprob.distributions.surface_density import SurfaceDensity
+from gxprob.errors import KnowledgeBaseError, ValidationError
+from gxprob.models.part_similarity import self_correlation, similarities
+from gxprob.models.prototypes import PrototypeDictionary
+
+__all__ = ["PROTOTYPE_STARTS", "PrototypeBook", "part_from_payload", "part_payload"]
+
+PROTOTYPE_STARTS = ("builtin", "empty")
+"""What a new knowledge base's dictionary starts from."""
+
+
+def part_payload(part: SurfaceDensity) -> dict[str, Any]:
+    """The JSON form of a part in an event (positions and normals in the grasp frame)."""
+    return {
+        "points": part.locations.tolist(),
+        "normals": part.normals.tolist(),
+        "weights": part.weights.tolist(),
+        "loc_h": part.loc_h,
+        "ori_h": part.ori_h,
+    }
+
+
+def part_from_payload(data: Mapping[str, Any]) -> SurfaceDensity:
+    """The part of :func:`part_payload`."""
+    return SurfaceDensity(
+        data["points"], data["normals"], data["loc_h"], data["ori_h"], data["weights"]
+    )
+
+
+class PrototypeBook:
+    """The dictionary and who made it: per prototype the demonstration that opened it and those
+    that joined it.
+
+    Parameters
+    ----------
+    start : {"builtin", "empty"}
+        The dictionary a new knowledge base starts from.
+    """
+
+    def __init__(self, start: str = "builtin") -> None:
+        if start not in PROTOTYPE_STARTS:
+            raise ValidationError(
+                f"prototypes must be one of {PROTOTYPE_STARTS} (what a new knowledge base's "
+                f"dictionary starts from), got {start!r}"
+            )
+        self.start = start
+        self.dictionary = (
+            PrototypeDictionary.builtin().copy() if start == "builtin" else PrototypeDictionary()
+        )
+        self.n_builtin = len(self.dictionary)
+        #: per prototype: the demonstration that opened it (None: shipped)
+        self.opened_by: list[int | None] = [None] * self.n_builtin
+        #: per prototype: the demonstrations whose parts joined it (its opener included)
+        self.joined: list[list[int]] = [[] for _ in range(self.n_builtin)]
+        self._self_terms: list[float | None] = [None] * self.n_builtin
+
+    def __len__(self) -> int:
+        return len(self.dictionary)
+
+    # -- teaching ---------------------------------------------------------------------------------
+    def _own_terms(self) -> np.ndarray:
+        parts = self.dictionary.parts
+        for k, value in enumerate(self._self_terms):
+            if value is None:
+                self._self_terms[k] = self_correlation(parts[k])
+        return np.array(self._self_terms, dtype=np.float64)
+
+    def add(self, part: SurfaceDensity, pose: np.ndarray, demo_id: int) -> int:
+        """Assign a demonstration's part by the dictionary's rule; returns its prototype."""
+        d = self.dictionary
+        s = similarities(part, d.parts, self._own_terms())
+        k = d.assign_from_similarities(s)
+        d.add_assigned(k, part, pose)
+        if k == len(self.opened_by):
+            self.opened_by.append(demo_id)
+            self.joined.append([])
+            self._self_terms.append(None)
+        self.joined[k].append(demo_id)
+        return k
+
+    # -- snapshots --------------------------------------------------------------------------------
+    def touched(self) -> list[int]:
+        """The prototypes that have a snapshot."""
+        return [k for k in range(len(self)) if self.joined[k] or self.opened_by[k] is not None]
+
+    def snapshot(self, k: int) -> dict[str, Any]:
+        """The JSON state of prototype ``k``."""
+        out: dict[str, Any] = {
+            "count": int(self.dictionary.counts[k]),
+            "opened_by": self.opened_by[k],
+            "joined": list(self.joined[k]),
+        }
+        if self.opened_by[k] is not None:
+            out["part"] = part_payload(self.dictionary.parts[k])
+            out["grasp"] = self.dictionary.grasps[k].tolist()
+        return out
+
+    def restore(self, snapshots: Mapping[str, Mapping[str, Any]]) -> None:
+        """Set the touched prototypes from their snapshots (``{"<k>": state}``), fast open."""
+        items = sorted((int(k), v) for k, v in snapshots.items())
+        for k, data in items:
+            if k < self.n_builtin:
+                if data.get("opened_by") is not None:
+                    raise KnowledgeBaseError(f"prototype {k} is built-in but names an opener")
+            elif k != len(self):
+                raise KnowledgeBaseError(f"prototype snapshots skip from {len(self)} to {k}")
+            else:
+                pose = np.asarray(data["grasp"], dtype=np.float64).reshape(4, 4)
+                self.dictionary.add_assigned(k, part_from_payload(data["part"]), pose)
+                self.opened_by.append(int(data["opened_by"]))
+                self.joined.append([])
+                self._self_terms.append(None)
+            self.dictionary.set_count(k, int(data["count"]))
+            self.joined[k] = [int(i) for i in data["joined"]]
+
+    def rows(self) -> list[dict[str, Any]]:
+        """Each prototype with its provenance and usage (for ``KnowledgeBase.prototypes``)."""
+        usage = self.dictionary.usage if len(self) else np.zeros(0)
+        return [
+            {
+                "id": k,
+                "origin": "builtin" if self.opened_by[k] is None else "taught",
+                "opened_by": self.opened_by[k],
+                "demonstrations": list(self.joined[k]),
+                "count": int(self.dictionary.counts[k]),
+                "usage": float(usage[k]),
+                "points": len(self.dictionary.parts[k]),
+            }
+            for k in range(len(self))
+        ]
+
+    def copy(self) -> PrototypeBook:
+        out = copy.copy(self)
+        out.dictionary = self.dictionary.copy()
+        out.opened_by = list(self.opened_by)
+        out.joined = [list(j) for j in self.joined]
+        out._self_terms = list(self._self_terms)
+        return out
