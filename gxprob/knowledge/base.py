@@ -17,9 +17,11 @@ shared transactions of :mod:`~gxprob.knowledge.access`.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import threading
+import uuid
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -67,6 +69,7 @@ class KnowledgeBase(TrialsMixin, TeachingMixin, SimulatedMixin, ObservingMixin):
         self._attribute_names = list(attributes)
         self._attributes = attribute_registry.registered(self._attribute_names)
         self._prototypes = prototypes
+        self._id = self._identity(store)
         self._lock = threading.RLock()
         self._state = self._new_state()
         #: try the snapshots before replaying into the (empty) state
@@ -173,11 +176,35 @@ class KnowledgeBase(TrialsMixin, TeachingMixin, SimulatedMixin, ObservingMixin):
                         {"key": "gripper", "value": json.dumps(chosen.to_dict())},
                         {"key": "attributes", "value": json.dumps(names)},
                         {"key": "prototypes", "value": start},
+                        {"key": "kb_id", "value": str(uuid.uuid4())},
                     ],
                 )
         except sa.exc.IntegrityError:  # another process stored its settings first: check those
             return KnowledgeBase._settings(store, gripper, attributes, prototypes)
         return chosen, names, start
+
+    @staticmethod
+    def _identity(store: Store) -> str:
+        """The knowledge base's id: ``gx_meta.kb_id`` (a UUID written when it was made), or, for
+        one made before ids existed, a digest of its first event (nothing is written at open)."""
+        with store.read() as conn:
+            found = conn.execute(
+                sa.select(schema.meta.c.value).where(schema.meta.c.key == "kb_id")
+            ).scalar()
+            if found is not None:
+                return str(found)
+            e = schema.events
+            first = conn.execute(
+                sa.select(e.c.id, e.c.kind, e.c.created_at).order_by(e.c.id).limit(1)
+            ).first()
+        seed = store.url if first is None else f"{first.id}/{first.kind}/{first.created_at!r}"
+        return "log-" + hashlib.sha256(seed.encode()).hexdigest()[:24]
+
+    @property
+    def id(self) -> str:
+        """This knowledge base's id: the grasps it plans carry it, and a trial of a grasp planned
+        by another knowledge base is refused."""
+        return self._id
 
     def close(self) -> None:
         """Release the database; further calls raise."""

@@ -11,10 +11,12 @@ from typing import Any
 
 import sqlalchemy as sa
 
-from gxprob.errors import ValidationError
+from gxprob.errors import UnknownObjectError, ValidationError
+from gxprob.grasp import PROVENANCE
 from gxprob.knowledge import schema
 from gxprob.knowledge.access import KnowledgeBaseAccess
 from gxprob.knowledge.records import ObjectRecord
+from gxprob.knowledge.state import KnowledgeState
 
 __all__ = ["TrialsMixin"]
 
@@ -47,11 +49,13 @@ class TrialsMixin(KnowledgeBaseAccess):
             raise ValidationError(f"the trial result is not JSON-serialisable: {exc}") from exc
         name = getattr(result, "object_name", None)
         task = getattr(result, "task", None)
-        tag = (data.get("info") or {}).get("decomposition")
+        info = data.get("info") or {}
+        tag = info.get("decomposition")
         if tag is not None:
             from gxprob.decomposition.trials import check_tag
 
             tag = check_tag(tag)
+        provenance = info.get(PROVENANCE)
         with self._writing() as (conn, state):
             known = state.robustness.get(tag["model"]) if tag is not None else None
             if known is not None and known.n_clusters != tag["n_clusters"]:
@@ -60,6 +64,9 @@ class TrialsMixin(KnowledgeBaseAccess):
                     f"now {tag['n_clusters']}: a trial tag names its model's own clusters"
                 )
             oid = state.names.get(name) if isinstance(name, str) else None
+            grasp = None
+            if provenance is not None:
+                oid, grasp = self._attributed(state, provenance, task)
             trial_id = int(
                 conn.execute(
                     schema.trials.insert().values(
@@ -81,9 +88,45 @@ class TrialsMixin(KnowledgeBaseAccess):
                     "task": task,
                     "success": bool(result.success),
                     **({} if tag is None else {"decomposition": tag}),
+                    **({} if grasp is None else {"grasp": grasp}),
                 },
             )
             return trial_id
+
+    def _attributed(
+        self, state: KnowledgeState, provenance: Any, task: str | None
+    ) -> tuple[int, dict[str, Any]]:
+        """The object id and the evidence (prototype, pose features) of a planned grasp's trial,
+        checked against this knowledge base (:data:`gxprob.grasp.PROVENANCE`)."""
+        if not isinstance(provenance, dict):
+            raise ValidationError(
+                f"info[{PROVENANCE!r}] of a trial must be the dict a plan of a knowledge base "
+                f"gives its grasps, got {type(provenance).__name__}"
+            )
+        if provenance.get("kb") != self.id:
+            raise ValidationError(
+                f"this trial's grasp was planned by another knowledge base "
+                f"({provenance.get('kb')!r}, this is {self.id!r}); record it there, or plan "
+                "the grasp here first"
+            )
+        oid, k = provenance.get("object_id"), provenance.get("prototype")
+        obj = state.objects.get(oid) if isinstance(oid, int) else None
+        if obj is None or obj.name != provenance.get("object"):
+            raise UnknownObjectError(
+                f"the trial's grasp was planned on object {provenance.get('object')!r} (id "
+                f"{oid!r}), which this knowledge base does not hold; observe it and plan again"
+            )
+        if task is None or task != provenance.get("task"):
+            raise ValidationError(
+                f"the trial ran task {task!r} but its grasp was planned for "
+                f"{provenance.get('task')!r}; run the trial with the task the grasp was planned for"
+            )
+        features = provenance.get("features")
+        if not isinstance(k, int) or not 0 <= k < len(state.book):
+            raise ValidationError(f"the trial's grasp names prototype {k!r}, which does not exist")
+        if not isinstance(features, list) or len(features) != 4:
+            raise ValidationError("the trial's provenance lacks its 4 pose features")
+        return oid, {"prototype": k, "features": [float(v) for v in features]}
 
     def trials(
         self, *, task: str | None = None, object: ObjectRecord | str | int | None = None
