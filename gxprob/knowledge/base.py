@@ -32,6 +32,7 @@ from gxprob import attributes as attribute_registry
 from gxprob.errors import KnowledgeBaseError, ValidationError
 from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 from gxprob.knowledge import loading, schema
+from gxprob.knowledge.grasping import GraspingMixin
 from gxprob.knowledge.observing import (
     VIEW_VOXEL,  # noqa: F401 (scripts import it from here)
     ObservingMixin,
@@ -49,7 +50,7 @@ __all__ = ["KnowledgeBase"]
 log = logging.getLogger(__name__)
 
 
-class KnowledgeBase(TrialsMixin, TeachingMixin, SimulatedMixin, ObservingMixin):
+class KnowledgeBase(GraspingMixin, TrialsMixin, TeachingMixin, SimulatedMixin, ObservingMixin):
     """A persistent, incrementally updated knowledge base of objects, tasks and demonstrations.
 
     Open one with :meth:`open`; use it as a context manager or call :meth:`close`.
