@@ -16,6 +16,8 @@ snapshot: it is the package's.
 
 from __future__ import annotations
 
+import base64
+import binascii
 import copy
 from collections.abc import Mapping
 from typing import Any
@@ -34,21 +36,32 @@ PROTOTYPE_STARTS = ("builtin", "empty")
 
 
 def part_payload(part: SurfaceDensity) -> dict[str, Any]:
-    """The JSON form of a part in an event (positions and normals in the grasp frame)."""
-    return {
-        "points": part.locations.tolist(),
-        "normals": part.normals.tolist(),
-        "weights": part.weights.tolist(),
+    """The JSON form of a part in an event and a snapshot: its ``(N, 6)`` positions and normals in
+    the grasp frame as little-endian float32 in base64 (a tenth of a micrometre is below any
+    bandwidth, and one string encodes fast), its bandwidths, and its weights when they are not
+    all equal."""
+    rows = np.hstack([part.locations, part.normals]).astype("<f4")
+    out: dict[str, Any] = {
+        "n": int(rows.shape[0]),
+        "kernels": base64.b64encode(rows.tobytes()).decode("ascii"),
         "loc_h": part.loc_h,
         "ori_h": part.ori_h,
     }
+    w = part.weights
+    if w.size and not np.all(w == w[0]):
+        out["weights"] = w.tolist()
+    return out
 
 
 def part_from_payload(data: Mapping[str, Any]) -> SurfaceDensity:
-    """The part of :func:`part_payload`."""
-    return SurfaceDensity(
-        data["points"], data["normals"], data["loc_h"], data["ori_h"], data["weights"]
-    )
+    """The part of :func:`part_payload` (its normals renormalised after the float32 rounding)."""
+    try:
+        raw = base64.b64decode(str(data["kernels"]), validate=True)
+        rows = np.frombuffer(raw, dtype="<f4").astype(np.float64).reshape(int(data["n"]), 6)
+    except (KeyError, ValueError, TypeError, binascii.Error) as exc:
+        raise ValidationError(f"a stored part does not decode: {exc}") from exc
+    normals = rows[:, 3:] / np.linalg.norm(rows[:, 3:], axis=1, keepdims=True)
+    return SurfaceDensity(rows[:, :3], normals, data["loc_h"], data["ori_h"], data.get("weights"))
 
 
 class PrototypeBook:

@@ -98,7 +98,7 @@ class TeachingMixin(KnowledgeBaseAccess):
                 "length_ratio": None if ratio is None else float(ratio),
                 "supersedes": previous,
             }
-            if part is not None:
+            if part is not None:  # the state reads the part back from the payload, as a replay
                 payload["pose"] = d.pose.tolist()
                 payload["part"] = part_payload(part)
             self._commit_event(conn, state, "teach", payload)
