@@ -234,7 +234,8 @@ def run_demo(
         log.info("demo: planning and executing the inferred grasps of Fig. 6")
         _executed(report, seed=seed)
     from gxprob.demo_figures import write_figures
+    from gxprob.hand import DEFAULT_GRIPPER
 
-    write_figures(report, out)
+    write_figures(report, out, DEFAULT_GRIPPER)  # the demo's scenes and KBs use the default hand
     (out / "report.json").write_text(json.dumps(report.to_dict(), indent=2, default=float))
     return report, out

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
+from gxprob.hand import GripperSpec
 
 if TYPE_CHECKING:
     from gxprob.demo import DemoReport
@@ -216,9 +216,7 @@ def _cloud_panel(ax: Any, row: dict[str, Any], gripper: GripperSpec) -> None:
     ax.set_axis_off()
 
 
-def fig7_grasps(
-    report: DemoReport, path: Path, gripper: GripperSpec = DEFAULT_GRIPPER
-) -> Path | None:
+def fig7_grasps(report: DemoReport, path: Path, gripper: GripperSpec) -> Path | None:
     """Fig. 7: each inferred grasp, rendered in PyBullet (top) and on the observed cloud (bottom).
 
     Returns None when no grasp was planned (the demo ran without ``execute``).
@@ -241,12 +239,13 @@ def fig7_grasps(
     return _save(fig, path)
 
 
-def write_figures(report: DemoReport, out: Path) -> list[Path]:
-    """Every figure of the report into ``out``; returns the files written."""
+def write_figures(report: DemoReport, out: Path, gripper: GripperSpec) -> list[Path]:
+    """Every figure of the report into ``out``, the grasps drawn with ``gripper``'s hand; returns
+    the files written."""
     paths = [
         elongation_figure(report, out / "fig3_4_elongation.png"),
         task_constraint_figure(report, out / "fig5_task_constraints.png"),
         fig6_matrix(report, out / "fig6_matrix.png"),
     ]
-    fig7 = fig7_grasps(report, out / "fig7_grasps.png")
+    fig7 = fig7_grasps(report, out / "fig7_grasps.png", gripper)
     return paths + ([fig7] if fig7 is not None else [])

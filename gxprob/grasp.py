@@ -4,6 +4,11 @@ a Grasp per index).
 
 The grasp frame: origin midway between the finger pads, +z the approach direction (palm towards
 fingertips), +x the closing axis, +y = z x x (see ``docs/architecture.md``).
+
+A grasp without a width (``Grasp(pose)``, or NaN) means "open fully": the hand that executes it
+opens to its own stroke. :func:`as_grasp` with a ``gripper`` resolves it to that stroke (the
+trial does so with its scene's hand), so that a narrow hand is never asked for the opening of a
+wider one.
 """
 
 from __future__ import annotations
@@ -16,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from gxprob.errors import ShapeError, ValidationError
 from gxprob.geometry import se3
-from gxprob.hand import DEFAULT_GRIPPER
+from gxprob.hand import GripperSpec
 
 __all__ = ["Grasp", "GraspSet", "as_grasp"]
 
@@ -32,7 +37,8 @@ class Grasp:
     pose : (4, 4) float64
         Grasp frame in the world frame.
     width : float
-        Opening of the fingers before closing (m), at most the gripper stroke.
+        Opening of the fingers before closing (m), at most the gripper stroke; NaN (the default)
+        opens the executing hand fully, to its stroke (:func:`as_grasp` resolves it).
     score : float
         Planner score (for example f1 * f2), NaN when unscored.
     info : dict
@@ -40,7 +46,7 @@ class Grasp:
     """
 
     pose: NDArray[np.float64]
-    width: float = DEFAULT_GRIPPER.stroke
+    width: float = float("nan")
     score: float = float("nan")
     info: dict[str, Any] = field(default_factory=dict, compare=False)
 
@@ -52,9 +58,10 @@ class Grasp:
         T.setflags(write=False)
         object.__setattr__(self, "pose", T)
         width = float(self.width)
-        if not np.isfinite(width) or width <= 0.0:
+        if not np.isnan(width) and not (np.isfinite(width) and width > 0.0):
             raise ValidationError(
-                f"grasp width must be a positive finite opening in metres, got {width}"
+                f"grasp width must be a positive finite opening in metres (or NaN: open fully), "
+                f"got {width}"
             )
         object.__setattr__(self, "width", width)
 
@@ -82,27 +89,53 @@ class Grasp:
         """JSON-serialisable form."""
         return {
             "pose": self.pose.tolist(),
-            "width": self.width,
+            "width": None if np.isnan(self.width) else self.width,
             "score": None if np.isnan(self.score) else self.score,
             "info": dict(self.info),
         }
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Grasp:
-        score = data.get("score")
+        score, width = data.get("score"), data.get("width")
         return cls(
             pose=np.asarray(data["pose"], dtype=np.float64),
-            width=float(data.get("width", DEFAULT_GRIPPER.stroke)),
+            width=float("nan") if width is None else float(width),
             score=float("nan") if score is None else float(score),
             info=dict(data.get("info", {})),
         )
 
 
-def as_grasp(grasp: Grasp | ArrayLike, width: float | None = None) -> Grasp:
-    """A :class:`Grasp` from a Grasp or a bare (4, 4) pose (opened to ``width`` or the full stroke)."""
-    if isinstance(grasp, Grasp):
+def as_grasp(
+    grasp: Grasp | ArrayLike, width: float | None = None, gripper: GripperSpec | None = None
+) -> Grasp:
+    """A :class:`Grasp` from a Grasp or a bare (4, 4) pose.
+
+    Parameters
+    ----------
+    grasp : Grasp or (4, 4) array_like
+        A grasp, or a bare pose.
+    width : float, optional
+        Opening (m) of a bare pose, or of a Grasp without one.
+    gripper : GripperSpec, optional
+        The hand that executes the grasp: a bare pose, or a Grasp without a width, opens to its
+        stroke.
+
+    Returns
+    -------
+    Grasp
+        ``grasp`` itself when it is a Grasp with a width. Without ``width`` and ``gripper`` the
+        width stays NaN: "open fully", resolved by the hand that executes it.
+    """
+    if isinstance(grasp, Grasp) and not np.isnan(grasp.width):
         return grasp
-    return Grasp(pose=np.asarray(grasp, dtype=np.float64), width=width or DEFAULT_GRIPPER.stroke)
+    if width is None and gripper is not None:
+        if not isinstance(gripper, GripperSpec):
+            raise ValidationError(f"gripper must be a GripperSpec, got {type(gripper).__name__}")
+        width = gripper.stroke
+    w = float("nan") if width is None else float(width)
+    if isinstance(grasp, Grasp):
+        return Grasp(pose=grasp.pose, width=w, score=grasp.score, info=dict(grasp.info))
+    return Grasp(pose=np.asarray(grasp, dtype=np.float64), width=w)
 
 
 @dataclass(frozen=True)
@@ -126,7 +159,7 @@ class GraspSet:
     log_normalizer : float
         Log of the importance-sampling estimate of ``int f1 f2 dx`` (final round).
     width : float
-        Opening of the hand for every grasp (m).
+        Opening of the hand for every grasp (m); NaN (the default): the executing hand's stroke.
     info : dict
         Provenance (task, object, proposals, rounds, timings).
     """
@@ -139,7 +172,7 @@ class GraspSet:
     prototypes: NDArray[np.int64]
     ess: float = float("nan")
     log_normalizer: float = float("nan")
-    width: float = DEFAULT_GRIPPER.stroke
+    width: float = float("nan")
     info: dict[str, Any] = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:

@@ -93,7 +93,9 @@ def view(prim: Primitive, cap: Capture) -> PointCloud:
 def measured(cloud: PointCloud) -> tuple[np.ndarray, float]:
     """(b/a, c/a) and l_o / l_g exactly as KnowledgeBase.observe measures them."""
     v = cloud.voxel_down_sample(VIEW_VOXEL).estimate_normals()
-    m = measure(v, frame=ObjectFrame.from_cloud(v), names=["elongation", "size"])
+    m = measure(
+        v, frame=ObjectFrame.from_cloud(v), gripper=DEFAULT_GRIPPER, names=["elongation", "size"]
+    )
     return m["elongation"], float(m["size"][0])
 
 

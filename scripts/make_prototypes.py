@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from gxprob.errors import CloudError
+from gxprob.hand import DEFAULT_GRIPPER
 from gxprob.models.prototypes import PrototypeDictionary, extract_part
 from gxprob.sim.ycb import PLANNER_EVALUATION
 
@@ -217,7 +218,7 @@ def main() -> None:
         )
     assert not set(YCB_TRAINING) & set(PLANNER_EVALUATION)
     start = time.perf_counter()
-    dictionary = PrototypeDictionary(tau=args.tau)
+    dictionary = PrototypeDictionary(tau=args.tau, gripper=DEFAULT_GRIPPER)  # the scenes' hand
     objects = []
     for n, (name, desc, spec, faces) in enumerate(training_scenes(ycb)):
         with sim.Scene(seed=args.seed + n) as scene:

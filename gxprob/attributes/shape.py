@@ -31,7 +31,7 @@ from gxprob.constants import tol
 from gxprob.errors import CloudError, ValidationError
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.geometry.pointcloud import PointCloud
-from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
+from gxprob.hand import GripperSpec
 
 __all__ = ["ELONGATION", "ROUNDNESS", "SIZE", "elongation", "measure", "roundness", "size"]
 
@@ -236,7 +236,8 @@ SIZE = register(
 def measure(
     cloud: PointCloud,
     frame: ObjectFrame | None = None,
-    gripper: GripperSpec = DEFAULT_GRIPPER,
+    *,
+    gripper: GripperSpec,
     names: list[str] | tuple[str, ...] | None = None,
 ) -> dict[str, FloatArray]:
     """Evaluate registered attributes on one view.

@@ -3,6 +3,12 @@
 Poses are ``(..., 4, 4)`` homogeneous matrices or a position ``(..., 3)`` with a unit quaternion
 ``(..., 4)`` in **xyzw** order (as PyBullet and scipy use). Public functions validate their input and
 raise :class:`~gxprob.errors.PoseError`; internal callers pass ``check=False`` on hot paths.
+
+The batched primitives of the planner's and the simulator's hot paths take plain float64 arrays
+and do not validate: :func:`inverse`, the exponential and logarithm of SO(3) (:func:`exp_so3`,
+:func:`log_so3`, with a branch for angles near a half turn), the angle of a rotation from its
+trace (:func:`rotation_angle`), rotations about z (:func:`rot_z`) and translations
+(:func:`as_pose_batch`). This module is the one definition of each.
 """
 
 from __future__ import annotations
@@ -16,16 +22,22 @@ from gxprob.errors import PoseError, ShapeError
 
 __all__ = [
     "apply",
+    "as_pose_batch",
     "compose",
+    "exp_so3",
     "identity",
+    "inverse",
     "invert",
+    "log_so3",
     "look_at",
     "matrix_from_pos_quat",
     "matrix_from_rotation_translation",
     "pos_quat_from_matrix",
     "quat_from_rotation",
+    "rot_z",
     "rotate",
     "rotation_about_axis",
+    "rotation_angle",
     "rotation_from_quat",
     "validate_pose",
 ]
@@ -166,11 +178,10 @@ def compose(a: ArrayLike, b: ArrayLike, *, check: bool = True) -> FloatArray:
 
 
 def invert(T: ArrayLike, *, check: bool = True) -> FloatArray:
-    """Inverse of rigid transforms in closed form: ``[R^T, -R^T t]``."""
+    """Inverse of rigid transforms in closed form: ``[R^T, -R^T t]``, ``(..., 4, 4)`` (validated
+    with ``check``; :func:`inverse` is the unchecked batched form)."""
     T = validate_pose(T) if check else np.asarray(T, dtype=np.float64)
-    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
-    t = T[..., :3, 3]
-    return matrix_from_rotation_translation(Rt, -np.einsum("...ij,...j->...i", Rt, t), check=False)
+    return inverse(T)
 
 
 def apply(T: ArrayLike, points: ArrayLike, *, check: bool = True) -> FloatArray:
@@ -246,3 +257,91 @@ def look_at(eye: ArrayLike, target: ArrayLike, up: ArrayLike = (0.0, 0.0, 1.0)) 
     x = x / np.linalg.norm(x)
     y = np.cross(z, x)
     return matrix_from_rotation_translation(np.stack([x, y, z], axis=-1), eye, check=False)
+
+
+# -- batched primitives (hot paths: plain float64 arrays, no validation) ---------------------------
+def inverse(T: FloatArray) -> FloatArray:
+    """Inverses ``[R^T, -R^T t]`` of rigid transforms ``T (..., 4, 4)``, ``(..., 4, 4)``."""
+    out = np.zeros_like(T)
+    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
+    out[..., :3, :3] = Rt
+    out[..., :3, 3] = -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3])
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def rot_z(theta: FloatArray) -> FloatArray:
+    """``(N, 4, 4)`` rotations by ``theta (N,)`` rad about z."""
+    c, s = np.cos(theta), np.sin(theta)
+    R = np.zeros((theta.shape[0], 4, 4))
+    R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1] = c, -s, s, c
+    R[:, 2, 2] = R[:, 3, 3] = 1.0
+    return R
+
+
+def as_pose_batch(points: FloatArray) -> FloatArray:
+    """``(N, 4, 4)`` translations to ``points (N, 3)``."""
+    T = np.broadcast_to(np.eye(4), (points.shape[0], 4, 4)).copy()
+    T[:, :3, 3] = points
+    return T
+
+
+def exp_so3(w: FloatArray) -> FloatArray:
+    """Rotation matrices ``(..., 3, 3)`` of rotation vectors ``w (..., 3)`` (Rodrigues)."""
+    th = np.linalg.norm(w, axis=-1)[..., None, None]
+    K = np.zeros((*w.shape[:-1], 3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
+    K = K - np.swapaxes(K, -1, -2)
+    safe = np.where(th < 1e-8, 1.0, th)
+    a = np.where(th < 1e-8, 1.0, np.sin(safe) / safe)
+    b = np.where(th < 1e-8, 0.5, (1.0 - np.cos(safe)) / (safe * safe))
+    return np.eye(3) + a * K + b * (K @ K)
+
+
+def rotation_angle(trace: FloatArray) -> FloatArray:
+    """Rotation angles (rad, in ``[0, pi]``) of rotations with the given traces ``(...)``:
+    ``arccos((trace - 1) / 2)``, clipped to the domain."""
+    return np.arccos(np.clip(0.5 * (trace - 1.0), -1.0, 1.0))
+
+
+NEAR_PI = 1e-4
+"""Angles within this much (rad) of a half turn take :func:`log_so3`'s near-pi branch."""
+
+
+def log_so3(R: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Rotation vectors ``(..., 3)`` and angles ``(...)`` (rad) of rotations ``R (..., 3, 3)``.
+
+    The vector is ``th / (2 sin th)`` times the axial vector of ``R - R^T``, whose length
+    ``2 sin th`` vanishes at a half turn: within :data:`NEAR_PI` of pi the axis is read from the
+    symmetric part instead, ``(R + R^T) / 2 - cos th I = (1 - cos th) n n^T`` (its largest
+    column), signed by the axial vector, and the angle is ``atan2(sin th, cos th)``, accurate
+    there where ``arccos`` of the trace is not. Away from pi the result is bit-equal to the
+    ordinary formula.
+    """
+    th = rotation_angle(R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2])
+    v = np.stack(
+        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
+        axis=-1,
+    )
+    s = np.sin(th)
+    scale = np.where(th < 1e-6, 0.5, th / (2.0 * np.where(np.abs(s) < 1e-12, 1e-12, s)))
+    w = v * scale[..., None]
+    near = th > np.pi - NEAR_PI
+    if np.any(near):  # a few rotations, if any: the half-turn branch on them only
+        w, th = w.copy(), np.array(th, dtype=np.float64)
+        w[near], th[near] = _log_near_pi(R[near], v[near])
+    return w, th
+
+
+def _log_near_pi(R: FloatArray, v: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Rotation vectors ``(K, 3)`` and angles ``(K,)`` of rotations ``R (K, 3, 3)`` near a half
+    turn, with ``v (K, 3)`` the axial vectors of ``R - R^T`` (``2 sin th n``)."""
+    c = 0.5 * (R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2] - 1.0)
+    B = 0.5 * (R + np.swapaxes(R, -1, -2)) - c[:, None, None] * np.eye(3)  # (1 - c) n n^T
+    k = np.argmax(np.diagonal(B, axis1=1, axis2=2), axis=1)
+    n = np.take_along_axis(B, k[:, None, None], axis=2)[..., 0]  # the largest column
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    sn = np.einsum("ki,ki->k", n, v)  # 2 sin th, signed by the sense of n
+    n[sn < 0.0] *= -1.0
+    th = np.arctan2(0.5 * np.abs(sn), np.clip(c, -1.0, 1.0))
+    return n * th[:, None], th

@@ -49,7 +49,7 @@ from gxprob.errors import CloudError, FileFormatError, ValidationError
 from gxprob.geometry import se3
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.grasp import Grasp, as_grasp
-from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
+from gxprob.hand import GripperSpec
 
 __all__ = [
     "MIN_PART_POINTS",
@@ -70,7 +70,7 @@ _HALF_TURN = np.diag([-1.0, -1.0, 1.0, 1.0])  # rotation by pi about the approac
 _FORMAT = "gxprob-prototypes/1"
 
 
-def part_region(gripper: GripperSpec = DEFAULT_GRIPPER) -> tuple[FloatArray, FloatArray]:
+def part_region(gripper: GripperSpec) -> tuple[FloatArray, FloatArray]:
     """``(lo, hi)`` (3,) corners of the local region in the grasp frame (m)."""
     g = gripper
     half_x = 0.5 * g.stroke + g.finger_thickness
@@ -84,7 +84,7 @@ def part_region(gripper: GripperSpec = DEFAULT_GRIPPER) -> tuple[FloatArray, Flo
 def extract_part(
     cloud: PointCloud,
     grasp: Grasp | ArrayLike,
-    gripper: GripperSpec = DEFAULT_GRIPPER,
+    gripper: GripperSpec,
     *,
     loc_h: float = 0.004,
     ori_h: float = 0.3,
@@ -173,7 +173,7 @@ class PrototypeDictionary:
         alpha: float = 1.0,
         beta: float = 40.0,
         alpha0: float = 1.0,
-        gripper: GripperSpec = DEFAULT_GRIPPER,
+        gripper: GripperSpec,
         metadata: dict[str, Any] | None = None,
     ) -> None:
         if not 0.0 < float(tau) < 1.0:

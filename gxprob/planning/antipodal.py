@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from gxprob.errors import ShapeError
-from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
+from gxprob.hand import GripperSpec
 
 __all__ = ["antipodal_poses"]
 
@@ -33,7 +33,7 @@ def antipodal_poses(
     rng: np.random.Generator,
     *,
     weights: FloatArray | None = None,
-    gripper: GripperSpec = DEFAULT_GRIPPER,
+    gripper: GripperSpec,
     friction: float = 0.5,
     clearance: float = 0.003,
     step: float = 0.002,

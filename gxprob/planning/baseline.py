@@ -13,7 +13,7 @@ import numpy as np
 from gxprob.errors import ValidationError
 from gxprob.grasp import GraspSet
 from gxprob.planning.planner import Planner
-from gxprob.planning.se3_kernel import nms
+from gxprob.planning.pose_kernels import nms
 
 __all__ = ["plan_monte_carlo"]
 

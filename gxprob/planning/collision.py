@@ -26,8 +26,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from gxprob import hand
+from gxprob._compat import moved
 from gxprob.errors import ShapeError, ValidationError
-from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
+from gxprob.hand import GripperSpec
 
 if TYPE_CHECKING:
     import torch
@@ -37,7 +39,6 @@ __all__ = [
     "closing_normal",
     "closing_span",
     "collision_free",
-    "hand_boxes",
     "symmetric_completion",
 ]
 
@@ -48,6 +49,13 @@ _ROUNDS = 3  # collision_free tests one point in 4**3 = 64, then 16, 4 and all o
 # window margin per metre of coordinate magnitude: 256 float32 units in the last place, many times
 # the rounding error of the float32 hand-frame coordinates
 _TOL = 2.0**-16
+
+
+def __getattr__(name: str) -> object:
+    # hand_boxes moved to gxprob.hand, the one geometric model of the hand (kept for one release)
+    if name == "hand_boxes":
+        return moved(f"{__name__}.{name}", f"gxprob.hand.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _pose_tensors(T: FloatArray) -> tuple[torch.Tensor, torch.Tensor]:
@@ -210,30 +218,13 @@ def _closing_box(gripper: GripperSpec, width: float | None) -> tuple[FloatArray,
     return lo, hi
 
 
-def hand_boxes(gripper: GripperSpec = DEFAULT_GRIPPER, width: float | None = None) -> FloatArray:
-    """``(3, 2, 3)`` boxes ``[lo, hi]`` of the palm and the two open fingers, in the grasp frame.
-
-    The geometry of ``gxprob/sim/gripper.py``: fingertips half a pad ahead of the origin, fingers
-    ``finger_length`` long with their inner faces ``width / 2`` from the centre, palm behind them.
-    """
-    g = gripper
-    w = g.stroke if width is None else float(width)
-    z_tip = 0.5 * g.pad_depth
-    z_root = z_tip - g.finger_length
-    hy_p, hy_f = 0.5 * g.palm_height, 0.5 * g.finger_width
-    palm = [[-0.5 * g.palm_width, -hy_p, z_root - g.palm_depth], [0.5 * g.palm_width, hy_p, z_root]]
-    right = [[0.5 * w, -hy_f, z_root], [0.5 * w + g.finger_thickness, hy_f, z_tip]]
-    left = [[-0.5 * w - g.finger_thickness, -hy_f, z_root], [-0.5 * w, hy_f, z_tip]]
-    return np.array([palm, right, left], dtype=np.float64)
-
-
 def _hand_hits(
     x: torch.Tensor, y: torch.Tensor, z: torch.Tensor, lo: FloatArray, hi: FloatArray
 ) -> torch.Tensor:
     """``(m, c)`` bool: points at hand-frame coordinates ``x, y, z (m, c)`` inside the palm
     ``lo[0], hi[0]`` or a finger box ``lo[1:], hi[1:]``; ``x`` and ``y`` are consumed.
 
-    The boxes of :func:`hand_boxes`, grown or shrunk alike on both sides, are symmetric about the
+    The boxes of :func:`~gxprob.hand.hand_boxes`, grown or shrunk alike on both sides, are symmetric about the
     hand's x = 0 and y = 0 planes (the fingers mirror each other), so one pass over ``|x|`` and
     ``|y|`` tests both fingers; the palm's and the fingers' slabs along z are tested once each.
     """
@@ -307,7 +298,7 @@ def closing_contacts(
     poses: ArrayLike,
     points: ArrayLike,
     normals: ArrayLike,
-    gripper: GripperSpec = DEFAULT_GRIPPER,
+    gripper: GripperSpec,
     *,
     width: float | None = None,
     patch: float = 0.004,
@@ -347,7 +338,7 @@ def closing_contacts(
 def closing_span(
     poses: ArrayLike,
     points: ArrayLike,
-    gripper: GripperSpec = DEFAULT_GRIPPER,
+    gripper: GripperSpec,
     *,
     width: float | None = None,
 ) -> tuple[FloatArray, FloatArray]:
@@ -377,7 +368,7 @@ def closing_normal(
     poses: ArrayLike,
     points: ArrayLike,
     normals: ArrayLike,
-    gripper: GripperSpec = DEFAULT_GRIPPER,
+    gripper: GripperSpec,
     *,
     width: float | None = None,
     min_cos: float = 0.7,
@@ -465,7 +456,7 @@ def collision_free(
     poses: ArrayLike,
     points: ArrayLike,
     plane_z: float | None,
-    gripper: GripperSpec = DEFAULT_GRIPPER,
+    gripper: GripperSpec,
     *,
     width: float | None = None,
     margin: float = 0.002,
@@ -489,10 +480,9 @@ def collision_free(
     if T.ndim != 3 or T.shape[1:] != (4, 4):
         raise ShapeError(f"expected poses of shape (M, 4, 4), actual shape = {T.shape}")
     P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    boxes = hand_boxes(gripper, width)
     if not (np.isfinite(sweep) and sweep >= 0.0):
         raise ValidationError(f"sweep must be a finite distance >= 0 (m), got {sweep!r}")
-    boxes[:, 0, 2] -= float(sweep)
+    boxes = hand.hand_boxes(gripper, width, float(sweep))
     R, t = T[:, :3, :3], T[:, :3, 3]
     ok = np.ones(T.shape[0], dtype=bool)
     if plane_z is not None:

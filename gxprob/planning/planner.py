@@ -58,6 +58,7 @@ from numpy.typing import NDArray
 from gxprob.errors import CloudError, ValidationError
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.geometry.pointcloud import PointCloud
+from gxprob.geometry.se3 import as_pose_batch, exp_so3, inverse, log_so3, rot_z, rotation_angle
 from gxprob.grasp import GraspSet
 from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 from gxprob.inference.importance import LogWeights
@@ -67,22 +68,16 @@ from gxprob.planning.antipodal import antipodal_poses
 from gxprob.planning.collision import collision_free
 from gxprob.planning.config import PlannerConfig
 from gxprob.planning.object_model import ObjectModel
-from gxprob.planning.scores import CrossCorrelation, log_f1, object_density
-from gxprob.planning.se3_kernel import (
-    as_pose_batch,
-    exp_so3,
-    inverse,
+from gxprob.planning.pose_kernels import (
     log_kernel,
-    log_so3,
     logsumexp0,
     logsumexp_pairs,
     pair_distances,
     point_frames,
     random_offsets,
-    rot_z,
-    rotation_angle,
     same_id_pairs,
 )
+from gxprob.planning.scores import CrossCorrelation, log_f1, object_density
 from gxprob.planning.selection import select
 
 __all__ = ["Planner", "PlannerConfig", "point_frames", "rotation_angle"]  # the latter re-exported
@@ -355,7 +350,7 @@ class Planner:
         """Deterministic-mixture log density ``log (1/M) sum_{m: i_m = i} K(x; c_m)``, ``(N,)``.
 
         Only the (pose, centre) pairs of one prototype are evaluated
-        (:func:`~gxprob.planning.se3_kernel.same_id_pairs`).
+        (:func:`~gxprob.planning.pose_kernels.same_id_pairs`).
         """
 
         n, m = same_id_pairs(ids, cids)

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from gxprob.planning.se3_kernel import nms
+from gxprob.planning.pose_kernels import nms
 
 if TYPE_CHECKING:
     from gxprob.planning.planner import Planner

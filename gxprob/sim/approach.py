@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from gxprob.geometry import se3
+
 if TYPE_CHECKING:
     from gxprob.sim.scene import Scene
 
@@ -74,7 +76,7 @@ def approach_motion(scene: Scene, steps: int) -> dict[int, float]:
         for b in objects:
             now = scene.pose(b)
             rel = start[b][:3, :3].T @ now[:3, :3]
-            angle = float(np.arccos(np.clip((np.trace(rel) - 1.0) / 2.0, -1.0, 1.0)))
+            angle = float(se3.rotation_angle(np.trace(rel)))
             moved = float(np.linalg.norm(now[:3, 3] - start[b][:3, 3])) + reach[b] * angle
             motion[b] = max(motion[b], moved)
     scene.reset()  # parts every pair before restoring: no contact of this run survives it

@@ -58,7 +58,7 @@ _JITTER_W = 1e-3  # rad/s
 
 def _angle(R: NDArray[np.float64]) -> float:
     """Rotation angle (rad) of a (3, 3) rotation."""
-    return float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
+    return float(se3.rotation_angle(np.trace(R)))
 
 
 def _rates(a: NDArray[np.float64], b: NDArray[np.float64], dt: float) -> tuple[float, float]:

@@ -144,7 +144,7 @@ class TrialJob:
     ----------
     object : ObjectSpec
     grasp : Grasp
-        A bare (4, 4) pose is turned into a Grasp opened to the full stroke.
+        A bare (4, 4) pose is turned into a Grasp opened to the full stroke of the scene's hand.
     task : str or None
     seed : int
         Seed of the execution noise.
@@ -165,7 +165,8 @@ class TrialJob:
             raise ValidationError(
                 f"TrialJob.object must be an ObjectSpec, got {type(self.object).__name__}"
             )
-        object.__setattr__(self, "grasp", as_grasp(self.grasp))
+        # a bare pose opens to the stroke of the scene's hand
+        object.__setattr__(self, "grasp", as_grasp(self.grasp, gripper=self.scene.gripper))
         if self.task is not None and self.task not in TASKS:
             raise ValidationError(f"unknown task {self.task!r}; trials know {TASKS} (or None)")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int | np.integer):

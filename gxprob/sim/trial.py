@@ -202,7 +202,7 @@ def run_trial(
     """
     if not scene.client.connected:
         raise SimulationError("this scene is closed; build a new Scene to run trials")
-    g = as_grasp(grasp)
+    g = as_grasp(grasp, gripper=scene.spec)  # a bare pose opens to this hand's stroke
     spec = scene.spec
     if g.width > spec.stroke + 1e-9:
         raise ValidationError(
@@ -312,10 +312,9 @@ def _execute(
     def slip() -> dict[str, float]:
         now = run.object_in_hand()
         rel = se3.invert(in_hand, check=False) @ now
-        cos = np.clip((np.trace(rel[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)
         return {
             "slip": float(np.linalg.norm(now[:3, 3] - in_hand[:3, 3])),
-            "slip_angle": float(np.arccos(cos)),
+            "slip_angle": float(se3.rotation_angle(np.trace(rel[:3, :3]))),
         }
 
     # lift and hold

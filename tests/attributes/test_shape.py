@@ -78,7 +78,7 @@ def random_pose(rng):
 # -- elongation and size: hand-computed -----------------------------------------------------------
 def test_elongation_of_a_box_is_eq_2_by_hand():
     pts, _ = box_faces((0.1, 0.05, 0.2), 20000, range(6))
-    m = measure(PointCloud(pts), names=["elongation"])
+    m = measure(PointCloud(pts), names=["elongation"], gripper=DEFAULT_GRIPPER)
     # a = 0.2, b = 0.1, c = 0.05: (b/a, c/a) = (0.5, 0.25); extents exact within 0.5 mm
     assert m["elongation"] == pytest.approx([0.5, 0.25], abs=4e-3)
 
@@ -87,7 +87,9 @@ def test_size_is_main_axis_over_palm_height_by_hand():
     pts, _ = box_faces((0.1, 0.05, 0.14), 20000, range(6))
     cloud = PointCloud(pts)
     # l_o = 0.14 m; the default palm is 0.07 m high: 2.0; a 0.1 m palm: 1.4
-    assert measure(cloud, names=["size"])["size"] == pytest.approx([2.0], abs=0.01)
+    assert measure(cloud, names=["size"], gripper=DEFAULT_GRIPPER)["size"] == pytest.approx(
+        [2.0], abs=0.01
+    )
     big = GripperSpec(palm_height=0.1)
     assert measure(cloud, gripper=big, names=["size"])["size"] == pytest.approx([1.4], abs=0.007)
 
@@ -148,7 +150,12 @@ def test_roundness_without_lateral_surface_is_a_cloud_error():
 # -- roundness: the paper's salt cylinder versus cuboids, Kinect views ----------------------------
 def test_roundness_tells_the_cylinder_from_cuboids_from_every_viewpoint():
     scores = {
-        shape: np.array([measure(kinect_view(shape, *v))["roundness"][0] for v in VIEWPOINTS])
+        shape: np.array(
+            [
+                measure(kinect_view(shape, *v), gripper=DEFAULT_GRIPPER)["roundness"][0]
+                for v in VIEWPOINTS
+            ]
+        )
         for shape in SHAPES
     }
     cuboids = np.concatenate([scores["salt cuboid"], scores["square cuboid"]])
@@ -162,7 +169,7 @@ def test_registered_noise_figures_bound_the_view_to_view_spread():
     # the module docstring's claim: per-view std over these viewpoints within the registered noise
     # (25 % slack: six views estimate a std to about +-30 %)
     for shape in SHAPES:
-        values = [measure(kinect_view(shape, *v)) for v in VIEWPOINTS]
+        values = [measure(kinect_view(shape, *v), gripper=DEFAULT_GRIPPER) for v in VIEWPOINTS]
         for name in ("elongation", "roundness", "size"):
             spread = np.std([m[name] for m in values], axis=0)
             assert np.all(spread <= 1.25 * np.array(get(name).noise)), (shape, name, spread)
@@ -178,8 +185,10 @@ def test_attributes_are_invariant_under_rigid_motions(case, seed):
     cloud = kinect_view(*case)
     T = random_pose(np.random.default_rng(seed))
     moved = cloud.transformed(T)  # normals rotate with the points
-    a = measure(cloud)
-    b = measure(moved, frame=ObjectFrame.from_cloud(moved, up=T[:3, :3] @ UP))
+    a = measure(cloud, gripper=DEFAULT_GRIPPER)
+    b = measure(
+        moved, frame=ObjectFrame.from_cloud(moved, up=T[:3, :3] @ UP), gripper=DEFAULT_GRIPPER
+    )
     for name in a:  # equivariant computation: only float rounding differs (measured < 1e-14)
         assert b[name] == pytest.approx(a[name], abs=1e-7), name
 
@@ -188,8 +197,10 @@ def test_attributes_are_invariant_when_normals_are_re_estimated_after_a_motion()
     cloud = kinect_view("cylinder", 45, 15)
     T = random_pose(np.random.default_rng(11))
     moved = PointCloud(cloud.points, viewpoint=cloud.viewpoint).transformed(T).estimate_normals()
-    b = measure(moved, frame=ObjectFrame.from_cloud(moved, up=T[:3, :3] @ UP))
-    a = measure(cloud)
+    b = measure(
+        moved, frame=ObjectFrame.from_cloud(moved, up=T[:3, :3] @ UP), gripper=DEFAULT_GRIPPER
+    )
+    a = measure(cloud, gripper=DEFAULT_GRIPPER)
     # open3d's neighbourhoods are the same; its PCA normals agree to float precision
     assert b["roundness"] == pytest.approx(a["roundness"], abs=1e-6)
 
@@ -203,7 +214,10 @@ def test_attributes_are_invariant_when_normals_are_re_estimated_after_a_motion()
 def test_attributes_are_invariant_under_point_density(case, keep, seed):
     cloud = kinect_view(*case)
     idx = np.random.default_rng(seed).choice(len(cloud), int(keep * len(cloud)), replace=False)
-    a, b = measure(cloud), measure(cloud.select(idx))  # normals kept from the full view
+    a, b = (
+        measure(cloud, gripper=DEFAULT_GRIPPER),
+        measure(cloud.select(idx), gripper=DEFAULT_GRIPPER),
+    )  # normals kept from the full view
     # stated tolerances; worst cases measured over 60 sub-samples of each view: elongation 0.05
     # (c/a of the salt cuboid seen level, whose narrow side shows at 70 deg incidence with few
     # pixels), roundness 0.03, size 0.014
@@ -215,28 +229,33 @@ def test_attributes_are_invariant_under_point_density(case, keep, seed):
 # -- measure() ------------------------------------------------------------------------------------
 def test_measure_returns_each_attribute_in_range_and_in_order():
     cloud = kinect_view("salt cuboid", 45, 15)
-    m = measure(cloud)
+    m = measure(cloud, gripper=DEFAULT_GRIPPER)
     assert list(m) == ["elongation", "roundness", "size"]
     assert [m[k].shape for k in m] == [(2,), (1,), (1,)]
     for name, value in m.items():
         attr = get(name)
         assert np.all(value >= attr.low) and np.all(value <= attr.high)
-    assert list(measure(cloud, names=["size", "elongation"])) == ["size", "elongation"]
+    assert list(measure(cloud, names=["size", "elongation"], gripper=DEFAULT_GRIPPER)) == [
+        "size",
+        "elongation",
+    ]
     # a given frame is used as is: a frame of another object changes the answer
     other = ObjectFrame.from_cloud(kinect_view("cylinder", 45, 15))
-    assert measure(cloud, frame=other, names=["size"])["size"] != pytest.approx(m["size"])
+    assert measure(cloud, frame=other, names=["size"], gripper=DEFAULT_GRIPPER)[
+        "size"
+    ] != pytest.approx(m["size"])
 
 
 def test_measure_rejects_bad_arguments():
     cloud = kinect_view("salt cuboid", 45, 15)
     with pytest.raises(ValidationError, match="unknown attribute 'colour'"):
-        measure(cloud, names=["colour"])
+        measure(cloud, names=["colour"], gripper=DEFAULT_GRIPPER)
     with pytest.raises(ValidationError, match="PointCloud"):
         measure(cloud.points)
     with pytest.raises(ValidationError, match="GripperSpec"):
         measure(cloud, gripper=0.07)
     with pytest.raises(ValidationError, match="ObjectFrame"):
-        measure(cloud, frame=np.eye(4))
+        measure(cloud, frame=np.eye(4), gripper=DEFAULT_GRIPPER)
 
 
 # -- real household objects (YCB scans, ../shared) ------------------------------------------------
@@ -260,7 +279,10 @@ def test_ycb_cans_read_round_and_ycb_boxes_do_not(ycb_dir):
     views = [(20.0, 15.0), (150.0, 40.0), (230.0, 15.0)]
     score = {
         name: [
-            measure(ycb_view(ycb_dir, name, *v), names=["roundness"])["roundness"][0] for v in views
+            measure(ycb_view(ycb_dir, name, *v), names=["roundness"], gripper=DEFAULT_GRIPPER)[
+                "roundness"
+            ][0]
+            for v in views
         ]
         for name in ("YcbMasterChefCan", "YcbTomatoSoupCan", "YcbCrackerBox", "YcbGelatinBox")
     }

@@ -9,15 +9,14 @@ import numpy as np
 import pytest
 
 from gxprob.errors import ShapeError
-from gxprob.hand import DEFAULT_GRIPPER
+from gxprob.geometry.se3 import exp_so3
+from gxprob.hand import DEFAULT_GRIPPER, hand_boxes
 from gxprob.planning.antipodal import antipodal_poses
 from gxprob.planning.collision import (
     closing_contacts,
     collision_free,
-    hand_boxes,
     symmetric_completion,
 )
-from gxprob.planning.se3_kernel import exp_so3
 from tests.planning.conftest import box_view, cylinder_view
 
 
@@ -50,19 +49,19 @@ def test_closing_contacts_by_hand() -> None:
     shift = np.array([0.02, 0.0, 0.0])
     P = np.concatenate([wall + shift, wall - shift])
     N = np.concatenate([np.tile([1.0, 0, 0], (y.size, 1)), np.tile([-1.0, 0, 0], (y.size, 1))])
-    count, left, right = closing_contacts(np.eye(4)[None], P, N)
+    count, left, right = closing_contacts(np.eye(4)[None], P, N, DEFAULT_GRIPPER)
     assert count.tolist() == [24]
     np.testing.assert_allclose([left[0], right[0]], [1.0, 1.0])
     # the hand turned 45 degrees about its approach axis meets the walls at 45 degrees
     c, s = math.cos(math.pi / 4), math.sin(math.pi / 4)
     T = np.eye(4)
     T[:2, :2] = [[c, -s], [s, c]]
-    _, left, right = closing_contacts(T[None], P, N)
+    _, left, right = closing_contacts(T[None], P, N, DEFAULT_GRIPPER)
     np.testing.assert_allclose([left[0], right[0]], [c, c], atol=1e-12)
     # beyond the pads (5 cm ahead of the hand) nothing is met
     far = np.eye(4)
     far[2, 3] = -0.05
-    count, left, right = closing_contacts(far[None], P, N)
+    count, left, right = closing_contacts(far[None], P, N, DEFAULT_GRIPPER)
     assert count.tolist() == [0] and left[0] == right[0] == -1.0
 
 
@@ -70,7 +69,7 @@ def test_closing_contacts_by_hand() -> None:
 def test_antipodal_poses_on_a_completed_cylinder_close_through_its_axis(radius) -> None:
     view = cylinder_view(radius=radius)
     P, N = symmetric_completion(view.points, (0.0, 0.0, 0.0), (0, 0, 1), view.normals)
-    T = antipodal_poses(P, N, 400, np.random.default_rng(0))
+    T = antipodal_poses(P, N, 400, np.random.default_rng(0), gripper=DEFAULT_GRIPPER)
     assert 300 <= T.shape[0] <= 400  # nearly every ray meets the far wall (step 2 mm)
     # the closing axis is horizontal and the centre lies on the axis within a step
     np.testing.assert_allclose(T[:, 2, 0], 0.0, atol=0.1)
@@ -82,19 +81,25 @@ def test_antipodal_poses_on_a_completed_cylinder_close_through_its_axis(radius) 
     )
     np.testing.assert_allclose(np.linalg.det(R), 1.0)
     # the hand closes on antipodal contacts there
-    count, left, right = closing_contacts(T, P, N)
+    count, left, right = closing_contacts(T, P, N, DEFAULT_GRIPPER)
     assert np.mean((count > 0) & (left > 0.9) & (right > 0.9)) > 0.9
 
 
 def test_objects_wider_than_the_stroke_give_no_antipodal_pose() -> None:
     view = cylinder_view(radius=0.5 * DEFAULT_GRIPPER.stroke)
     P, N = symmetric_completion(view.points, (0.0, 0.0, 0.0), (0, 0, 1), view.normals)
-    assert antipodal_poses(P, N, 200, np.random.default_rng(0)).shape == (0, 4, 4)
+    assert antipodal_poses(P, N, 200, np.random.default_rng(0), gripper=DEFAULT_GRIPPER).shape == (
+        0,
+        4,
+        4,
+    )
 
 
 def test_box_pairs_close_across_opposite_faces() -> None:
     view = box_view(size=(0.05, 0.06, 0.15))
-    T = antipodal_poses(view.points, view.normals, 300, np.random.default_rng(1))
+    T = antipodal_poses(
+        view.points, view.normals, 300, np.random.default_rng(1), gripper=DEFAULT_GRIPPER
+    )
     # the view shows the +x face and both +-y faces: only the +-y faces (6 cm apart) pair up;
     # seeds on the +x face (5/11 of the points) find no opposite wall in the partial view
     assert 100 < T.shape[0] < 250

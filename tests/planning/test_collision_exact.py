@@ -7,17 +7,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gxprob.hand import DEFAULT_GRIPPER
+from gxprob.geometry.se3 import exp_so3
+from gxprob.hand import DEFAULT_GRIPPER, hand_boxes
 from gxprob.planning import collision
 from gxprob.planning.antipodal import antipodal_poses
 from gxprob.planning.collision import (
     _hit_counts,
     closing_contacts,
     collision_free,
-    hand_boxes,
     symmetric_completion,
 )
-from gxprob.planning.se3_kernel import exp_so3
 from tests.planning.conftest import cylinder_view
 
 
@@ -27,7 +26,7 @@ def scene(seed: int = 0, n: int = 300) -> tuple[np.ndarray, np.ndarray, np.ndarr
     view = cylinder_view(radius=0.03)
     P, N = symmetric_completion(view.points, (0.0, 0.0, 0.0), (0, 0, 1), view.normals)
     rng = np.random.default_rng(seed)
-    T = antipodal_poses(P, N, n // 2, rng)
+    T = antipodal_poses(P, N, n // 2, rng, gripper=DEFAULT_GRIPPER)
     R = np.repeat(np.eye(4)[None], n - T.shape[0], axis=0)
     R[:, :3, :3] = exp_so3(rng.normal(0.0, 1.5, (R.shape[0], 3)))
     R[:, :3, 3] = rng.uniform([-0.08, -0.08, 0.0], [0.08, 0.08, 0.16], (R.shape[0], 3))

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from gxprob.errors import ShapeError
-from gxprob.hand import DEFAULT_GRIPPER
-from gxprob.planning.collision import closing_normal, closing_span, collision_free, hand_boxes
-from gxprob.planning.se3_kernel import exp_so3
+from gxprob.geometry.se3 import exp_so3
+from gxprob.hand import DEFAULT_GRIPPER, hand_boxes
+from gxprob.planning.collision import closing_normal, closing_span, collision_free
 
 G = DEFAULT_GRIPPER
 # the default hand in its grasp frame: palm z in [-0.104, -0.044], |x| < 0.1, |y| < 0.035; fingers
@@ -66,7 +66,7 @@ def _hits(T, P, **kw) -> np.ndarray:
     is not free with min_hits = k."""
     hits, k = np.zeros(T.shape[0], dtype=int), 1
     while True:
-        more = ~collision_free(T, P, None, min_hits=k, **kw)
+        more = ~collision_free(T, P, None, G, min_hits=k, **kw)
         if not more.any():
             return hits
         hits += more
@@ -79,15 +79,15 @@ def test_a_point_between_pregrasp_and_grasp_is_caught_only_by_the_sweep() -> Non
     # a point at z = -0.134 in the palm's footprint lies in neither, but on the path between them
     p = _world(T[0], np.array([[0.07, 0.0, -0.134]]))
     exact = dict(margin=0.0, finger_clearance=0.0, min_hits=1)
-    assert collision_free(T, p, None, **exact)[0]
-    assert collision_free(_back(T, 0.12), p, None, **exact)[0]
-    assert not collision_free(T, p, None, sweep=0.12, **exact)[0]
+    assert collision_free(T, p, None, G, **exact)[0]
+    assert collision_free(_back(T, 0.12), p, None, G, **exact)[0]
+    assert not collision_free(T, p, None, G, sweep=0.12, **exact)[0]
     # a sweep that stops short of it (palm back face at -0.104 - 0.02 = -0.124) misses it
-    assert collision_free(T, p, None, sweep=0.02, **exact)[0]
+    assert collision_free(T, p, None, G, sweep=0.02, **exact)[0]
     # the sweep reaches backwards only: the object between the pads and anything ahead of the
     # fingertips stay free
     ahead = _world(T[0], np.array([[0.0, 0.0, -0.02], [0.0, 0.0, 0.03], [0.046, 0.0, 0.02]]))
-    assert collision_free(T, ahead, None, sweep=0.12, **exact)[0]
+    assert collision_free(T, ahead, None, G, sweep=0.12, **exact)[0]
 
 
 @pytest.mark.parametrize(("margin", "finger_clearance"), [(0.0, 0.0), (-0.002, 0.002)])
@@ -112,16 +112,16 @@ def test_the_swept_hand_meets_the_plane_behind_the_grasp() -> None:
     up = np.eye(4)[None].copy()
     up[0, 2, 3] = 0.2
     none = np.zeros((0, 3))
-    assert collision_free(up, none, 0.0, sweep=0.09)[0]
-    assert not collision_free(up, none, 0.0, sweep=0.096)[0]
+    assert collision_free(up, none, 0.0, G, sweep=0.09)[0]
+    assert not collision_free(up, none, 0.0, G, sweep=0.096)[0]
     # approaching straight down, the path lies above the grasp: the fingertips (z_tip = 0.01
     # ahead) decide, whatever the sweep
     down = np.eye(4)[None].copy()
     down[0, :3, :3] = np.diag([1.0, -1.0, -1.0])
     down[0, 2, 3] = 0.0145  # fingertips at 0.0045 > 0.003
-    assert collision_free(down, none, 0.0, sweep=0.5)[0]
+    assert collision_free(down, none, 0.0, G, sweep=0.5)[0]
     down[0, 2, 3] = 0.0125  # fingertips at 0.0025 < 0.003
-    assert not collision_free(down, none, 0.0, sweep=0.5)[0]
+    assert not collision_free(down, none, 0.0, G, sweep=0.5)[0]
 
 
 def _brute_span(T: np.ndarray, P: np.ndarray, width: float) -> tuple[float, float]:
@@ -142,7 +142,7 @@ def test_closing_span_against_a_loop_over_points(width) -> None:
     P[np.arange(3000), face] = np.sign(P[np.arange(3000), face])
     P *= np.array([0.03, 0.02, 0.05])
     T = _poses(40, seed=5, spread=0.06)
-    lo, hi = closing_span(T, P, width=width)
+    lo, hi = closing_span(T, P, G, width=width)
     w = G.stroke if width is None else width
     want = np.array([_brute_span(T[i], P, w) for i in range(len(T))])
     np.testing.assert_allclose(lo, want[:, 0], atol=1e-6, equal_nan=True)  # float32 coordinates
@@ -160,20 +160,20 @@ def test_closing_span_by_hand() -> None:
     T = np.tile(np.eye(4), (3, 1, 1))
     T[1, 0, 3] = 0.005  # moved 5 mm along the closing axis: both coordinates 5 mm lower
     T[2, 2, 3] = 0.05  # 5 cm back along the approach: the region lies beyond the walls
-    lo, hi = closing_span(T, P)
+    lo, hi = closing_span(T, P, G)
     np.testing.assert_allclose(lo[:2], [-0.03, -0.035], atol=1e-7)
     np.testing.assert_allclose(hi[:2], [0.025, 0.02], atol=1e-7)
     assert np.isnan(lo[2]) and np.isnan(hi[2])
     # a 5.4 cm opening leaves the left wall outside the pads: only the right one
-    lo, hi = closing_span(T[:1], P, width=0.054)
+    lo, hi = closing_span(T[:1], P, G, width=0.054)
     np.testing.assert_allclose([lo[0], hi[0]], [0.025, 0.025], atol=1e-7)
     with pytest.raises(ShapeError, match="4, 4"):
-        closing_span(np.eye(4), P)
+        closing_span(np.eye(4), P, G)
 
 
 def test_closing_span_of_no_points_is_nan() -> None:
     # the docstring: NaN where the closing region is empty; with no points at all it is empty
-    lo, hi = closing_span(np.eye(4)[None], np.zeros((0, 3)))
+    lo, hi = closing_span(np.eye(4)[None], np.zeros((0, 3)), G)
     assert np.isnan(lo).all() and np.isnan(hi).all()
 
 
@@ -194,7 +194,7 @@ def test_closing_normal_against_a_loop_over_points() -> None:
     # closing region whose normals face the closing axis, point by point
     P, N = _box_surface(3000, np.array([0.03, 0.02, 0.05]), seed=2)
     T = _poses(40, seed=5, spread=0.06)
-    got = closing_normal(T, P, N)
+    got = closing_normal(T, P, N, G)
     want = np.full((len(T), 3), np.nan)
     for i in range(len(T)):
         local = (P - T[i, :3, 3]) @ T[i, :3, :3]
@@ -222,11 +222,11 @@ def test_closing_normal_by_hand() -> None:
     T = np.tile(np.eye(4), (3, 1, 1))
     T[1, :3, :3] = exp_so3(np.array([[0.0, 0.0, 0.2]]))[0]
     T[2, :3, :3] = exp_so3(np.array([[0.0, 0.0, 0.9]]))[0]  # |n . x| = cos 0.9 < 0.7: ignored
-    d = closing_normal(T, P, N)
+    d = closing_normal(T, P, N, G)
     np.testing.assert_allclose(d[:2], [[1.0, 0, 0], [1.0, 0, 0]], atol=1e-12)
     assert np.isnan(d[2]).all()
     flipped = T[:1].copy()
     flipped[0, :3, :2] *= -1.0  # x the other way: the sign follows it
-    np.testing.assert_allclose(closing_normal(flipped, P, N), [[-1.0, 0, 0]], atol=1e-12)
+    np.testing.assert_allclose(closing_normal(flipped, P, N, G), [[-1.0, 0, 0]], atol=1e-12)
     with pytest.raises(ShapeError, match="one normal per point"):
-        closing_normal(T, P, N[:3])
+        closing_normal(T, P, N[:3], G)

@@ -11,7 +11,7 @@ from gxprob.errors import CloudError, UnknownTaskError, ValidationError
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.grasp import Grasp, GraspSet
-from gxprob.hand import GripperSpec
+from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 from gxprob.models.prototypes import PrototypeDictionary
 from gxprob.planning.api import plan
 from gxprob.planning.baseline import plan_monte_carlo
@@ -163,13 +163,13 @@ def test_collision_check_hand_boxes() -> None:
     inside = T.copy()
     inside[:3, 3] = (-0.03, 0.0, 0.08)  # palm face 1.6 cm behind the front of the cylinder
     low = side_grasp(0.02)  # palm reaches 1.5 cm below the floor
-    ok = collision_free(np.array([T, inside, low]), cloud.points, 0.0)
+    ok = collision_free(np.array([T, inside, low]), cloud.points, 0.0, DEFAULT_GRIPPER)
     assert ok.tolist() == [True, False, False]
 
 
 def test_bad_input(kb) -> None:
     with pytest.raises(ValidationError, match="empty"):
-        plan(kb, OBJECT, "pour", dictionary=PrototypeDictionary())
+        plan(kb, OBJECT, "pour", dictionary=PrototypeDictionary(gripper=DEFAULT_GRIPPER))
     with pytest.raises(UnknownTaskError, match="teach"):
         plan(kb, OBJECT, "juggle")
     cloud = cylinder_view()

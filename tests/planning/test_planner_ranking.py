@@ -13,10 +13,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import gxprob as gx
+from gxprob.geometry.se3 import exp_so3
 from gxprob.models.prototypes import PrototypeDictionary
 from gxprob.planning.collision import closing_contacts, closing_normal, closing_span
 from gxprob.planning.planner import Planner
-from gxprob.planning.se3_kernel import exp_so3
 
 OBJECT = "cleaning spray cylinder"  # 6.8 cm across, upright, seen from (0.8, 0, 0.097)
 

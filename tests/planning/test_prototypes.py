@@ -10,6 +10,7 @@ import yaml
 import gxprob.planning.api as planning_api
 from gxprob.errors import CloudError, FileFormatError, ValidationError
 from gxprob.geometry.pointcloud import PointCloud
+from gxprob.hand import DEFAULT_GRIPPER
 from gxprob.models.prototypes import PrototypeDictionary, extract_part, part_region, similarity
 from gxprob.sim.ycb import PLANNER_EVALUATION as EXECUTION_YCB
 from tests.conftest import ROOT
@@ -21,17 +22,17 @@ def parts() -> list:
     """Six parts: three from cylinders (radii 2.5-3.5 cm), three from box faces."""
     out = []
     for r, h in ((0.025, 0.06), (0.03, 0.08), (0.035, 0.07)):
-        out.append((extract_part(cylinder_view(r), side_grasp(h)), side_grasp(h)))
+        out.append((extract_part(cylinder_view(r), side_grasp(h), DEFAULT_GRIPPER), side_grasp(h)))
     for s, h in (((0.05, 0.09, 0.15), 0.07), ((0.06, 0.1, 0.15), 0.08), ((0.05, 0.12, 0.14), 0.06)):
         T = side_grasp(h)
-        out.append((extract_part(box_view(s), T), T))
+        out.append((extract_part(box_view(s), T, DEFAULT_GRIPPER), T))
     return out
 
 
 def test_part_is_the_surface_in_the_hand_region_in_the_grasp_frame(cylinder) -> None:
     T = side_grasp(0.08)
-    part = extract_part(cylinder, T, spacing=0.003)
-    lo, hi = part_region()
+    part = extract_part(cylinder, T, DEFAULT_GRIPPER, spacing=0.003)
+    lo, hi = part_region(DEFAULT_GRIPPER)
     assert np.all(part.locations >= lo - 1e-9) and np.all(part.locations <= hi + 1e-9)
     # the front of the cylinder (x = r in the world) is 3 cm ahead of the palm: z = -0.03 in the hand
     assert part.locations[:, 2].min() == pytest.approx(-0.03, abs=0.002)
@@ -44,7 +45,7 @@ def test_similarity_is_one_for_itself_and_separates_shapes(parts) -> None:
 
 
 def test_update_groups_parts_and_one_at_a_time_equals_batch(parts) -> None:
-    d = PrototypeDictionary(tau=0.5)
+    d = PrototypeDictionary(tau=0.5, gripper=DEFAULT_GRIPPER)
     z = [d.update(p, g) for p, g in parts]
     assert z[0] == 0 and len(d) >= 2 and len(d) < len(parts)
     assert set(z[:3]).isdisjoint(z[3:])  # cylinders and boxes never share a prototype
@@ -52,8 +53,12 @@ def test_update_groups_parts_and_one_at_a_time_equals_batch(parts) -> None:
     torch.testing.assert_close(d.get().concentration, batch.concentration)
     assert d.n_parts == len(parts)
     # merging two halves gives the same usage totals as teaching all
-    a = PrototypeDictionary.from_parts([p for p, _ in parts[:3]], [g for _, g in parts[:3]])
-    b = PrototypeDictionary.from_parts([p for p, _ in parts[3:]], [g for _, g in parts[3:]])
+    a = PrototypeDictionary.from_parts(
+        [p for p, _ in parts[:3]], [g for _, g in parts[:3]], gripper=DEFAULT_GRIPPER
+    )
+    b = PrototypeDictionary.from_parts(
+        [p for p, _ in parts[3:]], [g for _, g in parts[3:]], gripper=DEFAULT_GRIPPER
+    )
     m = a.merge(b)
     assert m.n_parts == len(parts) and len(m) == len(d)
     assert sorted(m.counts.tolist()) == sorted(d.counts.tolist())
@@ -63,13 +68,17 @@ def test_update_groups_parts_and_one_at_a_time_equals_batch(parts) -> None:
 def test_pyro_model_runs_and_conditions(parts) -> None:
     import pyro
 
-    d = PrototypeDictionary.from_parts([p for p, _ in parts], [g for _, g in parts])
+    d = PrototypeDictionary.from_parts(
+        [p for p, _ in parts], [g for _, g in parts], gripper=DEFAULT_GRIPPER
+    )
     tr = pyro.poutine.trace(d.model).get_trace(torch.zeros(3, dtype=torch.long))
     assert tr.nodes["z"]["is_observed"] and tr.nodes["usage"]["value"].shape == (len(d),)
 
 
 def test_save_load_round_trip(tmp_path, parts) -> None:
-    d = PrototypeDictionary.from_parts([p for p, _ in parts], [g for _, g in parts])
+    d = PrototypeDictionary.from_parts(
+        [p for p, _ in parts], [g for _, g in parts], gripper=DEFAULT_GRIPPER
+    )
     d.save(tmp_path / "p")
     e = PrototypeDictionary.load(tmp_path / "p")
     assert len(e) == len(d) and e.counts.tolist() == d.counts.tolist()
@@ -82,14 +91,16 @@ def test_save_load_round_trip(tmp_path, parts) -> None:
 
 def test_metadata_round_trips_and_is_copied(tmp_path, parts) -> None:
     meta = {"training_objects": ["a", "b"], "settings": {"seed": 0}}
-    d = PrototypeDictionary.from_parts([p for p, _ in parts[:2]], [g for _, g in parts[:2]])
+    d = PrototypeDictionary.from_parts(
+        [p for p, _ in parts[:2]], [g for _, g in parts[:2]], gripper=DEFAULT_GRIPPER
+    )
     d.metadata = meta
     assert PrototypeDictionary.load(d.save(tmp_path / "p")).metadata == meta
     c = d.copy()
     c.metadata["training_objects"].append("c")
     assert d.metadata["training_objects"] == ["a", "b"]  # a copy owns its metadata
     with pytest.raises(ValidationError, match="metadata"):
-        PrototypeDictionary(metadata=["a"])
+        PrototypeDictionary(metadata=["a"], gripper=DEFAULT_GRIPPER)
 
 
 def test_builtin_dictionary_loads() -> None:
@@ -124,11 +135,11 @@ def test_builtin_dictionary_is_learned_on_primitives_and_ycb_objects_apart_from_
 
 def test_bad_input() -> None:
     with pytest.raises(ValidationError, match="empty"):
-        PrototypeDictionary().get()
+        PrototypeDictionary(gripper=DEFAULT_GRIPPER).get()
     with pytest.raises(ValidationError, match="tau"):
-        PrototypeDictionary(tau=1.5)
+        PrototypeDictionary(tau=1.5, gripper=DEFAULT_GRIPPER)
     far = side_grasp(0.08, x=0.5)
     with pytest.raises(CloudError, match="between the fingers"):
-        extract_part(cylinder_view(), far)
+        extract_part(cylinder_view(), far, DEFAULT_GRIPPER)
     with pytest.raises(CloudError, match="normals"):
-        extract_part(PointCloud(np.zeros((30, 3))), side_grasp(0.0))
+        extract_part(PointCloud(np.zeros((30, 3))), side_grasp(0.0), DEFAULT_GRIPPER)

@@ -8,6 +8,8 @@ import pytest
 
 from gxprob.geometry import se3
 from gxprob.geometry.frame import ObjectFrame
+from gxprob.geometry.se3 import exp_so3 as _exp_so3
+from gxprob.hand import DEFAULT_GRIPPER
 from gxprob.models.prototypes import extract_part
 from gxprob.models.task_constraint import TaskConstraint
 from gxprob.planning.scores import (
@@ -18,7 +20,6 @@ from gxprob.planning.scores import (
     log_f2_mc,
     object_density,
 )
-from gxprob.planning.se3_kernel import exp_so3 as _exp_so3
 from tests.planning.conftest import side_grasp
 
 
@@ -39,7 +40,7 @@ def pose_grid(T: np.ndarray) -> np.ndarray:
 def test_f2_fast_and_monte_carlo_match_the_exact_cross_correlation(shape, request) -> None:
     cloud = request.getfixturevalue(shape)
     T = side_grasp(0.08)
-    part = extract_part(cloud, T, spacing=0.006)
+    part = extract_part(cloud, T, DEFAULT_GRIPPER, spacing=0.006)
     q = object_density(cloud, spacing=0.004)
     poses = pose_grid(T)
     exact = log_f2_exact(part, q, poses)
@@ -63,7 +64,7 @@ def test_f2_fast_and_monte_carlo_match_the_exact_cross_correlation(shape, reques
 
 def test_f2_is_invariant_to_moving_object_and_pose_together(cylinder) -> None:
     T = side_grasp(0.08)
-    part = extract_part(cylinder, T, spacing=0.006)
+    part = extract_part(cylinder, T, DEFAULT_GRIPPER, spacing=0.006)
     M = se3.matrix_from_rotation_translation(_exp_so3(np.array([0.3, -0.2, 1.0])), [0.1, -0.2, 0.3])
     q = object_density(cylinder)  # no voxelising: the voxel grid does not move with the cloud
     q2 = object_density(cylinder.transformed(M))

@@ -10,15 +10,14 @@ import numpy as np
 import pytest
 
 from gxprob.geometry.frame import ObjectFrame
+from gxprob.geometry.se3 import exp_so3, rotation_angle
 from gxprob.models.prototypes import PrototypeDictionary
 from gxprob.planning.planner import Planner, PlannerConfig
-from gxprob.planning.se3_kernel import (
-    exp_so3,
+from gxprob.planning.pose_kernels import (
     log_kernel,
     logsumexp0,
     logsumexp_pairs,
     pair_distances,
-    rotation_angle,
     same_id_pairs,
 )
 from tests.planning.conftest import cylinder_view
@@ -111,7 +110,8 @@ def _log_rotation(R: np.ndarray) -> np.ndarray:
 
 
 def test_random_offsets_are_rigid_seeded_and_have_their_sds() -> None:
-    from gxprob.planning.se3_kernel import log_so3, random_offsets
+    from gxprob.geometry.se3 import log_so3
+    from gxprob.planning.pose_kernels import random_offsets
 
     E = random_offsets(20_000, np.array([0.001, 0.002, 0.003]), 0.05, np.random.default_rng(4))
     R = E[:, :3, :3]

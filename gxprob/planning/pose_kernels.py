@@ -1,6 +1,11 @@
-"""SE(3) arithmetic of the planner, vectorised over batches of ``(N, 4, 4)`` poses: point frames,
-the exponential and logarithm of SO(3), the Gaussian kernel on SE(3) that perturbs proposals, and
-non-maximum suppression of poses modulo the hand's half turn about its approach axis."""
+"""The planner's kernels on poses, vectorised over batches of ``(N, 4, 4)`` poses: frames at
+surface points, the Gaussian kernel on SE(3) that perturbs proposals (its log density, the pairs
+of poses and centres it is evaluated on, their distances, random offsets), and non-maximum
+suppression of poses modulo the hand's half turn about its approach axis.
+
+The SE(3) primitives they use (inverse, exp and log of SO(3), rotation angle, rotations about z)
+live in :mod:`gxprob.geometry.se3`; this module was ``gxprob.planning.se3_kernel``, and its old
+name and the primitives' old places here are kept for one release with a DeprecationWarning."""
 
 from __future__ import annotations
 
@@ -10,26 +15,30 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from gxprob.geometry import sphere
+from gxprob._compat import moved
+from gxprob.geometry import se3, sphere
 
 __all__ = [
-    "as_pose_batch",
-    "exp_so3",
-    "inverse",
     "log_kernel",
-    "log_so3",
     "logsumexp0",
     "logsumexp_pairs",
     "nms",
     "pair_distances",
     "point_frames",
     "random_offsets",
-    "rot_z",
-    "rotation_angle",
     "same_id_pairs",
 ]
 
+_MOVED_TO_SE3 = ("as_pose_batch", "exp_so3", "inverse", "log_so3", "rot_z", "rotation_angle")
+
 FloatArray = NDArray[np.float64]
+
+
+def __getattr__(name: str) -> object:
+    # the SE(3) primitives moved to gxprob.geometry.se3 (kept here for one release)
+    if name in _MOVED_TO_SE3:
+        return moved(f"gxprob.planning.se3_kernel.{name}", f"gxprob.geometry.se3.{name}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def point_frames(points: FloatArray, normals: FloatArray) -> FloatArray:
@@ -41,54 +50,6 @@ def point_frames(points: FloatArray, normals: FloatArray) -> FloatArray:
     T[:, :3, 3] = points
     T[:, 3, 3] = 1.0
     return T
-
-
-def rot_z(theta: FloatArray) -> FloatArray:
-    """``(N, 4, 4)`` rotations by ``theta (N,)`` rad about z."""
-    c, s = np.cos(theta), np.sin(theta)
-    R = np.zeros((theta.shape[0], 4, 4))
-    R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1] = c, -s, s, c
-    R[:, 2, 2] = R[:, 3, 3] = 1.0
-    return R
-
-
-def inverse(T: FloatArray) -> FloatArray:
-    """Inverses of rigid transforms ``(..., 4, 4)``."""
-    out = np.zeros_like(T)
-    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
-    out[..., :3, :3] = Rt
-    out[..., :3, 3] = -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3])
-    out[..., 3, 3] = 1.0
-    return out
-
-
-def exp_so3(w: FloatArray) -> FloatArray:
-    """Rotation matrices ``(..., 3, 3)`` of rotation vectors ``(..., 3)`` (Rodrigues)."""
-    th = np.linalg.norm(w, axis=-1)[..., None, None]
-    K = np.zeros((*w.shape[:-1], 3, 3))
-    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
-    K = K - np.swapaxes(K, -1, -2)
-    safe = np.where(th < 1e-8, 1.0, th)
-    a = np.where(th < 1e-8, 1.0, np.sin(safe) / safe)
-    b = np.where(th < 1e-8, 0.5, (1.0 - np.cos(safe)) / (safe * safe))
-    return np.eye(3) + a * K + b * (K @ K)
-
-
-def log_so3(R: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Rotation vectors ``(..., 3)`` and angles ``(...)`` of rotations ``(..., 3, 3)``."""
-    th = rotation_angle(R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2])
-    v = np.stack(
-        [R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]],
-        axis=-1,
-    )
-    s = np.sin(th)
-    scale = np.where(th < 1e-6, 0.5, th / (2.0 * np.where(np.abs(s) < 1e-12, 1e-12, s)))
-    return v * scale[..., None], th
-
-
-def rotation_angle(trace: FloatArray) -> FloatArray:
-    """Rotation angle (rad) from the trace of a rotation matrix."""
-    return np.arccos(np.clip(0.5 * (trace - 1.0), -1.0, 1.0))
 
 
 def log_kernel(angle: FloatArray, d2: FloatArray, st: float, sr: float) -> FloatArray:
@@ -129,7 +90,7 @@ def pair_distances(
     tr = poses[:, :3, :3].reshape(-1, 9) @ centres[:, :3, :3].reshape(-1, 9).T
     tp, tc = poses[:, :3, 3].T.copy(), centres[:, :3, 3].T.copy()  # one contiguous row per axis
     dx, dy, dz = (tp[k][n] - tc[k][m] for k in range(3))
-    return rotation_angle(tr.ravel()[n * centres.shape[0] + m]), dx * dx + dy * dy + dz * dz
+    return se3.rotation_angle(tr.ravel()[n * centres.shape[0] + m]), dx * dx + dy * dy + dz * dz
 
 
 def logsumexp_pairs(
@@ -154,17 +115,10 @@ def random_offsets(
     ``sigma_t eps`` (standard normal ``eps`` (3,), drawn in that order; the sds are scalars or
     per-axis (3,) arrays). Applied on the right, ``T @ E``, they act in ``T``'s own frame."""
     E = np.zeros((n, 4, 4))
-    E[:, :3, :3] = exp_so3(np.asarray(sigma_r) * rng.standard_normal((n, 3)))
+    E[:, :3, :3] = se3.exp_so3(np.asarray(sigma_r) * rng.standard_normal((n, 3)))
     E[:, :3, 3] = np.asarray(sigma_t) * rng.standard_normal((n, 3))
     E[:, 3, 3] = 1.0
     return E
-
-
-def as_pose_batch(points: FloatArray) -> FloatArray:
-    """``(N, 4, 4)`` translations to ``points (N, 3)``."""
-    T = np.broadcast_to(np.eye(4), (points.shape[0], 4, 4)).copy()
-    T[:, :3, 3] = points
-    return T
 
 
 def logsumexp0(a: FloatArray) -> FloatArray:
@@ -191,8 +145,8 @@ def nms(
         Rb = cand[b, :3, :3]
         rel = np.einsum("ji,mjk->mik", Rb, cand[:, :3, :3])
         a = np.minimum(
-            rotation_angle(np.trace(rel, axis1=1, axis2=2)),
-            rotation_angle(np.einsum("mij,ji->m", rel, flip)),
+            se3.rotation_angle(np.trace(rel, axis1=1, axis2=2)),
+            se3.rotation_angle(np.einsum("mij,ji->m", rel, flip)),
         )
         d = np.linalg.norm(cand[:, :3, 3] - cand[b, :3, 3], axis=1)
         alive &= ~((d < distance) & (a < angle))
