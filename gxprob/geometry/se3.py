@@ -304,8 +304,9 @@ def rotation_angle(trace: FloatArray) -> FloatArray:
     return np.arccos(np.clip(0.5 * (trace - 1.0), -1.0, 1.0))
 
 
-NEAR_PI = 1e-4
-"""Angles within this much (rad) of a half turn take :func:`log_so3`'s near-pi branch."""
+NEAR_PI = 1e-3
+"""Angles within this much (rad) of a half turn take :func:`log_so3`'s near-pi branch (outside it
+the ordinary formula errs by less than 1e-9 rad)."""
 
 
 def log_so3(R: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -251,7 +251,7 @@ def test_measure_rejects_bad_arguments():
     with pytest.raises(ValidationError, match="unknown attribute 'colour'"):
         measure(cloud, names=["colour"], gripper=DEFAULT_GRIPPER)
     with pytest.raises(ValidationError, match="PointCloud"):
-        measure(cloud.points)
+        measure(cloud.points, gripper=DEFAULT_GRIPPER)
     with pytest.raises(ValidationError, match="GripperSpec"):
         measure(cloud, gripper=0.07)
     with pytest.raises(ValidationError, match="ObjectFrame"):

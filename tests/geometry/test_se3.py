@@ -169,3 +169,127 @@ def test_quaternions_must_be_finite_unit_xyzw(q):
         se3.rotation_from_quat(q)
     with pytest.raises(PoseError):
         se3.matrix_from_pos_quat([0.0, 0.0, 0.0], q)
+
+
+# -- the batched primitives: inverse, exp, log and angle of SO(3) ---------------------------------
+def _random_rotvecs(n: int, rng: np.random.Generator, angles: np.ndarray) -> np.ndarray:
+    axes = rng.normal(size=(n, 3))
+    return axes / np.linalg.norm(axes, axis=1, keepdims=True) * angles[:, None]
+
+
+def _same_rotvec(w: np.ndarray, ref: np.ndarray, atol: float) -> None:
+    """``w`` equals scipy's ``ref`` (either sense at a half turn, where both name one rotation)."""
+    half = np.abs(np.linalg.norm(ref, axis=-1) - np.pi) < 1e-12
+    err = np.linalg.norm(w - ref, axis=-1)
+    err = np.where(half, np.minimum(err, np.linalg.norm(w + ref, axis=-1)), err)
+    assert err.max() < atol, err.max()
+
+
+@pytest.mark.parametrize("gap", [0.0, 1e-6, 1e-3, 0.5 * se3.NEAR_PI, 2.0 * se3.NEAR_PI])
+def test_log_so3_matches_scipy_near_a_half_turn(gap):
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(11)
+    w0 = _random_rotvecs(500, rng, np.full(500, np.pi - gap))
+    R = Rotation.from_rotvec(w0).as_matrix()
+    w, th = se3.log_so3(R)
+    ref = Rotation.from_matrix(R).as_rotvec()
+    _same_rotvec(w, ref, 2e-9)
+    np.testing.assert_allclose(th, np.linalg.norm(ref, axis=1), atol=2e-9)
+    np.testing.assert_allclose(se3.exp_so3(w), R, atol=2e-9)
+    if gap < se3.NEAR_PI:  # the half-turn branch is exact to rounding
+        _same_rotvec(w, ref, 1e-14)
+        np.testing.assert_allclose(se3.exp_so3(w), R, atol=1e-14)
+
+
+def test_log_so3_at_exactly_a_half_turn_is_not_the_zero_vector():
+    for axis in np.eye(3):  # R = 2 n n^T - I, exactly
+        R = 2.0 * np.outer(axis, axis) - np.eye(3)
+        w, th = se3.log_so3(R)
+        assert th == pytest.approx(np.pi, abs=1e-15)
+        np.testing.assert_allclose(np.abs(w), np.pi * axis, atol=1e-15)
+
+
+def test_log_so3_batched_random_and_near_zero_match_scipy():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(12)
+    angles = np.concatenate([rng.uniform(0.0, np.pi, 400), [0.0, 1e-12, 1e-8, 1e-6, 1e-4]])
+    w0 = _random_rotvecs(angles.shape[0], rng, angles)
+    R = Rotation.from_rotvec(w0).as_matrix()
+    w, th = se3.log_so3(R.reshape(15, 27, 3, 3))  # any leading shape
+    assert w.shape == (15, 27, 3) and th.shape == (15, 27)
+    ref = Rotation.from_matrix(R).as_rotvec()
+    _same_rotvec(w.reshape(-1, 3), ref, 1e-9)
+    one, th1 = se3.log_so3(R[3])  # one rotation
+    assert one.shape == (3,) and th1.shape == ()
+    np.testing.assert_array_equal(one, w.reshape(-1, 3)[3])
+
+
+def test_log_so3_away_from_pi_is_the_ordinary_formula_to_the_bit():
+    """The half-turn branch changes nothing elsewhere: the planner's kernels stay bit-identical."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(13)
+    angles = rng.uniform(0.0, np.pi - se3.NEAR_PI, 2000)
+    R = Rotation.from_rotvec(_random_rotvecs(2000, rng, angles)).as_matrix()
+    th = np.arccos(np.clip(0.5 * (R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2] - 1.0), -1.0, 1.0))
+    v = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], -1)
+    s = np.sin(th)
+    scale = np.where(th < 1e-6, 0.5, th / (2.0 * np.where(np.abs(s) < 1e-12, 1e-12, s)))
+    w, got = se3.log_so3(R)
+    np.testing.assert_array_equal(got, th)
+    np.testing.assert_array_equal(w, v * scale[:, None])
+
+
+def test_exp_so3_matches_scipy_and_inverts_log():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(14)
+    w = _random_rotvecs(300, rng, rng.uniform(0.0, np.pi - 0.01, 300))
+    np.testing.assert_allclose(se3.exp_so3(w), Rotation.from_rotvec(w).as_matrix(), atol=1e-12)
+    np.testing.assert_allclose(se3.log_so3(se3.exp_so3(w))[0], w, atol=1e-9)
+    np.testing.assert_array_equal(
+        se3.exp_so3(np.zeros((2, 3))), np.broadcast_to(np.eye(3), (2, 3, 3))
+    )
+
+
+def test_rotation_angle_of_traces_and_rot_z():
+    theta = np.array([0.0, 0.3, -1.2, np.pi])
+    Rz = se3.rot_z(theta)
+    got = se3.rotation_angle(np.trace(Rz[:, :3, :3], axis1=1, axis2=2))
+    np.testing.assert_allclose(got, np.abs(theta), atol=1e-7)
+    assert se3.rotation_angle(np.float64(3.0 + 1e-12)) == 0.0  # clipped to the domain
+    # the simulator's form of it, (trace - 1) / 2, is the same float
+    t = np.random.default_rng(15).uniform(-1.0, 3.0, 1000)
+    np.testing.assert_array_equal(
+        se3.rotation_angle(t), np.arccos(np.clip((t - 1.0) / 2.0, -1.0, 1.0))
+    )
+
+
+@given(poses)
+def test_inverse_is_invert_to_the_bit(T):
+    batch = np.stack([T, T @ T])
+    np.testing.assert_array_equal(se3.inverse(batch), se3.invert(batch))
+    np.testing.assert_array_equal(se3.inverse(T), se3.invert(T, check=False))
+
+
+def test_as_pose_batch_translates():
+    p = np.arange(6.0).reshape(2, 3)
+    T = se3.as_pose_batch(p)
+    np.testing.assert_array_equal(T[:, :3, 3], p)
+    np.testing.assert_array_equal(T[:, :3, :3], np.broadcast_to(np.eye(3), (2, 3, 3)))
+
+
+def test_old_se3_kernel_names_warn_and_work():
+    import importlib
+
+    with pytest.warns(DeprecationWarning, match="moved"):
+        old = importlib.import_module("gxprob.planning.se3_kernel")
+    from gxprob.planning import pose_kernels
+
+    assert old is pose_kernels
+    for name in ("exp_so3", "log_so3", "inverse", "rotation_angle", "rot_z", "as_pose_batch"):
+        with pytest.warns(DeprecationWarning, match=f"gxprob.geometry.se3.{name}"):
+            assert getattr(old, name) is getattr(se3, name)
+    assert pose_kernels.nms is old.nms

@@ -129,3 +129,52 @@ def test_teleport_puts_the_hand_at_each_pose_with_its_quaternions_reused_or_evic
             hand.teleport(pose, 0.05)
             np.testing.assert_allclose(hand.pose(), pose, atol=1e-6)  # float round trips
         assert len(hand._quats) <= 8
+
+
+def _boxes_of_urdf(text: str) -> np.ndarray:
+    """The palm, right and left finger boxes ``[lo, hi]`` of a generated URDF, fingers closed."""
+    robot = ET.fromstring(text)
+    joint_z = {
+        j.find("child").get("link"): float(j.find("origin").get("xyz").split()[2])
+        for j in robot.iter("joint")
+    }
+    out = []
+    for name in ("palm", "finger_right", "finger_left"):
+        link = next(k for k in robot.iter("link") if k.get("name") == name)
+        box = link.find("collision")
+        c = np.array([float(v) for v in box.find("origin").get("xyz").split()])
+        c[2] += joint_z.get(name, 0.0)
+        half = 0.5 * np.array([float(v) for v in box.find("geometry/box").get("size").split()])
+        out.append([c - half, c + half])
+    return np.array(out)
+
+
+@pytest.mark.parametrize(
+    "spec",
+    [DEFAULT_GRIPPER, GripperSpec(stroke=0.08, max_force=70.0, name="franka-hand")],
+    ids=["default", "franka"],
+)
+def test_urdf_links_are_the_hand_model(spec):
+    from gxprob.hand import hand_boxes
+
+    np.testing.assert_allclose(_boxes_of_urdf(gripper_urdf(spec)), hand_boxes(spec, 0.0), atol=1e-9)
+    assert f'upper="{spec.stroke / 2.0:.6g}"' in gripper_urdf(spec)
+
+
+def test_a_narrow_hands_bare_pose_opens_to_its_own_stroke():
+    """A bare pose in a scene with an 8 cm hand opens to 0.08 m, not the default 0.11 m."""
+    from gxprob import sim
+
+    franka = GripperSpec(stroke=0.08, max_force=70.0, name="franka-hand")
+    with sim.Scene(seed=0, gripper=franka) as scene:
+        body = sim.ObjectSpec.box((0.05, 0.05, 0.1)).add_to(scene)
+        pose = np.eye(4)
+        pose[:3, :3] = [[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]  # approach along +x
+        pose[:3, 3] = scene.pose(body)[:3, 3]
+        result = scene.trial(pose, target=body)
+        assert result.width == pytest.approx(0.08)
+        job = sim.TrialJob(
+            sim.ObjectSpec.box((0.05, 0.05, 0.1)), pose, scene=sim.SceneSpec(gripper=franka)
+        )
+        assert job.grasp.width == pytest.approx(0.08)
+        assert sim.TrialJob(job.object, pose).grasp.width == pytest.approx(DEFAULT_GRIPPER.stroke)
