@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from gxprob.errors import ValidationError
 
-__all__ = ["DEFAULT_GRIPPER", "GripperSpec", "hand_boxes"]
+__all__ = ["DEFAULT_GRIPPER", "GripperSpec", "closing_region", "hand_boxes"]
 
 
 @dataclass(frozen=True)
@@ -136,3 +136,17 @@ def hand_boxes(
         out[..., b, 0, 1:] = [-hy_f, z_root - sweep]
         out[..., b, 1, 1:] = [hy_f, z_tip]
     return out
+
+
+def closing_region(
+    gripper: GripperSpec, width: float | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``lo, hi (3,)``: the box the finger pads sweep as they close from ``width`` (m; the full
+    stroke when omitted), in the grasp frame: between the pads' inner faces along x, as wide as a
+    pad along y and as deep as one along z (the pads of :func:`hand_boxes`)."""
+    g = gripper
+    w = g.stroke if width is None else float(width)
+    z_tip = 0.5 * g.pad_depth
+    lo = np.array([-0.5 * w, -0.5 * g.finger_width, z_tip - g.pad_depth])
+    hi = np.array([0.5 * w, 0.5 * g.finger_width, z_tip])
+    return lo, hi

@@ -67,3 +67,15 @@ def test_collision_free_reads_the_hand_model():
     kw = dict(margin=0.0, finger_clearance=0.0, min_hits=1)
     assert not collision_free(np.eye(4)[None], p, None, FRANKA, **kw)[0]
     assert collision_free(np.eye(4)[None], p, None, DEFAULT_GRIPPER, **kw)[0]
+
+
+def test_closing_region_lies_between_the_pads():
+    from gxprob.hand import closing_region
+
+    lo, hi = closing_region(FRANKA)
+    b = hand_boxes(FRANKA)
+    np.testing.assert_array_equal([lo[0], hi[0]], [b[2, 1, 0], b[1, 0, 0]])  # inner faces
+    assert hi[2] == b[1, 1, 2] and lo[2] == hi[2] - FRANKA.pad_depth  # the pad, at the tip
+    assert hi[1] == b[1, 1, 1] and lo[1] == b[1, 0, 1]
+    lo, hi = closing_region(FRANKA, 0.03)
+    assert hi[0] == 0.015

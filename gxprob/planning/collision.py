@@ -208,16 +208,6 @@ def _slab_pairs(
     return torch.cat(poses), j, torch.cat(xs)
 
 
-def _closing_box(gripper: GripperSpec, width: float | None) -> tuple[FloatArray, FloatArray]:
-    """``lo, hi (3,)``: the closing region between the open pads, in the grasp frame."""
-    g = gripper
-    w = g.stroke if width is None else float(width)
-    z_tip = 0.5 * g.pad_depth
-    lo = np.array([-0.5 * w, -0.5 * g.finger_width, z_tip - g.pad_depth])
-    hi = np.array([0.5 * w, 0.5 * g.finger_width, z_tip])
-    return lo, hi
-
-
 def _hand_hits(
     x: torch.Tensor, y: torch.Tensor, z: torch.Tensor, lo: FloatArray, hi: FloatArray
 ) -> torch.Tensor:
@@ -321,7 +311,7 @@ def closing_contacts(
         return count, out[0], out[1]
     import torch
 
-    i, j, x = _slab_pairs(T, P, *_closing_box(gripper, width))
+    i, j, x = _slab_pairs(T, P, *hand.closing_region(gripper, width))
     count = np.bincount(i.numpy(), minlength=M).astype(np.int64)
     nx = np.einsum("kd,kd->k", T[i.numpy(), :3, 0], N[j.numpy()])  # normals along closing axes
     for side, sign in enumerate((-1.0, 1.0)):  # the left finger (x < 0), then the right one
@@ -356,7 +346,7 @@ def closing_span(
         return np.full(M, np.nan), np.full(M, np.nan)
     import torch
 
-    i, _, x = _slab_pairs(T, P, *_closing_box(gripper, width))
+    i, _, x = _slab_pairs(T, P, *hand.closing_region(gripper, width))
     first = torch.full((M,), torch.inf).scatter_reduce_(0, i, x, "amin").double().numpy()
     last = torch.full((M,), -torch.inf).scatter_reduce_(0, i, x, "amax").double().numpy()
     empty = ~(np.isfinite(first) & np.isfinite(last))
@@ -404,7 +394,7 @@ def closing_normal(
     out = np.full((M, 3), np.nan)
     if P.shape[0] == 0 or M == 0:
         return out
-    i, j, _ = _slab_pairs(T, P, *_closing_box(gripper, width))
+    i, j, _ = _slab_pairs(T, P, *hand.closing_region(gripper, width))
     i, j = i.numpy(), j.numpy()
     c = np.einsum("ki,ki->k", N[j], T[i, :3, 0])  # n . x of each (pose, point) pair
     keep = np.abs(c) >= float(min_cos)

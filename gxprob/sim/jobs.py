@@ -122,7 +122,10 @@ def _normalise(kw: dict[str, Any]) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class SceneSpec:
-    """The world around the object: table, shelf, gripper and trial settings (hashable)."""
+    """The world around the object: table, shelf, gripper and trial settings (hashable).
+
+    The picklable description of a :class:`~gxprob.sim.scene.Scene`, with the facade's defaults
+    (the reference hand :data:`~gxprob.hand.DEFAULT_GRIPPER` among them)."""
 
     table: bool = False
     shelf: bool = False
