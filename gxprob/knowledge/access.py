@@ -54,7 +54,7 @@ class KnowledgeBaseAccess:
 
     def _new_state(self) -> KnowledgeState:
         """An empty state with this knowledge base's attributes and prototype start."""
-        return KnowledgeState(self._attributes, self._prototypes)
+        return KnowledgeState(self._attributes, self._prototypes, self._gripper)
 
     def _check_open(self) -> None:
         if self._closed:

@@ -245,7 +245,7 @@ class KnowledgeBase(GraspingMixin, TrialsMixin, TeachingMixin, SimulatedMixin, O
         loaded = False
         if self._load_pending:
             self._load_pending = False
-            state, reason = loading.load_state(conn, self._attributes, self._prototypes)
+            state, reason = loading.load_state(conn, self._new_state())
             if state is not None:
                 self._state, loaded = state, True
             log.info("%s: %s", self._store.url, reason)
@@ -285,7 +285,7 @@ class KnowledgeBase(GraspingMixin, TrialsMixin, TeachingMixin, SimulatedMixin, O
                     sa.select(e.c.kind, e.c.payload).where(e.c.id == state.head)
                 ).one()
                 loading.write_head(conn, state.head, row.kind, row.payload)
-                loaded, reason = loading.load_state(conn, self._attributes, self._prototypes)
+                loaded, reason = loading.load_state(conn, self._new_state())
                 if loaded is None:
                     raise _Unmarked(reason)
         except _Unmarked as exc:  # rolled back: the snapshots agree, the tables do not

@@ -26,12 +26,11 @@ import hashlib
 import json
 import logging
 from collections import defaultdict
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Any
 
 import sqlalchemy as sa
 
-from gxprob.attributes import Attribute
 from gxprob.errors import GxprobError
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.knowledge import schema
@@ -81,19 +80,15 @@ def read_head(conn: sa.Connection) -> tuple[int, str] | None:
         return None
 
 
-def load_state(
-    conn: sa.Connection, attributes: Sequence[Attribute], prototypes: str = "builtin"
-) -> tuple[KnowledgeState | None, str]:
+def load_state(conn: sa.Connection, empty: KnowledgeState) -> tuple[KnowledgeState | None, str]:
     """The state at the end of the log, from the snapshots, when they describe it.
 
     Parameters
     ----------
     conn : Connection
         A read (or write) transaction: everything is read from one state of the database.
-    attributes : sequence of Attribute
-        The knowledge base's attributes.
-    prototypes : {"builtin", "empty"}
-        What its prototype dictionary starts from.
+    empty : KnowledgeState
+        A new state with the knowledge base's settings, to be filled.
 
     Returns
     -------
@@ -112,7 +107,7 @@ def load_state(
     if row is None or event_digest(at, row.kind, row.payload) != digest:
         return None, f"event {at} of the log is not the one the snapshots were taken after"
     try:
-        state = _assemble(conn, KnowledgeState(attributes, prototypes), at)
+        state = _assemble(conn, empty, at)
         return state, f"loaded from the snapshots at event {at}"
     except _StaleError as exc:
         return None, str(exc)

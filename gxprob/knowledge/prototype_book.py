@@ -26,6 +26,7 @@ import numpy as np
 
 from gxprob.distributions.surface_density import SurfaceDensity
 from gxprob.errors import KnowledgeBaseError, ValidationError
+from gxprob.hand import GripperSpec
 from gxprob.models.part_similarity import self_correlation, similarities
 from gxprob.models.prototypes import PrototypeDictionary
 
@@ -72,18 +73,23 @@ class PrototypeBook:
     ----------
     start : {"builtin", "empty"}
         The dictionary a new knowledge base starts from.
+    gripper : GripperSpec, optional
+        The hand an empty dictionary is made for.
     """
 
-    def __init__(self, start: str = "builtin") -> None:
+    def __init__(self, start: str = "builtin", gripper: GripperSpec | None = None) -> None:
         if start not in PROTOTYPE_STARTS:
             raise ValidationError(
                 f"prototypes must be one of {PROTOTYPE_STARTS} (what a new knowledge base's "
                 f"dictionary starts from), got {start!r}"
             )
         self.start = start
-        self.dictionary = (
-            PrototypeDictionary.builtin().copy() if start == "builtin" else PrototypeDictionary()
-        )
+        if start == "builtin":
+            self.dictionary = PrototypeDictionary.builtin().copy()
+        elif gripper is None:
+            raise ValidationError("an empty prototype dictionary needs the knowledge base's hand")
+        else:
+            self.dictionary = PrototypeDictionary(gripper=gripper)
         self.n_builtin = len(self.dictionary)
         #: per prototype: the demonstration that opened it (None: shipped)
         self.opened_by: list[int | None] = [None] * self.n_builtin

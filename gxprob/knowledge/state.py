@@ -21,6 +21,7 @@ import numpy as np
 
 from gxprob.attributes import Attribute
 from gxprob.geometry.frame import ObjectFrame
+from gxprob.hand import GripperSpec
 from gxprob.knowledge.prototype_book import PrototypeBook, part_from_payload
 from gxprob.models.affordance import AffordanceModel
 from gxprob.models.attribute_belief import AttributeBelief
@@ -109,12 +110,23 @@ class KnowledgeState:
     ----------
     attributes : sequence of Attribute
         The attributes the knowledge base measures, in order.
+    prototypes : {"builtin", "empty"}
+        What the knowledge base's prototype dictionary starts from.
+    gripper : GripperSpec, optional
+        The knowledge base's hand (an empty dictionary is made for it; the built-in one keeps the
+        reference hand it was learned with).
     """
 
-    def __init__(self, attributes: Sequence[Attribute], prototypes: str = "builtin") -> None:
+    def __init__(
+        self,
+        attributes: Sequence[Attribute],
+        prototypes: str = "builtin",
+        gripper: GripperSpec | None = None,
+    ) -> None:
         self.attributes = list(attributes)
-        #: what the prototype dictionary starts from ("builtin" or "empty")
+        #: what the prototype dictionary starts from ("builtin" or "empty"), and for which hand
         self.prototype_start = prototypes
+        self.gripper = gripper
         self._book: PrototypeBook | None = None
         #: success per (prototype, task) and the tried poses per (object, task)
         self.success = GraspSuccess()
@@ -129,7 +141,7 @@ class KnowledgeState:
     def book(self) -> PrototypeBook:
         """The knowledge base's prototype dictionary (loaded on first use)."""
         if self._book is None:
-            self._book = PrototypeBook(self.prototype_start)
+            self._book = PrototypeBook(self.prototype_start, self.gripper)
         return self._book
 
     # -- events -----------------------------------------------------------------------------------

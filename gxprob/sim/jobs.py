@@ -123,7 +123,10 @@ def _normalise(kw: dict[str, Any]) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class SceneSpec:
-    """The world around the object: table, shelf, gripper and trial settings (hashable)."""
+    """The world around the object: table, shelf, gripper and trial settings (hashable).
+
+    The picklable description of a :class:`~gxprob.sim.scene.Scene`, with the facade's defaults
+    (the reference hand :data:`~gxprob.hand.DEFAULT_GRIPPER` among them)."""
 
     table: bool = False
     shelf: bool = False
@@ -145,7 +148,7 @@ class TrialJob:
     ----------
     object : ObjectSpec
     grasp : Grasp
-        A bare (4, 4) pose is turned into a Grasp opened to the full stroke.
+        A bare (4, 4) pose is turned into a Grasp opened to the full stroke of the scene's hand.
     task : str or None
     seed : int
         Seed of the execution noise.
@@ -167,7 +170,8 @@ class TrialJob:
             raise ValidationError(
                 f"TrialJob.object must be an ObjectSpec, got {type(self.object).__name__}"
             )
-        object.__setattr__(self, "grasp", as_grasp(self.grasp))
+        # a bare pose opens to the stroke of the scene's hand
+        object.__setattr__(self, "grasp", as_grasp(self.grasp, gripper=self.scene.gripper))
         needs = get_task(self.task)  # ValidationError for an unknown task, naming the known ones
         if isinstance(self.seed, bool) or not isinstance(self.seed, int | np.integer):
             raise ValidationError(f"TrialJob.seed must be an integer, got {self.seed!r}")
