@@ -24,6 +24,7 @@ MOVED_MODULES: dict[str, str] = {
     "gxprob.planning.decomposition": "gxprob.decomposition",
     "gxprob.planning.grasp": "gxprob.grasp",
     "gxprob.planning.graspset": "gxprob.grasp",
+    "gxprob.planning.api": "gxprob.knowledge.planning",
 }
 """Old module name (or package prefix) -> new module name; removed in the release after 0.2."""
 

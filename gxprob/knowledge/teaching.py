@@ -191,9 +191,9 @@ class TeachingMixin(KnowledgeBaseAccess):
         """Grasps on ``obj`` for ``task`` by importance sampling of f1 * f2 (paper 000, eq. 8-11).
 
         Returns a :class:`~gxprob.grasp.GraspSet` (best first); without a task the
-        grasps are ranked by the gripper constraint f2 alone. See :func:`gxprob.planning.api.plan`
+        grasps are ranked by the gripper constraint f2 alone. See :func:`gxprob.knowledge.planning.plan`
         for the options (``dictionary``, ``config``, ``plane_z``).
         """
-        from gxprob.planning.api import plan
+        from gxprob.knowledge.planning import plan
 
         return plan(self, obj, task, k=k, seed=seed, proposals=proposals, **options)

@@ -44,6 +44,7 @@ import torch
 import yaml
 from numpy.typing import ArrayLike, NDArray
 
+from gxprob.distributions.cross_correlation import CrossCorrelation
 from gxprob.distributions.surface_density import SurfaceDensity
 from gxprob.errors import CloudError, FileFormatError, ValidationError
 from gxprob.geometry import se3
@@ -127,8 +128,6 @@ def extract_part(
 
 def _log_cc(a: SurfaceDensity, b: SurfaceDensity, pose: FloatArray) -> float:
     """log of the (convolved) cross-correlation of ``a`` moved by ``pose`` with ``b``."""
-    from gxprob.planning.scores import CrossCorrelation
-
     cc = CrossCorrelation(b, [a], max_points=64)
     return float(cc(pose[None], np.zeros(1, dtype=np.int64))[0])
 

@@ -68,9 +68,6 @@ class ObjectModel:
         The completed cloud the hand must clear, and its outward normals.
     plane_z : float
         The support plane's height.
-    relaxed : bool
-        While True, :meth:`antipodal` asks only that the pads close on the surface (the
-        planner's fallback where the half-turn completion is a guess).
     """
 
     def __init__(
@@ -82,7 +79,8 @@ class ObjectModel:
         config: PlannerConfig,
         plane_z: float | None = None,
     ) -> None:
-        cfg = self.config = config
+        self.config = config
+        cfg = config.feasibility
         self.frame, self.gripper = frame, gripper
         # the hand must clear the visible surface and its guessed far side: a half turn about
         # the centre of the object's section, estimated from the view (.section.axis_point)
@@ -112,14 +110,14 @@ class ObjectModel:
         if keep.any():
             low = min(low, float(P[keep, 2].min()))
         self.plane_z = low if plane_z is None else float(plane_z)
-        self.relaxed = False  # True while plan() falls back to the closing test alone
 
-    def feasible(self, poses: FloatArray) -> NDArray[np.bool_]:
+    def feasible(self, poses: FloatArray, *, relaxed: bool = False) -> NDArray[np.bool_]:
         """``(M,)`` True where the open hand clears the completed cloud at the grasp and at the
-        pre-grasp and closes on antipodal contacts (the factors of the target beyond f1 f2)."""
+        pre-grasp and closes on antipodal contacts (the factors of the target beyond f1 f2);
+        ``relaxed``: on the surface only (:meth:`antipodal`)."""
         ok = self.clear(poses)  # each test runs on the poses that passed the ones before
         if np.any(ok):
-            ok[ok] = self.antipodal(poses[ok])
+            ok[ok] = self.antipodal(poses[ok], relaxed=relaxed)
         return ok
 
     def clear(self, poses: FloatArray) -> NDArray[np.bool_]:
@@ -130,13 +128,13 @@ class ObjectModel:
             self.points,
             self.plane_z,
             self.gripper,
-            margin=-self.config.hand_clearance,
-            finger_clearance=self.config.finger_clearance,
-            min_hits=self.config.min_hits,
-            sweep=self.config.pregrasp,
+            margin=-self.config.feasibility.hand_clearance,
+            finger_clearance=self.config.feasibility.finger_clearance,
+            min_hits=self.config.feasibility.min_hits,
+            sweep=self.config.feasibility.pregrasp,
         )
 
-    def antipodal(self, poses: FloatArray) -> NDArray[np.bool_]:
+    def antipodal(self, poses: FloatArray, *, relaxed: bool = False) -> NDArray[np.bool_]:
         """``(M,)`` True where the closing pads meet the completed surface within the friction
         cone on both sides (:func:`~gxprob.planning.collision.closing_contacts`). Relaxed (the
         completion's far side is a poor guess), the normals are not asked, but the surface in the
@@ -144,14 +142,14 @@ class ObjectModel:
         (:func:`~gxprob.planning.collision.closing_span`): a hand whose centre is beyond the
         surface closes one pad on it and the other on air, and pushes the object away."""
         count, left, right = closing_contacts(poses, self.points, self.normals, self.gripper)
-        closes = count >= self.config.min_closing_points
-        if self.relaxed:
+        closes = count >= self.config.feasibility.min_closing_points
+        if relaxed:
             if not np.any(closes):
                 return closes
             lo, hi = closing_span(poses[closes], self.points, self.gripper)
             closes[closes] = (lo < 0.0) & (hi > 0.0)
             return closes
-        cos = math.cos(math.atan(self.config.friction))
+        cos = math.cos(math.atan(self.config.feasibility.friction))
         return closes & (left >= cos) & (right >= cos)
 
     def centred(self, poses: FloatArray) -> FloatArray:
@@ -186,7 +184,7 @@ class ObjectModel:
             The turned poses, origins unchanged.
         """
         out = poses.copy()
-        max_angle = self.config.align_max
+        max_angle = self.config.selection.align_max
         if self.round_section or max_angle <= 0.0 or poses.shape[0] == 0:
             return out
         x = poses[:, :3, 0]
@@ -277,7 +275,7 @@ class ObjectModel:
         its pads, so the object slips when it hangs far off that line (the distance of the grasp
         to the centre of mass, a classical grasp quality; Roa and Suarez 2015). 0 for every pose
         when ``lever_scale`` is 0."""
-        scale = self.config.lever_scale
+        scale = self.config.selection.lever_scale
         if scale <= 0.0 or self.points.shape[0] == 0:
             return np.zeros(poses.shape[0])
         r = self.points.mean(axis=0) - poses[:, :3, 3]

@@ -1,29 +1,33 @@
-"""The planner's final pick: from the pooled particles to the ``k`` grasps it returns.
+"""The planner's final pick: from the sampler's particles to the ``k`` grasps it returns.
 
-A first non-maximum suppression keeps diverse candidates by ``f1 f2``. Each is turned so that
-its pads lie flat on the faces it closes on (:meth:`ObjectModel.aligned`), then centred on the
-object's axis (:meth:`ObjectModel.centred`) or, failing that, between its contacts
-(:meth:`ObjectModel.contact_centred`); the first feasible variant stands for it, the raw particle
-only when none is. Copies a few millimetres deeper along the approach (:meth:`ObjectModel.advanced`)
-join them. All are ranked by ``log f1`` plus the jittered ``log f2`` (:meth:`Planner.robust_log_f2`)
-plus the lever term (:meth:`ObjectModel.log_lever`); on a round section, closing lines off its
-axis rank last. A final suppression keeps ``k``. See docs/architecture.md (sessions 3 and 4).
+``select(target, particles, k, rng)``: a first non-maximum suppression keeps diverse candidates by
+``f1 f2``. Each is turned so that its pads lie flat on the faces it closes on
+(:meth:`ObjectModel.aligned`), then centred on the object's axis (:meth:`ObjectModel.centred`) or,
+failing that, between its contacts (:meth:`ObjectModel.contact_centred`); the first feasible variant
+stands for it, the raw particle only when none is. Copies a few millimetres deeper along the
+approach (:meth:`ObjectModel.advanced`) join them. All are ranked by ``log f1`` plus the jittered
+``log f2`` (:func:`robust_log_f2`) plus the lever term (:meth:`ObjectModel.log_lever`); on a round
+section, closing lines off its axis rank last. A final suppression keeps ``k``.
+:func:`select_top` is the plain suppression the Monte Carlo baseline keeps its best with.
+See docs/architecture.md (sessions 3 and 4).
 """
 
 from __future__ import annotations
 
 import logging
-from typing import TYPE_CHECKING, NamedTuple
+import math
+import warnings
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from gxprob.planning.se3_kernel import nms
+from gxprob.planning.config import SelectionConfig
+from gxprob.planning.samplers import Particles
+from gxprob.planning.se3_kernel import logsumexp0, nms, random_offsets
+from gxprob.planning.target import PlanTarget
 
-if TYPE_CHECKING:
-    from gxprob.planning.planner import Planner
-
-__all__ = ["Selection", "select"]
+__all__ = ["Selection", "robust_log_f2", "select", "select_top"]
 
 logger = logging.getLogger(__name__)
 
@@ -41,32 +45,104 @@ class Selection(NamedTuple):
     best: float  # the best log f1 f2 among the variants and deeper copies scored (-inf: none)
 
 
+def robust_log_f2(
+    target: PlanTarget,
+    poses: FloatArray,
+    ids: NDArray[np.int64],
+    lf2: FloatArray,
+    rng: np.random.Generator,
+    config: SelectionConfig | None = None,
+) -> FloatArray:
+    """log of f2 times feasibility averaged over ``robust_draws`` jittered copies of each
+    pose (``(M,)``), an estimate of the target under execution noise: ranks broad maxima of
+    f2 that stay feasible when the hand lands a few millimetres off (a pad that clears the
+    surface by a millimetre, an approach that grazes an edge) above narrow ones. A jittered
+    pose that is not feasible counts ``robust_infeasible`` times its f2, so that a pose all of
+    whose copies fail still ranks by its shape match. Infeasible poses stay ``-inf``.
+    ``config`` defaults to the target's selection settings."""
+    cfg = target.config.selection if config is None else config
+    S = cfg.robust_draws
+    if S < 1 or poses.shape[0] == 0:
+        return lf2
+    # common random numbers: every pose gets the same S offsets, in its own frame, so that
+    # the ranking compares poses, not the luck of their draws
+    E = random_offsets(S, cfg.robust_t, cfg.robust_r, rng)
+    jit = (poses[:, None] @ E[None]).reshape(-1, 4, 4)
+    lj = target.log_f2(jit, np.repeat(ids, S))
+    fin = np.isfinite(lj)
+    if np.any(fin):
+        feasible = np.zeros(lj.shape[0], dtype=bool)
+        feasible[fin] = target.feasible(jit[fin])
+        lj = np.where(feasible, lj, lj + math.log(cfg.robust_infeasible))
+    avg = logsumexp0(lj.reshape(-1, S).T) - math.log(S)  # log of the mean over the copies
+    return np.where(np.isfinite(lf2), avg, -np.inf)
+
+
+def select_top(
+    target: PlanTarget, particles: Particles, k: int, config: SelectionConfig | None = None
+) -> Selection:
+    """The ``k`` best particles by ``f1 f2`` after non-maximum suppression (no refinement)."""
+    cfg = target.config.selection if config is None else config
+    X, lf1, lf2 = particles.poses, particles.log_f1, particles.log_f2
+    keep = nms(X, lf1 + lf2, int(k), cfg.nms_distance, cfg.nms_angle)
+    score = lf1[keep] + lf2[keep]
+    return Selection(
+        X[keep], particles.ids[keep], lf1[keep], lf2[keep], np.exp(score), particles.best
+    )
+
+
 def select(
-    planner: Planner,
-    X: FloatArray,
-    ID: NDArray[np.int64],
-    LF1: FloatArray,
-    LF2: FloatArray,
+    target: PlanTarget,
+    particles: Any,
+    k: Any,
+    rng: Any,
+    *old: Any,
+    config: SelectionConfig | None = None,
+) -> Selection:
+    """The ``k`` grasps to return from the sampler's particles; ``rng`` draws the ranking's
+    jitter; ``config`` defaults to the target's selection settings.
+
+    The call of release 0.2, ``select(planner, X, ID, LF1, LF2, k, rng)``, still works for one
+    release with a ``DeprecationWarning``.
+    """
+    if not isinstance(particles, Particles):
+        warnings.warn(
+            "select(planner, X, ID, LF1, LF2, k, rng) is deprecated; call "
+            "select(target, Particles(X, ID, LF1, LF2), k, rng) (the old form goes in the next "
+            "release)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        particles, k, rng = Particles(particles, k, rng, old[0]), old[1], old[2]
+        target = getattr(target, "target", target)  # a Planner stands for its target
+    return _select(
+        target, particles, int(k), rng, target.config.selection if config is None else config
+    )
+
+
+def _select(
+    target: PlanTarget,
+    particles: Particles,
     k: int,
     rng: np.random.Generator,
+    cfg: SelectionConfig,
 ) -> Selection:
-    """The ``k`` grasps to return from particles ``X (N, 4, 4)`` with prototype ids ``ID (N,)``
-    and ``log f1``, ``log f2`` ``(N,)`` each; ``rng`` draws the ranking's jitter."""
-    cfg = planner.config
+    X, ID, LF1, LF2 = particles.poses, particles.ids, particles.log_f1, particles.log_f2
+    model = target.model
     # diverse candidates first (a wider NMS pass), then re-centred and robustly re-ranked
     top = nms(X, LF1 + LF2, max(cfg.centre_top, 4 * k), cfg.nms_distance, cfg.nms_angle)
     # each candidate turned square onto the faces it closes on, then centred on the axis
     # and, failing that, between its contacts; the unturned variants come next, and the raw
     # particle competes only where no variant is feasible
     Xt, it = X[top], ID[top]
-    turned = planner.model.aligned(Xt)
+    turned = model.aligned(Xt)
     variants = [
-        planner.model.centred(turned),
-        planner.model.contact_centred(turned),
-        planner.model.centred(Xt),
-        planner.model.contact_centred(Xt),
+        model.centred(turned),
+        model.contact_centred(turned),
+        model.centred(Xt),
+        model.contact_centred(Xt),
     ]
-    lf1v, lf2v = planner.evaluate(np.concatenate(variants), np.tile(it, len(variants)))
+    lf1v, lf2v = target.evaluate(np.concatenate(variants), np.tile(it, len(variants)))
     lf1v, lf2v = lf1v.reshape(len(variants), -1), lf2v.reshape(len(variants), -1)
     # the best target value found counts the variants too: they were scored
     best = float(np.max(lf1v + lf2v))
@@ -82,18 +158,18 @@ def select(
         # deeper copies along the approach (the fraction kept): a deeper hand holds a box by
         # more of its pads and nearer its centre of mass; the ranking decides
         steps = cfg.advance_step * np.arange(1, cfg.advance_steps + 1)
-        deeper = np.concatenate([planner.model.advanced(Xc, float(d)) for d in steps])
+        deeper = np.concatenate([model.advanced(Xc, float(d)) for d in steps])
         ids_d = np.tile(IDc, steps.shape[0])
-        lf1d, lf2d = planner.evaluate(deeper, ids_d)
+        lf1d, lf2d = target.evaluate(deeper, ids_d)
         ok = np.isfinite(lf1d + lf2d)
         Xc, IDc = np.concatenate([Xc, deeper[ok]]), np.concatenate([IDc, ids_d[ok]])
         lf1c, lf2c = np.concatenate([lf1c, lf1d[ok]]), np.concatenate([lf2c, lf2d[ok]])
         best = max(best, float(np.max(lf1d + lf2d, initial=-np.inf)))
-    rank = lf1c + planner.robust_log_f2(Xc, IDc, lf2c, rng) + planner.model.log_lever(Xc)
-    if planner.model.round_section and cfg.round_miss > 0.0:
+    rank = lf1c + robust_log_f2(target, Xc, IDc, lf2c, rng, cfg) + model.log_lever(Xc)
+    if model.round_section and cfg.round_miss > 0.0:
         # a parallel jaw that closes off a round section's axis squeezes the object out
         # along its curve: such poses rank only when no centred one is left
-        off = planner.model.axis_miss(Xc) > cfg.round_miss
+        off = model.axis_miss(Xc) > cfg.round_miss
         if np.any(np.isfinite(rank) & ~off):
             rank = np.where(off, -np.inf, rank)
     if np.any(np.isfinite(rank)):

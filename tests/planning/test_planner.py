@@ -12,11 +12,19 @@ from gxprob.geometry.frame import ObjectFrame
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.grasp import Grasp, GraspSet
 from gxprob.hand import GripperSpec
+from gxprob.knowledge.planning import plan
 from gxprob.models.prototypes import PrototypeDictionary
-from gxprob.planning.api import plan
 from gxprob.planning.baseline import plan_monte_carlo
 from gxprob.planning.collision import closing_contacts, collision_free
-from gxprob.planning.planner import Planner, PlannerConfig
+from gxprob.planning.config import (
+    DensityConfig,
+    EscalationConfig,
+    FeasibilityConfig,
+    PlannerConfig,
+    ProposalConfig,
+    SelectionConfig,
+)
+from gxprob.planning.planner import Planner
 from tests.planning.conftest import cylinder_view, side_grasp
 
 OBJECT = "cleaning spray cylinder"
@@ -55,7 +63,7 @@ def test_plans_are_seeded_and_clear_the_cloud_and_floor(kb) -> None:
     view = kb.view(OBJECT)
     # the open hand clears the planner's completed cloud (the view and its guessed far side,
     # without flying pixels) at the grasp and at the pre-grasp, and the floor
-    cfg = PlannerConfig()
+    cfg = PlannerConfig().feasibility
     planner = Planner(
         view, kb.object(OBJECT).frame, PrototypeDictionary.builtin(), gripper=kb.gripper
     )
@@ -81,7 +89,7 @@ def test_importance_planner_against_monte_carlo_at_equal_budget(kb) -> None:
     # best f1 f2 found with 1024 scored poses (no escalation), mean of 2 seeds, on the four pack
     # objects (pour). IS is never much worse (>= 0.7) and better overall.
     d = PrototypeDictionary.builtin()
-    once = PlannerConfig(escalate=0)
+    once = PlannerConfig(escalation=EscalationConfig(escalate=0))
     ratios = []
     for rec in kb.objects():
         planner = Planner(
@@ -109,8 +117,9 @@ def test_a_round_section_wider_than_the_stroke_gets_no_plan_and_says_so(kb) -> N
     )
     with pytest.raises(ValidationError, match=r"round section is about 0\.0[78]\d m"):
         planner.plan(1, 1024, seed=0)
-    x, ids, _ = planner.pair_centres(1024, np.random.default_rng(0))
-    assert not np.isfinite(np.add(*planner.evaluate(x, ids))).any()
+    tilt = PlannerConfig().proposal.task_tilt
+    x, ids, _ = planner.target.pair_centres(1024, np.random.default_rng(0), tilt=tilt)
+    assert not np.isfinite(np.add(*planner.target.evaluate(x, ids))).any()
 
 
 def test_a_thin_search_escalates_its_budget_until_the_task_is_met(kb) -> None:
@@ -122,7 +131,8 @@ def test_a_thin_search_escalates_its_budget_until_the_task_is_met(kb) -> None:
     adm = rec.admissible_fractions(kb.gripper)
 
     def planner(**changes) -> Planner:
-        return Planner(*args, gripper=kb.gripper, admissible=adm, config=PlannerConfig(**changes))
+        cfg = PlannerConfig(escalation=EscalationConfig(**changes))
+        return Planner(*args, gripper=kb.gripper, admissible=adm, config=cfg)
 
     # the mode 0.46 is inside the admissible range: no grasp lands within 1e-9 nats of it
     gs = planner(escalate_f1=1e-9).plan(1, 256, seed=0)
@@ -168,6 +178,7 @@ def test_collision_check_hand_boxes() -> None:
 
 
 def test_bad_input(kb) -> None:
+    hand = kb.gripper
     with pytest.raises(ValidationError, match="empty"):
         plan(kb, OBJECT, "pour", dictionary=PrototypeDictionary())
     with pytest.raises(UnknownTaskError, match="teach"):
@@ -176,43 +187,53 @@ def test_bad_input(kb) -> None:
     frame = ObjectFrame.from_cloud(cloud)
     bare = PointCloud(cloud.points)
     with pytest.raises(CloudError, match="no normals"):
-        Planner(bare, frame, PrototypeDictionary.builtin())
+        Planner(bare, frame, PrototypeDictionary.builtin(), gripper=hand)
     # with a viewpoint, normals are estimated and planning works
     seen = PointCloud(cloud.points, viewpoint=(1.0, 0.0, 0.08))
-    assert len(Planner(seen, frame, PrototypeDictionary.builtin()).plan(2, 256, 0)) >= 1
+    assert (
+        len(Planner(seen, frame, PrototypeDictionary.builtin(), gripper=hand).plan(2, 256, 0)) >= 1
+    )
     tiny = PointCloud(cloud.points[:5], normals=cloud.normals[:5])
     with pytest.raises(CloudError, match="kernels"):
-        Planner(tiny, frame, PrototypeDictionary.builtin())
+        Planner(tiny, frame, PrototypeDictionary.builtin(), gripper=hand)
     with pytest.raises(ValidationError, match="k must"):
         plan(kb, OBJECT, "pour", k=0)
 
 
 @pytest.mark.parametrize(
-    "bad",
+    ("group", "bad"),
     [
-        {"escalate": -1},
-        {"escalate": 1.5},
-        {"escalate": True},
-        {"align_max": "0.4"},
-        {"advance_step": None},
-        {"sigma_t": "3 mm"},
-        {"escalate_f1": 0.0},
-        {"align_max": -0.1},
-        {"align_max": 1.6},
-        {"advance_steps": -1},
-        {"advance_steps": 2.0},
-        {"advance_step": 0.0},
-        {"robust_infeasible": 0.0},
-        {"lever_scale": -0.01},
-        {"rounds": 0},
+        (EscalationConfig, {"escalate": -1}),
+        (EscalationConfig, {"escalate": 1.5}),
+        (EscalationConfig, {"escalate": True}),
+        (SelectionConfig, {"align_max": "0.4"}),
+        (SelectionConfig, {"advance_step": None}),
+        (ProposalConfig, {"sigma_t": "3 mm"}),
+        (EscalationConfig, {"escalate_f1": 0.0}),
+        (SelectionConfig, {"align_max": -0.1}),
+        (SelectionConfig, {"align_max": 1.6}),
+        (SelectionConfig, {"advance_steps": -1}),
+        (SelectionConfig, {"advance_steps": 2.0}),
+        (SelectionConfig, {"advance_step": 0.0}),
+        (SelectionConfig, {"robust_infeasible": 0.0}),
+        (SelectionConfig, {"lever_scale": -0.01}),
+        (ProposalConfig, {"rounds": 0}),
+        (FeasibilityConfig, {"axis_snap": 0.8}),
+        (DensityConfig, {"score_points": 2.5}),
     ],
 )
-def test_planner_config_refuses_bad_settings(bad) -> None:
+def test_planner_config_refuses_bad_settings(group, bad) -> None:
     key = next(iter(bad))
     with pytest.raises(ValidationError, match=key):
-        PlannerConfig(**bad)
+        group(**bad)
+    with pytest.warns(DeprecationWarning), pytest.raises(ValidationError, match=key):
+        PlannerConfig(**bad)  # the flat form of release 0.2 validates the same
 
 
 def test_planner_config_takes_numpy_numbers_and_no_view_limit() -> None:
-    cfg = PlannerConfig(escalate=np.int64(1), advance_step=np.float32(0.005), max_view_angle=None)
-    assert cfg.escalate == 1 and cfg.max_view_angle is None
+    cfg = PlannerConfig(
+        escalation=EscalationConfig(escalate=np.int64(1)),
+        selection=SelectionConfig(advance_step=np.float32(0.005)),
+        feasibility=FeasibilityConfig(max_view_angle=None),
+    )
+    assert cfg.escalation.escalate == 1 and cfg.feasibility.max_view_angle is None

@@ -17,6 +17,7 @@ from gxprob.models.prototypes import PrototypeDictionary
 from gxprob.planning.collision import closing_contacts, closing_normal, closing_span
 from gxprob.planning.planner import Planner
 from gxprob.planning.se3_kernel import exp_so3
+from gxprob.planning.selection import robust_log_f2
 
 OBJECT = "cleaning spray cylinder"  # 6.8 cm across, upright, seen from (0.8, 0, 0.097)
 
@@ -54,12 +55,22 @@ def _side(height: float, azimuth: float = 0.0, centre=(0.0, 0.0)) -> np.ndarray:
 
 
 def _with(planner: Planner, **changes) -> Planner:
-    """A shallow copy of the planner with other settings (the planner itself stays as it is)."""
+    """A shallow copy of the planner with other selection settings (the planner itself stays as
+    it is)."""
     p = copy.copy(planner)
-    p.config = dataclasses.replace(planner.config, **changes)
-    p.model = copy.copy(planner.model)
-    p.model.config = p.config
+    p.target = copy.copy(planner.target)
+    cfg = planner.config
+    p.config = p.target.config = dataclasses.replace(
+        cfg, selection=dataclasses.replace(cfg.selection, **changes)
+    )
+    p.target.model = copy.copy(planner.model)
+    p.target.model.config = p.config
     return p
+
+
+def _robust(p: Planner, *args):
+    """The ranking's jittered log f2 on ``p``'s target with ``p``'s selection settings."""
+    return robust_log_f2(p.target, *args, p.config.selection)
 
 
 def test_shifted_keeps_the_fraction_and_moves_along_the_closing_axis(planner) -> None:
@@ -171,7 +182,7 @@ def test_log_lever_ignores_offsets_along_the_main_axis_for_a_tilted_closing_axis
         T[k, :3, 2] = np.cross(x, n)
     T[0, :3, 3] = c - 0.01 * m + 0.02 * x  # centroid = point + 0.01 m + along the line
     T[1, :3, 3] = c - 0.01 * m + 0.01 * n
-    a2 = -2.0 * planner.model.log_lever(T) * planner.config.lever_scale**2
+    a2 = -2.0 * planner.model.log_lever(T) * planner.config.selection.lever_scale**2
     np.testing.assert_allclose(np.sqrt(a2), [0.0, 0.01], atol=1e-9)
 
 
@@ -237,7 +248,8 @@ def _slab(T: np.ndarray, z: float, lateral=(-0.03, 0.03)) -> np.ndarray:
 
 def _add(planner: Planner, points: np.ndarray) -> Planner:
     p = copy.copy(planner)
-    p.model = copy.copy(planner.model)
+    p.target = copy.copy(planner.target)
+    p.target.model = copy.copy(planner.model)
     p.model.points = np.concatenate([planner.model.points, points])
     p.model.normals = np.concatenate([planner.model.normals, np.ones_like(points)])
     return p
@@ -247,37 +259,35 @@ def test_robust_log_f2_is_seeded_and_punishes_jittered_collisions(planner) -> No
     T = np.array([_side(0.06), _side(0.12), _side(0.14)])
     # the prototype that favours the lower grasp most over the upper one (both feasible)
     n = len(planner.dictionary)
-    _, f2_all = planner.evaluate(np.repeat(T[:2], n, axis=0), np.tile(np.arange(n), 2))
+    _, f2_all = planner.target.evaluate(np.repeat(T[:2], n, axis=0), np.tile(np.arange(n), 2))
     lower, upper = f2_all[:n], f2_all[n:]
     ok = np.isfinite(lower) & np.isfinite(upper)
     gap = np.where(ok, np.where(ok, lower, 0.0) - np.where(ok, upper, 0.0), -np.inf)
     ids = np.full(3, int(np.argmax(gap)), dtype=np.int64)
-    _, lf2 = planner.evaluate(T, ids)
+    _, lf2 = planner.target.evaluate(T, ids)
     assert np.isfinite(lf2[:2]).all() and not np.isfinite(lf2[2])  # 0.14 m: not feasible
-    r = planner.robust_log_f2(T, ids, lf2, np.random.default_rng(7))
-    np.testing.assert_array_equal(r, planner.robust_log_f2(T, ids, lf2, np.random.default_rng(7)))
-    assert np.all(r[:2] != planner.robust_log_f2(T, ids, lf2, np.random.default_rng(8))[:2])
+    r = _robust(planner, T, ids, lf2, np.random.default_rng(7))
+    np.testing.assert_array_equal(r, _robust(planner, T, ids, lf2, np.random.default_rng(7)))
+    assert np.all(r[:2] != _robust(planner, T, ids, lf2, np.random.default_rng(8))[:2])
     assert r[2] == -np.inf  # an infeasible pose stays so
     # a sheet 1.5 mm behind the 0.06 m hand's swept palm (its back face, grown by the clearance,
     # at local z = -0.104 - 0.05 - 0.002), below the height of the 0.12 m hand: the pose itself
     # is free, most jittered copies (2 mm, 0.05 rad) hit the sheet
     sheet = _slab(T[0], -0.1575, lateral=(0.01, 0.035))  # local +y is world down
     near = _add(planner, sheet)
-    _, lf2_near = near.evaluate(T, ids)
+    _, lf2_near = near.target.evaluate(T, ids)
     np.testing.assert_array_equal(lf2_near, lf2)  # both grasps stay feasible
-    rn = near.robust_log_f2(T, ids, lf2, np.random.default_rng(7))
+    rn = _robust(near, T, ids, lf2, np.random.default_rng(7))
     assert abs(r[0] - r[1]) < 0.5 and rn[0] < rn[1]  # about level before, the sheet sinks r[0]
     np.testing.assert_allclose(rn[1], r[1], atol=1e-12)  # the 0.12 m hand's copies clear it
     # each copy keeps at least robust_infeasible = 1e-3 of its f2, and most lose it (> 1 nat)
     assert r[0] + math.log(1e-3) - 1e-9 <= rn[0] < r[0] - 1.0
     # moved 10 cm further back, clear of every copy: the ranking is the sheet-less one
     far = _add(planner, _slab(T[0], -0.2575, lateral=(0.01, 0.035)))
-    np.testing.assert_allclose(
-        far.robust_log_f2(T, ids, lf2, np.random.default_rng(7)), r, atol=1e-12
-    )
+    np.testing.assert_allclose(_robust(far, T, ids, lf2, np.random.default_rng(7)), r, atol=1e-12)
     # with infeasible copies counted in full, feasibility no longer enters the ranking
     lenient = [_with(p, robust_infeasible=1.0) for p in (planner, near)]
-    a, b = (p.robust_log_f2(T, ids, lf2, np.random.default_rng(7)) for p in lenient)
+    a, b = (_robust(p, T, ids, lf2, np.random.default_rng(7)) for p in lenient)
     np.testing.assert_allclose(b, a, atol=1e-12)
     assert a[0] > rn[0] + 1.0
 
@@ -349,10 +359,9 @@ def test_relaxed_closing_test_asks_for_surface_on_both_sides(planner) -> None:
     # surface: moved 5 cm along its closing axis, the 3.4 cm cylinder lies on one side only
     T = np.array([_side(0.1), _side(0.1)])
     T[1, :3, 3] += 0.05 * T[1, :3, 0]
-    relaxed = copy.copy(planner.model)
-    relaxed.relaxed = True
-    count, _, _ = closing_contacts(T, relaxed.points, relaxed.normals, relaxed.gripper)
-    assert np.all(count >= relaxed.config.min_closing_points)  # both close on enough points
-    lo, hi = closing_span(T, relaxed.points, relaxed.gripper)
+    model = planner.model
+    count, _, _ = closing_contacts(T, model.points, model.normals, model.gripper)
+    assert np.all(count >= model.config.feasibility.min_closing_points)  # both close on enough
+    lo, hi = closing_span(T, model.points, model.gripper)
     assert lo[0] < 0.0 < hi[0] and hi[1] < 0.0  # by hand: the surface's side of the centre
-    np.testing.assert_array_equal(relaxed.antipodal(T), [True, False])
+    np.testing.assert_array_equal(model.antipodal(T, relaxed=True), [True, False])

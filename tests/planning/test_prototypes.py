@@ -7,7 +7,7 @@ import pytest
 import torch
 import yaml
 
-import gxprob.planning.api as planning_api
+import gxprob.knowledge.planning as kb_planning
 from gxprob.errors import CloudError, FileFormatError, ValidationError
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.models.prototypes import PrototypeDictionary, extract_part, part_region, similarity
@@ -95,7 +95,7 @@ def test_metadata_round_trips_and_is_copied(tmp_path, parts) -> None:
 def test_builtin_dictionary_loads() -> None:
     d = PrototypeDictionary.builtin()
     assert len(d) >= 2 and d.n_parts >= len(d)
-    assert planning_api.builtin_dictionary().counts.tolist() == d.counts.tolist()  # the default
+    assert kb_planning.builtin_dictionary().counts.tolist() == d.counts.tolist()  # the default
 
 
 def test_builtin_dictionary_is_learned_on_primitives_and_ycb_objects_apart_from_the_tests() -> None:

@@ -6,18 +6,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from gxprob.distributions.cross_correlation import (
+    CrossCorrelation,
+    log_f2_exact,
+    log_f2_is,
+    log_f2_mc,
+)
 from gxprob.geometry import se3
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.models.prototypes import extract_part
 from gxprob.models.task_constraint import TaskConstraint
-from gxprob.planning.scores import (
-    CrossCorrelation,
-    log_f1,
-    log_f2_exact,
-    log_f2_is,
-    log_f2_mc,
-    object_density,
-)
+from gxprob.planning.scores import log_f1, object_density
 from gxprob.planning.se3_kernel import exp_so3 as _exp_so3
 from tests.planning.conftest import side_grasp
 

@@ -1,4 +1,4 @@
-"""The pairwise SE(3) kernel helpers behind ``Planner.log_proposal`` (only the (pose, centre) pairs
+"""The pairwise SE(3) kernel helpers behind ``proposal.log_proposal`` (only the (pose, centre) pairs
 of one prototype are evaluated) against the dense masked computation they replace, and the random
 rigid offsets of the planner's kernels and jitter (``random_offsets``)."""
 
@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 
 from gxprob.geometry.frame import ObjectFrame
+from gxprob.hand import DEFAULT_GRIPPER
 from gxprob.models.prototypes import PrototypeDictionary
-from gxprob.planning.planner import Planner, PlannerConfig
+from gxprob.planning.config import PlannerConfig, ProposalConfig
+from gxprob.planning.proposal import kernel_sds, log_proposal, perturb
 from gxprob.planning.se3_kernel import (
     exp_so3,
     log_kernel,
@@ -21,6 +23,7 @@ from gxprob.planning.se3_kernel import (
     rotation_angle,
     same_id_pairs,
 )
+from gxprob.planning.target import PlanTarget
 from tests.planning.conftest import cylinder_view
 
 
@@ -70,19 +73,22 @@ def test_logsumexp_pairs_is_the_masked_dense_logsumexp() -> None:
 @pytest.mark.parametrize("anisotropic", [False, True])
 def test_log_proposal_against_the_dense_mixture(anisotropic) -> None:
     view = cylinder_view()
-    cfg = PlannerConfig(anisotropic=anisotropic)
-    planner = Planner(view, ObjectFrame.from_cloud(view), PrototypeDictionary.builtin(), config=cfg)
+    cfg = ProposalConfig(anisotropic=anisotropic)
+    frame, d = ObjectFrame.from_cloud(view), PrototypeDictionary.builtin()
+    target = PlanTarget(
+        view, frame, d, None, gripper=DEFAULT_GRIPPER, config=PlannerConfig(proposal=cfg)
+    )
     rng = np.random.default_rng(3)
-    centres, cids, anchors = planner.pair_centres(60, rng)
+    centres, cids, anchors = target.pair_centres(60, rng, tilt=cfg.task_tilt)
     st, sr = cfg.sigma_t, cfg.sigma_r
-    x = planner.perturb(centres, st, sr, rng, anchors)
-    got = planner.log_proposal(x, cids, centres, cids, st, sr, anchors)
+    x = perturb(cfg, centres, st, sr, rng, anchors)
+    got = log_proposal(cfg, x, cids, centres, cids, st, sr, anchors)
     if not anisotropic:  # the isotropic kernel at every (pose, centre) pair, masked by id
         tr = np.einsum("nij,mij->nm", x[:, :3, :3], centres[:, :3, :3])
         d2 = ((x[:, None, :3, 3] - centres[None, :, :3, 3]) ** 2).sum(-1)
         lk = log_kernel(rotation_angle(tr), d2, st, sr)
     else:  # the anchored kernel pair by pair: the perturbation E = (c A)^-1 x A
-        sig_t, sig_r = planner._sigmas(st, sr)
+        sig_t, sig_r = kernel_sds(cfg, st, sr)
         lk = np.empty((60, 60))
         for a in range(60):  # reference: one centre at a time
             W = np.linalg.inv(centres[a] @ anchors[a])

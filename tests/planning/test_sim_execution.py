@@ -32,7 +32,7 @@ import yaml
 
 import gxprob as gx
 from gxprob.errors import ValidationError
-from gxprob.planning.api import plan
+from gxprob.knowledge.planning import plan
 from gxprob.sim.ycb import PLANNER_EVALUATION
 from tests.conftest import ROOT, require_ycb
 

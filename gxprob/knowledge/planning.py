@@ -1,14 +1,26 @@
-"""``plan(kb, obj, task)``: the knowledge base's planning query, on its public API only."""
+"""``plan(kb, obj, task)``: the knowledge base's planning query (paper 000, eq. 8-11).
+
+The wiring between the knowledge base and the planner: the object's latest view and frame, the
+task's constraint, the admissible fractions for ``kb.gripper`` and the built-in dictionary go into
+a :class:`~gxprob.planning.planner.Planner`; :meth:`KnowledgeBase.plan` calls :func:`plan`.
+Moved here from ``gxprob.planning.api`` (which planning, below the knowledge base, must not
+call back into); the old module name warns for one release.
+"""
 
 from __future__ import annotations
 
 import logging
-from typing import Any
+from typing import TYPE_CHECKING
 
 from gxprob.errors import ValidationError
 from gxprob.grasp import GraspSet
 from gxprob.models.prototypes import PrototypeDictionary
-from gxprob.planning.planner import Planner, PlannerConfig
+from gxprob.planning.config import PlannerConfig
+from gxprob.planning.planner import Planner
+
+if TYPE_CHECKING:
+    from gxprob.knowledge.base import KnowledgeBase
+    from gxprob.knowledge.records import ObjectRecord
 
 __all__ = ["builtin_dictionary", "plan"]
 
@@ -26,8 +38,8 @@ def builtin_dictionary() -> PrototypeDictionary:
 
 
 def plan(
-    kb: Any,
-    obj: Any,
+    kb: KnowledgeBase,
+    obj: ObjectRecord | str | int,
     task: str | None = None,
     k: int = 5,
     seed: int = 0,

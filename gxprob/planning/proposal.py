@@ -1,0 +1,121 @@
+"""The importance sampler's proposal kernels on SE(3) x prototype ids.
+
+Each proposal is a centre ``c`` perturbed by an SE(3) Gaussian kernel ``K``: isotropic (``sigma_t``
+on the position, ``sigma_r`` on the rotation vector) or, with ``anisotropic``, acting in the
+centre's anchor (contact point) frame, wide along the surface and narrow along its normal. The
+density of a round is the deterministic mixture ``(1 / M) sum_{m: i_m = i} K(x; c_m)`` of its
+``M`` centres (:func:`log_proposal`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gxprob.planning.config import ProposalConfig
+from gxprob.planning.se3_kernel import (
+    exp_so3,
+    inverse,
+    log_kernel,
+    log_so3,
+    logsumexp_pairs,
+    pair_distances,
+    random_offsets,
+    same_id_pairs,
+)
+
+__all__ = ["kernel_sds", "log_proposal", "perturb"]
+
+FloatArray = NDArray[np.float64]
+
+
+def kernel_sds(config: ProposalConfig, st: float, sr: float) -> tuple[FloatArray, FloatArray]:
+    """Per-axis kernel sds ``(3,)``, ``(3,)`` in the anchor frame (z = surface normal) for the
+    round's scale ``(st, sr)``."""
+    k = st / config.sigma_t
+    return (
+        np.array([st, st, config.sigma_normal * k]),
+        np.array([config.sigma_tilt * k, config.sigma_tilt * k, sr]),
+    )
+
+
+def perturb(
+    config: ProposalConfig,
+    centres: FloatArray,
+    st: float,
+    sr: float,
+    rng: np.random.Generator,
+    anchors: FloatArray | None = None,
+) -> FloatArray:
+    """Draws ``(n, 4, 4)`` from the SE(3) kernel around each centre ``(n, 4, 4)``.
+
+    Isotropic (no anchors, or ``anisotropic=False``): ``R exp(sr eps)`` and ``t + st eps``.
+    Anisotropic: the perturbation ``E`` acts in the anchor (contact point) frame ``A``,
+    ``x = c A E A^-1``: wide along the surface and about its normal, narrow along the normal
+    and in tilt, matching the ridge the target follows over a surface.
+    """
+    n = centres.shape[0]
+    if anchors is None or not config.anisotropic:
+        out = centres.copy()
+        out[:, :3, :3] = centres[:, :3, :3] @ exp_so3(sr * rng.standard_normal((n, 3)))
+        out[:, :3, 3] += st * rng.standard_normal((n, 3))
+        return out
+    sig_t, sig_r = kernel_sds(config, st, sr)
+    E = random_offsets(n, sig_t, sig_r, rng)
+    return centres @ anchors @ E @ inverse(anchors)
+
+
+def log_proposal(
+    config: ProposalConfig,
+    poses: FloatArray,
+    ids: NDArray[np.int64],
+    centres: FloatArray,
+    cids: NDArray[np.int64],
+    st: float,
+    sr: float,
+    anchors: FloatArray | None = None,
+) -> FloatArray:
+    """Deterministic-mixture log density ``log (1/M) sum_{m: i_m = i} K(x; c_m)``, ``(N,)``, of
+    poses ``(N, 4, 4)`` with ids ``(N,)`` under centres ``(M, 4, 4)`` with ids ``(M,)``.
+
+    Only the (pose, centre) pairs of one prototype are evaluated
+    (:func:`~gxprob.planning.se3_kernel.same_id_pairs`).
+    """
+    n, m = same_id_pairs(ids, cids)
+    if anchors is None or not config.anisotropic:
+        angle, d2 = pair_distances(poses, centres, n, m)
+        lk = log_kernel(angle, d2, st, sr)
+    else:
+        lk = _anchored_log_kernel(config, poses, centres, st, sr, anchors)[n, m]
+    shape = (poses.shape[0], centres.shape[0])
+    return logsumexp_pairs(lk, n, m, shape) - math.log(centres.shape[0])
+
+
+def _anchored_log_kernel(
+    config: ProposalConfig,
+    poses: FloatArray,
+    centres: FloatArray,
+    st: float,
+    sr: float,
+    anchors: FloatArray,
+) -> FloatArray:
+    """The anisotropic kernel's log density at every (pose, centre) pair, ``(N, M)``."""
+    sig_t, sig_r = kernel_sds(config, st, sr)
+    W = inverse(centres @ anchors)  # (M, 4, 4)
+    Rw, tw, Ra, ta = W[:, :3, :3], W[:, :3, 3], anchors[:, :3, :3], anchors[:, :3, 3]
+    const = -np.log(sig_t).sum() - np.log(sig_r).sum() - 3.0 * math.log(2.0 * math.pi)
+    dense = np.empty((poses.shape[0], centres.shape[0]))
+    rows = max(1, (1 << 18) // max(centres.shape[0], 1))
+    for a in range(0, poses.shape[0], rows):  # blocks of poses bound the (n, M, 3, 3) arrays
+        Rx, tx = poses[a : a + rows, :3, :3], poses[a : a + rows, :3, 3]
+        R = np.einsum("mij,njk,mkl->nmil", Rw, Rx, Ra, optimize=True)
+        t = np.einsum("mij,nmj->nmi", Rw, np.einsum("nij,mj->nmi", Rx, ta) + tx[:, None])
+        t += tw[None]
+        w, th = log_so3(R)
+        lj = 2.0 * np.log(np.sinc(th / (2.0 * math.pi)))
+        dense[a : a + rows] = (
+            -0.5 * ((t / sig_t) ** 2).sum(-1) - 0.5 * ((w / sig_r) ** 2).sum(-1) + const - lj
+        )
+    return dense
