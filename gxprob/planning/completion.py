@@ -36,8 +36,7 @@ def occluded(
     line of sight at a range below ``r + margin``. When no view point lies near that line, the
     camera saw past ``h`` onto the background (the view is segmented to the object), so ``h`` lies
     in free space and is dropped; so is a point whose line of sight meets the object only beyond
-    it.
-    "Near" is an angle of ``reach`` (m) at the view's median range, which bridges the few pixels a
+    it. "Near" is an angle of ``reach`` (m) at the view's median range, which bridges the few pixels a
     depth camera drops at grazing angles on an object's flanks.
 
     Parameters
@@ -69,8 +68,6 @@ def occluded(
         ``neighbours`` is below 1, or the view's median range is not positive and finite (no
         range to scale ``reach``).
 
-    Notes
-    -----
     The neighbour queries run on as many threads as torch uses (``torch.get_num_threads()``).
     """
     H, V = _points(points, "points"), _points(view, "view")

@@ -216,6 +216,25 @@ def slice_centres(
     lat, dep = (P - a0) @ u, (P - a0) @ d
     k = np.floor((h - h.min()) / width).astype(np.int64)
     n_slices = int(k.max()) + 1
+    cu, cd = _slice_offsets(lat, dep, k, n_slices, min_points)
+    valid = np.flatnonzero(np.isfinite(cu))
+    if valid.size == 0:
+        return out
+    # a slice keeps the straight axis unless its own centre lies clearly off it (noise moves the
+    # slice centres of a box or a can by a few millimetres)
+    straight = np.hypot(cu[valid], cd[valid]) < bend
+    cu[valid[straight]], cd[valid[straight]] = 0.0, 0.0
+    nearest = valid[np.abs(np.arange(n_slices)[:, None] - valid[None, :]).argmin(axis=1)]
+    cu, cd = cu[nearest], cd[nearest]
+    return a0 + cu[k, None] * u + cd[k, None] * d + h[:, None] * m
+
+
+def _slice_offsets(
+    lat: FloatArray, dep: FloatArray, k: NDArray[np.int64], n_slices: int, min_points: int
+) -> tuple[FloatArray, FloatArray]:
+    """Lateral and depth offsets ``(S,)`` each of the silhouette centre of every slice with at
+    least ``min_points`` points (NaN for the others), from the points' lateral and depth
+    coordinates ``(P,)`` and slice indices ``k`` ``(P,)`` (see :func:`slice_centres`)."""
     counts = np.bincount(k, minlength=n_slices)
     order = np.argsort(k, kind="stable")
     starts = np.concatenate([[0], np.cumsum(counts)])
@@ -227,13 +246,4 @@ def slice_centres(
         left, right = la <= lo, la >= hi
         cu[s] = 0.5 * (la[left].mean() + la[right].mean())
         cd[s] = max(0.5 * (np.quantile(de[left], 0.9) + np.quantile(de[right], 0.9)), 0.0)
-    valid = np.flatnonzero(np.isfinite(cu))
-    if valid.size == 0:
-        return out
-    # a slice keeps the straight axis unless its own centre lies clearly off it (noise moves the
-    # slice centres of a box or a can by a few millimetres)
-    straight = np.hypot(cu[valid], cd[valid]) < bend
-    cu[valid[straight]], cd[valid[straight]] = 0.0, 0.0
-    nearest = valid[np.abs(np.arange(n_slices)[:, None] - valid[None, :]).argmin(axis=1)]
-    cu, cd = cu[nearest], cd[nearest]
-    return a0 + cu[k, None] * u + cd[k, None] * d + h[:, None] * m
+    return cu, cd

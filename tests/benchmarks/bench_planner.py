@@ -21,6 +21,7 @@ import numpy as np
 
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.geometry.pointcloud import PointCloud
+from gxprob.hand import DEFAULT_GRIPPER
 from gxprob.models.prototypes import PrototypeDictionary
 from gxprob.models.task_constraint import TaskConstraint
 from gxprob.planning.baseline import plan_monte_carlo
@@ -51,7 +52,7 @@ def _setup() -> tuple[PointCloud, ObjectFrame, PrototypeDictionary, TaskConstrai
 
 def _plan_once(cloud, frame, d, tc, seed):
     t0 = time.perf_counter()
-    planner = Planner(cloud, frame, d, tc)
+    planner = Planner(cloud, frame, d, tc, gripper=DEFAULT_GRIPPER)
     gs = planner.plan(5, PROPOSALS, seed)
     return time.perf_counter() - t0, gs, planner
 
@@ -76,7 +77,7 @@ def bench_plan_vs_monte_carlo() -> list[dict[str, Any]]:
     seeds = range(3)
     ratios, time_ratios = [], []
     for s in seeds:
-        planner = Planner(cloud, frame, d, tc)
+        planner = Planner(cloud, frame, d, tc, gripper=DEFAULT_GRIPPER)
         t0 = time.perf_counter()
         gs = planner.plan(5, PROPOSALS, s)
         t_is = time.perf_counter() - t0
