@@ -25,6 +25,7 @@ MOVED_MODULES: dict[str, str] = {
     "gxprob.planning.grasp": "gxprob.grasp",
     "gxprob.planning.graspset": "gxprob.grasp",
     "gxprob.planning.se3_kernel": "gxprob.planning.pose_kernels",
+    "gxprob.planning.api": "gxprob.knowledge.planning",
 }
 """Old module name (or package prefix) -> new module name; removed in the release after 0.2."""
 
