@@ -24,6 +24,10 @@ MOVED_MODULES: dict[str, str] = {
     "gxprob.planning.decomposition": "gxprob.decomposition",
     "gxprob.planning.grasp": "gxprob.grasp",
     "gxprob.planning.graspset": "gxprob.grasp",
+    "gxprob.decomposition.evaluation": "gxprob.decomposition.campaign.evaluation",
+    "gxprob.decomposition.training": "gxprob.decomposition.campaign.training",
+    "gxprob.models.robustness": "gxprob.models.ellipse_robustness",
+    "gxprob.sim.robustness": "gxprob.sim.perturbation",
 }
 """Old module name (or package prefix) -> new module name; removed in the release after 0.2."""
 

@@ -9,6 +9,7 @@ regions, ``p(g | c)`` (eq. 12-16) and the grasp pose (eq. 17-21). Ellipse featur
 layout of :data:`FEATURE_NAMES`.
 """
 
+from gxprob.decomposition.candidates import Candidates, candidate_ellipses
 from gxprob.decomposition.contact_pairs import (
     ALPHA,
     DEFAULT_T_COLLI,
@@ -28,14 +29,11 @@ from gxprob.decomposition.decompose import (
 )
 from gxprob.decomposition.elevation import UP, ElevationPrior, plane_elevation
 from gxprob.decomposition.ellipses import (
-    Candidates,
     Ellipses,
-    candidate_ellipses,
-    ellipse_membership,
     fit_ellipses,
     fit_score,
-    minimal_ellipse,
 )
+from gxprob.decomposition.enclosing import minimal_ellipse
 from gxprob.decomposition.features import (
     FEATURE_NAMES,
     GEOMETRY_COLUMNS,
@@ -53,6 +51,7 @@ from gxprob.decomposition.regions import (
     assign_clusters,
     class_posterior,
     cluster_grasp_probability,
+    ellipse_membership,
     merge_regions,
     middle_ellipses,
     overlap_matrix,
@@ -116,9 +115,9 @@ __all__ = [
 
 
 def __getattr__(name: str) -> object:
-    # the trained model pulls in the training pipeline (scikit-learn): load it on first use
+    # the trained model pulls in its robustness posterior (scipy.stats): load it on first use
     if name == "DecompositionModel":
-        from gxprob.decomposition.training import DecompositionModel
+        from gxprob.decomposition.model import DecompositionModel
 
         return DecompositionModel
     raise AttributeError(f"module 'gxprob.decomposition' has no attribute {name!r}")

@@ -35,7 +35,6 @@ from scipy.spatial import cKDTree
 
 from gxprob.errors import ShapeError, ValidationError
 from gxprob.geometry.supervoxels import Supervoxels
-from gxprob.hand import DEFAULT_GRIPPER
 
 __all__ = [
     "ALPHA",
@@ -253,7 +252,7 @@ def contact_pairs(
     t_colli: float = DEFAULT_T_COLLI,
     t_theta: float = DEFAULT_T_THETA,
     alpha: float = ALPHA,
-    max_width: float = DEFAULT_GRIPPER.stroke,
+    max_width: float,
     min_width: float = 0.0,
     suppress: bool = True,
 ) -> ContactPairs:
@@ -270,7 +269,7 @@ def contact_pairs(
     alpha : float
         Weight of eq. (7).
     max_width : float
-        Farthest the contacts may be apart (m): the gripper stroke by default.
+        Farthest the contacts may be apart (m): the gripper stroke.
     min_width : float
         Nearest the contacts may be (m).
     suppress : bool
@@ -293,13 +292,7 @@ def contact_pairs(
     if sv.is_empty:
         return _empty(f"no supervoxels ({sv.reason})")
     c, n = sv.centroids, sv.normals
-    pairs = cKDTree(c).query_pairs(w_max, output_type="ndarray").astype(np.int64)
-    if len(pairs):
-        pairs = np.sort(pairs, axis=1)
-    d = c[pairs[:, 1]] - c[pairs[:, 0]]
-    dist = np.linalg.norm(d, axis=1)
-    ok = dist > max(w_min, 1e-9)
-    pairs, d, dist = pairs[ok], d[ok], dist[ok]
+    pairs, d, dist = _pairs_within(c, w_min, w_max)
     if len(pairs) == 0:
         return _empty(
             f"no two supervoxels are between {w_min} and {w_max} m apart ({len(sv)} supervoxels): "
@@ -311,12 +304,7 @@ def contact_pairs(
     angle = normal_angle(n1, n2)
     cand = (colli[:, 0] < 0.0) & (colli[:, 1] < 0.0) & (angle > tt)
     if not np.any(cand):
-        return _empty(
-            f"no antipodal pair: none of the {len(pairs)} supervoxel pairs within {w_max} m has "
-            f"normals more than {math.degrees(tt):.1f} deg apart and collinear with the contact "
-            f"axis (l . n < {tc:.3f}); a single view rarely shows opposite sides of an object: "
-            "add a view from the other side"
-        )
+        return _empty(_no_antipodal_pair(len(pairs), w_max, tt, tc))
     pairs, colli, angle = pairs[cand], colli[cand], angle[cand]
     score = pair_score(angle, colli[:, 0], colli[:, 1], alpha)
     if suppress:
@@ -335,6 +323,29 @@ def contact_pairs(
         score=score,
         reason="",
     )
+
+
+def _no_antipodal_pair(n_pairs: int, w_max: float, tt: float, tc: float) -> str:
+    return (
+        f"no antipodal pair: none of the {n_pairs} supervoxel pairs within {w_max} m has "
+        f"normals more than {math.degrees(tt):.1f} deg apart and collinear with the contact "
+        f"axis (l . n < {tc:.3f}); a single view rarely shows opposite sides of an object: "
+        "add a view from the other side"
+    )
+
+
+def _pairs_within(
+    c: FloatArray, w_min: float, w_max: float
+) -> tuple[IntArray, FloatArray, FloatArray]:
+    """Index pairs ``(P, 2)`` (sorted within each pair) of the centroids ``c`` more than ``w_min``
+    and at most ``w_max`` apart, their differences ``(P, 3)`` and distances ``(P,)``."""
+    pairs = cKDTree(c).query_pairs(w_max, output_type="ndarray").astype(np.int64)
+    if len(pairs):
+        pairs = np.sort(pairs, axis=1)
+    d = c[pairs[:, 1]] - c[pairs[:, 0]]
+    dist = np.linalg.norm(d, axis=1)
+    ok = dist > max(w_min, 1e-9)
+    return pairs[ok], d[ok], dist[ok]
 
 
 def _empty(reason: str) -> ContactPairs:

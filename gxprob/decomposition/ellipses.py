@@ -18,7 +18,7 @@ Choices (the paper leaves them open), each a documented convention:
   ``>= |c1 - c2| / 2``) and ``b`` (along ``v``): a circle of radius r gives ``a = b = r``, a
   rectangle of half-sides ``p, q`` gives ``a = sqrt(2) p``, ``b = sqrt(2) q`` (through its
   corners). The area is found by a golden-section search on a concave reformulation
-  (:func:`minimal_ellipse`).
+  (:func:`~.enclosing.minimal_ellipse`).
 - **r_e of eq. (9)** is ``b``, the axis the fit estimates (``a`` is fixed by the contacts up to the
   section's extent); ``min_r`` and ``max_r`` range over the valid planes of the same pair, and when
   they coincide the size term is 1.
@@ -31,7 +31,8 @@ Choices (the paper leaves them open), each a documented convention:
   ``v`` points towards the viewpoint when one is known (the camera saw free space there), else away
   from the cloud's centroid (upwards-leaning on a tie).
 
-The feature vector of an ellipse (for clustering and the SVM) is laid out in :mod:`.features`.
+The feature vector of an ellipse (for clustering and the SVM) is laid out in :mod:`.features`;
+:func:`~.candidates.candidate_ellipses` runs supervoxels, contact pairs and this fit on a cloud.
 """
 
 from __future__ import annotations
@@ -39,25 +40,23 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import sparse
 from scipy.spatial import cKDTree
 
-from gxprob.decomposition.contact_pairs import ALPHA, ContactPairs, contact_pairs
+from gxprob._compat import moved
+from gxprob.decomposition.contact_pairs import ALPHA, ContactPairs
 from gxprob.decomposition.elevation import UP, PriorLike, plane_elevation, prior_values
+from gxprob.decomposition.enclosing import minimal_ellipse
 from gxprob.errors import DegenerateGeometryError, ShapeError, ValidationError
 from gxprob.geometry.pointcloud import PointCloud
-from gxprob.geometry.supervoxels import Supervoxels, supervoxels
-from gxprob.hand import DEFAULT_GRIPPER
 
 __all__ = [
-    "Candidates",
     "Ellipses",
     "best_per_pair",
-    "candidate_ellipses",
-    "ellipse_membership",
+    "empty_ellipses",
     "fit_ellipses",
     "fit_score",
     "minimal_ellipse",
@@ -67,8 +66,6 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 logger = logging.getLogger(__name__)
 
-_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
-_GOLDEN_STEPS = 40  # interval 0.618^40 ~ 4e-9 of the search range
 _HORIZONTAL = math.sin(math.radians(10.0))  # |v . up| below this: v counts as horizontal
 
 
@@ -104,83 +101,6 @@ def fit_score(p_phi: ArrayLike, r: ArrayLike, alpha: float = ALPHA) -> FloatArra
     span = hi - lo
     size = np.where(span > 0.0, 1.0 - (re - lo) / np.where(span > 0.0, span, 1.0), 1.0)
     return np.where(valid, alpha * p + (1.0 - alpha) * size, np.nan)
-
-
-# -- the minimal enclosing ellipse ----------------------------------------------------------------
-def minimal_ellipse(
-    u: ArrayLike, v: ArrayLike, group: ArrayLike, half_span: ArrayLike, floor: float = 0.0
-) -> tuple[FloatArray, FloatArray]:
-    """Smallest-area ellipses ``u^2/a^2 + v^2/b^2 <= 1`` enclosing groups of 2-D points.
-
-    With ``A = 1/a^2``, ``B = 1/b^2`` the problem is ``max log A + log B`` subject to
-    ``A u_k^2 + B v_k^2 <= 1``: for a given ``A`` the largest feasible ``B`` is
-    ``min_k (1 - A u_k^2) / v_k^2``, and ``A B(A)`` is concave, so a golden-section search finds it.
-    Each group also holds its contacts ``(+- half_span, 0)``, so ``a >= half_span``.
-
-    Parameters
-    ----------
-    u, v : (L,) array_like
-        Point coordinates along the two axes (m).
-    group : (L,) array_like of int
-        Group (ellipse) of each point, in ``0 .. G - 1``.
-    half_span : (G,) array_like
-        Half the distance between each group's contacts (m), positive.
-    floor : float
-        Least ``b`` (m), returned when the section is flat (all ``v`` below it).
-
-    Returns
-    -------
-    a, b : (G,) float64
-    """
-    u = np.abs(np.asarray(u, dtype=np.float64)).reshape(-1)
-    v = np.abs(np.asarray(v, dtype=np.float64)).reshape(-1)
-    g = np.asarray(group, dtype=np.int64).reshape(-1)
-    h = np.asarray(half_span, dtype=np.float64).reshape(-1)
-    n_groups = len(h)
-    if not (len(u) == len(v) == len(g)):
-        raise ShapeError(
-            f"u, v and group must have one entry per point, got {len(u)}, {len(v)}, {len(g)}"
-        )
-    if len(g) and (g.min() < 0 or g.max() >= n_groups):
-        raise ValidationError(f"group indices must lie in 0 .. {n_groups - 1} (one half_span each)")
-    if not (np.all(np.isfinite(u)) and np.all(np.isfinite(v)) and np.all(h > 0.0)):
-        raise ValidationError("u, v must be finite and every half_span positive (m)")
-    x_max = np.maximum(h, 0.0) ** 2
-    if len(g):
-        np.maximum.at(x_max, g, u**2)
-    a_hi = (1.0 - 1e-12) / x_max
-    live = v > max(floor, 1e-12)
-    u, v, g = u[live], v[live], g[live]
-    order = np.argsort(g, kind="stable")
-    u, v, g = u[order] ** 2, v[order] ** 2, g[order]
-    has = np.zeros(n_groups, dtype=bool)
-    has[g] = True
-    starts = np.searchsorted(g, np.arange(n_groups))
-
-    def best_b(A: FloatArray) -> FloatArray:
-        out = np.full(n_groups, np.inf)
-        if len(g):
-            val = (1.0 - A[g] * u) / v
-            out[has] = np.minimum.reduceat(val, starts[has])
-        return out
-
-    lo, hi = np.zeros(n_groups), a_hi.copy()
-    c = hi - _GOLDEN * (hi - lo)
-    d = lo + _GOLDEN * (hi - lo)
-    fc, fd = c * best_b(c), d * best_b(d)
-    for _ in range(_GOLDEN_STEPS):  # iterations of a search, each vectorised over all ellipses
-        left = fc > fd  # the maximum lies in [lo, d]
-        hi = np.where(left, d, hi)
-        lo = np.where(left, lo, c)
-        new = np.where(left, hi - _GOLDEN * (hi - lo), lo + _GOLDEN * (hi - lo))
-        fnew = new * best_b(new)
-        c, d = np.where(left, new, d), np.where(left, c, new)
-        fc, fd = np.where(left, fnew, fd), np.where(left, fc, fnew)
-    A = np.where(has, 0.5 * (lo + hi), a_hi)
-    B = best_b(A)
-    a = 1.0 / np.sqrt(A)
-    b = np.where(has & np.isfinite(B) & (B > 0.0), 1.0 / np.sqrt(np.maximum(B, 1e-300)), floor)
-    return a, np.maximum(b, floor)
 
 
 # -- ellipses -------------------------------------------------------------------------------------
@@ -246,7 +166,8 @@ class Ellipses:
         )  # fmt: skip
 
 
-def _empty(reason: str) -> Ellipses:
+def empty_ellipses(reason: str) -> Ellipses:
+    """No ellipses, saying why."""
     logger.info("no ellipses: %s", reason)
     z, zi = np.zeros(0), np.zeros(0, dtype=np.int64)
     return Ellipses(zi, np.zeros((0, 2, 3)), np.zeros((0, 3)), np.zeros((0, 3, 3)),
@@ -271,7 +192,7 @@ def fit_ellipses(
     alpha: float = ALPHA,
     n_planes: int = 12,
     thickness: float | None = None,
-    reach: float = DEFAULT_GRIPPER.finger_length,
+    reach: float,
     min_points: int = 5,
     viewpoint: ArrayLike | None = None,
     up: ArrayLike = UP,
@@ -313,6 +234,75 @@ def fit_ellipses(
     Ellipses
         In the order of ``pairs``; empty with a ``reason`` when no pair has a valid section.
     """
+    pts, viewpoint = _fit_inputs(cloud, pairs, viewpoint, n_planes, min_points, reach)
+    if pairs.is_empty or len(pts) < min_points:
+        return empty_ellipses(
+            f"no contact pairs ({pairs.reason})"
+            if pairs.is_empty
+            else f"the cloud has {len(pts)} points, fewer than min_points = {min_points}"
+        )
+    tree = cKDTree(pts)
+    h = _slab_thickness(tree, pts, thickness)
+    up_v = np.asarray(up, dtype=np.float64)
+    up_v = up_v / np.linalg.norm(up_v)
+    centre, half, (u, e1, e2), (cos, sin), (w, v) = _candidate_planes(pairs, up_v, n_planes)
+    m = len(pairs)
+    counts, a, b, span = _sections(
+        pts, tree, centre, half, (u, e1, e2), (cos, sin), h=h, reach=reach
+    )
+    valid = counts >= min_points
+    phi = plane_elevation(w.reshape(-1, 3), up_v).reshape(m, n_planes)
+    fit = fit_score(prior_values(elevation_prior, phi), np.where(valid, b, np.nan), alpha)
+    ok = valid.any(axis=1)
+    if not np.any(ok):
+        return empty_ellipses(_too_sparse(min_points, h, n_planes))
+    rows, best = np.nonzero(valid) if all_planes else _best_planes(ok, fit)
+    cb = centre[rows]
+    axes = _section_axes(u[rows], v[rows, best], cb, viewpoint, pts, h, up_v)
+    logger.debug("ellipses: %d of %d pairs fitted", len(rows), m)
+    table = {"a": a, "b": b, "half_span": span, "elevation": phi, "fit": fit, "n_points": counts}
+    return _chosen(pairs, rows, best, cb, axes, table)
+
+
+def _chosen(
+    pairs: ContactPairs,
+    rows: IntArray,
+    best: IntArray,
+    centre: FloatArray,
+    axes: FloatArray,
+    table: dict[str, NDArray[np.generic]],
+) -> Ellipses:
+    """The ellipses of plane ``best`` of pair ``rows``, from (M, P) tables of their parameters."""
+    return Ellipses(
+        pair=rows.astype(np.int64), contacts=pairs.points[rows].copy(), centre=centre,
+        axes=axes, **{k: x[rows, best] for k, x in table.items() if k != "n_points"},
+        n_points=table["n_points"][rows, best].astype(np.int64), reason="",
+    )  # fmt: skip
+
+
+def _too_sparse(min_points: int, h: float, n_planes: int) -> str:
+    return (
+        f"no contact pair has a cross-section of {min_points} points or more within "
+        f"{h:.3g} m of any of its {n_planes} candidate planes; the cloud is too sparse "
+        "between the contacts"
+    )
+
+
+def _best_planes(ok: NDArray[np.bool_], fit: FloatArray) -> tuple[IntArray, IntArray]:
+    """Eq. (8): the rows of the pairs with a valid plane and the column of each one's best."""
+    rows = np.flatnonzero(ok)
+    return rows, np.nanargmax(fit[rows], axis=1)
+
+
+def _fit_inputs(
+    cloud: PointCloud | ArrayLike,
+    pairs: ContactPairs,
+    viewpoint: ArrayLike | None,
+    n_planes: int,
+    min_points: int,
+    reach: float,
+) -> tuple[FloatArray, ArrayLike | None]:
+    """The points (N, 3) of :func:`fit_ellipses` and its viewpoint, after checking its options."""
     if not isinstance(pairs, ContactPairs):
         raise ValidationError(f"fit_ellipses takes ContactPairs, got {type(pairs).__name__}")
     if isinstance(cloud, PointCloud):
@@ -325,23 +315,24 @@ def fit_ellipses(
             raise ValidationError(f"{name} must be a positive integer, got {val!r}")
     if not (isinstance(reach, int | float) and math.isfinite(reach) and reach > 0):
         raise ValidationError(f"reach must be a positive distance in metres, got {reach!r}")
-    if pairs.is_empty:
-        return _empty(f"no contact pairs ({pairs.reason})")
-    if len(pts) < min_points:
-        return _empty(f"the cloud has {len(pts)} points, fewer than min_points = {min_points}")
-    tree = cKDTree(pts)
-    if thickness is None:
-        spacing, _ = tree.query(pts, k=2)
-        h = float(np.median(spacing[:, 1]))
-    elif isinstance(thickness, int | float) and not isinstance(thickness, bool):
-        h = float(thickness)
-    else:
-        h = math.nan
-    if not (math.isfinite(h) and h > 0.0):
-        raise ValidationError(f"thickness must be a positive distance in metres, got {thickness!r}")
-    up_v = np.asarray(up, dtype=np.float64)
-    up_v = up_v / np.linalg.norm(up_v)
+    return pts, viewpoint
 
+
+def _candidate_planes(
+    pairs: ContactPairs, up_v: FloatArray, n_planes: int
+) -> tuple[
+    FloatArray,
+    FloatArray,
+    tuple[FloatArray, FloatArray, FloatArray],
+    tuple[FloatArray, FloatArray],
+    tuple[FloatArray, FloatArray],
+]:
+    """The planes through each contact axis (M pairs, P planes).
+
+    Returns the centres (M, 3), half distances (M,) of the contacts, the frame ``u, e1, e2``
+    (each (M, 3)), the planes' turns ``cos, sin`` (P,) and their normals ``w`` and in-plane axes
+    ``v`` (each (M, P, 3)).
+    """
     c1, c2 = pairs.points[:, 0], pairs.points[:, 1]
     centre = 0.5 * (c1 + c2)
     half = 0.5 * np.linalg.norm(c1 - c2, axis=1)
@@ -354,8 +345,52 @@ def fit_ellipses(
     # plane k: normal w_k = cos e1 + sin e2, in-plane axis v_k = w_k x u = sin e1 - cos e2
     w = cos[None, :, None] * e1[:, None] + sin[None, :, None] * e2[:, None]  # (M, P, 3)
     v = sin[None, :, None] * e1[:, None] - cos[None, :, None] * e2[:, None]
+    return centre, half, (u, e1, e2), (cos, sin), (w, v)
 
-    # points near each centre, then those in each candidate plane's cross-section
+
+def _slab_thickness(tree: cKDTree, pts: FloatArray, thickness: float | None) -> float:
+    """Half-thickness of the section slab (m): ``thickness``, or the median nearest-neighbour
+    spacing of ``pts`` when None."""
+    if thickness is None:
+        spacing, _ = tree.query(pts, k=2)
+        h = float(np.median(spacing[:, 1]))
+    elif isinstance(thickness, int | float) and not isinstance(thickness, bool):
+        h = float(thickness)
+    else:
+        h = math.nan
+    if not (math.isfinite(h) and h > 0.0):
+        raise ValidationError(f"thickness must be a positive distance in metres, got {thickness!r}")
+    return h
+
+
+def _sections(
+    pts: FloatArray,
+    tree: cKDTree,
+    centre: FloatArray,
+    half: FloatArray,
+    frame: tuple[FloatArray, FloatArray, FloatArray],
+    turn: tuple[FloatArray, FloatArray],
+    *,
+    h: float,
+    reach: float,
+) -> tuple[IntArray, FloatArray, FloatArray, FloatArray]:
+    """The cross-section of each pair (M) in each candidate plane (P) and its minimal ellipse.
+
+    ``frame`` is the contact axis ``u`` and the plane bases ``e1, e2`` (each (M, 3)), ``turn`` the
+    cosines and sines (P,) of the planes' turns about ``u``: the points near each centre, then
+    those within ``h`` of each plane and ``reach`` along its ``v``.
+
+    Returns
+    -------
+    counts : (M, P) int64
+        Section points.
+    a, b : (M, P) float64
+        Semi-axes of the minimal ellipse (m).
+    span : (M, P) float64
+        Half-extent of the section along ``u`` (m), at least the contacts' half distance.
+    """
+    (u, e1, e2), (cos, sin) = frame, turn
+    m, n_planes = len(centre), len(cos)
     radius = np.sqrt((half + h) ** 2 + reach**2) + h
     near = cKDTree(centre).sparse_distance_matrix(tree, float(radius.max()), output_type="ndarray")
     p_idx, q_idx = near["i"].astype(np.int64), near["j"].astype(np.int64)
@@ -370,30 +405,26 @@ def fit_ellipses(
     in_sec = (np.abs(rw) <= h) & (np.abs(rv) <= reach)
     ent_l, ent_k = np.nonzero(in_sec)
     grp = p_idx[ent_l] * n_planes + ent_k
-    m = len(pairs)
     counts = np.bincount(grp, minlength=m * n_planes).reshape(m, n_planes)
     a, b = minimal_ellipse(ru[ent_l], rv[ent_l, ent_k], grp, np.repeat(half, n_planes), floor=h)
     a, b = a.reshape(m, n_planes), b.reshape(m, n_planes)
     span = np.repeat(half, n_planes)
     np.maximum.at(span, grp, np.abs(ru[ent_l]))
-    span = span.reshape(m, n_planes)
-    valid = counts >= min_points
-    phi = plane_elevation(w.reshape(-1, 3), up_v).reshape(m, n_planes)
-    fit = fit_score(prior_values(elevation_prior, phi), np.where(valid, b, np.nan), alpha)
-    ok = valid.any(axis=1)
-    if not np.any(ok):
-        return _empty(
-            f"no contact pair has a cross-section of {min_points} points or more within "
-            f"{h:.3g} m of any of its {n_planes} candidate planes; the cloud is too sparse "
-            "between the contacts"
-        )
-    if all_planes:
-        rows, best = np.nonzero(valid)
-    else:
-        rows = np.flatnonzero(ok)
-        best = np.nanargmax(fit[rows], axis=1)
-    vb = v[rows, best]
-    cb = centre[rows]
+    return counts, a, b, span.reshape(m, n_planes)
+
+
+def _section_axes(
+    ub: FloatArray,
+    vb: FloatArray,
+    cb: FloatArray,
+    viewpoint: ArrayLike | None,
+    pts: FloatArray,
+    h: float,
+    up_v: FloatArray,
+) -> FloatArray:
+    """(K, 3, 3) rows ``u, v, w`` of the chosen sections, ``v`` turned to the gripper's side: up
+    when it leans more than ``_HORIZONTAL``, else towards the viewpoint (or away from the cloud's
+    mean when none is known)."""
     lean = vb @ up_v
     if viewpoint is not None:
         side = np.einsum("ij,ij->i", vb, np.asarray(viewpoint, dtype=np.float64) - cb)
@@ -402,22 +433,7 @@ def fit_ellipses(
         side = np.where(np.abs(side) > h, side, lean)
     side = np.where(np.abs(lean) > _HORIZONTAL, lean, side)
     vb = np.where((side < 0.0)[:, None], -vb, vb)
-    ub = u[rows]
-    axes = np.stack([ub, vb, np.cross(ub, vb)], axis=1)
-    logger.debug("ellipses: %d of %d pairs fitted", len(rows), m)
-    return Ellipses(
-        pair=rows.astype(np.int64),
-        contacts=pairs.points[rows].copy(),
-        centre=cb,
-        axes=axes,
-        a=a[rows, best],
-        b=b[rows, best],
-        half_span=span[rows, best],
-        elevation=phi[rows, best],
-        fit=fit[rows, best],
-        n_points=counts[rows, best].astype(np.int64),
-        reason="",
-    )
+    return np.stack([ub, vb, np.cross(ub, vb)], axis=1)
 
 
 def best_per_pair(ellipses: Ellipses, priority: ArrayLike | None = None) -> IntArray:
@@ -452,80 +468,15 @@ def best_per_pair(ellipses: Ellipses, priority: ArrayLike | None = None) -> IntA
     return order[first].astype(np.int64)
 
 
-def ellipse_membership(
-    points: ArrayLike, ellipses: Ellipses, half_thickness: float = DEFAULT_GRIPPER.finger_width / 2
-) -> sparse.csr_matrix:
-    """Which points lie in which ellipse's grasp volume (the ellipse swept ``+- half_thickness``
-    along its plane normal, the space between the finger pads).
-
-    Returns
-    -------
-    scipy.sparse.csr_matrix, (N, M) bool
-    """
-    pts = PointCloud(points).points if not isinstance(points, PointCloud) else points.points
-    m = len(ellipses)
-    if m == 0 or len(pts) == 0:
-        return sparse.csr_matrix((len(pts), m), dtype=bool)
-    reach = np.sqrt(np.maximum(ellipses.a, ellipses.b) ** 2 + half_thickness**2)
-    near = cKDTree(ellipses.centre).sparse_distance_matrix(
-        cKDTree(pts), float(reach.max()), output_type="ndarray"
-    )
-    e, q = near["i"].astype(np.int64), near["j"].astype(np.int64)
-    rel = pts[q] - ellipses.centre[e]
-    loc = np.einsum("lk,ljk->lj", rel, ellipses.axes[e])
-    inside = (np.abs(loc[:, 2]) <= half_thickness) & (
-        (loc[:, 0] / ellipses.a[e]) ** 2 + (loc[:, 1] / ellipses.b[e]) ** 2 <= 1.0
-    )
-    return sparse.csr_matrix(
-        (np.ones(int(inside.sum()), dtype=bool), (q[inside], e[inside])), shape=(len(pts), m)
-    )
+# names that moved out of this module (kept one release)
+_MOVED = {
+    "Candidates": "gxprob.decomposition.candidates.Candidates",
+    "candidate_ellipses": "gxprob.decomposition.candidates.candidate_ellipses",
+    "ellipse_membership": "gxprob.decomposition.regions.ellipse_membership",
+}
 
 
-# -- the geometric front half ---------------------------------------------------------------------
-@dataclass(frozen=True, eq=False)
-class Candidates:
-    """Supervoxels, contact pairs and ellipses of one cloud; ``reason`` says why it is empty."""
-
-    supervoxels: Supervoxels
-    pairs: ContactPairs
-    ellipses: Ellipses
-
-    @property
-    def reason(self) -> str:
-        return self.ellipses.reason
-
-
-def candidate_ellipses(
-    cloud: PointCloud,
-    *,
-    voxel_size: float = 0.004,
-    seed_size: float = 0.02,
-    t_colli: float | None = None,
-    t_theta: float | None = None,
-    elevation_prior: PriorLike = None,
-    n_planes: int = 12,
-    max_width: float = DEFAULT_GRIPPER.stroke,
-    reach: float = DEFAULT_GRIPPER.finger_length,
-    up: ArrayLike = UP,
-    all_planes: bool = False,
-) -> Candidates:
-    """Supervoxels -> contact pairs (eq. 6-7) -> best ellipse per pair (eq. 8-9) of one cloud.
-
-    ``t_colli``, ``t_theta`` default to the untrained values of :mod:`.contact_pairs`. The
-    sections are cut from the supervoxels' voxel cloud. ``all_planes`` keeps every candidate plane
-    of each pair (:func:`fit_ellipses`).
-    """
-    sv = supervoxels(cloud, voxel_size, seed_size)
-    kw = {}
-    if t_colli is not None:
-        kw["t_colli"] = t_colli
-    if t_theta is not None:
-        kw["t_theta"] = t_theta
-    cp = contact_pairs(sv, max_width=max_width, **kw)
-    if cp.is_empty:
-        return Candidates(sv, cp, _empty(cp.reason))
-    el = fit_ellipses(
-        sv.voxel_points, cp, elevation_prior=elevation_prior, n_planes=n_planes,
-        reach=reach, viewpoint=cloud.viewpoint, up=up, all_planes=all_planes,
-    )  # fmt: skip
-    return Candidates(sv, cp, el)
+def __getattr__(name: str) -> Any:
+    if name in _MOVED:
+        return moved(f"gxprob.decomposition.ellipses.{name}", _MOVED[name])
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -8,6 +8,9 @@ Layout (:data:`FEATURE_NAMES`)::
     3..8         p(g | m_i, e) by eq. (1)-(4), i over DIRECTIONS = +x, -x, +y, -y, +z, -z of the
                  grasp frame
 
+:func:`robustness_features` computes them from a cloud: the section areas after each step
+(:func:`~.robustness.shifted_areas`), eq. (5) with the learned ``t`` and eq. (1)-(4).
+
 Cluster means ``mu_C`` (eq. 11) share the layout; their robustness columns are the ``p(g | m_i, c)``
 of eq. (12)-(16).
 """
@@ -18,10 +21,23 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gxprob.decomposition.ellipses import Ellipses
-from gxprob.decomposition.robustness import DIRECTIONS
+from gxprob.decomposition.pose import GRAVITY
+from gxprob.decomposition.robustness import (
+    DIRECTIONS,
+    area_difference,
+    direction_probability,
+    shifted_areas,
+    step_success,
+)
 from gxprob.errors import ShapeError, ValidationError
 
-__all__ = ["FEATURE_NAMES", "GEOMETRY_COLUMNS", "ROBUSTNESS_COLUMNS", "ellipse_features"]
+__all__ = [
+    "FEATURE_NAMES",
+    "GEOMETRY_COLUMNS",
+    "ROBUSTNESS_COLUMNS",
+    "ellipse_features",
+    "robustness_features",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -51,3 +67,24 @@ def ellipse_features(ellipses: Ellipses, p_direction: ArrayLike) -> FloatArray:
     if not np.all((p >= 0.0) & (p <= 1.0)):
         raise ValidationError("p_direction holds probabilities: every entry must be in [0, 1]")
     return np.column_stack([ellipses.a, ellipses.b, ellipses.elevation, p])
+
+
+def robustness_features(
+    points: ArrayLike,
+    ellipses: Ellipses,
+    t: float,
+    *,
+    step: float,
+    steps: int,
+    reach: float,
+    gravity: ArrayLike = GRAVITY,
+) -> tuple[FloatArray, FloatArray]:
+    """Feature vectors (M, 9) and area differences (M, 6, S): eq. (5) with threshold ``t`` on the
+    differences of :func:`~.robustness.shifted_areas`, eq. (1)-(4) over the steps, then
+    :func:`ellipse_features`."""
+    area, shifted = shifted_areas(
+        points, ellipses, step=step, steps=steps, reach=reach, gravity=gravity
+    )
+    diff = area_difference(area, shifted)
+    p_dir = direction_probability(step_success(diff, t))
+    return ellipse_features(ellipses, p_dir), diff

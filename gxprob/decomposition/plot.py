@@ -21,7 +21,7 @@ from gxprob.decomposition.decompose import Decomposition
 from gxprob.decomposition.ellipses import Ellipses
 from gxprob.errors import ValidationError
 from gxprob.grasp import Grasp
-from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
+from gxprob.hand import GripperSpec
 
 __all__ = ["plot_decomposition", "plot_stages", "save"]
 
@@ -103,11 +103,14 @@ def _check(decomposition: object) -> Decomposition:
 def plot_decomposition(
     decomposition: Decomposition,
     *,
-    gripper: GripperSpec = DEFAULT_GRIPPER,
+    gripper: GripperSpec | None = None,
     title: str | None = None,
     cmap: str = "Blues",
 ) -> Any:
     """Fig. 2: the cloud coloured by region, ellipses shaded by ``p(g | c)``, the best grasp.
+
+    ``gripper`` is the hand drawn at the grasp: the one the decomposition was made for
+    (``decomposition.gripper``) when None.
 
     Returns
     -------
@@ -127,8 +130,9 @@ def plot_decomposition(
         sub = region.points[_subset(len(region.points))]
         ax.scatter(*sub.T, s=3, color=c, depthshade=False)
         _draw_ellipses(ax, region.ellipses, [c] * len(region.ellipses))
-    if d.grasp is not None:
-        _draw_gripper(ax, d.grasp, gripper)
+    hand = gripper if gripper is not None else d.gripper
+    if d.grasp is not None and hand is not None:
+        _draw_gripper(ax, d.grasp, hand)
     _equal_axes(ax, pts)
     label = f"{len(d)} regions" if d.regions else f"no region: {d.reason[:60]}"
     ax.set_title(title or label)
@@ -177,8 +181,8 @@ def plot_stages(decomposition: Decomposition, *, cmap: str = "viridis") -> Any:
         sub = region.points[_subset(len(region.points))]
         axes[4].scatter(*sub.T, s=2, color=c, depthshade=False)
         _draw_ellipses(axes[4], region.ellipses, [c] * len(region.ellipses))
-    if d.grasp is not None:
-        _draw_gripper(axes[4], d.grasp, DEFAULT_GRIPPER)
+    if d.grasp is not None and d.gripper is not None:
+        _draw_gripper(axes[4], d.grasp, d.gripper)
     return fig
 
 

@@ -24,10 +24,11 @@ from numpy.typing import ArrayLike, NDArray
 from gxprob.decomposition.ellipses import Ellipses
 from gxprob.errors import DegenerateGeometryError, ShapeError, ValidationError
 from gxprob.grasp import Grasp
-from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
+from gxprob.hand import GripperSpec
 
 __all__ = [
     "GRAVITY",
+    "ellipse_grasp_poses",
     "grasp_from_ellipse",
     "grasp_poses",
     "grasp_width",
@@ -111,9 +112,15 @@ def grasp_poses(
     return T
 
 
-def grasp_width(
-    ellipses: Ellipses, gripper: GripperSpec = DEFAULT_GRIPPER, clearance: float = 0.01
-) -> FloatArray:
+def ellipse_grasp_poses(ellipses: Ellipses, gravity: ArrayLike = GRAVITY) -> FloatArray:
+    """(M, 4, 4) grasp poses of all ellipses, eq. (17)-(21) (:func:`grasp_poses`)."""
+    if len(ellipses) == 0:
+        return np.zeros((0, 4, 4))
+    c = ellipses.contacts
+    return grasp_poses(c[:, 0], c[:, 1], ellipses.axes[:, 1], gravity)
+
+
+def grasp_width(ellipses: Ellipses, gripper: GripperSpec, clearance: float = 0.01) -> FloatArray:
     """Opening before closing ``(M,)``: the section's extent along the closing axis plus
     ``clearance`` (m) on each side, at most the stroke."""
     if not (isinstance(clearance, int | float) and np.isfinite(clearance) and clearance >= 0.0):
@@ -126,7 +133,7 @@ def grasp_from_ellipse(
     index: int,
     *,
     gravity: ArrayLike = GRAVITY,
-    gripper: GripperSpec = DEFAULT_GRIPPER,
+    gripper: GripperSpec,
     clearance: float = 0.01,
     score: float = float("nan"),
 ) -> Grasp:

@@ -39,12 +39,13 @@ from gxprob.decomposition.ellipses import Ellipses
 from gxprob.decomposition.features import ROBUSTNESS_COLUMNS
 from gxprob.decomposition.robustness import DIRECTIONS
 from gxprob.errors import ShapeError, ValidationError
-from gxprob.hand import DEFAULT_GRIPPER
+from gxprob.geometry.pointcloud import PointCloud
 
 __all__ = [
     "assign_clusters",
     "class_posterior",
     "cluster_grasp_probability",
+    "ellipse_membership",
     "merge_regions",
     "middle_ellipses",
     "overlap_matrix",
@@ -135,9 +136,38 @@ def _volume_samples(
     return (ellipses.centre[:, None, None] + pts).reshape(len(ellipses), -1, 3)
 
 
+def ellipse_membership(
+    points: ArrayLike, ellipses: Ellipses, half_thickness: float
+) -> sparse.csr_matrix:
+    """Which points lie in which ellipse's grasp volume (the ellipse swept ``+- half_thickness``
+    along its plane normal, the space between the finger pads).
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix, (N, M) bool
+    """
+    pts = PointCloud(points).points if not isinstance(points, PointCloud) else points.points
+    m = len(ellipses)
+    if m == 0 or len(pts) == 0:
+        return sparse.csr_matrix((len(pts), m), dtype=bool)
+    reach = np.sqrt(np.maximum(ellipses.a, ellipses.b) ** 2 + half_thickness**2)
+    near = cKDTree(ellipses.centre).sparse_distance_matrix(
+        cKDTree(pts), float(reach.max()), output_type="ndarray"
+    )
+    e, q = near["i"].astype(np.int64), near["j"].astype(np.int64)
+    rel = pts[q] - ellipses.centre[e]
+    loc = np.einsum("lk,ljk->lj", rel, ellipses.axes[e])
+    inside = (np.abs(loc[:, 2]) <= half_thickness) & (
+        (loc[:, 0] / ellipses.a[e]) ** 2 + (loc[:, 1] / ellipses.b[e]) ** 2 <= 1.0
+    )
+    return sparse.csr_matrix(
+        (np.ones(int(inside.sum()), dtype=bool), (q[inside], e[inside])), shape=(len(pts), m)
+    )
+
+
 def overlap_matrix(
     ellipses: Ellipses,
-    half_thickness: float = DEFAULT_GRIPPER.finger_width / 2.0,
+    half_thickness: float,
     *,
     rings: int = 3,
     spokes: int = 16,

@@ -10,7 +10,10 @@ trial (:func:`learn_threshold`).
 Directions are labelled in the grasp frame of :mod:`gxprob.decomposition.pose`: ``x`` the
 closing axis (the ellipse's ``u``), ``y`` the plane normal (the ellipse's ``w``), ``z`` the approach
 (minus the ellipse's ``v``); the same order as the simulation's robustness sweep
-(:data:`gxprob.sim.robustness.DIRECTIONS`), so its ``p_step`` arrays plug in unchanged.
+(:data:`gxprob.sim.perturbation.DIRECTIONS`), so its ``p_step`` arrays plug in unchanged.
+
+The area of an ellipse after each step is that of the ellipse refitted on the moved section
+between the fingers (:func:`shifted_areas`).
 
 The per-cluster, per-direction Beta-Bernoulli posterior that trials update lives with the models
 (``gxprob.models``); these are the closed-form equations it is checked against.
@@ -22,7 +25,11 @@ import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
 
+from gxprob.decomposition.ellipses import Ellipses
+from gxprob.decomposition.enclosing import minimal_ellipse
+from gxprob.decomposition.pose import GRAVITY, ellipse_grasp_poses
 from gxprob.errors import ShapeError, ValidationError
 
 __all__ = [
@@ -30,6 +37,7 @@ __all__ = [
     "area_difference",
     "direction_probability",
     "learn_threshold",
+    "shifted_areas",
     "step_success",
 ]
 
@@ -37,6 +45,7 @@ FloatArray = NDArray[np.float64]
 
 DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
 """The movement directions ``m_i``: + and - along the grasp frame's x, y and z, in this order."""
+_MIN_SECTION_POINTS = 5  # as fit_ellipses: fewer section points is no section (area 0)
 
 
 def area_difference(area: ArrayLike, shifted_area: ArrayLike) -> FloatArray:
@@ -152,6 +161,70 @@ def learn_threshold(difference: ArrayLike, success: ArrayLike) -> float:
     if not np.any(ok):
         return 0.0
     return float(np.nextafter(d[ok].max(), np.inf))
+
+
+def shifted_areas(
+    points: ArrayLike,
+    ellipses: Ellipses,
+    *,
+    step: float,
+    steps: int,
+    thickness: float | None = None,
+    reach: float,
+    gravity: ArrayLike = GRAVITY,
+) -> tuple[FloatArray, FloatArray]:
+    """Areas of the ellipses fitted at the grasp and after each step along each direction.
+
+    Every ellipse is refitted (the minimal enclosing ellipse of :func:`.enclosing.minimal_ellipse`)
+    with its own axes, centred at the grasp moved by ``(j + 1) step`` along ``+-`` the grasp
+    frame's x, y, z (:data:`DIRECTIONS`), on the cross-section between the fingers:
+    points within ``thickness`` of the plane, within the opening along ``u`` and within ``reach``
+    along ``v``. A section of fewer than 5 points has area 0 (the fingers close on nothing).
+
+    Returns
+    -------
+    area : (M,) float64
+        At the grasp itself (m^2).
+    shifted : (M, 6, S) float64
+        After each step (m^2).
+    """
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    m, n_shift = len(ellipses), 1 + 6 * int(steps)
+    if m == 0:
+        return np.zeros(0), np.zeros((0, 6, int(steps)))
+    tree = cKDTree(pts)
+    if thickness is None:
+        d, _ = tree.query(pts, k=2)
+        h = float(np.median(d[:, 1]))
+    else:
+        h = float(thickness)
+    frame = ellipse_grasp_poses(ellipses, gravity)[:, :3, :3]  # columns x, y, z
+    dirs = np.stack([frame[:, :, k // 2] * (1.0 if k % 2 == 0 else -1.0) for k in range(6)], 1)
+    dist = step * np.arange(1, steps + 1)
+    shift = np.concatenate(
+        [np.zeros((m, 1, 3)), (dirs[:, :, None] * dist[None, None, :, None]).reshape(m, -1, 3)], 1
+    )  # (M, 1 + 6S, 3)
+    half = 0.5 * np.linalg.norm(ellipses.contacts[:, 0] - ellipses.contacts[:, 1], axis=1)
+    # bounding sphere of each section box (|u| <= half + h, |v| <= reach, |w| <= h), swept
+    radius = np.sqrt((half + h) ** 2 + reach**2 + h**2) + step * steps
+    near = cKDTree(ellipses.centre).sparse_distance_matrix(
+        tree, float(radius.max()), output_type="ndarray"
+    )
+    near = near[near["v"] <= radius[near["i"]]]
+    e, q = near["i"].astype(np.int64), near["j"].astype(np.int64)
+    rel = pts[q][:, None, :] - (ellipses.centre[e][:, None, :] + shift[e])  # (L, K, 3)
+    loc = np.matmul(rel, np.swapaxes(ellipses.axes[e], 1, 2))  # u, v, w coordinates
+    ok = (
+        (np.abs(loc[..., 2]) <= h)
+        & (np.abs(loc[..., 1]) <= reach)
+        & (np.abs(loc[..., 0]) <= (half[e] + h)[:, None])
+    )
+    li, ki = np.nonzero(ok)
+    group = e[li] * n_shift + ki
+    count = np.bincount(group, minlength=m * n_shift)
+    a, b = minimal_ellipse(loc[li, ki, 0], loc[li, ki, 1], group, np.repeat(half, n_shift), floor=h)
+    area = np.where(count >= _MIN_SECTION_POINTS, math.pi * a * b, 0.0).reshape(m, n_shift)
+    return area[:, 0], area[:, 1:].reshape(m, 6, int(steps))
 
 
 def _steps(x: ArrayLike, name: str) -> FloatArray:

@@ -2,7 +2,7 @@
 
 Paper 001 learns, per ellipse cluster ``c`` and movement direction ``m_i``, the probability that a
 grasp moved along ``m_i`` still succeeds; gxprob keeps it as a Beta-Bernoulli posterior
-(:class:`~gxprob.models.robustness.EllipseRobustness`). The shipped model holds the posterior of the
+(:class:`~gxprob.models.ellipse_robustness.EllipseRobustness`). The shipped model holds the posterior of the
 training campaign; every trial recorded in a knowledge base (``kb.record_trial``) that says which
 cell it tested adds one Bernoulli observation to that cell, and ``kb.decompose`` then ranks regions
 by the updated ``p(g | c)``.
@@ -26,7 +26,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from gxprob.errors import ValidationError
-from gxprob.models.robustness import DIRECTIONS
+from gxprob.models.ellipse_robustness import DIRECTIONS
 
 __all__ = ["TAG", "check_tag", "tag_sweep", "tag_trial", "trial_tag"]
 
@@ -83,7 +83,7 @@ def trial_tag(
         The model whose clusters ``cluster`` counts in.
     cluster : int
     direction : str or None
-        One of :data:`~gxprob.models.robustness.DIRECTIONS` (the grasp frame's axes), None for the
+        One of :data:`~gxprob.models.ellipse_robustness.DIRECTIONS` (the grasp frame's axes), None for the
         unmoved grasp.
     step : int
         Steps moved (>= 1 with a direction, 0 without).
@@ -121,7 +121,7 @@ def tag_trial(result: Any, grasp_or_tag: Any, direction: str | None = None, step
 
 
 def tag_sweep(results: Sequence[Any], grasp: Any, steps: int, repeats: int = 1) -> list[Any]:
-    """Tag the trials of a robustness sweep of a decomposed grasp (:func:`gxprob.sim.robustness.sweep`
+    """Tag the trials of a robustness sweep of a decomposed grasp (:func:`gxprob.sim.perturbation.sweep`
     or ``sweep_jobs``: direction-major, then step, then repeat)."""
     if len(results) != len(DIRECTIONS) * steps * repeats:
         raise ValidationError(

@@ -37,8 +37,8 @@ from gxprob.geometry.frame import ObjectFrame
 from gxprob.knowledge import schema
 from gxprob.knowledge.state import KnowledgeState, ObjectState, PendingExample, TaskState
 from gxprob.models.attribute_belief import AttributeBelief
+from gxprob.models.ellipse_robustness import EllipseRobustness
 from gxprob.models.relevance import RelevanceModel
-from gxprob.models.robustness import EllipseRobustness
 from gxprob.models.task_constraint import TaskConstraintModel
 
 __all__ = ["HEAD_KEY", "event_digest", "load_state", "read_head", "write_head"]

@@ -23,7 +23,7 @@ from gxprob.attributes import Attribute
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.models.affordance import AffordanceModel
 from gxprob.models.attribute_belief import AttributeBelief
-from gxprob.models.robustness import EllipseRobustness
+from gxprob.models.ellipse_robustness import EllipseRobustness
 from gxprob.models.task_constraint import TaskConstraintModel
 
 __all__ = ["KnowledgeState", "ObjectState", "PendingExample", "TaskState", "snapshot_close"]

@@ -132,7 +132,7 @@ class TrialsMixin(KnowledgeBaseAccess):
     def ellipse_robustness_model(self, model: Any = None) -> Any:
         """A decomposition model (the shipped one by default) whose ``p(g | m_i, c)`` posterior is
         also conditioned on the trials recorded here against its clusters (paper 001)."""
-        from gxprob.decomposition.training import DecompositionModel
+        from gxprob.decomposition.model import DecompositionModel
 
         self._check_open()
         model = DecompositionModel.default() if model is None else model

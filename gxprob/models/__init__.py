@@ -13,7 +13,7 @@ _EXPORTS: dict[str, str] = {
     "AffordanceModel": "gxprob.models.affordance",
     "AttributeBelief": "gxprob.models.attribute_belief",
     "AttributeEvidence": "gxprob.models.affordance",
-    "EllipseRobustness": "gxprob.models.robustness",
+    "EllipseRobustness": "gxprob.models.ellipse_robustness",
     "PrototypeDictionary": "gxprob.models.prototypes",
     "RelevanceModel": "gxprob.models.relevance",
     "RuleDecision": "gxprob.models.induction",

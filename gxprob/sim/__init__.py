@@ -20,13 +20,13 @@ _EXPORTS: dict[str, str] = {
     "SceneCache": "gxprob.sim.jobs",
     "SceneObject": "gxprob.sim.scene",
     "SceneSpec": "gxprob.sim.jobs",
-    "SweepResult": "gxprob.sim.robustness",
+    "SweepResult": "gxprob.sim.perturbation",
     "TrialConfig": "gxprob.sim.config",
     "TrialJob": "gxprob.sim.jobs",
     "TrialResult": "gxprob.sim.result",
     "run_trials": "gxprob.sim.campaign",
-    "sweep": "gxprob.sim.robustness",
-    "sweep_jobs": "gxprob.sim.robustness",
+    "sweep": "gxprob.sim.perturbation",
+    "sweep_jobs": "gxprob.sim.perturbation",
     "ycb_object": "gxprob.sim.ycb",
 }
 

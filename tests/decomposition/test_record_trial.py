@@ -13,7 +13,7 @@ from gxprob.decomposition.trials import TAG, tag_sweep, tag_trial, trial_tag
 from gxprob.errors import ValidationError
 from gxprob.geometry.synthetic import Primitive, primitive_view
 from gxprob.knowledge.base import KnowledgeBase
-from gxprob.models.robustness import DIRECTIONS, EllipseRobustness
+from gxprob.models.ellipse_robustness import DIRECTIONS, EllipseRobustness
 from gxprob.sim.result import TrialResult, nested
 
 N_TRIALS = 240

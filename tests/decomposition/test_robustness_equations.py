@@ -16,7 +16,7 @@ from gxprob.errors import ShapeError, ValidationError
 
 
 def test_directions_match_the_simulation_sweep():
-    from gxprob.sim.robustness import DIRECTIONS as SIM_DIRECTIONS
+    from gxprob.sim.perturbation import DIRECTIONS as SIM_DIRECTIONS
 
     assert DIRECTIONS == SIM_DIRECTIONS == ("+x", "-x", "+y", "-y", "+z", "-z")
 

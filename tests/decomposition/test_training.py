@@ -24,7 +24,7 @@ from gxprob.decomposition.training import (
     youden_threshold,
 )
 from gxprob.errors import FileFormatError, ValidationError
-from gxprob.models.robustness import EllipseRobustness
+from gxprob.models.ellipse_robustness import EllipseRobustness
 from gxprob.sim.jobs import ObjectSpec
 
 

@@ -1,9 +1,9 @@
 """The paper's Table 2 in simulation (paper 001, sec. 5): decompose held-out objects and grasp them.
 
 For each test object (by default :func:`holdout_objects`: the primitives of
-:func:`~.training.holdout_primitives` and the YCB objects of :data:`~.training.TEST_YCB`, standing
+:func:`~.objects.holdout_primitives` and the YCB objects of :data:`~.objects.TEST_YCB`, standing
 upright at seeded yaws): Kinect-like views from the camera rig the model was trained with
-(``model.info["camera_pairs"]`` pairs of opposite cameras, :func:`~.training.capture_views`),
+(``model.info["camera_pairs"]`` pairs of opposite cameras, :func:`~.objects.capture_views`),
 :func:`~.decompose.decompose` with the support height known (as table segmentation gives it), and a
 lift-and-hold trial of the best region's grasp with execution noise (3 mm, 5 degrees).
 
@@ -26,14 +26,14 @@ from typing import Any
 
 import numpy as np
 
-from gxprob.decomposition.decompose import decompose
-from gxprob.decomposition.training import (
+from gxprob.decomposition.campaign.objects import (
     TEST_YCB,
     TRAIN_YCB,
-    DecompositionModel,
     capture_views,
     holdout_primitives,
 )
+from gxprob.decomposition.decompose import decompose
+from gxprob.decomposition.model import DecompositionModel
 from gxprob.errors import ValidationError
 
 __all__ = [
@@ -124,8 +124,8 @@ class Table2:
 
 def holdout_objects(ycb_dir: str | Path | None = None, seed: int = 2) -> list[Any]:
     """The test objects of Table 2 as :class:`~gxprob.sim.jobs.ObjectSpec`: the primitives of
-    :func:`~.training.holdout_primitives`, then, when ``ycb_dir`` is a folder, the YCB objects of
-    :data:`~.training.TEST_YCB` upright at yaws drawn from ``seed``. None of them is a training
+    :func:`~.objects.holdout_primitives`, then, when ``ycb_dir`` is a folder, the YCB objects of
+    :data:`~.objects.TEST_YCB` upright at yaws drawn from ``seed``. None of them is a training
     object."""
     from gxprob.sim.ycb import ycb_object
 
@@ -145,11 +145,12 @@ def evaluate_object(
     seeds the camera noise and the trial's execution noise."""
     from gxprob.sim.jobs import SceneSpec
 
-    scene = SceneSpec().build()
+    scene_spec = SceneSpec()
+    scene = scene_spec.build()
     try:
         body = spec.add_to(scene)
         cloud = capture_views(scene, body, seed=seed, pairs=pairs)
-        d = decompose(cloud, model, support_height=scene.support_height)
+        d = decompose(cloud, model, gripper=scene_spec.gripper, support_height=scene.support_height)
         name = spec.name or "object"
         if d.is_empty:
             return Table2Row(name, False, False, False, "planning", reason=d.reason)

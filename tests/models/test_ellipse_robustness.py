@@ -11,7 +11,7 @@ from scipy import stats
 
 from gxprob.decomposition.robustness import DIRECTIONS as PLANNER_DIRECTIONS
 from gxprob.errors import ShapeError, ValidationError
-from gxprob.models.robustness import DIRECTIONS, EllipseRobustness
+from gxprob.models.ellipse_robustness import DIRECTIONS, EllipseRobustness
 
 
 def _trials(n: int, seed: int, n_clusters: int = 3):
