@@ -19,7 +19,9 @@ import logging
 import time
 from pathlib import Path
 
-from gxprob.decomposition.training import CAMERA_PAIRS, train, training_objects
+from gxprob.decomposition.campaign.objects import CAMERA_PAIRS, training_objects
+from gxprob.decomposition.campaign.training import train
+from gxprob.hand import DEFAULT_GRIPPER
 
 logger = logging.getLogger("train_decomposition")
 
@@ -48,6 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     model = train(
         objects,
+        gripper=DEFAULT_GRIPPER,
         n_clusters=args.clusters,
         seed=args.seed,
         backend=args.backend,

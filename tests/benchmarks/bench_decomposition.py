@@ -22,6 +22,7 @@ from gxprob.decomposition import candidate_ellipses, contact_pairs, fit_ellipses
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.geometry.supervoxels import supervoxels
 from gxprob.geometry.synthetic import Primitive, primitive_view
+from gxprob.hand import DEFAULT_GRIPPER
 
 TARGET = "decompose <= 300 ms at 20k points, trained model, 2 cores (whole pipeline)"
 
@@ -60,13 +61,25 @@ def bench_decomposition_front_half() -> list[dict[str, Any]]:
     base = _time(lambda: raw.estimate_normals(), repeat=5)
 
     sv = supervoxels(fused)
-    cp = contact_pairs(sv)
+    cp = contact_pairs(sv, max_width=DEFAULT_GRIPPER.stroke)
     t_sv = _time(lambda: supervoxels(fused))
-    t_cp = _time(lambda: contact_pairs(sv))
-    t_el = _time(lambda: fit_ellipses(sv.voxel_points, cp))
-    t_all = _time(lambda: candidate_ellipses(fused))
-    t_single = _time(lambda: candidate_ellipses(single))
-    n_el = len(candidate_ellipses(fused).ellipses)
+    t_cp = _time(lambda: contact_pairs(sv, max_width=DEFAULT_GRIPPER.stroke))
+    t_el = _time(lambda: fit_ellipses(sv.voxel_points, cp, reach=DEFAULT_GRIPPER.finger_length))
+    t_all = _time(
+        lambda: candidate_ellipses(
+            fused, max_width=DEFAULT_GRIPPER.stroke, reach=DEFAULT_GRIPPER.finger_length
+        )
+    )
+    t_single = _time(
+        lambda: candidate_ellipses(
+            single, max_width=DEFAULT_GRIPPER.stroke, reach=DEFAULT_GRIPPER.finger_length
+        )
+    )
+    n_el = len(
+        candidate_ellipses(
+            fused, max_width=DEFAULT_GRIPPER.stroke, reach=DEFAULT_GRIPPER.finger_length
+        ).ellipses
+    )
 
     def row(name: str, seconds: float, target: str = "") -> dict[str, Any]:
         return {

@@ -15,7 +15,8 @@ from typing import Any
 
 from gxprob.decomposition import candidate_ellipses
 from gxprob.decomposition.decompose import decompose
-from gxprob.decomposition.training import DecompositionModel
+from gxprob.decomposition.model import DecompositionModel
+from gxprob.hand import DEFAULT_GRIPPER
 from tests.benchmarks.bench_decomposition import _time, two_kinect_view
 
 TARGET = "decompose <= 300 ms at 20k points, trained model, 2 cores"
@@ -27,11 +28,16 @@ def bench_decompose_full() -> list[dict[str, Any]]:
     m = model
     front = _time(
         lambda: candidate_ellipses(
-            view, t_colli=m.t_colli, t_theta=m.t_theta, elevation_prior=m.elevation_prior
+            view,
+            t_colli=m.t_colli,
+            t_theta=m.t_theta,
+            elevation_prior=m.elevation_prior,
+            max_width=DEFAULT_GRIPPER.stroke,
+            reach=DEFAULT_GRIPPER.finger_length,
         )
     )
-    full = _time(lambda: decompose(view, model))
-    d = decompose(view, model)
+    full = _time(lambda: decompose(view, model, gripper=DEFAULT_GRIPPER))
+    d = decompose(view, model, gripper=DEFAULT_GRIPPER)
     seconds = model.info.get("seconds", {})
     return [
         {

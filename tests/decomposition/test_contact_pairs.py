@@ -21,6 +21,7 @@ from gxprob.errors import ValidationError
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.geometry.supervoxels import supervoxels
 from gxprob.geometry.synthetic import Primitive
+from gxprob.hand import DEFAULT_GRIPPER
 
 from .conftest import two_kinect_view
 
@@ -96,7 +97,7 @@ def test_parallel_plates_give_pairs_across_the_gap():
     face = np.stack([np.zeros(y.size), y.ravel(), z.ravel()], axis=1)
     pts = np.r_[face, face + np.array([0.04, 0.0, 0.0])]
     n = np.r_[np.tile([-1.0, 0.0, 0.0], (len(face), 1)), np.tile([1.0, 0.0, 0.0], (len(face), 1))]
-    cp = contact_pairs(supervoxels(PointCloud(pts, normals=n)))
+    cp = contact_pairs(supervoxels(PointCloud(pts, normals=n)), max_width=DEFAULT_GRIPPER.stroke)
     assert len(cp) > 0
     np.testing.assert_allclose(cp.width, 0.04, atol=0.004)
     axis = (cp.points[:, 1] - cp.points[:, 0]) / cp.width[:, None]
@@ -107,7 +108,7 @@ def test_parallel_plates_give_pairs_across_the_gap():
 
 def test_two_kinect_box_view_pairs_span_the_thin_side(box_pair_view):
     sv = supervoxels(box_pair_view)
-    cp = contact_pairs(sv)
+    cp = contact_pairs(sv, max_width=DEFAULT_GRIPPER.stroke)
     assert cp.reason == "" and len(cp) >= 3
     # the box is 0.05 m along x; the 0.1 m faces along y are edge-on to both cameras
     np.testing.assert_allclose(cp.width, 0.05, atol=0.006)
@@ -121,14 +122,14 @@ def test_two_kinect_box_view_pairs_span_the_thin_side(box_pair_view):
         sets[a].add(b)
         sets[b].add(a)
     assert np.all(_brute_local_maxima(cp.index.tolist(), cp.score, sets))
-    every = contact_pairs(sv, suppress=False)
+    every = contact_pairs(sv, suppress=False, max_width=DEFAULT_GRIPPER.stroke)
     assert len(every) > len(cp)
     kept = {tuple(p) for p in cp.index.tolist()}
     assert kept <= {tuple(p) for p in every.index.tolist()}
 
 
 def test_single_view_of_a_box_has_no_antipodal_pair(box_single_view):
-    cp = contact_pairs(supervoxels(box_single_view))
+    cp = contact_pairs(supervoxels(box_single_view), max_width=DEFAULT_GRIPPER.stroke)
     assert cp.is_empty
     assert "no antipodal pair" in cp.reason and "other side" in cp.reason
     assert cp.points.shape == (0, 2, 3)
@@ -136,7 +137,7 @@ def test_single_view_of_a_box_has_no_antipodal_pair(box_single_view):
 
 def test_an_object_wider_than_the_stroke_has_no_pair():
     cloud = two_kinect_view(Primitive("box", (0.12, 0.05, 0.2)))  # seen along its 0.12 m side
-    cp = contact_pairs(supervoxels(cloud))
+    cp = contact_pairs(supervoxels(cloud), max_width=DEFAULT_GRIPPER.stroke)
     assert cp.is_empty and cp.reason
     narrow = contact_pairs(supervoxels(cloud), max_width=0.01)
     assert narrow.is_empty and "no antipodal pair" in narrow.reason
@@ -145,10 +146,10 @@ def test_an_object_wider_than_the_stroke_has_no_pair():
 def test_thresholds_are_validated(box_pair_view):
     sv = supervoxels(box_pair_view)
     with pytest.raises(ValidationError, match="t_colli"):
-        contact_pairs(sv, t_colli=0.5)
+        contact_pairs(sv, t_colli=0.5, max_width=DEFAULT_GRIPPER.stroke)
     with pytest.raises(ValidationError, match="t_theta"):
-        contact_pairs(sv, t_theta=4.0)
+        contact_pairs(sv, t_theta=4.0, max_width=DEFAULT_GRIPPER.stroke)
     with pytest.raises(ValidationError, match="Supervoxels"):
-        contact_pairs(box_pair_view)  # type: ignore[arg-type]
+        contact_pairs(box_pair_view, max_width=DEFAULT_GRIPPER.stroke)  # type: ignore[arg-type]
     empty = supervoxels(PointCloud(np.zeros((2, 3)), viewpoint=[0, 0, 1]))
-    assert "no supervoxels" in contact_pairs(empty).reason
+    assert "no supervoxels" in contact_pairs(empty, max_width=DEFAULT_GRIPPER.stroke).reason

@@ -7,21 +7,17 @@ import math
 import numpy as np
 import pytest
 
-from gxprob.decomposition.decompose import (
-    collision_free,
-    decompose,
-    decompose_views,
-    ellipse_grasp_poses,
-    merge_views,
-    retreat_grasps,
-    robustness_features,
-    shifted_areas,
-)
-from gxprob.decomposition.training import DecompositionModel
+from gxprob import decomposition as dec
+from gxprob.decomposition.decompose import decompose, decompose_views, merge_views
+from gxprob.decomposition.features import robustness_features
+from gxprob.decomposition.model import DecompositionModel
+from gxprob.decomposition.pose import ellipse_grasp_poses
+from gxprob.decomposition.reach import collision_free, retreat_grasps
+from gxprob.decomposition.robustness import shifted_areas
 from gxprob.errors import ValidationError
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.geometry.synthetic import Primitive, primitive_view
-from gxprob import decomposition as dec
+from gxprob.hand import DEFAULT_GRIPPER
 
 from .conftest import CYLINDER
 
@@ -87,7 +83,9 @@ def test_collision_free_rejects_the_support_and_the_object():
     low = T.copy()
     low[2, 3] = 0.02  # the palm (7 cm high) would hit the support at z = 0
     narrow = T.copy()
-    ok = collision_free(np.stack([T, low, narrow]), [0.08, 0.08, 0.03], pts)
+    ok = collision_free(
+        np.stack([T, low, narrow]), [0.08, 0.08, 0.03], pts, gripper=DEFAULT_GRIPPER
+    )
     assert ok.tolist() == [True, False, False]  # 3 cm fingers close inside a 6 cm cylinder
 
 
@@ -97,14 +95,16 @@ def test_retreat_grasps_by_hand():
     top = np.eye(4)
     top[:3, :3] = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]
     top[:3, 3] = [0.0, 0.0, 0.005]
-    out = retreat_grasps(top[None], [0.05], 0.0, rotation_error=0.0)
+    out = retreat_grasps(top[None], [0.05], 0.0, rotation_error=0.0, gripper=DEFAULT_GRIPPER)
     assert out[0, 2, 3] == pytest.approx(0.012)
     # under a rotation error e the lowest corner, a fingertip at (w/2 + 1.2 cm, 1 cm, 1 cm) from
     # the centre (r = 3.96 cm), may sink e r deeper: 5 degrees need 3.5 mm more, beyond half a pad
     r = math.sqrt((0.025 + 0.012) ** 2 + 0.01**2 + 0.01**2)
     e = math.radians(5.0)
-    np.testing.assert_array_equal(retreat_grasps(top[None], [0.05], 0.0)[0], top)
-    out = retreat_grasps(top[None], [0.05], 0.0, max_retreat=0.02)
+    np.testing.assert_array_equal(
+        retreat_grasps(top[None], [0.05], 0.0, gripper=DEFAULT_GRIPPER)[0], top
+    )
+    out = retreat_grasps(top[None], [0.05], 0.0, max_retreat=0.02, gripper=DEFAULT_GRIPPER)
     assert out[0, 2, 3] == pytest.approx(0.005 + 0.007 + e * r)
     # a side grasp (approach +x, closing y) of a box spanning x in [-0.04, 0.04], centred at
     # x = 0.008: the palm face, 4.4 cm behind the centre (finger 5.4 cm - half pad 1 cm), is at
@@ -114,19 +114,19 @@ def test_retreat_grasps_by_hand():
     side[:3, :3] = np.column_stack([[0, 1, 0], [0, 0, -1], [1, 0, 0]])
     side[:3, 3] = [0.008, 0.0, 0.1]
     g = np.mgrid[-0.04:0.0401:0.004, -0.02:0.0201:0.004, 0.06:0.1401:0.004].reshape(3, -1).T
-    out = retreat_grasps(side[None], [0.06], 0.0, g, rotation_error=0.0)
+    out = retreat_grasps(side[None], [0.06], 0.0, g, rotation_error=0.0, gripper=DEFAULT_GRIPPER)
     assert out[0, 0, 3] == pytest.approx(0.008 - 0.004 - 0.003 - 1e-4)
-    assert collision_free(out, [0.06], g, support_height=0.0)[0]
+    assert collision_free(out, [0.06], g, support_height=0.0, gripper=DEFAULT_GRIPPER)[0]
     # more than half a pad (1 cm) is out of reach: unchanged, and still not free
     deep = side.copy()
     deep[0, 3] = 0.03  # the palm 2.6 cm inside
-    out = retreat_grasps(deep[None], [0.06], 0.0, g, rotation_error=0.0)
+    out = retreat_grasps(deep[None], [0.06], 0.0, g, rotation_error=0.0, gripper=DEFAULT_GRIPPER)
     np.testing.assert_array_equal(out[0], deep)
-    assert not collision_free(out, [0.06], g, support_height=0.0)[0]
+    assert not collision_free(out, [0.06], g, support_height=0.0, gripper=DEFAULT_GRIPPER)[0]
 
 
 def test_decompose_a_two_view_cylinder(cylinder_pair_view, model):
-    d = decompose(cylinder_pair_view, model)
+    d = decompose(cylinder_pair_view, model, gripper=DEFAULT_GRIPPER)
     assert d.reason == "" and len(d) >= 1
     probs = [r.probability for r in d]
     assert probs == sorted(probs, reverse=True)
@@ -153,7 +153,10 @@ def test_decompose_views_equals_decompose_of_the_merged_cloud(model):
     ]
     merged = merge_views(views)
     assert merged.has_normals and len(merged) == sum(len(v) for v in views)
-    a, b = decompose_views(views, model), decompose(merged, model)
+    a, b = (
+        decompose_views(views, model, gripper=DEFAULT_GRIPPER),
+        decompose(merged, model, gripper=DEFAULT_GRIPPER),
+    )
     assert len(a) == len(b) >= 1
     np.testing.assert_array_equal(a.grasp.pose, b.grasp.pose)
 
@@ -161,38 +164,40 @@ def test_decompose_views_equals_decompose_of_the_merged_cloud(model):
 def test_empty_decompositions_carry_their_reason(box_single_view, model):
     # one view of a box shows no two opposite faces: nothing graspable (depending on the learned
     # thresholds, no pair passes them, or the few that pass at noisy edges are unreachable)
-    d = decompose(box_single_view, model)
+    d = decompose(box_single_view, model, gripper=DEFAULT_GRIPPER)
     assert d.is_empty and d.best is None and d.grasp is None
     assert "no antipodal pair" in d.reason or "reachable" in d.reason, d.reason
     # one flat face, seen from its front: all normals are parallel, so no pair is antipodal
     g = np.linspace(-0.05, 0.05, 60)
     y, z = np.meshgrid(g, g + 0.06)
     face = np.column_stack([np.zeros(y.size), y.ravel(), z.ravel()])
-    d = decompose(PointCloud(face, viewpoint=[0.6, 0.0, 0.1]), model)
+    d = decompose(PointCloud(face, viewpoint=[0.6, 0.0, 0.1]), model, gripper=DEFAULT_GRIPPER)
     assert d.is_empty and "no antipodal pair" in d.reason
     sparse = PointCloud(np.random.default_rng(0).uniform(-1, 1, (15, 3)), viewpoint=[0, 0, 3])
-    d = decompose(sparse, model)
+    d = decompose(sparse, model, gripper=DEFAULT_GRIPPER)
     assert d.is_empty and "too sparse" in d.reason
-    assert decompose([PointCloud(np.zeros((0, 3)), viewpoint=[0, 0, 1])], model).is_empty
+    assert decompose(
+        [PointCloud(np.zeros((0, 3)), viewpoint=[0, 0, 1])], model, gripper=DEFAULT_GRIPPER
+    ).is_empty
 
 
 def test_bad_input_is_a_typed_error(cylinder_pair_view, model):
     with pytest.raises(ValidationError, match="DecompositionModel"):
-        decompose(cylinder_pair_view, model="default")
+        decompose(cylinder_pair_view, model="default", gripper=DEFAULT_GRIPPER)
     with pytest.raises(ValidationError, match="no normals and no viewpoint"):
-        decompose(PointCloud(cylinder_pair_view.points), model)
+        decompose(PointCloud(cylinder_pair_view.points), model, gripper=DEFAULT_GRIPPER)
     with pytest.raises(ValidationError, match="list of PointCloud"):
-        decompose_views([], model)
+        decompose_views([], model, gripper=DEFAULT_GRIPPER)
     with pytest.raises(ValidationError, match="support_height"):
-        decompose(cylinder_pair_view, model, support_height=float("nan"))
+        decompose(cylinder_pair_view, model, support_height=float("nan"), gripper=DEFAULT_GRIPPER)
     with pytest.raises(ValidationError, match="approach"):
-        decompose(cylinder_pair_view, model, approach=-0.1)
+        decompose(cylinder_pair_view, model, approach=-0.1, gripper=DEFAULT_GRIPPER)
 
 
 def test_plots_like_fig_2_and_fig_8(cylinder_pair_view, model, tmp_path):
     from gxprob.decomposition.plot import plot_decomposition, plot_stages, save
 
-    d = decompose(cylinder_pair_view, model)
+    d = decompose(cylinder_pair_view, model, gripper=DEFAULT_GRIPPER)
     fig = plot_decomposition(d)
     assert len(fig.axes) == 1 and "regions" in fig.axes[0].get_title()
     # one outline per region ellipse, plus the grasp frame (3 axes) and the hand (3 lines)
@@ -207,7 +212,9 @@ def test_plots_like_fig_2_and_fig_8(cylinder_pair_view, model, tmp_path):
     for name, f in (("fig2.png", fig), ("fig8.png", stages)):
         out = save(f, tmp_path / name)
         assert out.stat().st_size > 10_000 and out.read_bytes()[:4] == b"\x89PNG"
-    empty = plot_decomposition(decompose(PointCloud(np.zeros((0, 3)), viewpoint=[0, 0, 1]), model))
+    empty = plot_decomposition(
+        decompose(PointCloud(np.zeros((0, 3)), viewpoint=[0, 0, 1]), model, gripper=DEFAULT_GRIPPER)
+    )
     assert "no region" in empty.axes[0].get_title()
     with pytest.raises(ValidationError, match="Decomposition"):
         plot_decomposition(cylinder_pair_view)

@@ -10,20 +10,18 @@ import pytest
 
 from gxprob.decomposition.contact_pairs import ContactPairs, contact_pairs
 from gxprob.decomposition.elevation import ElevationPrior, plane_elevation
-from gxprob.decomposition.ellipses import (
-    ellipse_membership,
-    fit_ellipses,
-    fit_score,
-    minimal_ellipse,
-)
+from gxprob.decomposition.ellipses import fit_ellipses, fit_score
+from gxprob.decomposition.enclosing import minimal_ellipse
 from gxprob.decomposition.features import (
     FEATURE_NAMES,
     ROBUSTNESS_COLUMNS,
     ellipse_features,
 )
+from gxprob.decomposition.regions import ellipse_membership
 from gxprob.errors import ShapeError, ValidationError
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.geometry.supervoxels import supervoxels
+from gxprob.hand import DEFAULT_GRIPPER
 
 
 def _pairs(c1, c2) -> ContactPairs:
@@ -129,7 +127,7 @@ def test_minimal_ellipse_matches_a_brute_force_search(seed):
 def test_best_plane_of_a_box_section_is_the_thin_one():
     pts = _box_surface((0.025, 0.02, 0.1)) + np.array([0.0, 0.0, 0.1])
     pairs = _pairs([0.025, 0.0, 0.1], [-0.025, 0.0, 0.1])
-    el = fit_ellipses(pts, pairs, thickness=0.0011)
+    el = fit_ellipses(pts, pairs, thickness=0.0011, reach=DEFAULT_GRIPPER.finger_length)
     assert len(el) == 1
     # horizontal section: a 0.05 x 0.04 rectangle, b = sqrt(2) 0.02 through the corners
     assert el.elevation[0] == pytest.approx(0.0, abs=1e-9)
@@ -139,29 +137,45 @@ def test_best_plane_of_a_box_section_is_the_thin_one():
     np.testing.assert_allclose(el.axes[0, 0], [1.0, 0.0, 0.0], atol=1e-12)  # u = c1 - c2
     # a prior that only allows vertical planes turns the choice
     vertical = np.r_[np.zeros(8), 1.0]
-    up = fit_ellipses(pts, pairs, thickness=0.0011, elevation_prior=vertical)
+    up = fit_ellipses(
+        pts, pairs, thickness=0.0011, elevation_prior=vertical, reach=DEFAULT_GRIPPER.finger_length
+    )
     assert up.elevation[0] == pytest.approx(math.pi / 2)
     assert up.b[0] > el.b[0]  # the section through the 0.2 m height is deeper (up to the reach)
 
 
 def test_prior_as_callable_equals_prior_as_array(cylinder_pair_view):
     sv = supervoxels(cylinder_pair_view)
-    cp = contact_pairs(sv)
+    cp = contact_pairs(sv, max_width=DEFAULT_GRIPPER.stroke)
     bins = np.array([0.05, 0.05, 0.1, 0.1, 0.1, 0.1, 0.1, 0.2, 0.2])
-    as_array = fit_ellipses(sv.voxel_points, cp, elevation_prior=bins)
+    as_array = fit_ellipses(
+        sv.voxel_points, cp, elevation_prior=bins, reach=DEFAULT_GRIPPER.finger_length
+    )
     prior = ElevationPrior(bins)
-    as_callable = fit_ellipses(sv.voxel_points, cp, elevation_prior=lambda phi: prior(phi))
+    as_callable = fit_ellipses(
+        sv.voxel_points,
+        cp,
+        elevation_prior=lambda phi: prior(phi),
+        reach=DEFAULT_GRIPPER.finger_length,
+    )
     np.testing.assert_array_equal(as_array.fit, as_callable.fit)
     with pytest.raises(ValidationError, match="same shape"):
-        fit_ellipses(sv.voxel_points, cp, elevation_prior=lambda phi: np.ones(3))
+        fit_ellipses(
+            sv.voxel_points,
+            cp,
+            elevation_prior=lambda phi: np.ones(3),
+            reach=DEFAULT_GRIPPER.finger_length,
+        )
     with pytest.raises(ValidationError, match="sum to 1"):
-        fit_ellipses(sv.voxel_points, cp, elevation_prior=[0.5, 0.1])
+        fit_ellipses(
+            sv.voxel_points, cp, elevation_prior=[0.5, 0.1], reach=DEFAULT_GRIPPER.finger_length
+        )
 
 
 def test_cylinder_ellipses_are_horizontal_circles_of_its_radius(cylinder_pair_view):
     sv = supervoxels(cylinder_pair_view)
-    cp = contact_pairs(sv)
-    el = fit_ellipses(sv.voxel_points, cp)
+    cp = contact_pairs(sv, max_width=DEFAULT_GRIPPER.stroke)
+    el = fit_ellipses(sv.voxel_points, cp, reach=DEFAULT_GRIPPER.finger_length)
     assert len(el) == len(cp) > 0
     r = 0.03
     # noisy Kinect-like depth (about 1-2 mm at 0.6 m): within 25 % of the radius
@@ -183,7 +197,12 @@ def test_approach_side_faces_the_viewpoint():
     pts = _box_surface((0.025, 0.02, 0.1)) + np.array([0.0, 0.0, 0.1])
     pairs = _pairs([0.025, 0.0, 0.1], [-0.025, 0.0, 0.1])
     for vp in ([0.0, 1.0, 0.1], [0.0, -1.0, 0.1]):
-        el = fit_ellipses(PointCloud(pts, viewpoint=vp), pairs, thickness=0.0011)
+        el = fit_ellipses(
+            PointCloud(pts, viewpoint=vp),
+            pairs,
+            thickness=0.0011,
+            reach=DEFAULT_GRIPPER.finger_length,
+        )
         assert el.axes[0, 1] @ (np.array(vp) - el.centre[0]) > 0.0
 
 
@@ -193,26 +212,44 @@ def test_a_tilted_approach_comes_from_above_whatever_the_viewpoint():
     vertical = np.r_[np.zeros(8), 1.0]  # only vertical planes: v is vertical
     for vp in (None, [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]):
         cloud = PointCloud(pts, viewpoint=vp)
-        el = fit_ellipses(cloud, pairs, thickness=0.0011, elevation_prior=vertical)
+        el = fit_ellipses(
+            cloud,
+            pairs,
+            thickness=0.0011,
+            elevation_prior=vertical,
+            reach=DEFAULT_GRIPPER.finger_length,
+        )
         np.testing.assert_allclose(el.axes[0, 1], [0.0, 0.0, 1.0], atol=1e-9)
 
 
 def test_no_section_no_ellipse():
     far = np.random.default_rng(0).uniform(1.0, 2.0, (50, 3))  # nothing near the contacts
-    el = fit_ellipses(far, _pairs([0.02, 0.0, 0.0], [-0.02, 0.0, 0.0]))
+    el = fit_ellipses(
+        far, _pairs([0.02, 0.0, 0.0], [-0.02, 0.0, 0.0]), reach=DEFAULT_GRIPPER.finger_length
+    )
     assert el.is_empty and "cross-section" in el.reason
     empty = ContactPairs(np.zeros((0, 2), int), np.zeros((0, 2, 3)), np.zeros((0, 2, 3)),
                          np.zeros(0), np.zeros((0, 2)), np.zeros(0), "no antipodal pair: x")  # fmt: skip
-    got = fit_ellipses(far, empty)
+    got = fit_ellipses(far, empty, reach=DEFAULT_GRIPPER.finger_length)
     assert got.is_empty and "no antipodal pair" in got.reason
     with pytest.raises(ValidationError, match="n_planes"):
-        fit_ellipses(far, _pairs([0.02, 0, 0], [-0.02, 0, 0]), n_planes=0)
+        fit_ellipses(
+            far,
+            _pairs([0.02, 0, 0], [-0.02, 0, 0]),
+            n_planes=0,
+            reach=DEFAULT_GRIPPER.finger_length,
+        )
 
 
 def test_feature_layout():
     assert FEATURE_NAMES == ("a", "b", "elevation", "p_+x", "p_-x", "p_+y", "p_-y", "p_+z", "p_-z")
     pts = _box_surface((0.025, 0.02, 0.1)) + np.array([0.0, 0.0, 0.1])
-    el = fit_ellipses(pts, _pairs([0.025, 0.0, 0.1], [-0.025, 0.0, 0.1]), thickness=0.0011)
+    el = fit_ellipses(
+        pts,
+        _pairs([0.025, 0.0, 0.1], [-0.025, 0.0, 0.1]),
+        thickness=0.0011,
+        reach=DEFAULT_GRIPPER.finger_length,
+    )
     p = np.array([[1.0, 0.8, 0.6, 0.4, 0.2, 0.0]])
     f = ellipse_features(el, p)
     assert f.shape == (1, 9)
@@ -226,7 +263,12 @@ def test_feature_layout():
 
 def test_ellipse_membership_by_hand():
     pts = _box_surface((0.025, 0.02, 0.1)) + np.array([0.0, 0.0, 0.1])
-    el = fit_ellipses(pts, _pairs([0.025, 0.0, 0.1], [-0.025, 0.0, 0.1]), thickness=0.0011)
+    el = fit_ellipses(
+        pts,
+        _pairs([0.025, 0.0, 0.1], [-0.025, 0.0, 0.1]),
+        thickness=0.0011,
+        reach=DEFAULT_GRIPPER.finger_length,
+    )
     a, b = el.a[0], el.b[0]
     c = el.centre[0]
     u, v, w = el.axes[0]

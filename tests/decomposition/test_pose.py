@@ -74,8 +74,12 @@ def test_degenerate_contacts_raise():
 
 def test_grasp_from_a_real_view(cylinder_pair_view):
     sv = supervoxels(cylinder_pair_view)
-    el = fit_ellipses(sv.voxel_points, contact_pairs(sv))
-    g = grasp_from_ellipse(el, 0, score=0.7)
+    el = fit_ellipses(
+        sv.voxel_points,
+        contact_pairs(sv, max_width=DEFAULT_GRIPPER.stroke),
+        reach=DEFAULT_GRIPPER.finger_length,
+    )
+    g = grasp_from_ellipse(el, 0, score=0.7, gripper=DEFAULT_GRIPPER)
     assert isinstance(g, Grasp)
     assert 0.0 < g.width <= DEFAULT_GRIPPER.stroke
     assert g.width >= np.linalg.norm(el.contacts[0, 0] - el.contacts[0, 1])
@@ -86,7 +90,7 @@ def test_grasp_from_a_real_view(cylinder_pair_view):
     assert np.linalg.norm(g.position[:2]) < 0.01
     assert g.score == 0.7 and g.info["planner"] == "decomposition"
     with pytest.raises(Exception, match="out of range"):
-        grasp_from_ellipse(el, len(el))
+        grasp_from_ellipse(el, len(el), gripper=DEFAULT_GRIPPER)
 
 
 def test_the_elevation_of_a_grasp_is_that_of_its_ellipse_plane(box_pair_view):
@@ -94,6 +98,12 @@ def test_the_elevation_of_a_grasp_is_that_of_its_ellipse_plane(box_pair_view):
     from gxprob.decomposition.elevation import plane_elevation
 
     sv = supervoxels(box_pair_view)
-    el = fit_ellipses(sv.voxel_points, contact_pairs(sv))
-    poses = np.stack([grasp_from_ellipse(el, i).pose for i in range(len(el))])
+    el = fit_ellipses(
+        sv.voxel_points,
+        contact_pairs(sv, max_width=DEFAULT_GRIPPER.stroke),
+        reach=DEFAULT_GRIPPER.finger_length,
+    )
+    poses = np.stack(
+        [grasp_from_ellipse(el, i, gripper=DEFAULT_GRIPPER).pose for i in range(len(el))]
+    )
     np.testing.assert_allclose(plane_elevation(poses[:, :3, 1]), el.elevation, atol=1e-9)

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from gxprob.decomposition.model import DecompositionModel
 from gxprob.decomposition.regions import cluster_grasp_probability
-from gxprob.decomposition.training import DecompositionModel
 from gxprob.decomposition.trials import TAG, tag_sweep, tag_trial, trial_tag
 from gxprob.errors import ValidationError
 from gxprob.geometry.synthetic import Primitive, primitive_view

@@ -1,6 +1,6 @@
 """The paper's Table 2 in simulation, on objects not used in training, with the shipped model.
 
-The evaluation is :func:`gxprob.decomposition.evaluation.table2` (notebook 04 runs the
+The evaluation is :func:`gxprob.decomposition.campaign.evaluation.table2` (notebook 04 runs the
 same): the eleven YCB objects of ``TEST_YCB`` and six primitives of sizes not in training, each
 standing upright at a seeded yaw, seen by the camera rig the model was trained with (two pairs of
 opposite cameras, +-x and +-y, the default since issue 5; the paper used one pair), decomposed
@@ -16,14 +16,14 @@ import logging
 
 import pytest
 
-from gxprob.decomposition.evaluation import Table2, holdout_objects, table2
-from gxprob.decomposition.training import (
+from gxprob.decomposition.campaign.evaluation import Table2, holdout_objects, table2
+from gxprob.decomposition.campaign.objects import (
     CAMERA_PAIRS,
     TEST_YCB,
     TRAIN_YCB,
-    DecompositionModel,
     training_objects,
 )
+from gxprob.decomposition.model import DecompositionModel
 from gxprob.errors import ValidationError
 
 from ..conftest import YCB

@@ -9,21 +9,19 @@ import numpy as np
 import pytest
 from sklearn.svm import SVC
 
-from gxprob.decomposition.elevation import ElevationPrior
-from gxprob.decomposition.training import (
+from gxprob.decomposition.campaign.objects import (
     CAMERA_PAIRS,
     TEST_YCB,
     TRAIN_YCB,
-    DecompositionModel,
-    TrainingData,
     camera_azimuths,
-    collect,
-    fit,
     holdout_primitives,
     training_objects,
-    youden_threshold,
 )
+from gxprob.decomposition.campaign.training import TrainingData, collect, fit, youden_threshold
+from gxprob.decomposition.elevation import ElevationPrior
+from gxprob.decomposition.model import DecompositionModel
 from gxprob.errors import FileFormatError, ValidationError
+from gxprob.hand import DEFAULT_GRIPPER
 from gxprob.models.ellipse_robustness import EllipseRobustness
 from gxprob.sim.jobs import ObjectSpec
 
@@ -159,7 +157,15 @@ def test_a_tiny_campaign_in_simulation():
         ObjectSpec.cylinder(0.03, 0.15, name="cyl"),
         ObjectSpec.box((0.05, 0.12, 0.04), name="wide"),
     ]
-    data = collect(objects, max_ellipses=4, max_swept=1, steps=2, backend="local", seed=0)
+    data = collect(
+        objects,
+        max_ellipses=4,
+        max_swept=1,
+        steps=2,
+        backend="local",
+        seed=0,
+        gripper=DEFAULT_GRIPPER,
+    )
     n = len(data.success)
     assert 1 <= n <= 8 and data.shifted.shape == (n, 6, 2)
     assert data.sweep_success.shape == (len(data.swept), 6, 2) and 1 <= len(data.swept) <= 2
