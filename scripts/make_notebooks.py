@@ -255,7 +255,7 @@ NB04 = [
         "import gxprob as gx\n"
         "from gxprob.geometry.synthetic import Primitive, primitive_view\n"
         "from gxprob.decomposition.plot import plot_decomposition, plot_stages\n"
-        "from gxprob.decomposition.training import camera_azimuths\n"
+        "from gxprob.decomposition.campaign.objects import camera_azimuths\n"
         "SMALL = bool(os.environ.get('GXPROB_SMALL'))\n"
         "kb = gx.KnowledgeBase.open(':memory:')\n"
         "box = Primitive('box', (0.05, 0.07, 0.12))\n"
@@ -286,8 +286,8 @@ NB04 = [
     ),
     (
         "code",
-        "from gxprob.decomposition.evaluation import PAPER_TABLE2, RATES, holdout_objects, table2\n"
-        "from gxprob.decomposition.training import DecompositionModel\n"
+        "from gxprob.decomposition.campaign.evaluation import PAPER_TABLE2, RATES, holdout_objects, table2\n"
+        "from gxprob.decomposition.model import DecompositionModel\n"
         "model = DecompositionModel.default()\n"
         "ycb = Path(os.environ.get('GXPROB_YCB') or Path(gx.__file__).resolve().parents[2] / 'shared' / 'datasets' / 'ycb')\n"
         "objects = holdout_objects(ycb if ycb.is_dir() else None)\n"
