@@ -1,12 +1,23 @@
 """Decomposition of objects by graspability (paper 001): contact pairs, grasp ellipses, robustness,
 regions and the gripper pose.
 
-The geometric stages run on any cloud: :func:`~gxprob.geometry.supervoxels.supervoxels` ->
-:func:`contact_pairs` (eq. 6-7) -> :func:`fit_ellipses` (eq. 8-9), or all three with
-:func:`candidate_ellipses`. The equations of the trained stages are here too: robustness from
-per-step successes (eq. 1-5), cluster confidence and overlap removal (eq. 10-11), merging into
-regions, ``p(g | c)`` (eq. 12-16) and the grasp pose (eq. 17-21). Ellipse feature vectors follow the
-layout of :data:`FEATURE_NAMES`.
+The package, a module a concept:
+
+- the pipeline: :mod:`.decompose` (:func:`decompose` composes the stages, a function each) and its
+  result :mod:`.result`;
+- the stages, each with its equations: supervoxels (:mod:`gxprob.geometry.supervoxels`) ->
+  :mod:`.contact_pairs` (eq. 6-7) -> :mod:`.ellipses` (eq. 8-9, :mod:`.elevation` for
+  ``p(phi | g)``, :mod:`.enclosing` for the minimal ellipse), all three in :mod:`.candidates` ->
+  :mod:`.reach` (the hand clears the support and the object) -> :mod:`.robustness` (eq. 1-5) and
+  :mod:`.features` -> :mod:`.regions` (clusters and overlaps, eq. 10-11; regions and ``p(g | c)``,
+  eq. 12-16) -> :mod:`.pose` (eq. 17-21);
+- the trained model: :mod:`.model` (:class:`DecompositionModel`, its files, the SVM); the trial
+  tags that update its ``p(g | m_i, c)`` posterior (:mod:`gxprob.models.ellipse_robustness`):
+  :mod:`.trials`;
+- the training campaign and Table 2 in simulation: :mod:`.campaign`, the only part that imports
+  :mod:`gxprob.sim` (not imported by this package).
+
+Ellipse feature vectors follow the layout of :data:`FEATURE_NAMES`.
 """
 
 from gxprob.decomposition.candidates import Candidates, candidate_ellipses

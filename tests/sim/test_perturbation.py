@@ -8,8 +8,14 @@ import numpy as np
 import pytest
 
 from gxprob.errors import ShapeError, ValidationError
+from gxprob.sim.perturbation import (
+    DIRECTIONS,
+    SweepResult,
+    direction_probability,
+    sweep,
+    sweep_poses,
+)
 from gxprob.sim.result import TrialResult
-from gxprob.sim.perturbation import DIRECTIONS, SweepResult, direction_probability, sweep, sweep_poses
 from gxprob.sim.scene import Scene
 
 from .conftest import side_grasp

@@ -4,8 +4,9 @@ For each test object (by default :func:`holdout_objects`: the primitives of
 :func:`~.objects.holdout_primitives` and the YCB objects of :data:`~.objects.TEST_YCB`, standing
 upright at seeded yaws): Kinect-like views from the camera rig the model was trained with
 (``model.info["camera_pairs"]`` pairs of opposite cameras, :func:`~.objects.capture_views`),
-:func:`~.decompose.decompose` with the support height known (as table segmentation gives it), and a
-lift-and-hold trial of the best region's grasp with execution noise (3 mm, 5 degrees).
+:func:`~gxprob.decomposition.decompose.decompose` with the support height known (as table
+segmentation gives it) and the scene's hand, and a lift-and-hold trial of the best region's grasp
+with execution noise (3 mm, 5 degrees).
 
 - planning success: a region and a pose were found;
 - grasp-ellipse success: the fingers closed on the object from both sides (the trial got past the
