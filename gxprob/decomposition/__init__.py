@@ -1,14 +1,26 @@
 """Decomposition of objects by graspability (paper 001): contact pairs, grasp ellipses, robustness,
 regions and the gripper pose.
 
-The geometric stages run on any cloud: :func:`~gxprob.geometry.supervoxels.supervoxels` ->
-:func:`contact_pairs` (eq. 6-7) -> :func:`fit_ellipses` (eq. 8-9), or all three with
-:func:`candidate_ellipses`. The equations of the trained stages are here too: robustness from
-per-step successes (eq. 1-5), cluster confidence and overlap removal (eq. 10-11), merging into
-regions, ``p(g | c)`` (eq. 12-16) and the grasp pose (eq. 17-21). Ellipse feature vectors follow the
-layout of :data:`FEATURE_NAMES`.
+The package, a module a concept:
+
+- the pipeline: :mod:`.decompose` (:func:`decompose` composes the stages, a function each) and its
+  result :mod:`.result`;
+- the stages, each with its equations: supervoxels (:mod:`gxprob.geometry.supervoxels`) ->
+  :mod:`.contact_pairs` (eq. 6-7) -> :mod:`.ellipses` (eq. 8-9, :mod:`.elevation` for
+  ``p(phi | g)``, :mod:`.enclosing` for the minimal ellipse), all three in :mod:`.candidates` ->
+  :mod:`.reach` (the hand clears the support and the object) -> :mod:`.robustness` (eq. 1-5) and
+  :mod:`.features` -> :mod:`.regions` (clusters and overlaps, eq. 10-11; regions and ``p(g | c)``,
+  eq. 12-16) -> :mod:`.pose` (eq. 17-21);
+- the trained model: :mod:`.model` (:class:`DecompositionModel`, its files, the SVM); the trial
+  tags that update its ``p(g | m_i, c)`` posterior (:mod:`gxprob.models.ellipse_robustness`):
+  :mod:`.trials`;
+- the training campaign and Table 2 in simulation: :mod:`.campaign`, the only part that imports
+  :mod:`gxprob.sim` (not imported by this package).
+
+Ellipse feature vectors follow the layout of :data:`FEATURE_NAMES`.
 """
 
+from gxprob.decomposition.candidates import Candidates, candidate_ellipses
 from gxprob.decomposition.contact_pairs import (
     ALPHA,
     DEFAULT_T_COLLI,
@@ -28,14 +40,11 @@ from gxprob.decomposition.decompose import (
 )
 from gxprob.decomposition.elevation import UP, ElevationPrior, plane_elevation
 from gxprob.decomposition.ellipses import (
-    Candidates,
     Ellipses,
-    candidate_ellipses,
-    ellipse_membership,
     fit_ellipses,
     fit_score,
-    minimal_ellipse,
 )
+from gxprob.decomposition.enclosing import minimal_ellipse
 from gxprob.decomposition.features import (
     FEATURE_NAMES,
     GEOMETRY_COLUMNS,
@@ -53,6 +62,7 @@ from gxprob.decomposition.regions import (
     assign_clusters,
     class_posterior,
     cluster_grasp_probability,
+    ellipse_membership,
     merge_regions,
     middle_ellipses,
     overlap_matrix,
@@ -116,9 +126,9 @@ __all__ = [
 
 
 def __getattr__(name: str) -> object:
-    # the trained model pulls in the training pipeline (scikit-learn): load it on first use
+    # the trained model pulls in its robustness posterior (scipy.stats): load it on first use
     if name == "DecompositionModel":
-        from gxprob.decomposition.training import DecompositionModel
+        from gxprob.decomposition.model import DecompositionModel
 
         return DecompositionModel
     raise AttributeError(f"module 'gxprob.decomposition' has no attribute {name!r}")

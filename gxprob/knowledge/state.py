@@ -25,8 +25,8 @@ from gxprob.hand import GripperSpec
 from gxprob.knowledge.prototype_book import PrototypeBook, part_from_payload
 from gxprob.models.affordance import AffordanceModel
 from gxprob.models.attribute_belief import AttributeBelief
+from gxprob.models.ellipse_robustness import EllipseRobustness
 from gxprob.models.grasp_success import GraspSuccess
-from gxprob.models.robustness import EllipseRobustness
 from gxprob.models.task_constraint import TaskConstraintModel
 
 __all__ = ["KnowledgeState", "ObjectState", "PendingExample", "TaskState", "snapshot_close"]
