@@ -32,6 +32,10 @@ PROVENANCE = "provenance"
 naming the knowledge base, object, task, prototype, planner seed and pose features it came from,
 by which ``KnowledgeBase.record_trial`` attributes a trial's outcome."""
 
+PER_GRASP = ("ranking", PROVENANCE, "success", "f1f2")
+"""Keys of ``GraspSet.info`` that hold a list with one entry per grasp (selected with the grasps;
+an integer index puts the grasp's own entry in its ``Grasp.info``)."""
+
 
 @dataclass(frozen=True)
 class Grasp:
@@ -223,13 +227,15 @@ class GraspSet:
                     "fraction": float(self.fractions[i]),
                     "prototype": int(self.prototypes[i]),
                     **{k: v for k, v in self.info.items() if isinstance(v, str | int | float)},
+                    **{k: self.info[k][i] for k in PER_GRASP if k in self.info},
                 },
             )
         if isinstance(index, slice | list | np.ndarray):
             sel = np.arange(len(self))[index]
             info = dict(self.info)
-            if "ranking" in info:  # one entry per grasp: select it with them
-                info["ranking"] = [info["ranking"][j] for j in sel]
+            for key in PER_GRASP:  # one entry per grasp: select it with them
+                if key in info:
+                    info[key] = [info[key][j] for j in sel]
             return GraspSet(
                 self.poses[sel],
                 self.scores[sel],

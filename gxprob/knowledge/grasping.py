@@ -65,6 +65,12 @@ class GraspingMixin(KnowledgeBaseAccess):
         with self._reading() as state:
             return GraspSuccess.from_dict(state.success.to_dict())
 
+    def _has_success_evidence(self, oid: int, task: str) -> bool:
+        """Whether any trial of ``task`` was recorded (on any prototype, or on this object)."""
+        with self._reading() as state:
+            cells, memories = state.success.keys()
+            return any(t == task for _, t in cells) or (oid, task) in memories
+
     def _success_factor(
         self,
         oid: int,

@@ -1,8 +1,18 @@
 """``plan(kb, obj, task)``: the knowledge base's planning query (paper 000, eq. 8-11).
 
 The wiring between the knowledge base and the planner: the object's latest view and frame, the
-task's constraint, the admissible fractions for ``kb.gripper`` and the built-in dictionary go into
-a :class:`~gxprob.planning.planner.Planner`; :meth:`KnowledgeBase.plan` calls :func:`plan`.
+task's constraint, the admissible fractions for ``kb.gripper`` and the knowledge base's own
+prototype dictionary go into a :class:`~gxprob.planning.planner.Planner`;
+:meth:`KnowledgeBase.plan` calls :func:`plan`.
+
+The evidence of trials closes the loop: when the knowledge base holds trials of the task, the
+planner returns a pool of :data:`POOL` candidates, each ranked by its ``f1 f2`` score times the
+posterior predictive success of its prototype and pose (:mod:`gxprob.models.grasp_success`), or,
+with ``explore=True``, times a draw from that posterior (Thompson sampling, for practice); the
+best ``k`` are returned. Without such evidence the plan is the planner's own. Every grasp of a
+task's plan carries its provenance (``Grasp.info["provenance"]``: the knowledge base, object,
+task, prototype, planner seed and pose features), so that ``kb.record_trial(scene.trial(g, task))``
+attributes the outcome.
 Moved here from ``gxprob.planning.api`` (which planning, below the knowledge base, must not
 call back into); the old module name warns for one release.
 """
@@ -12,8 +22,11 @@ from __future__ import annotations
 import logging
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from gxprob.errors import ValidationError
-from gxprob.grasp import GraspSet
+from gxprob.grasp import PROVENANCE, GraspSet
+from gxprob.models.grasp_success import pose_features
 from gxprob.models.prototypes import PrototypeDictionary
 from gxprob.planning.config import PlannerConfig
 from gxprob.planning.planner import Planner
@@ -22,7 +35,10 @@ if TYPE_CHECKING:
     from gxprob.knowledge.base import KnowledgeBase
     from gxprob.knowledge.records import ObjectRecord
 
-__all__ = ["builtin_dictionary", "plan"]
+__all__ = ["POOL", "builtin_dictionary", "plan"]
+
+POOL = 12
+"""Candidates a plan ranks by their success when the knowledge base holds trials of the task."""
 
 logger = logging.getLogger(__name__)
 
@@ -48,6 +64,7 @@ def plan(
     *,
     config: PlannerConfig | None = None,
     plane_z: float | None = None,
+    explore: bool = False,
 ) -> GraspSet:
     """Grasps on ``obj`` for ``task`` (eq. 8-11), best first; by f2 alone without a task.
 
@@ -64,7 +81,10 @@ def plan(
     proposals : int
         Poses scored in all rounds together.
     dictionary : PrototypeDictionary, optional
-        Default: the built-in dictionary.
+        Default: the knowledge base's own (:meth:`KnowledgeBase.prototype_dictionary`).
+    explore : bool
+        Rank by a draw from the success posteriors (Thompson sampling, seeded by ``seed``)
+        instead of their mean.
 
     Raises
     ------
@@ -80,8 +100,10 @@ def plan(
     record = kb.object(obj)
     cloud = kb.view(record)
     constraint = None if task is None else kb.task_constraint(task)  # UnknownTaskError: teach
+    if not isinstance(explore, bool):
+        raise ValidationError(f"explore must be True or False, got {explore!r}")
     if dictionary is None:
-        dictionary = builtin_dictionary()
+        dictionary = kb.prototype_dictionary()
     if not isinstance(dictionary, PrototypeDictionary):
         raise ValidationError(
             f"dictionary must be a PrototypeDictionary, got {type(dictionary).__name__}"
@@ -96,6 +118,48 @@ def plan(
         plane_z=plane_z,
         admissible=record.admissible_fractions(kb.gripper) if task else (0.0, 1.0),
     )
-    out = planner.plan(k=k, proposals=proposals, seed=seed)
+    evidence = task is not None and (explore or kb._has_success_evidence(record.id, task))
+    out = planner.plan(k=max(k, POOL) if evidence else k, proposals=proposals, seed=seed)
     out.info.update({"object": record.name, "task": task or ""})
+    if task is None or len(out) == 0:
+        return out
+    features = pose_features(record.frame, out.poses)
+    if evidence:
+        factor = kb._success_factor(record.id, task, out.prototypes, features, explore, seed)
+        out = _reranked(out, factor, k)
+        features = features[: len(out)]
+    out.info[PROVENANCE] = [
+        {
+            "kb": kb.id,
+            "object_id": record.id,
+            "object": record.name,
+            "task": task,
+            "prototype": int(p),
+            "seed": int(seed),
+            "features": [float(v) for v in f],
+        }
+        for p, f in zip(out.prototypes, features, strict=True)
+    ]
     return out
+
+
+def _reranked(plans: GraspSet, factor: np.ndarray, k: int) -> GraspSet:
+    """The best ``k`` of ``plans`` by score times ``factor (M,)`` (success probabilities)."""
+    ranked = plans.scores * factor
+    order = np.argsort(-ranked, kind="stable")[:k]
+    info = dict(plans.info)
+    info["success"] = [float(v) for v in factor]
+    info["f1f2"] = [float(v) for v in plans.scores]
+    out = GraspSet(
+        plans.poses,
+        ranked,
+        plans.f1,
+        plans.f2,
+        plans.fractions,
+        plans.prototypes,
+        plans.ess,
+        plans.log_normalizer,
+        plans.width,
+        info,
+    )
+    return out[order]
