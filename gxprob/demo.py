@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import json
 import logging
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from gxprob.demo_figures import DemoReport
 from gxprob.errors import GxprobError
 
 __all__ = ["PAPER", "DemoReport", "run_demo"]
@@ -67,31 +67,6 @@ FIG6_NOTES = {
     ): "21 % is clipped to l_g / 2a on this short object; the paper's arm could not reach that low",
     (SALT_CYL, "pour"): "the same reach limit near the top of a short object",
 }
-
-
-@dataclass
-class DemoReport:
-    """Every figure's numbers, ours beside the paper's."""
-
-    fig3: dict[str, Any] = field(default_factory=dict)
-    fig4: dict[str, Any] = field(default_factory=dict)
-    fig5: dict[str, Any] = field(default_factory=dict)
-    fig6: list[dict[str, Any]] = field(default_factory=list)
-    #: Fig. 6's teaching: the demonstrations (object, task, fraction, afforded) it starts from.
-    fig6_observed: list[dict[str, Any]] = field(default_factory=list)
-    executed: list[dict[str, Any]] = field(default_factory=list)
-    #: Per executed entry: the observed view's points, the grasp and its picture (not in the JSON).
-    grasps: list[dict[str, Any]] = field(default_factory=list, repr=False)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "fig3": self.fig3,
-            "fig4": self.fig4,
-            "fig5": self.fig5,
-            "fig6": self.fig6,
-            "fig6_observed": self.fig6_observed,
-            "executed": self.executed,
-        }
 
 
 def _kb(scenario: str):  # -> KnowledgeBase
@@ -174,13 +149,14 @@ def _executed(report: DemoReport, seed: int = 0) -> None:
     from gxprob import sim
     from gxprob.demo_figures import render_grasp
     from gxprob.knowledge.packs import read_pack
+    from gxprob.sim.tasks import needs_shelf
 
     pack = read_pack("paper2014")
     with _kb("fig6") as kb:
         for (obj, task), paper in PAPER["fig6"].items():
             spec = sim.ObjectSpec.from_shape(pack.object(obj).shape, name=obj)
             row: dict[str, Any] = {"object": obj, "task": task, "paper": paper}
-            with sim.Scene(seed=seed, shelf=(task == "store")) as scene:
+            with sim.Scene(seed=seed, shelf=needs_shelf(task)) as scene:
                 body = spec.add_to(scene)
                 seen = kb.observe(scene.camera.capture(body, seed=seed), f"{obj} (simulated view)")
                 try:

@@ -9,6 +9,7 @@ CPU renderer: the hand put at the grasp pose, open, around the simulated object.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -18,11 +19,11 @@ from numpy.typing import NDArray
 from gxprob.hand import GripperSpec
 
 if TYPE_CHECKING:
-    from gxprob.demo import DemoReport
     from gxprob.grasp import Grasp
     from gxprob.sim.scene import Scene
 
 __all__ = [
+    "DemoReport",
     "elongation_figure",
     "fig6_matrix",
     "fig7_grasps",
@@ -40,6 +41,31 @@ COLOURS = {
     "none": (1.0, 1.0, 1.0),
 }
 _MAX_POINTS = 3000  # points drawn per cloud panel (a seeded subset beyond)
+
+
+@dataclass
+class DemoReport:
+    """Every figure's numbers, ours beside the paper's."""
+
+    fig3: dict[str, Any] = field(default_factory=dict)
+    fig4: dict[str, Any] = field(default_factory=dict)
+    fig5: dict[str, Any] = field(default_factory=dict)
+    fig6: list[dict[str, Any]] = field(default_factory=list)
+    #: Fig. 6's teaching: the demonstrations (object, task, fraction, afforded) it starts from.
+    fig6_observed: list[dict[str, Any]] = field(default_factory=list)
+    executed: list[dict[str, Any]] = field(default_factory=list)
+    #: Per executed entry: the observed view's points, the grasp and its picture (not in the JSON).
+    grasps: list[dict[str, Any]] = field(default_factory=list, repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "fig3": self.fig3,
+            "fig4": self.fig4,
+            "fig5": self.fig5,
+            "fig6": self.fig6,
+            "fig6_observed": self.fig6_observed,
+            "executed": self.executed,
+        }
 
 
 def _figure(width: float, height: float) -> Any:

@@ -34,8 +34,14 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 """The layers, bottom first: a unit (a top-level module or subpackage of gxprob) imports units of
 its own layer or below only. ``gxprob/__init__.py`` is the facade and may name anything lazily."""
 
-SIM_IMPORTERS = ("gxprob.decomposition.campaign", "gxprob.cli", "gxprob.demo")
-"""Module prefixes allowed to import gxprob.sim, besides sim itself."""
+SIM_IMPORTERS = (
+    "gxprob.decomposition.campaign",
+    "gxprob.knowledge.practice",
+    "gxprob.cli",
+    "gxprob.demo",
+)
+"""Module prefixes allowed to import gxprob.sim, besides sim itself: the campaigns (the
+decomposition's training and Table 2, the knowledge base's practice), the CLI and the demo."""
 
 MAX_MODULE_LINES = 500
 MAX_FUNCTION_LINES = 80

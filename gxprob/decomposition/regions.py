@@ -40,6 +40,7 @@ from gxprob.decomposition.features import ROBUSTNESS_COLUMNS
 from gxprob.decomposition.robustness import DIRECTIONS
 from gxprob.errors import ShapeError, ValidationError
 from gxprob.geometry.pointcloud import PointCloud
+from gxprob.models.ellipse_robustness import marginal_over_directions
 
 __all__ = [
     "assign_clusters",
@@ -373,12 +374,4 @@ def cluster_grasp_probability(
             f"expected p(g | m_i, c) of shape (..., {n_dir}) or cluster means of shape "
             f"(..., {ROBUSTNESS_COLUMNS.stop}), actual shape = {p.shape}"
         )
-    if not np.all((p >= 0.0) & (p <= 1.0)):
-        raise ValidationError("p(g | m_i, c) are probabilities: every entry must be in [0, 1]")
-    if direction_weights is None:
-        w = np.full(n_dir, 1.0 / n_dir)
-    else:
-        w = np.asarray(direction_weights, dtype=np.float64)
-        if w.shape != (n_dir,) or np.any(w < 0.0) or not math.isclose(w.sum(), 1.0):
-            raise ValidationError(f"direction_weights is p(m_i | c): {n_dir} non-negative, sum 1")
-    return p @ w
+    return marginal_over_directions(p, direction_weights)

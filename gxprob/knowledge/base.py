@@ -37,6 +37,7 @@ from gxprob.knowledge.observing import (
     VIEW_VOXEL,  # noqa: F401 (scripts import it from here)
     ObservingMixin,
 )
+from gxprob.knowledge.practice import PracticeMixin
 from gxprob.knowledge.prototype_book import PROTOTYPE_STARTS
 from gxprob.knowledge.records import Event
 from gxprob.knowledge.simulated import SimulatedMixin
@@ -50,7 +51,9 @@ __all__ = ["KnowledgeBase"]
 log = logging.getLogger(__name__)
 
 
-class KnowledgeBase(GraspingMixin, TrialsMixin, TeachingMixin, SimulatedMixin, ObservingMixin):
+class KnowledgeBase(
+    PracticeMixin, GraspingMixin, TrialsMixin, TeachingMixin, SimulatedMixin, ObservingMixin
+):
     """A persistent, incrementally updated knowledge base of objects, tasks and demonstrations.
 
     Open one with :meth:`open`; use it as a context manager or call :meth:`close`.

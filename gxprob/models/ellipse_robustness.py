@@ -18,6 +18,7 @@ posterior mean, :meth:`~EllipseRobustness.model` the same model as a Pyro progra
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
@@ -32,12 +33,45 @@ from gxprob.models.base import FloatArray, StreamingPosterior
 if TYPE_CHECKING:
     import torch
 
-__all__ = ["DIRECTIONS", "EllipseRobustness"]
+__all__ = ["DIRECTIONS", "EllipseRobustness", "marginal_over_directions"]
 
 IntArray = NDArray[np.int64]
 
 DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
 """The movement directions ``m_i`` (the order of :mod:`gxprob.decomposition.robustness`)."""
+
+
+def marginal_over_directions(
+    p_direction: ArrayLike, direction_weights: ArrayLike | None = None
+) -> FloatArray:
+    """Eq. (12)-(16) of paper 001: ``p(g | c) = sum_i p(g | m_i, c) p(m_i | c)``.
+
+    Parameters
+    ----------
+    p_direction : (..., 6) array_like
+        ``p(g | m_i, c)`` per cluster and direction (:data:`DIRECTIONS`), each in [0, 1].
+    direction_weights : (6,) array_like, optional
+        ``p(m_i | c)``; uniform ``1 / 6`` by default (the paper).
+
+    Returns
+    -------
+    (...,) float64
+    """
+    p = np.asarray(p_direction, dtype=np.float64)
+    n_dir = len(DIRECTIONS)
+    if p.ndim == 0 or p.shape[-1] != n_dir:
+        raise ShapeError(
+            f"expected p(g | m_i, c) of shape (..., {n_dir}), actual shape = {p.shape}"
+        )
+    if not np.all((p >= 0.0) & (p <= 1.0)):
+        raise ValidationError("p(g | m_i, c) are probabilities: every entry must be in [0, 1]")
+    if direction_weights is None:
+        w = np.full(n_dir, 1.0 / n_dir)
+    else:
+        w = np.asarray(direction_weights, dtype=np.float64)
+        if w.shape != (n_dir,) or np.any(w < 0.0) or not math.isclose(w.sum(), 1.0):
+            raise ValidationError(f"direction_weights is p(m_i | c): {n_dir} non-negative, sum 1")
+    return p @ w
 
 
 class EllipseRobustness(StreamingPosterior):
@@ -207,9 +241,7 @@ class EllipseRobustness(StreamingPosterior):
 
     def grasp_probability(self, direction_weights: ArrayLike | None = None) -> FloatArray:
         """(C,) ``p(g | c) = sum_i p(g | m_i, c) p(m_i | c)``, eq. (12)-(16) on the posterior means."""
-        from gxprob.decomposition.regions import cluster_grasp_probability
-
-        return cluster_grasp_probability(self.mean, direction_weights)
+        return marginal_over_directions(self.mean, direction_weights)
 
     # ------------------------------------------------------------------ serialisation
     def to_dict(self) -> dict[str, Any]:

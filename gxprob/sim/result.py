@@ -11,9 +11,8 @@ from numpy.typing import NDArray
 from gxprob.errors import ValidationError
 from gxprob.grasp import Grasp
 
-__all__ = ["STAGES", "TASKS", "TrialResult"]
+__all__ = ["STAGES", "TrialResult"]
 
-TASKS = ("pour", "shake", "store")
 STAGES = (
     "collision",
     "approach",
@@ -26,6 +25,25 @@ STAGES = (
     "done",
     "error",
 )
+"""The stages of a trial with the built-in tasks; a registered task fails at a stage of its own
+name (:mod:`gxprob.sim.tasks`)."""
+
+
+def __getattr__(name: str) -> object:
+    # TASKS (the built-in task names) is the registry's now: gxprob.sim.tasks.task_names()
+    if name == "TASKS":
+        import warnings
+
+        from gxprob.sim.tasks import task_names
+
+        warnings.warn(
+            "gxprob.sim.result.TASKS moved to gxprob.sim.tasks.task_names(); use that (the old "
+            "name goes in the next release)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return task_names()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def nested(pose: NDArray[np.float64]) -> tuple[tuple[float, ...], ...]:
