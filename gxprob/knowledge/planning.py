@@ -6,10 +6,10 @@ prototype dictionary go into a :class:`~gxprob.planning.planner.Planner`;
 :meth:`KnowledgeBase.plan` calls :func:`plan`.
 
 The evidence of trials closes the loop: when the knowledge base holds trials of the task, the
-planner returns a pool of :data:`POOL` candidates, each ranked by its ``f1 f2`` score times the
-posterior predictive success of its prototype and pose (:mod:`gxprob.models.grasp_success`), or,
-with ``explore=True``, times a draw from that posterior (Thompson sampling, for practice); the
-best ``k`` are returned. Without such evidence the plan is the planner's own. Every grasp of a
+planner's selection ranks its candidates by ``f1 f2`` times the posterior predictive success of
+their prototype and pose (:mod:`gxprob.models.grasp_success`; the target's ``log_prior``), or,
+with ``explore=True``, times a draw from that posterior (Thompson sampling, for practice).
+Without such evidence the plan is the planner's own, to the bit. Every grasp of a
 task's plan carries its provenance (``Grasp.info["provenance"]``: the knowledge base, object,
 task, prototype, planner seed and pose features), so that ``kb.record_trial(scene.trial(g, task))``
 attributes the outcome.
@@ -20,7 +20,8 @@ call back into); the old module name warns for one release.
 from __future__ import annotations
 
 import logging
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -35,10 +36,7 @@ if TYPE_CHECKING:
     from gxprob.knowledge.base import KnowledgeBase
     from gxprob.knowledge.records import ObjectRecord
 
-__all__ = ["POOL", "builtin_dictionary", "plan"]
-
-POOL = 12
-"""Candidates a plan ranks by their success when the knowledge base holds trials of the task."""
+__all__ = ["builtin_dictionary", "plan"]
 
 logger = logging.getLogger(__name__)
 
@@ -108,6 +106,7 @@ def plan(
         raise ValidationError(
             f"dictionary must be a PrototypeDictionary, got {type(dictionary).__name__}"
         )
+    evidence = task is not None and (explore or kb._has_success_evidence(record.id, task))
     planner = Planner(
         cloud,
         record.frame,
@@ -117,17 +116,18 @@ def plan(
         config=config,
         plane_z=plane_z,
         admissible=record.admissible_fractions(kb.gripper) if task else (0.0, 1.0),
+        log_prior=_success_prior(kb, record, task, cloud.viewpoint, explore, seed)
+        if evidence and task is not None
+        else None,
     )
-    evidence = task is not None and (explore or kb._has_success_evidence(record.id, task))
-    out = planner.plan(k=max(k, POOL) if evidence else k, proposals=proposals, seed=seed)
+    out = planner.plan(k=k, proposals=proposals, seed=seed)
     out.info.update({"object": record.name, "task": task or ""})
     if task is None or len(out) == 0:
         return out
-    features = pose_features(record.frame, out.poses)
+    features = pose_features(record.frame, out.poses, cloud.viewpoint)
     if evidence:
-        factor = kb._success_factor(record.id, task, out.prototypes, features, explore, seed)
-        out = _reranked(out, factor, k)
-        features = features[: len(out)]
+        factor = kb._success_factor(record.id, task, out.prototypes, features, False, seed)
+        out.info["success"] = [float(v) for v in factor]
     out.info[PROVENANCE] = [
         {
             "kb": kb.id,
@@ -143,23 +143,22 @@ def plan(
     return out
 
 
-def _reranked(plans: GraspSet, factor: np.ndarray, k: int) -> GraspSet:
-    """The best ``k`` of ``plans`` by score times ``factor (M,)`` (success probabilities)."""
-    ranked = plans.scores * factor
-    order = np.argsort(-ranked, kind="stable")[:k]
-    info = dict(plans.info)
-    info["success"] = [float(v) for v in factor]
-    info["f1f2"] = [float(v) for v in plans.scores]
-    out = GraspSet(
-        plans.poses,
-        ranked,
-        plans.f1,
-        plans.f2,
-        plans.fractions,
-        plans.prototypes,
-        plans.ess,
-        plans.log_normalizer,
-        plans.width,
-        info,
-    )
-    return out[order]
+def _success_prior(
+    kb: KnowledgeBase,
+    record: ObjectRecord,
+    task: str,
+    viewpoint: Any,
+    explore: bool,
+    seed: int,
+) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """The selection's ranking term: ``log P(success)`` of poses ``(M, 4, 4)`` of prototypes
+    ``(M,)`` (a Thompson draw when exploring, with one seed for the whole plan)."""
+    frame = record.frame
+
+    def log_prior(poses: np.ndarray, ids: np.ndarray) -> np.ndarray:
+        x = pose_features(frame, poses, viewpoint)
+        p = kb._success_factor(record.id, task, ids, x, explore, seed)
+        with np.errstate(divide="ignore"):
+            return np.log(p)
+
+    return log_prior

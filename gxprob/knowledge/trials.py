@@ -17,6 +17,7 @@ from gxprob.knowledge import schema
 from gxprob.knowledge.access import KnowledgeBaseAccess
 from gxprob.knowledge.records import ObjectRecord
 from gxprob.knowledge.state import KnowledgeState
+from gxprob.models.grasp_success import N_FEATURES
 
 __all__ = ["TrialsMixin"]
 
@@ -124,8 +125,8 @@ class TrialsMixin(KnowledgeBaseAccess):
         features = provenance.get("features")
         if not isinstance(k, int) or not 0 <= k < len(state.book):
             raise ValidationError(f"the trial's grasp names prototype {k!r}, which does not exist")
-        if not isinstance(features, list) or len(features) != 4:
-            raise ValidationError("the trial's provenance lacks its 4 pose features")
+        if not isinstance(features, list) or len(features) != N_FEATURES:
+            raise ValidationError(f"the trial's provenance lacks its {N_FEATURES} pose features")
         return oid, {"prototype": k, "features": [float(v) for v in features]}
 
     def trials(

@@ -19,13 +19,16 @@ literature)::
 
     P(y = 1 | x) = (a_it + sum_j k(x, x_j) y_j) / (a_it + b_it + sum_j k(x, x_j))
 
-The features (:func:`pose_features`) are the grasp's pose relative to the object's main axis:
-height along the axis (m), distance of the grasp centre from the axis (m), the angle of the
-approach to the axis and the angle of the closing axis to it (rad, folded by the hand's
-half-turn symmetry). They are SE(3) modulo turns about the main axis, under which the placements
-of an object resting on a table differ, so the memory carries over to new views of the object.
-The kernel is Gaussian with bandwidths :data:`POSITION_BANDWIDTH` (1 cm) and
-:data:`ANGLE_BANDWIDTH` (0.25 rad).
+The features (:func:`pose_features`) are the grasp's pose relative to the object's main axis and
+to the sensor: height along the axis (m), distance of the grasp centre from the axis (m), the angle
+of the approach to the axis and of the closing axis to it (rad, folded by the hand's half-turn
+symmetry), the azimuth of the approach about the axis from the sensor's side (the seen side of
+the object, where its surface is measured, against the side its completion guesses), and the
+angle of the closing axis to the object's shortest axis (across a box's thin or wide faces).
+They do not change when the object turns on its support in front of the same sensor, the way
+the placements of an object resting on a table differ, so the memory carries over to new views of
+the object. The kernel is Gaussian with bandwidths :data:`POSITION_BANDWIDTH` (1 cm),
+:data:`ANGLE_BANDWIDTH` (0.25 rad) and :data:`AZIMUTH_BANDWIDTH` (0.35 rad).
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy import stats
 
 from gxprob._validate import positive_number
 from gxprob.errors import ShapeError, ValidationError
@@ -44,6 +48,8 @@ from gxprob.models.base import FloatArray, StreamingPosterior
 
 __all__ = [
     "ANGLE_BANDWIDTH",
+    "AZIMUTH_BANDWIDTH",
+    "N_FEATURES",
     "POSITION_BANDWIDTH",
     "GraspSuccess",
     "pose_features",
@@ -55,14 +61,26 @@ POSITION_BANDWIDTH = 0.01
 ANGLE_BANDWIDTH = 0.25
 """Bandwidth (rad) of the memory kernel on the approach and closing angles."""
 
-_SCALES = np.array([POSITION_BANDWIDTH, POSITION_BANDWIDTH, ANGLE_BANDWIDTH, ANGLE_BANDWIDTH])
+AZIMUTH_BANDWIDTH = 0.35
+"""Bandwidth (rad) of the memory kernel on the approach's azimuth and the closing axis's face."""
+
+N_FEATURES = 6
+_SCALES = np.array([POSITION_BANDWIDTH] * 2 + [ANGLE_BANDWIDTH] * 2 + [AZIMUTH_BANDWIDTH] * 2)
 
 
-def pose_features(frame: ObjectFrame, poses: ArrayLike) -> FloatArray:
-    """``(M, 4)`` features of grasp poses ``(M, 4, 4)`` (or one ``(4, 4)``) relative to the main
-    axis of ``frame``: height along the axis from the centroid (m), distance from the axis (m),
-    angle between approach and axis in ``[0, pi]``, angle between closing axis and axis in
-    ``[0, pi / 2]`` (the hand's half turn flips the closing axis)."""
+def pose_features(
+    frame: ObjectFrame, poses: ArrayLike, viewpoint: ArrayLike | None = None
+) -> FloatArray:
+    """``(M, 6)`` features of grasp poses ``(M, 4, 4)`` (or one ``(4, 4)``) relative to the object
+    and the sensor (module docstring).
+
+    Columns: height along the main axis from the centroid (m); distance of the grasp centre from
+    the axis (m); angle between the approach and the axis, in ``[0, pi]``; angle between the
+    closing axis and the axis, in ``[0, pi / 2]`` (the hand's half turn flips the closing axis);
+    azimuth of the approach about the axis from the direction of the sensor (``viewpoint``, or
+    the frame's second axis without one), in ``[0, pi]`` (0: the hand comes from the seen side);
+    angle between the closing axis and the frame's third (shortest) axis, in ``[0, pi / 2]``.
+    """
     T = np.asarray(poses, dtype=np.float64)
     T = T[None] if T.ndim == 2 else T
     if T.ndim != 3 or T.shape[1:] != (4, 4) or not np.all(np.isfinite(T)):
@@ -71,15 +89,24 @@ def pose_features(frame: ObjectFrame, poses: ArrayLike) -> FloatArray:
     d = T[:, :3, 3] - frame.centroid
     h = d @ axis
     r = np.linalg.norm(d - h[:, None] * axis, axis=1)
-    approach = np.arccos(np.clip(T[:, :3, 2] @ axis, -1.0, 1.0))
-    closing = np.arccos(np.clip(np.abs(T[:, :3, 0] @ axis), 0.0, 1.0))
-    return np.column_stack([h, r, approach, closing])
+    a, x = T[:, :3, 2], T[:, :3, 0]
+    approach = np.arccos(np.clip(a @ axis, -1.0, 1.0))
+    closing = np.arccos(np.clip(np.abs(x @ axis), 0.0, 1.0))
+    ref = frame.axes[:, 1] if viewpoint is None else np.asarray(viewpoint, float) - frame.centroid
+    ref = ref - (ref @ axis) * axis
+    ref = ref / max(float(np.linalg.norm(ref)), 1e-12)
+    across = a - (a @ axis)[:, None] * axis  # the approach's part across the axis, towards it
+    norm = np.linalg.norm(across, axis=1)
+    cos = np.where(norm > 1e-9, (-across @ ref) / np.maximum(norm, 1e-12), 1.0)
+    azimuth = np.arccos(np.clip(cos, -1.0, 1.0))
+    face = np.arccos(np.clip(np.abs(x @ frame.axes[:, 2]), 0.0, 1.0))
+    return np.column_stack([h, r, approach, closing, azimuth, face])
 
 
 def pose_kernel(a: ArrayLike, b: ArrayLike) -> FloatArray:
-    """``(M, N)`` Gaussian kernel in ``[0, 1]`` between features ``a (M, 4)`` and ``b (N, 4)``."""
-    x = np.asarray(a, dtype=np.float64).reshape(-1, 4) / _SCALES
-    y = np.asarray(b, dtype=np.float64).reshape(-1, 4) / _SCALES
+    """``(M, N)`` Gaussian kernel in ``[0, 1]`` between features ``a (M, 6)`` and ``b (N, 6)``."""
+    x = np.asarray(a, dtype=np.float64).reshape(-1, N_FEATURES) / _SCALES
+    y = np.asarray(b, dtype=np.float64).reshape(-1, N_FEATURES) / _SCALES
     d2 = np.square(x[:, None, :] - y[None, :, :]).sum(-1)
     return np.exp(-0.5 * d2)
 
@@ -122,8 +149,10 @@ class GraspSuccess(StreamingPosterior):
         if not isinstance(success, bool | np.bool_):
             raise ValidationError(f"success must be True or False, got {success!r}")
         x = np.asarray(features, dtype=np.float64).reshape(-1)
-        if x.shape != (4,) or not np.all(np.isfinite(x)):
-            raise ShapeError(f"features must be 4 finite numbers (pose_features), got {x.shape}")
+        if x.shape != (N_FEATURES,) or not np.all(np.isfinite(x)):
+            raise ShapeError(
+                f"features must be {N_FEATURES} finite numbers (pose_features), got {x.shape}"
+            )
         return int(prototype), task, int(object_id), tuple(float(v) for v in x), bool(success)
 
     # ------------------------------------------------------------------ contract
@@ -179,9 +208,9 @@ class GraspSuccess(StreamingPosterior):
         return (self.alpha0 + s) / (self.alpha0 + self.beta0 + s + f)
 
     def tried(self, object_id: int, task: str) -> tuple[FloatArray, NDArray[np.bool_]]:
-        """``(T, 4)`` features and ``(T,)`` outcomes of the object's trials of ``task``."""
+        """``(T, 6)`` features and ``(T,)`` outcomes of the object's trials of ``task``."""
         rows = self._memory.get((int(object_id), str(task)), [])
-        x = np.array([r[0] for r in rows], dtype=np.float64).reshape(-1, 4)
+        x = np.array([r[0] for r in rows], dtype=np.float64).reshape(-1, N_FEATURES)
         return x, np.array([r[1] for r in rows], dtype=bool)
 
     def posterior(
@@ -191,7 +220,7 @@ class GraspSuccess(StreamingPosterior):
         posteriors plus the kernel-weighted outcomes of the object's tried poses (module
         docstring). ``object_id=None`` uses the cells only."""
         ids = np.asarray(prototypes, dtype=np.int64).reshape(-1)
-        x = np.asarray(features, dtype=np.float64).reshape(-1, 4)
+        x = np.asarray(features, dtype=np.float64).reshape(-1, N_FEATURES)
         if x.shape[0] != ids.shape[0]:
             raise ShapeError(f"{ids.shape[0]} prototypes but {x.shape[0]} feature rows")
         sf = np.array([self.counts(int(i), task) for i in ids], dtype=np.float64).reshape(-1, 2)
@@ -219,9 +248,16 @@ class GraspSuccess(StreamingPosterior):
         features: ArrayLike,
         seed: int,
     ) -> FloatArray:
-        """``(M,)`` draws of the candidates' success from their posteriors (Thompson sampling)."""
+        """``(M,)`` draws of the candidates' success from their posteriors (Thompson sampling).
+
+        One uniform per prototype, put through each candidate's inverse Beta CDF (common random
+        numbers): candidates of a prototype with the same evidence get the same draw, and more
+        evidence of success draws higher, so the draw reorders prototypes, not neighbours."""
         a, b = self.posterior(prototypes, task, object_id, features)
-        return np.random.default_rng(seed).beta(a, b)
+        ids = np.asarray(prototypes, dtype=np.int64).reshape(-1)
+        uniq, inverse = np.unique(ids, return_inverse=True)
+        u = np.random.default_rng(seed).random(uniq.shape[0])
+        return stats.beta.ppf(u[inverse], a, b)
 
     def model(
         self, prototype: ArrayLike, success: ArrayLike | None = None, n_cells: int = 1
@@ -259,7 +295,7 @@ class GraspSuccess(StreamingPosterior):
         return {"successes": s, "failures": f}
 
     def memory_state(self, object_id: int, task: str) -> list[list[float]]:
-        """The snapshot of one object's memory for ``task``: rows of 4 features and 0 / 1."""
+        """The snapshot of one object's memory for ``task``: rows of 6 features and 0 / 1."""
         return [[*x, float(y)] for x, y in self._memory.get((int(object_id), str(task)), [])]
 
     def keys(self) -> tuple[list[tuple[int, str]], list[tuple[int, str]]]:
@@ -293,7 +329,7 @@ class GraspSuccess(StreamingPosterior):
         """Restore one object's memory from its snapshot (:meth:`memory_state`)."""
         out = []
         for row in rows:
-            if len(row) != 5 or not all(math.isfinite(float(v)) for v in row):
-                raise ValidationError("a memory row is 4 features and an outcome")
-            out.append((tuple(float(v) for v in row[:4]), bool(row[4])))
+            if len(row) != N_FEATURES + 1 or not all(math.isfinite(float(v)) for v in row):
+                raise ValidationError(f"a memory row is {N_FEATURES} features and an outcome")
+            out.append((tuple(float(v) for v in row[:N_FEATURES]), bool(row[N_FEATURES])))
         self._memory[(int(object_id), str(task))] = out

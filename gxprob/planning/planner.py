@@ -22,6 +22,7 @@ import logging
 import math
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import asdict
 from typing import Any
 
@@ -120,6 +121,9 @@ class Planner:
         :meth:`ObjectRecord.admissible_fractions`); default the whole axis.
     sampler : Sampler, optional
         Default: :class:`ImportanceSampler` with ``config.proposal``.
+    log_prior : callable, optional
+        An extra ranking term of the selection, ``log_prior(poses (M, 4, 4), ids (M,)) -> (M,)``
+        (:meth:`PlanTarget.with_prior`), such as the knowledge base's log success probability.
     """
 
     def __init__(
@@ -134,6 +138,7 @@ class Planner:
         plane_z: float | None = None,
         admissible: tuple[float, float] = (0.0, 1.0),
         sampler: Sampler | None = None,
+        log_prior: Callable[[FloatArray, NDArray[np.int64]], FloatArray] | None = None,
     ) -> None:
         if gripper is None:  # release 0.2 defaulted to the reference hand
             warnings.warn(
@@ -153,7 +158,7 @@ class Planner:
             config=cfg,
             plane_z=plane_z,
             admissible=admissible,
-        )
+        ).with_prior(log_prior)
         self.sampler: Sampler = sampler or ImportanceSampler(cfg.proposal)
 
     # -- the target's parts, read through ---------------------------------------------------------

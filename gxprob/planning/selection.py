@@ -130,7 +130,9 @@ def _select(
     X, ID, LF1, LF2 = particles.poses, particles.ids, particles.log_f1, particles.log_f2
     model = target.model
     # diverse candidates first (a wider NMS pass), then re-centred and robustly re-ranked
-    top = nms(X, LF1 + LF2, max(cfg.centre_top, 4 * k), cfg.nms_distance, cfg.nms_angle)
+    prior = target.log_prior
+    first = LF1 + LF2 if prior is None else LF1 + LF2 + prior(X, ID)
+    top = nms(X, first, max(cfg.centre_top, 4 * k), cfg.nms_distance, cfg.nms_angle)
     # each candidate turned square onto the faces it closes on, then centred on the axis
     # and, failing that, between its contacts; the unturned variants come next, and the raw
     # particle competes only where no variant is feasible
@@ -166,6 +168,8 @@ def _select(
         lf1c, lf2c = np.concatenate([lf1c, lf1d[ok]]), np.concatenate([lf2c, lf2d[ok]])
         best = max(best, float(np.max(lf1d + lf2d, initial=-np.inf)))
     rank = lf1c + robust_log_f2(target, Xc, IDc, lf2c, rng, cfg) + model.log_lever(Xc)
+    if prior is not None:
+        rank = rank + prior(Xc, IDc)
     if model.round_section and cfg.round_miss > 0.0:
         # a parallel jaw that closes off a round section's axis squeezes the object out
         # along its curve: such poses rank only when no centred one is left

@@ -24,6 +24,7 @@ from __future__ import annotations
 import copy
 import math
 import time
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -123,12 +124,26 @@ class PlanTarget:
             cloud, frame, (q.locations, q.normals), gripper, config, plane_z=plane_z
         )
         self._relaxed = False
+        #: an extra ranking term ``log_prior(poses (M, 4, 4), ids (M,)) -> (M,)`` of the selection
+        #: (:meth:`with_prior`), None for the planner of paper 000 alone
+        self.log_prior: Callable[[FloatArray, NDArray[np.int64]], FloatArray] | None = None
         self.setup_time = time.perf_counter() - t0
 
     @property
     def relaxed(self) -> bool:
         """Whether :meth:`feasible` asks only that the pads close on surface (no friction cone)."""
         return self._relaxed
+
+    def with_prior(
+        self, log_prior: Callable[[FloatArray, NDArray[np.int64]], FloatArray] | None
+    ) -> PlanTarget:
+        """The same target whose selection also ranks by ``log_prior(poses, ids) -> (M,)`` (a
+        new object; this one is unchanged): the knowledge base's log success probability of a
+        grasp (:mod:`gxprob.knowledge.planning`). The sampler's target and its weights stay
+        ``f1 f2``; the prior reorders the candidates it found."""
+        out = copy.copy(self)
+        out.log_prior = log_prior
+        return out
 
     def relax(self) -> PlanTarget:
         """The same target with the relaxed closing test (a new object; this one is unchanged)."""

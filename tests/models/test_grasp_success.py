@@ -80,8 +80,8 @@ def test_kernel_against_a_loop() -> None:
 
 
 def test_cells_by_hand_and_in_any_order() -> None:
-    trials = [(3, "pour", 1, [0.0, 0.0, 1.5, 1.5], s) for s in (True, False, False, True, False)]
-    trials += [(4, "shake", 2, [0.01, 0.0, 1.5, 1.5], True)]
+    trials = [(3, "pour", 1, [0.0, 0.0, 1.5, 1.5, 0.0, 0.0], s) for s in (True, False, False, True, False)]
+    trials += [(4, "shake", 2, [0.01, 0.0, 1.5, 1.5, 0.0, 0.0], True)]
     a, b = GraspSuccess(alpha0=2.0, beta0=1.0), GraspSuccess(alpha0=2.0, beta0=1.0)
     for t in trials:
         a.update(*t)
