@@ -11,13 +11,15 @@ The loop (``docs/concepts.md``, "The learning loop")::
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from gxprob.knowledge.access import KnowledgeBaseAccess
 from gxprob.models.grasp_success import GraspSuccess
-from gxprob.models.prototypes import PrototypeDictionary
+
+if TYPE_CHECKING:
+    from gxprob.models.prototypes import PrototypeDictionary
 
 __all__ = ["GraspingMixin"]
 

@@ -20,15 +20,15 @@ import base64
 import binascii
 import copy
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gxprob.distributions.surface_density import SurfaceDensity
 from gxprob.errors import KnowledgeBaseError, ValidationError
 from gxprob.hand import GripperSpec
-from gxprob.models.part_similarity import self_correlation, similarities
-from gxprob.models.prototypes import PrototypeDictionary
+
+if TYPE_CHECKING:  # torch and pyro load when the dictionary is first used, not at open
+    from gxprob.distributions.surface_density import SurfaceDensity
 
 __all__ = ["PROTOTYPE_STARTS", "PrototypeBook", "part_from_payload", "part_payload"]
 
@@ -61,6 +61,8 @@ def part_from_payload(data: Mapping[str, Any]) -> SurfaceDensity:
         rows = np.frombuffer(raw, dtype="<f4").astype(np.float64).reshape(int(data["n"]), 6)
     except (KeyError, ValueError, TypeError, binascii.Error) as exc:
         raise ValidationError(f"a stored part does not decode: {exc}") from exc
+    from gxprob.distributions.surface_density import SurfaceDensity
+
     normals = rows[:, 3:] / np.linalg.norm(rows[:, 3:], axis=1, keepdims=True)
     return SurfaceDensity(rows[:, :3], normals, data["loc_h"], data["ori_h"], data.get("weights"))
 
@@ -83,6 +85,8 @@ class PrototypeBook:
                 f"prototypes must be one of {PROTOTYPE_STARTS} (what a new knowledge base's "
                 f"dictionary starts from), got {start!r}"
             )
+        from gxprob.models.prototypes import PrototypeDictionary
+
         self.start = start
         if start == "builtin":
             self.dictionary = PrototypeDictionary.builtin().copy()
@@ -102,6 +106,8 @@ class PrototypeBook:
 
     # -- teaching ---------------------------------------------------------------------------------
     def _own_terms(self) -> np.ndarray:
+        from gxprob.models.part_similarity import self_correlation
+
         parts = self.dictionary.parts
         for k, value in enumerate(self._self_terms):
             if value is None:
@@ -110,6 +116,8 @@ class PrototypeBook:
 
     def add(self, part: SurfaceDensity, pose: np.ndarray, demo_id: int) -> int:
         """Assign a demonstration's part by the dictionary's rule; returns its prototype."""
+        from gxprob.models.part_similarity import similarities
+
         d = self.dictionary
         s = similarities(part, d.parts, self._own_terms())
         k = d.assign_from_similarities(s)

@@ -39,7 +39,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import stats
 
 from gxprob._validate import positive_number
 from gxprob.errors import ShapeError, ValidationError
@@ -257,6 +256,8 @@ class GraspSuccess(StreamingPosterior):
         ids = np.asarray(prototypes, dtype=np.int64).reshape(-1)
         uniq, inverse = np.unique(ids, return_inverse=True)
         u = np.random.default_rng(seed).random(uniq.shape[0])
+        from scipy import stats
+
         return stats.beta.ppf(u[inverse], a, b)
 
     def model(

@@ -11,7 +11,49 @@ from numpy.typing import NDArray
 from gxprob.errors import ValidationError
 from gxprob.geometry import se3
 
-__all__ = ["GraspNoise", "TrialConfig"]
+__all__ = [
+    "DEFAULT_DENSITY",
+    "DEFAULT_FRICTION",
+    "DEFAULT_SPINNING_FRICTION",
+    "PARK_HEIGHT",
+    "PART_DISTANCE",
+    "SHELF_CENTRE",
+    "SHELF_HEIGHT",
+    "SHELF_SIZE",
+    "SOLVER_ITERATIONS",
+    "SURFACE_FRICTION",
+    "TABLE_HEIGHT",
+    "TABLE_SIZE",
+    "TIME_STEP",
+    "GraspNoise",
+    "TrialConfig",
+]
+
+DEFAULT_DENSITY = 500.0
+"""Density of objects without an explicit mass (kg/m^3): a household container, part full."""
+DEFAULT_FRICTION = 0.5
+"""Lateral friction of objects (cardboard or plastic on rubber pads gives 0.5 after PyBullet's product)."""
+DEFAULT_SPINNING_FRICTION = 0.001
+"""Spinning (torsional) friction of objects, the YCB URDFs' value."""
+SURFACE_FRICTION = 0.5
+"""Lateral friction of the plane, the table and the shelf."""
+TABLE_HEIGHT = 0.40
+"""Height of the table top above the plane (m)."""
+TABLE_SIZE = (0.8, 1.2)
+"""Table top extent along x and y (m); centred at (0, 0.15) so the shelf fits on it too."""
+SHELF_HEIGHT = 0.10
+"""Height of the shelf board above the support surface (m)."""
+SHELF_CENTRE = (0.0, 0.45)
+"""Centre of the shelf board in x, y (m), beside the workspace centre (0, 0)."""
+SHELF_SIZE = (0.30, 0.30)
+"""Shelf board extent along x and y (m)."""
+PARK_HEIGHT = 3.0
+"""Height (m) at which the hand waits between trials, far from everything."""
+PART_DISTANCE = 1e3
+"""Distance (m) from the origin, along each axis, where :meth:`Scene.reset` parts the bodies (10 m
+from each other) to drop their contacts before restoring the saved world."""
+TIME_STEP = 1.0 / 240.0
+SOLVER_ITERATIONS = 50
 
 
 @dataclass(frozen=True)
