@@ -17,7 +17,7 @@ import logging
 import math
 import os
 import re
-from dataclasses import asdict, fields, replace
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -102,18 +102,7 @@ def _spec_from_dict(data: dict[str, Any]) -> ObjectSpec:
     """The :class:`ObjectSpec` of a stored counterpart (the JSON object of its fields)."""
     from gxprob.sim.jobs import ObjectSpec
 
-    known = {f.name for f in fields(ObjectSpec)}
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise SimulationError(
-            f"the stored simulated counterpart has fields {unknown} that this gxprob's ObjectSpec "
-            f"lacks ({sorted(known)}); observe the object again with --sim or --ycb"
-        )
-    data = dict(data)
-    for key in ("size", "position", "orientation"):
-        if data.get(key) is not None:
-            data[key] = tuple(float(v) for v in data[key])
-    return ObjectSpec(**data)
+    return ObjectSpec.from_dict(data)
 
 
 def _stored(kb: KnowledgeBase, record: ObjectRecord) -> ObjectSpec | None:

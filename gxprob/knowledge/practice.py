@@ -154,7 +154,7 @@ class PracticeMixin(KnowledgeBaseAccess):
                 f"object {record.name!r} has no simulated counterpart to practise on; give it one "
                 "with kb.set_simulated(obj, gxprob.sim.ObjectSpec...) or observe it with simulated="
             )
-        base = sim.ObjectSpec(**spec)
+        base = sim.ObjectSpec.from_dict(spec)
         scene = sim.SceneSpec(shelf=needs_shelf(task), gripper=self._gripper)
         done: list[dict[str, Any]] = []
         for start in range(0, int(trials), int(workers)):

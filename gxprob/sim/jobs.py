@@ -11,13 +11,13 @@ from __future__ import annotations
 import logging
 from collections import OrderedDict
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from gxprob.errors import GxprobError, ValidationError
+from gxprob.errors import GxprobError, SimulationError, ValidationError
 from gxprob.grasp import Grasp, as_grasp
 from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 from gxprob.sim.config import GraspNoise, TrialConfig
@@ -83,6 +83,24 @@ class ObjectSpec:
             f"a shape is {{'kind': 'box', 'size': [x, y, z]}} or {{'kind': 'cylinder', 'size': "
             f"[diameter, height]}} in metres, got {dict(shape)!r}"
         )
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> ObjectSpec:
+        """The spec of a stored counterpart (``kb.simulated(obj)``: the JSON object of its
+        fields, lists for tuples)."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise SimulationError(
+                f"the stored simulated counterpart has fields {unknown} that this gxprob's "
+                f"ObjectSpec lacks ({sorted(known)}); observe the object again with a spec of "
+                "this release"
+            )
+        out = dict(data)
+        for key in ("size", "position", "orientation"):
+            if out.get(key) is not None:
+                out[key] = _tuple(out[key])
+        return cls(**out)
 
     @classmethod
     def mesh(cls, path: str, scale: float = 1.0, **kw: Any) -> ObjectSpec:
