@@ -224,6 +224,112 @@ def load_pack(
         console.print(f"loaded {name}: {counts}")
 
 
+@app.command()
+@guarded
+def suggest(
+    kb: KbOption = "gxprob.sqlite",
+    k: Annotated[int, typer.Option("-k", "--k", help="how many suggestions")] = 3,
+    task: Annotated[str | None, typer.Option(help="only questions about this task")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print JSON instead of a table")] = False,
+) -> None:
+    """What to teach next: the questions whose answers would reduce the uncertainty most, and why."""
+    import json
+
+    with _open(kb) as base:
+        found = base.suggest(k=k, task=task)
+    if as_json:
+        console.print_json(json.dumps([s.to_dict() for s in found]))
+        return
+    if not found:
+        console.print("nothing to suggest: teach a first demonstration, or observe more objects")
+        return
+    table = Table(title="what to teach next")
+    for col in ("#", "kind", "object", "task", "gain (nats)", "why"):
+        table.add_column(col)
+    for i, s in enumerate(found, start=1):
+        what = s.object or "-"
+        if s.prototype is not None:
+            what += f" (prototype {s.prototype})"
+        table.add_row(
+            str(i), s.kind, escape(what), escape(s.task), f"{s.gain:.3f}", escape(s.reason)
+        )
+    console.print(table)
+
+
+@app.command()
+@guarded
+def why(
+    obj: Annotated[str, typer.Argument(metavar="OBJECT")],
+    task: Annotated[str, typer.Argument()],
+    kb: KbOption = "gxprob.sqlite",
+    plan: Annotated[bool, typer.Option(help="plan grasps and explain their prototypes")] = True,
+    k: Annotated[int, typer.Option("-k", "--k", help="grasps to plan")] = 3,
+    seed: Annotated[int, typer.Option(help="planner seed")] = 0,
+    as_json: Annotated[bool, typer.Option("--json", help="print JSON instead of tables")] = False,
+) -> None:
+    """What the answer for OBJECT and TASK rests on: examples, relevances, demonstrations, prototypes, trials."""
+    import json
+
+    with _open(kb) as base:
+        e = base.explain(obj, task, plan=plan, k=k, seed=seed)
+    if as_json:
+        console.print_json(json.dumps(e.to_dict()))
+        return
+    console.print(escape(e.lines()[0]))
+    table = Table(title="attributes")
+    for col in ("attribute", "value", "nearest +", "nearest -", "relevance", "irrelevant by rule"):
+        table.add_column(col)
+    for a in e.attributes:
+        near = [
+            "-" if r is None else f"{escape(r.object)} ({r.distance:.3f})"
+            for r in (a.nearest_positive, a.nearest_negative)
+        ]
+        value = ", ".join(f"{v:.3f}" for v in a.value)
+        table.add_row(
+            a.name, value, *near, f"{a.relevance:.3f}", "yes" if a.irrelevant_by_rule else "no"
+        )
+    console.print(table)
+    if e.constraint:
+        tc = Table(title=f"the {escape(task)} constraint (mode {e.constraint_mode:.3f})")
+        for col in ("demonstration", "object", "fraction", "l/l_g", "weight"):
+            tc.add_column(col)
+        for c in e.constraint:
+            tc.add_row(
+                str(c.demonstration),
+                escape(c.object),
+                f"{c.fraction:.3f}",
+                f"{c.length_ratio:.2f}",
+                f"{c.weight:.2f}",
+            )
+        console.print(tc)
+    if e.grasps:
+        tg = Table(title="top grasps and their prototypes")
+        for col in (
+            "rank",
+            "prototype",
+            "origin",
+            "fraction",
+            "score",
+            "made from",
+            "trials (ok/failed)",
+        ):
+            tg.add_column(col)
+        for g in e.grasps:
+            made = ", ".join(f"{d['object']} ({d['task']})" for d in g.demonstrations) or "-"
+            tg.add_row(
+                str(g.rank),
+                str(g.prototype),
+                g.origin,
+                f"{g.fraction:.3f}",
+                f"{g.score:.3g}",
+                escape(made),
+                f"{g.successes}/{g.failures}",
+            )
+        console.print(tg)
+    for note in e.notes:
+        console.print(f"[dim]{escape(note)}[/]")
+
+
 def _print_step(step) -> None:
     console.print(f"[bold]>[/] {step.command}\n  {step.message}")
     if step.values:
@@ -247,7 +353,8 @@ def session(
 
     Commands: observe <name> <file> | observe <name> box <x> <y> <z> | observe <name> cylinder <d> <h>,
     label <object> <task> yes|no, demonstrate <object> <task> <fraction>, ask <object> <task>,
-    where <object> <task>, pack <name> [scenario], expect <object> <task> affords|not; quit to end.
+    where <object> <task>, suggest [k], pack <name> [scenario], expect <object> <task> affords|not;
+    quit to end.
     """
     from gxprob.knowledge.session import Session
 

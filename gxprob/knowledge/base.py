@@ -32,6 +32,7 @@ from gxprob import attributes as attribute_registry
 from gxprob.errors import KnowledgeBaseError, ValidationError
 from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 from gxprob.knowledge import loading, schema
+from gxprob.knowledge.explain import ExplainMixin
 from gxprob.knowledge.grasping import GraspingMixin
 from gxprob.knowledge.observing import (
     VIEW_VOXEL,  # noqa: F401 (scripts import it from here)
@@ -42,6 +43,7 @@ from gxprob.knowledge.records import Event
 from gxprob.knowledge.simulated import SimulatedMixin
 from gxprob.knowledge.state import snapshot_close
 from gxprob.knowledge.store import Store
+from gxprob.knowledge.suggest import SuggestMixin
 from gxprob.knowledge.teaching import TeachingMixin
 from gxprob.knowledge.trials import TrialsMixin
 
@@ -50,7 +52,15 @@ __all__ = ["KnowledgeBase"]
 log = logging.getLogger(__name__)
 
 
-class KnowledgeBase(GraspingMixin, TrialsMixin, TeachingMixin, SimulatedMixin, ObservingMixin):
+class KnowledgeBase(
+    SuggestMixin,
+    ExplainMixin,
+    GraspingMixin,
+    TrialsMixin,
+    TeachingMixin,
+    SimulatedMixin,
+    ObservingMixin,
+):
     """A persistent, incrementally updated knowledge base of objects, tasks and demonstrations.
 
     Open one with :meth:`open`; use it as a context manager or call :meth:`close`.

@@ -10,6 +10,7 @@ A session reads one command a line; ``#`` starts a comment. Commands::
     demonstrate <object> <task> <fraction>    a positive example grasped at that fraction
     ask <object> <task>                       does it afford the task? (probability, rule)
     where <object> <task>                     where to grasp it for the task (fraction)
+    suggest [k]                               what to teach next, and why (default 3)
     pack <name> [scenario]                    load a knowledge pack
     expect <object> <task> affords|not        fail the session unless the answer is so
 
@@ -111,7 +112,7 @@ class Session:
         handler = getattr(self, f"_cmd_{verb}", None)
         if handler is None:
             raise SessionError(
-                f"unknown command {verb!r}; commands: observe, label, demonstrate, ask, where, pack, expect"
+                f"unknown command {verb!r}; commands: observe, label, demonstrate, ask, where, suggest, pack, expect"
             )
         message, values = handler(args)
         return Step(line=line, command=text, message=message, values=values)
@@ -192,6 +193,21 @@ class Session:
         return f"grasp {args[0]} at {fraction:.2f} of its main axis for {args[1]}", {
             "fraction": round(fraction, 4)
         }
+
+    def _cmd_suggest(self, args: list[str]) -> tuple[str, dict[str, Any]]:
+        self._arity(args, (0, 1), "suggest [k]")
+        try:
+            k = int(args[0]) if args else 3
+        except ValueError as exc:
+            raise SessionError(f"k must be a positive integer, got {args[0]!r}") from exc
+        found = self.kb.suggest(k=k)
+        if not found:
+            return "nothing to suggest: teach a first demonstration, or observe more objects", {}
+        values = {
+            f"{i}. {s.kind}": f"{s.object or '-'} / {s.task} ({s.gain:.2f} nats)"
+            for i, s in enumerate(found, start=1)
+        }
+        return " ".join(f"{i}. {s.reason}" for i, s in enumerate(found, start=1)), values
 
     def _cmd_pack(self, args: list[str]) -> tuple[str, dict[str, Any]]:
         self._arity(args, (1, 2), "pack <name> [scenario]")

@@ -1,0 +1,469 @@
+"""What the teacher should show next (active learning): the questions whose answers are expected
+to reduce the knowledge base's uncertainty most. A mixin of
+:class:`~gxprob.knowledge.base.KnowledgeBase`.
+
+Three kinds of question, each scored by an expected information gain in nats:
+
+``"label"``
+    Does object ``o`` afford task ``T``? The uncertainty of ``T``'s affordance is the entropy of
+    the relevance posterior of :class:`~gxprob.models.relevance.RelevanceModel` (``rho_k`` per
+    attribute) plus the binary entropy of the predictive ``p_j = P(affords | x_j, D)`` of each
+    object j without a label (the set U), and the gain of asking about ``c`` in U is that
+    uncertainty minus its expectation after the answer::
+
+        U(D) = sum_k h(rho_k | D) + sum_{j in U} h(p_j | D)
+        EIG(c) = U(D) - sum_{y in {0, 1}} P(y | x_c, D) U(D + (x_c, y))     (c known afterwards)
+
+    Each hypothetical answer updates a copy of the task's relevance statistics; the predictions of
+    every object under every hypothesis are evaluated at once (:func:`predict_batch`).
+``"demonstration"``
+    Show a grasp on ``o`` for ``T``: ``o`` is labelled afforded without a grasp, or unlabelled and
+    predicted afforded. The task constraint (paper 000, eq. 3-5) places components of width
+    ``sigma`` at the demonstrated fractions with weights ``alpha_n = l_n / l_g``; read as
+    measurements of where ``T`` wants the hand, with precision ``alpha_n / sigma^2`` each and a
+    uniform prior on [0, 1] (variance 1/12), one more demonstration of weight ``alpha_c`` tells
+    ``1/2 log(1 + alpha_c / (sigma^2 lambda))`` nats, ``lambda`` the current precision, times
+    the probability that ``o`` affords ``T`` at all. A thin constraint (few components) gains
+    most.
+``"grasp trials"``
+    Try a prototype for ``T`` (one used for ``T``: tried for it, or holding a part of one of its
+    demonstrations): the mutual information between the next outcome and the success rate of its
+    Beta posterior (:class:`~gxprob.models.grasp_success.GraspSuccess`),
+    ``h(E theta) - E h(theta)``, largest for the widest posteriors.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.special import digamma
+
+from gxprob.errors import ValidationError
+from gxprob.hand import GripperSpec
+from gxprob.knowledge.access import KnowledgeBaseAccess
+from gxprob.knowledge.state import KnowledgeState, TaskState
+from gxprob.models.base import FloatArray, normal_log_predictive
+from gxprob.models.relevance import RelevanceModel
+
+__all__ = [
+    "KINDS",
+    "LOCATION_PRIOR_VARIANCE",
+    "Suggestion",
+    "SuggestMixin",
+    "beta_information_gain",
+    "label_information_gain",
+    "predict_batch",
+]
+
+log = logging.getLogger(__name__)
+
+KINDS = ("label", "demonstration", "grasp trials")
+"""The kinds of question :meth:`SuggestMixin.suggest` asks, in their order for equal gains."""
+
+LOCATION_PRIOR_VARIANCE = 1.0 / 12.0
+"""Variance of the uniform prior on [0, 1] of a task's grasp location (demonstration gains)."""
+
+_LOG_2PI = math.log(2.0 * math.pi)
+
+
+@dataclass(frozen=True)
+class Suggestion:
+    """One question for the teacher.
+
+    Attributes
+    ----------
+    kind : {"label", "demonstration", "grasp trials"}
+    object : str or None
+        The object to show (None for a grasp trial when the task has no afforded object yet).
+    task : str
+    gain : float
+        Expected information gain of the answer (nats).
+    reason : str
+        Why, in one sentence.
+    probability : float
+        ``P(affords)`` of the object for labels and demonstrations; the posterior mean success of
+        the prototype for grasp trials.
+    prototype : int or None
+        The prototype to try (grasp trials only).
+    """
+
+    kind: str
+    object: str | None
+    task: str
+    gain: float
+    reason: str
+    probability: float
+    prototype: int | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-friendly form."""
+        return dict(vars(self))
+
+
+# ------------------------------------------------------------------------------------------------
+# The maths, vectorised
+# ------------------------------------------------------------------------------------------------
+def _entropy(p: FloatArray) -> FloatArray:
+    """Binary entropy (nats) elementwise."""
+    q = np.clip(p, 1e-300, 1.0)
+    r = np.clip(1.0 - p, 1e-300, 1.0)
+    return -(p * np.log(q) + (1.0 - p) * np.log(r))
+
+
+def _sigmoid(z: FloatArray) -> FloatArray:
+    return 0.5 * (1.0 + np.tanh(0.5 * np.asarray(z, dtype=np.float64)))
+
+
+class _BatchStats:
+    """Normal statistics of H hypotheses at once: ``n (H, 1, 1)``, ``s1, s2 (H, 1, d)`` (the
+    duck type :func:`~gxprob.models.base.normal_log_predictive` reads)."""
+
+    def __init__(self, n: FloatArray, s1: FloatArray, s2: FloatArray) -> None:
+        self.n, self.s1, self.s2 = n, s1, s2
+
+    def __add__(self, other: _BatchStats) -> _BatchStats:
+        return _BatchStats(self.n + other.n, self.s1 + other.s1, self.s2 + other.s2)
+
+    def log_marginal(self, m0: FloatArray, s0: FloatArray, t: FloatArray) -> FloatArray:
+        """``(H,)`` :func:`~gxprob.models.base.normal_log_marginal` of each hypothesis."""
+        n = self.n[:, 0, :]  # (H, 1)
+        s1, s2 = self.s1[:, 0, :], self.s2[:, 0, :]
+        safe = np.maximum(n, 1.0)
+        mean = s1 / safe
+        scatter = np.maximum(s2 - s1 * s1 / safe, 0.0)
+        t2 = np.square(t)
+        v = t2 + n * np.square(s0)
+        dev = mean - m0
+        per_dim = (
+            -0.5 * n * (_LOG_2PI + np.log(t2))
+            - scatter / (2.0 * t2)
+            + 0.5 * np.log(t2 / v)
+            - n * dev * dev / (2.0 * v)
+        )
+        return np.where(n[:, 0] > 0, per_dim.sum(-1), 0.0)
+
+
+def _stats(model: RelevanceModel, side: str, name: str, H: int) -> _BatchStats:
+    st = getattr(model, side)[name]
+    return _BatchStats(
+        np.full((H, 1, 1), float(st.n)),
+        np.broadcast_to(st.s1, (H, 1, st.dim)).copy(),
+        np.broadcast_to(st.s2, (H, 1, st.dim)).copy(),
+    )
+
+
+def predict_batch(
+    model: RelevanceModel,
+    X: Mapping[str, FloatArray],
+    added: Mapping[str, FloatArray] | None = None,
+    labels: FloatArray | None = None,
+) -> FloatArray:
+    """``P(affords | x_j, D_h)`` of M queries under H hypothetical example sets at once.
+
+    Hypothesis ``h`` is the model's examples plus one more, ``added[name][h]`` labelled
+    ``labels[h]``; without ``added`` there is one hypothesis, the model itself. The maths is
+    :meth:`RelevanceModel.predict` evaluated on arrays (a test checks that they agree).
+
+    Parameters
+    ----------
+    model : RelevanceModel
+    X : dict name -> (M, dim) array
+        The queries' attribute values.
+    added : dict name -> (H, dim) array, optional
+    labels : (H,) array of 0. / 1., optional
+
+    Returns
+    -------
+    (H, M) float64
+    """
+    return _batch(model, X, added, labels)[0]
+
+
+def _batch(
+    model: RelevanceModel,
+    X: Mapping[str, FloatArray],
+    added: Mapping[str, FloatArray] | None = None,
+    labels: FloatArray | None = None,
+) -> tuple[FloatArray, FloatArray]:
+    """``(H, M)`` predictions and ``(H, K)`` relevance log-odds of :func:`predict_batch`."""
+    H = 1 if added is None else len(np.asarray(labels))
+    y = np.zeros(H) if labels is None else np.asarray(labels, dtype=np.float64)
+    rho0 = model.prior_relevance
+    logit0 = math.log(rho0) - math.log1p(-rho0)
+    log_p0 = log_p1 = None
+    odds = []
+    for s in model._specs:
+        pos, neg = _stats(model, "_pos", s.name, H), _stats(model, "_neg", s.name, H)
+        if added is not None:
+            a = np.asarray(added[s.name], dtype=np.float64).reshape(H, 1, s.dim)
+            pos = pos + _BatchStats(
+                y[:, None, None], a * y[:, None, None], a * a * y[:, None, None]
+            )
+            w = (1.0 - y)[:, None, None]
+            neg = neg + _BatchStats(w, a * w, a * a * w)
+        if log_p0 is None:
+            log_p0 = np.log(neg.n[:, 0, 0] + 1.0)[:, None]
+            log_p1 = np.log(pos.n[:, 0, 0] + 1.0)[:, None]
+        m0, s0, tau, pop = model._hyper(s)
+        lo = (
+            logit0
+            + pos.log_marginal(m0, s0, tau)
+            + neg.log_marginal(m0, s0, tau)
+            - (pos + neg).log_marginal(m0, s0, pop)
+        )[:, None]
+        odds.append(lo[:, 0])
+        log_r1, log_r0 = -np.logaddexp(0.0, -lo), -np.logaddexp(0.0, lo)
+        x = np.asarray(X[s.name], dtype=np.float64)  # (M, dim)
+        irr = log_r0 + normal_log_predictive(x, pos + neg, m0, s0, pop)
+        log_p0 = log_p0 + np.logaddexp(log_r1 + normal_log_predictive(x, neg, m0, s0, tau), irr)
+        log_p1 = log_p1 + np.logaddexp(log_r1 + normal_log_predictive(x, pos, m0, s0, tau), irr)
+    return _sigmoid(log_p1 - log_p0), np.stack(odds, axis=1)
+
+
+def label_information_gain(
+    model: RelevanceModel, X: Mapping[str, FloatArray]
+) -> tuple[FloatArray, FloatArray]:
+    """Expected information gain of asking the label of each of M unlabelled objects.
+
+    The uncertainty of the task's affordance is the entropy of its relevance posterior (summed
+    over attributes) plus that of the M open predictions; the gain of asking ``c`` is its
+    expected reduction, the expectation over the answer under ``P(affords | x_c, D)``.
+
+    Parameters
+    ----------
+    model : RelevanceModel
+        The task's relevance model (left unchanged).
+    X : dict name -> (M, dim) array
+        The attribute values of the unlabelled objects.
+
+    Returns
+    -------
+    gain : (M,) float64
+        In nats (module docstring).
+    probability : (M,) float64
+        The current ``P(affords)`` of each object.
+    """
+    M = len(next(iter(X.values())))
+    now, odds = _batch(model, X)
+    p = now[0]
+    if M == 0:
+        return np.zeros(0), p
+    added = {k: np.concatenate([v, v]) for k, v in X.items()}  # candidate c answered 1, then 0
+    labels = np.concatenate([np.ones(M), np.zeros(M)])
+    predictions, odds_after = _batch(model, X, added, labels)  # (2M, M), (2M, K)
+    after = _entropy(predictions)
+    after[np.arange(2 * M), np.tile(np.arange(M), 2)] = 0.0  # the asked object is then known
+    after = after.sum(1) + _entropy(_sigmoid(odds_after)).sum(1)
+    expected = p * after[:M] + (1.0 - p) * after[M:]
+    return _entropy(p).sum() + _entropy(_sigmoid(odds[0])).sum() - expected, p
+
+
+def beta_information_gain(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Mutual information (nats) between the next Bernoulli outcome and ``theta ~ Beta(a, b)``:
+    ``h(a / (a + b)) - E[h(theta)]``, elementwise."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    m = a / (a + b)
+    expected = digamma(a + b + 1.0) - m * digamma(a + 1.0) - (1.0 - m) * digamma(b + 1.0)
+    return _entropy(m) - expected
+
+
+# ------------------------------------------------------------------------------------------------
+# The questions of one task
+# ------------------------------------------------------------------------------------------------
+def _values(state: KnowledgeState, oids: Sequence[int]) -> dict[str, FloatArray]:
+    means = [state.objects[o].belief.mean for o in oids]
+    return {
+        a.name: np.array([m[a.name] for m in means], dtype=np.float64).reshape(len(oids), a.dim)
+        for a in state.attributes
+    }
+
+
+def _labels(state: KnowledgeState, task: TaskState) -> dict[int, tuple[bool, float | None]]:
+    """Object id -> (afforded, fraction) of the task's current demonstrations."""
+    return {oid: (afforded, f) for oid, afforded, f, _ in task.demos.values()}
+
+
+def label_questions(state: KnowledgeState, task: TaskState) -> list[Suggestion]:
+    """The label question of every object without a label for ``task``."""
+    labelled = _labels(state, task)
+    open_ = sorted(o for o in state.objects if o not in labelled)
+    if not open_:
+        return []
+    gain, p = label_information_gain(task.affordance.relevance, _values(state, open_))
+    return [
+        Suggestion(
+            "label",
+            state.objects[o].name,
+            task.name,
+            float(g),
+            f"P(affords {task.name}) = {pr:.2f} for {state.objects[o].name}; its answer is "
+            f"expected to remove {g:.2f} nats from the {task.name} predictions of the "
+            f"{len(open_)} unlabelled object(s).",
+            float(pr),
+        )
+        for o, g, pr in zip(open_, gain, p, strict=True)
+    ]
+
+
+def demonstration_questions(
+    state: KnowledgeState, task: TaskState, gripper: GripperSpec
+) -> list[Suggestion]:
+    """A grasp demonstration on each object that affords ``task`` (or probably does) but has no
+    demonstrated grasp for it."""
+    labelled = _labels(state, task)
+    candidates = [o for o, (aff, f) in labelled.items() if aff and f is None]
+    unlabelled = sorted(o for o in state.objects if o not in labelled)
+    probability = dict.fromkeys(candidates, 1.0)
+    if unlabelled:
+        p = predict_batch(task.affordance.relevance, _values(state, unlabelled))[0]
+        probability.update({o: float(q) for o, q in zip(unlabelled, p, strict=True) if q > 0.5})
+    sigma2 = task.constraint.sigma**2
+    precision = 1.0 / LOCATION_PRIOR_VARIANCE + task.weight_total / sigma2
+    out = []
+    for o in sorted(probability):
+        obj = state.objects[o]
+        if obj.frame is None:
+            continue
+        alpha = float(obj.frame.extents[0]) / gripper.palm_height
+        gain = probability[o] * 0.5 * math.log1p(alpha / (sigma2 * precision))
+        out.append(
+            Suggestion(
+                "demonstration",
+                obj.name,
+                task.name,
+                gain,
+                f"the {task.name} constraint rests on {task.n_components} grasp "
+                f"demonstration(s); a grasp on {obj.name} (l/l_g = {alpha:.2f}, P(affords) = "
+                f"{probability[o]:.2f}) is expected to tell {gain:.2f} nats about where to grasp.",
+                probability[o],
+            )
+        )
+    return out
+
+
+def trial_questions(state: KnowledgeState, task: TaskState) -> list[Suggestion]:
+    """A grasp trial of each prototype used for ``task`` (tried for it, or holding a part of one
+    of its demonstrations)."""
+    cells, _ = state.success.keys()
+    used = {k for k, t in cells if t == task.name}
+    demos = set(task.demos)
+    book = state.book if (state._book is not None or used) else None
+    if book is not None:
+        for k in range(len(book)):
+            if book.opened_by[k] in demos or demos.intersection(book.joined[k]):
+                used.add(k)
+    if not used:
+        return []
+    positives = [o for o, (aff, _) in _labels(state, task).items() if aff]
+    target = None
+    if positives:  # the afforded object least tried for the task, a simulated one first
+        target = min(
+            positives,
+            key=lambda o: (
+                state.objects[o].simulated is None,
+                len(state.success.tried(o, task.name)[1]),
+                state.objects[o].name,
+            ),
+        )
+    ks = np.array(sorted(used))
+    s, f = np.array([state.success.counts(int(k), task.name) for k in ks], dtype=float).T
+    a, b = state.success.alpha0 + s, state.success.beta0 + f
+    gains = beta_information_gain(a, b)
+    name = None if target is None else state.objects[target].name
+    out = []
+    for k, ak, bk, g in zip(ks, a, b, gains, strict=True):
+        mean = ak / (ak + bk)
+        sd = math.sqrt(ak * bk / ((ak + bk) ** 2 * (ak + bk + 1.0)))
+        where = f" on {name}" if name else ""
+        out.append(
+            Suggestion(
+                "grasp trials",
+                name,
+                task.name,
+                float(g),
+                f"prototype {int(k)}'s success for {task.name} is uncertain (Beta({ak:g}, "
+                f"{bk:g}): mean {mean:.2f}, sd {sd:.2f}); a trial{where} is expected to tell "
+                f"{g:.2f} nats about it.",
+                float(mean),
+                int(k),
+            )
+        )
+    return out
+
+
+# ------------------------------------------------------------------------------------------------
+# The mixin
+# ------------------------------------------------------------------------------------------------
+def _check_k(k: Any) -> int:
+    if isinstance(k, bool) or not isinstance(k, int | np.integer) or k <= 0:
+        raise ValidationError(f"k is how many suggestions to return, a positive integer; got {k!r}")
+    return int(k)
+
+
+def _check_kinds(kinds: Iterable[str] | str | None) -> tuple[str, ...]:
+    if kinds is None:
+        return KINDS
+    chosen = (kinds,) if isinstance(kinds, str) else tuple(kinds)
+    bad = [c for c in chosen if c not in KINDS]
+    if bad or not chosen:
+        raise ValidationError(f"kinds must be a non-empty subset of {KINDS}, got {kinds!r}")
+    return chosen
+
+
+class SuggestMixin(KnowledgeBaseAccess):
+    """``suggest``: what the teacher should show next, and why."""
+
+    def suggest(
+        self,
+        k: int = 3,
+        *,
+        task: str | None = None,
+        kinds: Iterable[str] | str | None = None,
+    ) -> list[Suggestion]:
+        """The ``k`` questions whose answers are expected to reduce the uncertainty most.
+
+        A read: nothing is written. See the module docstring for the gains.
+
+        Parameters
+        ----------
+        k : int
+            How many suggestions (> 0).
+        task : str, optional
+            Only questions about this task (default: every task taught so far).
+        kinds : str or sequence of str, optional
+            Only these kinds (:data:`KINDS`; default all).
+
+        Returns
+        -------
+        list of Suggestion
+            Best first (largest gain; ties by kind, task, object). Empty before any
+            demonstration: a first one for a task is the teacher's to choose.
+
+        Raises
+        ------
+        ValidationError
+            ``k`` is not a positive integer, or ``kinds`` names an unknown kind.
+        UnknownTaskError
+            ``task`` has not been taught.
+        """
+        self._check_open()
+        k, chosen = _check_k(k), _check_kinds(kinds)
+        out: list[Suggestion] = []
+        with self._reading() as state:
+            tasks = [self._task(state, task)] if task is not None else state.tasks.values()
+            for t in tasks:
+                if "label" in chosen:
+                    out += label_questions(state, t)
+                if "demonstration" in chosen:
+                    out += demonstration_questions(state, t, self._gripper)
+                if "grasp trials" in chosen:
+                    out += trial_questions(state, t)
+        if not out:
+            log.info("nothing to suggest: teach a first demonstration, or observe more objects")
+        out.sort(key=lambda s: (-s.gain, KINDS.index(s.kind), s.task, s.object or ""))
+        return out[:k]
