@@ -110,3 +110,41 @@ def test_export_then_import_gives_the_same_answers(tmp_path):
         assert pa.rule_decision == pb.rule_decision
         assert pb.probability == pytest.approx(pa.probability, abs=0.05)
     assert main(["kb", "export", str(tmp_path / "pack"), "--kb", src]) == 2  # not empty: refused
+
+
+def test_suggest_and_why(tmp_path, capsys):
+    import json
+
+    kb = str(tmp_path / "kb.sqlite")
+    assert main(["load-pack", "paper2014", "--kb", kb]) == 0
+    capsys.readouterr()
+    assert main(["suggest", "--kb", kb, "-k", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "what to teach next" in out and "nats" in out
+    assert main(["suggest", "--kb", kb, "--task", "pour", "--json"]) == 0
+    found = json.loads(capsys.readouterr().out)
+    assert len(found) == 3 and {s["task"] for s in found} == {"pour"}
+    assert main(["why", "salt cylinder", "pour", "--kb", kb, "--no-plan"]) == 0
+    out = capsys.readouterr().out
+    assert "nearest +" in out and "cleaning spray cylinder" in out and "constraint" in out
+    assert main(["why", "salt cylinder", "pour", "--kb", kb, "-k", "2"]) == 0
+    assert "top grasps and their prototypes" in capsys.readouterr().out
+    assert main(["why", "salt cylinder", "pour", "--kb", kb, "--no-plan", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["object"] == "salt cylinder"
+
+
+def test_suggest_and_why_refuse_bad_input(tmp_path, capsys):
+    kb = str(tmp_path / "kb.sqlite")
+    assert main(["load-pack", "paper2014", "--kb", kb]) == 0
+    capsys.readouterr()
+    assert main(["suggest", "--kb", kb, "-k", "0"]) == 2
+    assert "positive integer" in capsys.readouterr().out
+    assert main(["suggest", "--kb", kb, "--task", "juggle"]) == 2
+    assert main(["why", "ghost", "pour", "--kb", kb]) == 2
+    assert "observe it first" in capsys.readouterr().out
+    assert main(["why", "salt cylinder", "juggle", "--kb", kb]) == 2
+    from gxprob.knowledge.base import KnowledgeBase
+
+    with KnowledgeBase.open(kb) as base:  # only the pack's events: suggest and why are reads
+        kinds = {e.kind for e in base.history()}
+    assert kinds <= {"observe", "teach", "simulated"}

@@ -334,12 +334,12 @@ class ExplainMixin(KnowledgeBaseAccess):
             tried = [
                 {
                     "id": r["id"],
-                    "object": r.get("object_name"),
+                    "object": prov.get("object", r.get("object_name")),
                     "success": bool(r.get("success")),
                     "stage": r.get("stage"),
                 }
-                for r in trials
-                if ((r.get("info") or {}).get("provenance") or {}).get("prototype") == k
+                for r, prov in ((r, (r.get("info") or {}).get("provenance") or {}) for r in trials)
+                if prov.get("prototype") == k
             ]
             cell = row.get("success", {}).get(task)
             s = 0 if cell is None else int(cell["successes"])

@@ -77,3 +77,24 @@ def test_a_failed_expectation_stops_the_script(tmp_path, capsys):
     assert main(["session", "--kb", str(tmp_path / "kb.sqlite"), "--script", str(script)]) == 2
     out = " ".join(capsys.readouterr().out.split())  # rich wraps long lines
     assert "expected mashed potato cuboid to afford pour" in out
+
+
+def test_the_suggest_command_lists_what_to_teach_next_and_why():
+    with gx.KnowledgeBase.open() as kb:
+        steps = list(Session(kb).run(["pack paper2014", "suggest 2", "suggest"]))
+        head = len(kb.history())
+        two, three = steps[1], steps[2]
+        assert len(two.values) == 2 and len(three.values) == 3
+        assert two.message.startswith("1. ") and "nats" in two.message
+        assert list(two.values)[0].startswith("1. ") and "nats" in str(two.values)
+        assert len(kb.history()) == head  # suggest is a read
+        for bad, message in (
+            ("suggest 0", "positive integer"),
+            ("suggest many", "positive integer"),
+        ):
+            with pytest.raises(SessionError, match=message):
+                list(Session(kb).run([bad]))
+        with pytest.raises(SessionError, match="usage: suggest"):
+            list(Session(kb).run(["suggest 1 2"]))
+    with gx.KnowledgeBase.open() as empty:
+        assert "nothing to suggest" in Session(empty).execute("suggest").message
