@@ -53,8 +53,8 @@ from gxprob.models.relevance import RelevanceModel
 __all__ = [
     "KINDS",
     "LOCATION_PRIOR_VARIANCE",
-    "Suggestion",
     "SuggestMixin",
+    "Suggestion",
     "beta_information_gain",
     "label_information_gain",
     "predict_batch",

@@ -86,7 +86,7 @@ def test_the_suggest_command_lists_what_to_teach_next_and_why():
         two, three = steps[1], steps[2]
         assert len(two.values) == 2 and len(three.values) == 3
         assert two.message.startswith("1. ") and "nats" in two.message
-        assert list(two.values)[0].startswith("1. ") and "nats" in str(two.values)
+        assert next(iter(two.values)).startswith("1. ") and "nats" in str(two.values)
         assert len(kb.history()) == head  # suggest is a read
         for bad, message in (
             ("suggest 0", "positive integer"),

@@ -89,7 +89,8 @@ def test_beta_gain_is_the_mutual_information_and_shrinks_with_trials():
     from scipy import integrate, stats
 
     for a, b in ((1, 1), (3, 1), (5, 7)):
-        eh = integrate.quad(lambda t: stats.beta(a, b).pdf(t) * _entropy(t), 0, 1)[0]
+        density = stats.beta(a, b).pdf
+        eh = integrate.quad(lambda t, d=density: d(t) * _entropy(t), 0, 1)[0]
         assert beta_information_gain(a, b) == pytest.approx(_entropy(a / (a + b)) - eh, abs=1e-7)
     widths = beta_information_gain(np.array([1, 2, 5, 20]), np.array([1, 2, 5, 20]))
     assert np.all(np.diff(widths) < 0)
