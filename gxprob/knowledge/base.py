@@ -32,6 +32,7 @@ from gxprob import attributes as attribute_registry
 from gxprob.errors import KnowledgeBaseError, ValidationError
 from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 from gxprob.knowledge import loading, schema
+from gxprob.knowledge.explain import ExplainMixin
 from gxprob.knowledge.grasping import GraspingMixin
 from gxprob.knowledge.observing import (
     VIEW_VOXEL,  # noqa: F401 (scripts import it from here)
@@ -43,6 +44,7 @@ from gxprob.knowledge.records import Event
 from gxprob.knowledge.simulated import SimulatedMixin
 from gxprob.knowledge.state import snapshot_close
 from gxprob.knowledge.store import Store
+from gxprob.knowledge.suggest import SuggestMixin
 from gxprob.knowledge.teaching import TeachingMixin
 from gxprob.knowledge.trials import TrialsMixin
 
@@ -52,7 +54,14 @@ log = logging.getLogger(__name__)
 
 
 class KnowledgeBase(
-    PracticeMixin, GraspingMixin, TrialsMixin, TeachingMixin, SimulatedMixin, ObservingMixin
+    PracticeMixin,
+    SuggestMixin,
+    ExplainMixin,
+    GraspingMixin,
+    TrialsMixin,
+    TeachingMixin,
+    SimulatedMixin,
+    ObservingMixin,
 ):
     """A persistent, incrementally updated knowledge base of objects, tasks and demonstrations.
 
