@@ -127,7 +127,7 @@ def test_grasp_trials_ask_about_the_widest_success_posteriors(kb):
     state = kb._state  # success evidence of three prototypes used for pour
     for k, outcomes in ((2, [True] * 8 + [False] * 2), (5, [False]), (9, [True, False, True])):
         for y in outcomes:
-            state.success.update(k, "pour", 1, [0.0, 0.0, 1.6, 1.5], y)
+            state.success.update(k, "pour", 1, [0.0, 0.0, 1.6, 1.5, 0.0, 0.0], y)
     found = trial_questions(state, state.tasks["pour"])
     assert [s.prototype for s in found][:3] == [2, 5, 9]
     ranked = sorted(found, key=lambda s: -s.gain)

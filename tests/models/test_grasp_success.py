@@ -13,6 +13,7 @@ from gxprob.errors import ShapeError, ValidationError
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.models.grasp_success import (
     ANGLE_BANDWIDTH,
+    AZIMUTH_BANDWIDTH,
     POSITION_BANDWIDTH,
     GraspSuccess,
     pose_features,
@@ -43,19 +44,28 @@ def _side_grasp(height: float, offset: float = 0.0) -> np.ndarray:
 def test_pose_features_by_hand() -> None:
     f = _frame()
     x = pose_features(f, _side_grasp(0.03, offset=0.02))
-    # height 3 cm, 2 cm off the axis, approach perpendicular (pi/2), closing axis along y (pi/2)
-    np.testing.assert_allclose(x, [[0.03, 0.02, math.pi / 2, math.pi / 2]], atol=1e-12)
+    # height 3 cm, 2 cm off the axis, approach perpendicular (pi/2), closing axis along y (pi/2);
+    # the hand comes from -x, the far side from the frame's second axis (+x): azimuth pi; the
+    # closing axis lies along the shortest axis (y): angle 0
+    np.testing.assert_allclose(
+        x, [[0.03, 0.02, math.pi / 2, math.pi / 2, math.pi, 0.0]], atol=1e-12
+    )
+    # a sensor on the -x side sees the hand's side: azimuth 0
+    seen = pose_features(f, _side_grasp(0.03, offset=0.02), viewpoint=[-1.0, 0.2, 0.5])
+    assert seen[0, 4] == pytest.approx(0.0, abs=1e-12)
     top = np.eye(4)
     top[:3, :3] = np.diag([1.0, -1.0, -1.0])  # approach -z (from above), closing +x
     top[:3, 3] = [0.1, 0.2, 0.25]
-    np.testing.assert_allclose(pose_features(f, top), [[0.15, 0.0, math.pi, math.pi / 2]])
+    np.testing.assert_allclose(
+        pose_features(f, top), [[0.15, 0.0, math.pi, math.pi / 2, 0.0, math.pi / 2]]
+    )
     # the hand's half turn about its approach flips the closing axis: the same features
     tilted = _side_grasp(0.0)
     tilted[:3, 0], tilted[:3, 1] = [0.0, 0.6, 0.8], [0.0, -0.8, 0.6]
     flipped = tilted.copy()
     flipped[:3, :2] *= -1.0
     np.testing.assert_allclose(pose_features(f, tilted), pose_features(f, flipped))
-    # a turn of the object about its axis moves nothing
+    # a turn of the object (its frame with it) about its axis moves nothing
     c, s = math.cos(1.1), math.sin(1.1)
     Rz = np.eye(4)
     Rz[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
@@ -63,14 +73,15 @@ def test_pose_features_by_hand() -> None:
     about[:3, 3] = f.centroid
     move = about @ Rz @ np.linalg.inv(about)
     g = _side_grasp(0.01, offset=0.015)
-    np.testing.assert_allclose(pose_features(f, move @ g), pose_features(f, g), atol=1e-12)
+    turned = f.transformed(move)
+    np.testing.assert_allclose(pose_features(turned, move @ g), pose_features(f, g), atol=1e-12)
 
 
 def test_kernel_against_a_loop() -> None:
     rng = np.random.default_rng(0)
-    a, b = rng.normal(size=(5, 4)) * 0.1, rng.normal(size=(7, 4)) * 0.1
+    a, b = rng.normal(size=(5, 6)) * 0.02, rng.normal(size=(7, 6)) * 0.02
     k = pose_kernel(a, b)
-    s = np.array([POSITION_BANDWIDTH, POSITION_BANDWIDTH, ANGLE_BANDWIDTH, ANGLE_BANDWIDTH])
+    s = np.array([POSITION_BANDWIDTH] * 2 + [ANGLE_BANDWIDTH] * 2 + [AZIMUTH_BANDWIDTH] * 2)
     for i in range(5):
         for j in range(7):
             assert k[i, j] == pytest.approx(
@@ -80,7 +91,9 @@ def test_kernel_against_a_loop() -> None:
 
 
 def test_cells_by_hand_and_in_any_order() -> None:
-    trials = [(3, "pour", 1, [0.0, 0.0, 1.5, 1.5, 0.0, 0.0], s) for s in (True, False, False, True, False)]
+    trials = [
+        (3, "pour", 1, [0.0, 0.0, 1.5, 1.5, 0.0, 0.0], s) for s in (True, False, False, True, False)
+    ]
     trials += [(4, "shake", 2, [0.01, 0.0, 1.5, 1.5, 0.0, 0.0], True)]
     a, b = GraspSuccess(alpha0=2.0, beta0=1.0), GraspSuccess(alpha0=2.0, beta0=1.0)
     for t in trials:
@@ -103,10 +116,17 @@ def test_cells_by_hand_and_in_any_order() -> None:
 
 def test_memory_predictive_by_hand() -> None:
     s = GraspSuccess()
-    failed = [0.0, 0.0, math.pi / 2, math.pi / 2]
+    failed = [0.0, 0.0, math.pi / 2, math.pi / 2, 0.0, 0.0]
     s.update(0, "pour", 7, failed, False)
-    s.update(0, "pour", 7, [0.05, 0.0, math.pi / 2, math.pi / 2], True)
-    near = [0.005, 0.0, math.pi / 2, math.pi / 2]  # 5 mm from the failure, 45 mm from the success
+    s.update(0, "pour", 7, [0.05, 0.0, math.pi / 2, math.pi / 2, 0.0, 0.0], True)
+    near = [
+        0.005,
+        0.0,
+        math.pi / 2,
+        math.pi / 2,
+        0.0,
+        0.0,
+    ]  # 5 mm from the failure, 45 mm from the success
     k1 = math.exp(-0.5 * (0.005 / POSITION_BANDWIDTH) ** 2)
     k2 = math.exp(-0.5 * (0.045 / POSITION_BANDWIDTH) ** 2)
     # the cell: Beta(1 + 1, 1 + 1); the memory adds k2 successes and k1 failures
@@ -115,7 +135,7 @@ def test_memory_predictive_by_hand() -> None:
     assert got[0] == pytest.approx(want)
     # on another object only the cell counts; the failed pose itself ranks below the success
     assert s.predictive([0], "pour", 8, [near])[0] == pytest.approx(0.5)
-    p = s.predictive([0, 0], "pour", 7, [failed, [0.05, 0.0, math.pi / 2, math.pi / 2]])
+    p = s.predictive([0, 0], "pour", 7, [failed, [0.05, 0.0, math.pi / 2, math.pi / 2, 0.0, 0.0]])
     assert p[0] < 0.5 < p[1]
     draws = s.thompson([0, 0], "pour", 7, [failed, near], seed=3)
     assert np.array_equal(draws, s.thompson([0, 0], "pour", 7, [failed, near], seed=3))
@@ -128,7 +148,7 @@ def test_closed_form_matches_the_pyro_model_by_importance_sampling(importance) -
     y = rng.random(30) < np.array([0.2, 0.5, 0.9])[cells]
     s = GraspSuccess(alpha0=2.0, beta0=3.0)
     for c, o in zip(cells, y, strict=True):
-        s.update(int(c), "pour", 0, [0.0, 0.0, 1.0, 1.0], bool(o))
+        s.update(int(c), "pour", 0, [0.0, 0.0, 1.0, 1.0, 0.0, 0.0], bool(o))
     P = 100_000
     w, trace, _ = importance(
         s.model, torch.as_tensor(cells), torch.as_tensor(y), 3, num_samples=P, seed=0
@@ -145,14 +165,14 @@ def test_closed_form_matches_the_pyro_model_by_importance_sampling(importance) -
 def test_bad_input_is_a_typed_error() -> None:
     s = GraspSuccess()
     with pytest.raises(ValidationError, match="True or False"):
-        s.update(0, "pour", 1, [0, 0, 0, 0], "no")
+        s.update(0, "pour", 1, [0, 0, 0, 0, 0, 0], "no")
     with pytest.raises(ValidationError, match="task"):
-        s.update(0, 12345, 1, [0, 0, 0, 0], True)
+        s.update(0, 12345, 1, [0, 0, 0, 0, 0, 0], True)
     with pytest.raises(ValidationError, match="prototype"):
-        s.update(True, "pour", 1, [0, 0, 0, 0], True)
-    with pytest.raises(ShapeError, match="4 finite"):
+        s.update(True, "pour", 1, [0, 0, 0, 0, 0, 0], True)
+    with pytest.raises(ShapeError, match="6 finite"):
         s.update(0, "pour", 1, [0, 0, 0], True)
     with pytest.raises(ShapeError, match="feature rows"):
-        s.predictive([0, 1], "pour", 1, [[0, 0, 0, 0]])
+        s.predictive([0, 1], "pour", 1, [[0, 0, 0, 0, 0, 0]])
     with pytest.raises(ShapeError):
         pose_features(_frame(), np.full((4, 4), np.nan))
