@@ -1,0 +1,164 @@
+"""The knowledge base learns how to grasp (issue 14): the part under a taught pose joins its own
+prototype dictionary, planned grasps carry their provenance, a recorded trial is evidence for its
+prototype and the object's tried poses, and all of it is event-logged on SQLite and PostgreSQL."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import gxprob as gx
+from gxprob.errors import (
+    CloudError,
+    KnowledgeBaseError,
+    UnknownObjectError,
+    ValidationError,
+)
+from gxprob.grasp import PROVENANCE
+from gxprob.knowledge.prototype_book import PrototypeBook, part_from_payload, part_payload
+from gxprob.models.prototypes import PrototypeDictionary, extract_part
+from tests.knowledge._support import FakeTrial
+from tests.planning.conftest import side_grasp
+
+CAN = ("cylinder", (0.066, 0.12))
+BOTTLE = ("cylinder", (0.05, 0.19))
+
+
+def _taught(kb: gx.KnowledgeBase, views, heights=(0.05, 0.07)) -> list[int]:
+    kb.observe(views(*CAN), "can")
+    kb.observe(views(*BOTTLE), "bottle")
+    ids = []
+    for name, h in (("can", heights[0]), ("bottle", heights[1]), ("can", heights[1])):
+        ids.append(kb.teach(gx.Demonstration(task="pour", object=name, grasp=side_grasp(h))))
+    return ids
+
+
+def test_a_pose_adds_its_part_and_the_log_rebuilds_it(location, views) -> None:
+    _, where = location
+    with gx.KnowledgeBase.open(where) as kb:
+        builtin = len(PrototypeDictionary.builtin())
+        ids = _taught(kb, views)
+        rows = kb.prototypes()
+        joined = sorted(i for r in rows for i in r["demonstrations"])
+        assert joined == sorted(ids)  # every pose joined or opened exactly one prototype
+        assert len(rows) >= builtin and all(r["origin"] == "builtin" for r in rows[:builtin])
+        counts = kb.prototype_dictionary().counts
+        base = PrototypeDictionary.builtin().counts
+        assert int(counts.sum() - base.sum()) == 3
+        assert kb.verify() == []
+        taught = {k: v for k, v in kb.stored_snapshots().items() if k.startswith("prototype/")}
+        assert taught and taught == {k: v for k, v in kb.rebuild().items() if k in taught}
+    with gx.KnowledgeBase.open(where) as again, gx.KnowledgeBase.open(where, replay=True) as full:
+        assert again.prototypes() == rows == full.prototypes()
+        assert np.array_equal(again.prototype_dictionary().counts, counts)
+
+
+def test_one_at_a_time_equals_the_dictionary_fitted_in_order(views) -> None:
+    kb = gx.KnowledgeBase.open(":memory:")
+    _taught(kb, views)
+    # the same parts, cut from the same stored views, added to a fresh book in teaching order
+    book = PrototypeBook("builtin")
+    for demo, (name, h) in zip(
+        range(3), (("can", 0.05), ("bottle", 0.07), ("can", 0.07)), strict=True
+    ):
+        part = extract_part(kb.view(name), side_grasp(h), kb.gripper)
+        book.add(part_from_payload(part_payload(part)), side_grasp(h), demo)
+    mine = kb.prototype_dictionary()
+    assert np.array_equal(mine.counts, book.dictionary.counts) and len(mine) == len(book)
+    assert [len(j) for j in book.joined] == [len(r["demonstrations"]) for r in kb.prototypes()]
+
+
+def test_an_empty_start_learns_only_the_taught_grasps(tmp_path, views) -> None:
+    path = tmp_path / "empty.sqlite"
+    with gx.KnowledgeBase.open(path, prototypes="empty") as kb:
+        assert kb.prototypes() == []
+        kb.observe(views(*CAN), "can")
+        kb.teach(gx.Demonstration(task="pour", object="can", grasp=0.6))  # a fraction: no part
+        assert kb.prototypes() == []
+        with pytest.raises(ValidationError, match="empty"):
+            kb.plan("can", "pour", k=1)
+        demo = kb.teach(gx.Demonstration(task="pour", object="can", grasp=side_grasp(0.06)))
+        (row,) = kb.prototypes()
+        assert row["origin"] == "taught" and row["opened_by"] == demo
+        assert len(kb.plan("can", "pour", k=1, proposals=256)) == 1
+    with pytest.raises(KnowledgeBaseError, match="started 'empty'"):
+        gx.KnowledgeBase.open(path, prototypes="builtin")
+    with pytest.raises(ValidationError, match="prototypes must be one of"):
+        gx.KnowledgeBase.open(tmp_path / "other.sqlite", prototypes="mine")
+
+
+def test_a_pose_with_no_surface_under_the_hand_is_refused_and_writes_nothing(views) -> None:
+    kb = gx.KnowledgeBase.open(":memory:")
+    kb.observe(views(*CAN), "can")
+    before = len(kb.history())
+    for dz in (10.0, -0.5):
+        far = side_grasp(0.06)
+        far[2, 3] += dz
+        with pytest.raises(CloudError, match="no object surface under the hand"):
+            kb.teach(gx.Demonstration(task="pour", object="can", grasp=far))
+    assert len(kb.history()) == before and kb.demonstrations() == []
+
+
+def _outcome(grasp: gx.Grasp, success: bool) -> FakeTrial:
+    return FakeTrial(success, "pour", "can", {PROVENANCE: grasp.info[PROVENANCE]})
+
+
+def test_a_planned_grasp_carries_its_provenance_and_its_trial_is_evidence(location, views):
+    _, where = location
+    with gx.KnowledgeBase.open(where) as kb:
+        _taught(kb, views)
+        plans = kb.plan("can", "pour", k=2, seed=0, proposals=256)
+        top = plans[0]
+        prov = top.info[PROVENANCE]
+        assert prov["kb"] == kb.id and prov["object"] == "can" and prov["task"] == "pour"
+        assert prov["prototype"] == int(plans.prototypes[0]) and len(prov["features"]) == 6
+        assert "success" not in plans.info  # no evidence yet: the planner's own ranking
+        kb.record_trial(_outcome(top, False))
+        kb.record_trial(_outcome(top, False))
+        k = prov["prototype"]
+        assert kb.prototypes()[k]["success"]["pour"] == {
+            "successes": 0,
+            "failures": 2,
+            "mean": pytest.approx(0.25),
+        }
+        tried, outcome = kb.grasp_success().tried(kb.object("can").id, "pour")
+        assert tried.shape == (2, 6) and not outcome.any()
+        again = kb.plan("can", "pour", k=2, seed=0, proposals=256)
+        assert len(again.info["success"]) == len(again) and max(again.info["success"]) < 0.5
+        assert kb.verify() == []
+    with gx.KnowledgeBase.open(where) as reopened:  # the evidence loads from its snapshots
+        assert reopened.prototypes()[k]["success"]["pour"]["failures"] == 2
+        assert reopened.verify() == []
+
+
+def test_a_trial_from_elsewhere_is_refused_and_writes_nothing(views) -> None:
+    kb = gx.KnowledgeBase.open(":memory:")
+    _taught(kb, views)
+    top = kb.plan("can", "pour", k=1, seed=0, proposals=256)[0]
+    other = gx.KnowledgeBase.open(":memory:")
+    _taught(other, views)
+    before = len(kb.history())
+    with pytest.raises(ValidationError, match="another knowledge base"):
+        other.record_trial(_outcome(top, True))
+    forged = dict(top.info[PROVENANCE], object_id=99, object="ghost")
+    with pytest.raises(UnknownObjectError, match="ghost"):
+        kb.record_trial(FakeTrial(True, "pour", "ghost", {PROVENANCE: forged}))
+    with pytest.raises(ValidationError, match="planned for 'pour'"):
+        kb.record_trial(FakeTrial(True, "shake", "can", {PROVENANCE: top.info[PROVENANCE]}))
+    bad = dict(top.info[PROVENANCE], prototype=10_000)
+    with pytest.raises(ValidationError, match="prototype"):
+        kb.record_trial(FakeTrial(True, "pour", "can", {PROVENANCE: bad}))
+    assert len(kb.history()) == before and kb.trials() == []
+
+
+def test_practice_refuses_bad_arguments_before_writing(views) -> None:
+    kb = gx.KnowledgeBase.open(":memory:")
+    _taught(kb, views)
+    before = len(kb.history())
+    with pytest.raises(ValidationError, match="trials as a positive integer"):
+        kb.practice("can", "pour", trials=0)
+    with pytest.raises(ValidationError, match="workers as a positive integer"):
+        kb.practice("can", "pour", trials=2, workers=0)
+    with pytest.raises(ValidationError, match="no simulated counterpart"):
+        kb.practice("can", "pour", trials=2)
+    assert len(kb.history()) == before
