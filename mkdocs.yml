@@ -19,6 +19,7 @@ nav:
       - Gripper constraints and the planner: concepts/planning.md
       - Decomposition by graspability: concepts/decomposition.md
   - Architecture: architecture.md
+  - References: references.md
   - API reference:
       - Knowledge base: api/knowledge.md
       - Geometry: api/geometry.md

@@ -33,7 +33,7 @@ class GripperSpec:
         Largest opening between the finger pads (m).
     palm_height : float
         Extent of the palm along the grasp frame's y axis (m): the height ``l_g`` a side grasp covers
-        on an upright object's main axis, used by the task constraints (paper 000, eq. 5).
+        on an upright object's main axis, used by the task constraints (Hjelm et al. 2014, eq. 5).
     palm_width : float
         Extent of the palm along the closing axis x (m).
     palm_depth : float

@@ -16,7 +16,7 @@ HERE = Path(__file__).resolve().parent.parent / "notebooks"
 NB01 = [
     (
         "md",
-        "# 01 · Attributes and induction (paper 000, Fig. 3-4)\n\n"
+        "# 01 · Attributes and induction (Hjelm et al. 2014, Fig. 3-4)\n\n"
         "The four objects of the paper, their attributes measured from one simulated Kinect view, and "
         "the induction of *pour*: the TRANSFER BY ATTRIBUTE rule and the Bayesian relevance model, "
         "before and after the mashed-potato box is relabelled as pourable.",
@@ -88,7 +88,7 @@ NB01 = [
 NB02 = [
     (
         "md",
-        "# 02 · Task constraints (paper 000, Fig. 5-6)\n\n"
+        "# 02 · Task constraints (Hjelm et al. 2014, Fig. 5-6)\n\n"
         "The mixture t(y) on the main axis for store, pour and shake, learned from the twelve "
         "demonstrations of Fig. 5, and how the posterior moves as demonstrations arrive.",
     ),
@@ -143,7 +143,7 @@ NB05 = [
         "md",
         "# 05 · Grasp trials and robustness (PyBullet)\n\n"
         "A box on the plane, gxprob's parallel-jaw hand, seeded grasp trials with execution "
-        "noise, the task motions, and a robustness sweep in six directions (paper 001, eq. 1-5).",
+        "noise, the task motions, and a robustness sweep in six directions (the graspability paper, eq. 1-5).",
     ),
     (
         "code",
@@ -196,7 +196,7 @@ NB05 = [
 NB03 = [
     (
         "md",
-        "# 03 · Prototypes and planning (paper 000, sec. IV-C, IV-D)\n\n"
+        "# 03 · Prototypes and planning (Hjelm et al. 2014, sec. IV-C, IV-D)\n\n"
         "The built-in prototype dictionary, and plans for store, pour and shake on the cleaning-spray "
         "cylinder: where they sit on the main axis, their f1, f2 and the importance sampler's ESS.",
     ),
@@ -239,7 +239,7 @@ NB03 = [
 NB04 = [
     (
         "md",
-        "# 04 · Decomposition by graspability (paper 001, Fig. 2 and 8, Table 2)\n\n"
+        "# 04 · Decomposition by graspability (the graspability paper, Fig. 2 and 8, Table 2)\n\n"
         "Kinect views of a box from two pairs of opposite cameras (+-x and +-y, the rig the model "
         "was trained with; the paper used one pair), its supervoxels, contact pairs, grasp "
         "ellipses, regions and the gripper pose, with the model trained in simulation and shipped "

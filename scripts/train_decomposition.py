@@ -1,4 +1,4 @@
-"""Train the decomposition model (paper 001) in simulation and write the default one to kb/decomposition.
+"""Train the decomposition model (the graspability paper) in simulation and write the default one to kb/decomposition.
 
 Training objects: primitives of several sizes (:func:`training_objects`) and the YCB objects of
 :data:`TRAIN_YCB` from ../shared/datasets/ycb when present; the other YCB objects are kept for the

@@ -1,4 +1,4 @@
-"""Attribute functions A_k : PointCloud -> X_k and their registry (paper 000, sec. III-A, IV-A)."""
+"""Attribute functions A_k : PointCloud -> X_k and their registry (Hjelm et al. 2014, sec. III-A, IV-A)."""
 
 from gxprob.attributes.registry import Attribute, euclidean, get, names, register, registered
 

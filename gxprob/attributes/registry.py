@@ -1,4 +1,4 @@
-"""The attribute registry: attribute functions A_k : PointCloud -> X_k (paper 000, eq. 1).
+"""The attribute registry: attribute functions A_k : PointCloud -> X_k (Hjelm et al. 2014, eq. 1).
 
 Each :class:`Attribute` is a named feature-extraction function with its dimension, range, distance
 and the noise and spread figures the probabilistic models need. Attributes are registered once at
@@ -58,7 +58,7 @@ class Attribute:
         ``distance(a (..., dim), b (..., dim)) -> (...)``; the induction rule compares these.
     epsilon : float
         Distance below which a positive example counts as coinciding with a negative one
-        (the epsilon-irrelevance of paper 000, sec. III-B).
+        (the epsilon-irrelevance of Hjelm et al. 2014, sec. III-B).
     population_mean, population_std : (dim,) float64, optional
         Mean and spread of the attribute over household objects in general (not one class); the
         affordance model's "irrelevant" hypothesis and its prior on class means use them.

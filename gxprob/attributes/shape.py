@@ -1,4 +1,4 @@
-"""The built-in shape attributes A_k (paper 000, sec. III-A, IV-A): elongation, roundness, size.
+"""The built-in shape attributes A_k (Hjelm et al. 2014, sec. III-A, IV-A): elongation, roundness, size.
 
 Importing this module registers them (the registry imports it on first use). Each is a function
 ``(cloud, frame, gripper) -> (dim,)`` of a *single, partial* view; :func:`measure` evaluates a

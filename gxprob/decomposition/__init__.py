@@ -1,4 +1,4 @@
-"""Decomposition of objects by graspability (paper 001): contact pairs, grasp ellipses, robustness,
+"""Decomposition of objects by graspability (the graspability paper): contact pairs, grasp ellipses, robustness,
 regions and the gripper pose.
 
 The package, a module a concept:

@@ -1,4 +1,4 @@
-"""The geometric front half of the decomposition (paper 001, sec. 3-4): supervoxels -> contact
+"""The geometric front half of the decomposition (the graspability paper, sec. 3-4): supervoxels -> contact
 pairs (eq. 6-7) -> grasp ellipses (eq. 8-9) of one cloud, with the untrained thresholds or the
 learned ones.
 """

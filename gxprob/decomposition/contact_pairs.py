@@ -1,4 +1,4 @@
-"""Candidate contact pairs between supervoxels (paper 001, sec. 4, eq. 6-7).
+"""Candidate contact pairs between supervoxels (the graspability paper, sec. 4, eq. 6-7).
 
 Two supervoxels whose mean normals are collinear with the line joining them and point in opposite
 directions, outwards, are where a parallel-jaw gripper can close. Every pair of supervoxels no

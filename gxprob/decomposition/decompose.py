@@ -1,4 +1,4 @@
-"""Decompose an object into graspable regions with a trained model (paper 001, sec. 4).
+"""Decompose an object into graspable regions with a trained model (the graspability paper, sec. 4).
 
 :func:`decompose` composes the stages, each a function named by what it computes, from the module
 that holds its equations:

@@ -1,4 +1,4 @@
-"""The elevation of a grasp plane and the prior ``p(phi | g)`` of eq. (9) (paper 001, sec. 4).
+"""The elevation of a grasp plane and the prior ``p(phi | g)`` of eq. (9) (the graspability paper, sec. 4).
 
 The elevation ``phi`` of a plane is its angle to the horizontal plane, ``arccos |w . up|`` in
 [0, pi/2] for the plane normal ``w``: 0 for a horizontal section (a side grasp of an upright

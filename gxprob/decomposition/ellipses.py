@@ -1,4 +1,4 @@
-"""Grasp ellipses through contact pairs (paper 001, sec. 3-4, eq. 8-9) and their feature layout.
+"""Grasp ellipses through contact pairs (the graspability paper, sec. 3-4, eq. 8-9) and their feature layout.
 
 For a contact pair ``c1, c2`` the candidate planes all contain the contact axis ``u`` (they are
 turned about it in ``n_planes`` steps over [0, pi)). In each plane, the cross-section of the cloud

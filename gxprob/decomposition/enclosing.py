@@ -1,4 +1,4 @@
-"""The minimal enclosing ellipse of a cross-section (paper 001, sec. 3: the ellipse that does not
+"""The minimal enclosing ellipse of a cross-section (the graspability paper, sec. 3: the ellipse that does not
 penetrate the region), batched over many sections by a vectorised golden-section search.
 """
 

@@ -1,4 +1,4 @@
-"""The trained decomposition model of paper 001 and its files (the shipped one in ``kb/decomposition``).
+"""The trained decomposition model of the graspability paper and its files (the shipped one in ``kb/decomposition``).
 
 A :class:`DecompositionModel` holds everything :func:`~gxprob.decomposition.decompose.decompose`
 learns in training (:mod:`gxprob.decomposition.campaign`): the contact thresholds of eq. (6)-(7),

@@ -1,4 +1,4 @@
-"""The gripper pose of a grasp ellipse (paper 001, sec. 4, eq. 17-21).
+"""The gripper pose of a grasp ellipse (the graspability paper, sec. 4, eq. 17-21).
 
 The paper's axes: ``e_x = c1 - c2`` (eq. 17, the contact axis), ``e_z = -n`` (eq. 18, ``n`` the
 ellipse's second principal axis, pointing to the gripper's side, so ``e_z`` is the approach),

@@ -1,4 +1,4 @@
-"""Reachability of grasp ellipses by the hand (paper 001, sec. 4; the hand of :mod:`gxprob.hand`).
+"""Reachability of grasp ellipses by the hand (the graspability paper, sec. 4; the hand of :mod:`gxprob.hand`).
 
 The hand, opened to the grasp width, swept from its pre-grasp (``approach`` back along the
 approach) to the grasp, must not go below the support (the object rests on a horizontal support,

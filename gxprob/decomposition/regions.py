@@ -1,4 +1,4 @@
-"""From graspable ellipses to regions (paper 001, sec. 4, eq. 10-16).
+"""From graspable ellipses to regions (the graspability paper, sec. 4, eq. 10-16).
 
 Each graspable ellipse is assigned to the closest ellipse cluster; where ellipses overlap, only the
 one with the highest confidence ``p(C_e | e)`` survives (eq. 10-11); adjacent ellipses of one

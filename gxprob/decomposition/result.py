@@ -1,4 +1,4 @@
-"""The result of a decomposition (paper 001, sec. 4): graspable regions, each with ``p(g | c)`` and
+"""The result of a decomposition (the graspability paper, sec. 4): graspable regions, each with ``p(g | c)`` and
 a gripper pose, and what the pipeline saw on the way (candidates, features, reachability, classes).
 """
 

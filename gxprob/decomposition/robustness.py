@@ -1,4 +1,4 @@
-"""Grasp robustness of an ellipse from per-step successes (paper 001, sec. 3, eq. 1-5).
+"""Grasp robustness of an ellipse from per-step successes (the graspability paper, sec. 3, eq. 1-5).
 
 A grasp is moved along six directions ``m_i`` (outwards and inwards along the ellipse's two
 principal axes and the axis normal to them), ``S`` steps ``s_j`` each. A step succeeds when the

@@ -1,6 +1,6 @@
 """Which robustness cell a grasp trial tested, so that a recorded trial updates ``p(g | m_i, c)``.
 
-Paper 001 learns, per ellipse cluster ``c`` and movement direction ``m_i``, the probability that a
+The graspability paper learns, per ellipse cluster ``c`` and movement direction ``m_i``, the probability that a
 grasp moved along ``m_i`` still succeeds; gxprob keeps it as a Beta-Bernoulli posterior
 (:class:`~gxprob.models.ellipse_robustness.EllipseRobustness`). The shipped model holds the posterior of the
 training campaign; every trial recorded in a knowledge base (``kb.record_trial``) that says which

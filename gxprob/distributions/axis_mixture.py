@@ -1,6 +1,6 @@
 """A mixture of normals truncated to [0, 1]: the task-constraint density along the main axis.
 
-Paper 000, eq. (3): ``t(y) = sum_n pi_n N(y | mu_n, sigma_n)``, here with every component
+Hjelm et al. 2014, eq. (3): ``t(y) = sum_n pi_n N(y | mu_n, sigma_n)``, here with every component
 renormalised on the unit interval (the main axis, normalised to unit length) so that ``t``
 integrates to one on [0, 1]::
 

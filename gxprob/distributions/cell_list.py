@@ -1,6 +1,6 @@
 """The prepared state of a :class:`~gxprob.distributions.surface_density.SurfaceDensity`: a cell
 list over a uniform grid (for every cell a query can fall in, the kernels within the truncation
-radius of the cell) and the blocked torch kernel sums over it (paper 000, eq. 6: the truncated
+radius of the cell) and the blocked torch kernel sums over it (Hjelm et al. 2014, eq. 6: the truncated
 kernel sum).
 
 The density has an explicit *prepared state* (as nuklei densities do): :meth:`SurfaceDensity.prepare`

@@ -1,4 +1,4 @@
-"""The SE(3) cross-correlation of two surface densities: the gripper constraint f2 of paper 000
+"""The SE(3) cross-correlation of two surface densities: the gripper constraint f2 of Hjelm et al. 2014
 (eq. 6-7), ``f2(x | i, O) = int p(x | i, w) q(w) dw`` with ``p(x | i, w) = P_i(x^-1 w)``, the
 cross-correlation at the pose ``x`` of prototype ``i``'s surface density ``P_i`` (gripper frame)
 with the object's surface density ``q``.

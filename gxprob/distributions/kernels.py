@@ -3,7 +3,7 @@
 * :class:`R3Kernel` - isotropic Gaussian on R^3: position ``loc`` (m), bandwidth ``loc_h`` (m, the
   standard deviation along each axis).
 * :class:`S2PKernel` - axial orientation kernel on S^2 ("P" for projective: ``n`` and ``-n`` are the
-  same surface), the two antipodal von Mises-Fisher distributions of paper 000 sec. IV-C:
+  same surface), the two antipodal von Mises-Fisher distributions of Hjelm et al. 2014 sec. IV-C:
   ``0.5 vMF(n; ori, kappa) + 0.5 vMF(n; -ori, kappa)``, with ``kappa = 1 / ori_h**2`` (``ori_h`` in rad;
   see :func:`gxprob.geometry.sphere.concentration_from_ori_h`).
 * :class:`R3xS2PKernel` - their product, the surface-point kernel. Its values are ``(..., 6)`` vectors

@@ -1,4 +1,4 @@
-"""SurfaceDensity: a kernel density on R^3 x S^2 over a cloud with normals (paper 000 sec. IV-C).
+"""SurfaceDensity: a kernel density on R^3 x S^2 over a cloud with normals (Hjelm et al. 2014 sec. IV-C).
 
 The density of a surface point ``(x, n)`` is the weighted kernel sum
 

@@ -1,4 +1,4 @@
-"""The object frame: a robust oriented box of a (partial) cloud, and g(x, O) (paper 000, IV-B).
+"""The object frame: a robust oriented box of a (partial) cloud, and g(x, O) (Hjelm et al. 2014, IV-B).
 
 :meth:`ObjectFrame.from_cloud` computes, with ``q = tol.extent_quantile``:
 

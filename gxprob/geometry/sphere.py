@@ -5,7 +5,7 @@ broadcast over leading dimensions and keep everything in log space. The vMF dens
 
     vMF(x; mu, kappa) = C(kappa) exp(kappa mu.x),    C(kappa) = kappa / (4 pi sinh kappa),
 
-and the *axial* vMF used for surface normals (a normal and its opposite are the same surface, paper 000
+and the *axial* vMF used for surface normals (a normal and its opposite are the same surface, Hjelm et al. 2014
 sec. IV-C, "two antipodal von Mises-Fisher distributions") is the even mixture
 
     0.5 vMF(x; mu, kappa) + 0.5 vMF(x; -mu, kappa) = C(kappa) cosh(kappa mu.x).

@@ -1,6 +1,6 @@
 """Supervoxels of a point cloud (VCCS-like, Papon et al. 2013) and their mean normals.
 
-Paper 001 (sec. 4) looks for contact pairs among supervoxels: small surface patches of roughly
+The graspability paper (sec. 4) looks for contact pairs among supervoxels: small surface patches of roughly
 equal size whose points share a position and a normal. This module builds them as Voxel Cloud
 Connectivity Segmentation does (the algorithm of PCL's ``SupervoxelClustering``), vectorised:
 

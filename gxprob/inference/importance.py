@@ -1,4 +1,4 @@
-"""Self-normalised importance sampling in log space (the planner's engine, paper 000 sec. IV-D).
+"""Self-normalised importance sampling in log space (the planner's engine, Hjelm et al. 2014 sec. IV-D).
 
 Follows Pyro's ``LogWeightsMixin`` (``pyro/infer/importance.py``): a sampler keeps the log weights
 ``log w_k = log f(x_k) - log q(x_k)`` of its draws and derives from them

@@ -2,7 +2,7 @@
 trials behind ``kb.affords(obj, task)`` and ``kb.plan(obj, task)``. A mixin of
 :class:`~gxprob.knowledge.base.KnowledgeBase`.
 
-The affordance (paper 000, sec. III-B): per attribute, the object's value, its nearest positive
+The affordance (Hjelm et al. 2014, sec. III-B): per attribute, the object's value, its nearest positive
 and nearest negative example for the task (the TRANSFER BY ATTRIBUTE rule compares their
 distances), whether the rule holds the attribute irrelevant (epsilon-irrelevance) and the
 Bayesian relevance. The task constraint (sec. IV-B): the grasp demonstrations whose components

@@ -1,4 +1,4 @@
-"""``plan(kb, obj, task)``: the knowledge base's planning query (paper 000, eq. 8-11).
+"""``plan(kb, obj, task)``: the knowledge base's planning query (Hjelm et al. 2014, eq. 8-11).
 
 The wiring between the knowledge base and the planner: the object's latest view and frame, the
 task's constraint, the admissible fractions for ``kb.gripper`` and the knowledge base's own

@@ -1,5 +1,5 @@
 """A knowledge base's own prototype dictionary, with the provenance of every prototype: the
-gripper constraints of paper 000 (sec. III-C, IV-C) learned from the grasps the teacher shows.
+gripper constraints of Hjelm et al. 2014 (sec. III-C, IV-C) learned from the grasps the teacher shows.
 
 A knowledge base starts from the built-in dictionary (``kb/prototypes``) or from none
 (``KnowledgeBase.open(..., prototypes="empty")``). Every demonstration with a pose adds the part

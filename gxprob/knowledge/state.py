@@ -133,7 +133,7 @@ class KnowledgeState:
         self.objects: dict[int, ObjectState] = {}
         self.names: dict[str, int] = {}
         self.tasks: dict[str, TaskState] = {}
-        #: decomposition-model key -> p(g | m_i, c) evidence of the recorded trials (paper 001)
+        #: decomposition-model key -> p(g | m_i, c) evidence of the recorded trials (the graspability paper)
         self.robustness: dict[str, EllipseRobustness] = {}
         self.head = 0
 

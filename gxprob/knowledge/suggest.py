@@ -18,7 +18,7 @@ Three kinds of question, each scored by an expected information gain in nats:
     every object under every hypothesis are evaluated at once (:func:`predict_batch`).
 ``"demonstration"``
     Show a grasp on ``o`` for ``T``: ``o`` is labelled afforded without a grasp, or unlabelled and
-    predicted afforded. The task constraint (paper 000, eq. 3-5) places components of width
+    predicted afforded. The task constraint (Hjelm et al. 2014, eq. 3-5) places components of width
     ``sigma`` at the demonstrated fractions with weights ``alpha_n = l_n / l_g``; read as
     measurements of where ``T`` wants the hand, with precision ``alpha_n / sigma^2`` each and a
     uniform prior on [0, 1] (variance 1/12), one more demonstration of weight ``alpha_c`` tells

@@ -1,5 +1,5 @@
 """Teaching and the task queries: demonstrations in; affordances, task constraints, grasp
-fractions and planned grasps out (paper 000). A mixin of
+fractions and planned grasps out (Hjelm et al. 2014). A mixin of
 :class:`~gxprob.knowledge.base.KnowledgeBase`.
 """
 
@@ -216,7 +216,7 @@ class TeachingMixin(KnowledgeBaseAccess):
         proposals: int = 1024,
         **options: Any,
     ) -> Any:
-        """Grasps on ``obj`` for ``task`` by importance sampling of f1 * f2 (paper 000, eq. 8-11).
+        """Grasps on ``obj`` for ``task`` by importance sampling of f1 * f2 (Hjelm et al. 2014, eq. 8-11).
 
         Returns a :class:`~gxprob.grasp.GraspSet` (best first); without a task the
         grasps are ranked by the gripper constraint f2 alone. See :func:`gxprob.knowledge.planning.plan`

@@ -1,4 +1,4 @@
-"""Grasp trials and robustness: storing trial results, and the decomposition (paper 001) whose
+"""Grasp trials and robustness: storing trial results, and the decomposition (the graspability paper) whose
 ``p(g | m_i, c)`` posterior is conditioned on the trials recorded against its clusters. A mixin of
 :class:`~gxprob.knowledge.base.KnowledgeBase`.
 """
@@ -159,7 +159,7 @@ class TrialsMixin(KnowledgeBaseAccess):
             return [{"id": int(i), **r} for i, r in conn.execute(query).all()]
 
     def decompose(self, obj: ObjectRecord | str | int, **options: Any) -> Any:
-        """Graspable regions of ``obj`` and a gripper pose each (paper 001), from all its views.
+        """Graspable regions of ``obj`` and a gripper pose each (the graspability paper), from all its views.
 
         A single view rarely shows an antipodal contact pair, so every stored view of the object is
         merged first (views from opposite sides, as the paper's two cameras give). Returns a
@@ -175,7 +175,7 @@ class TrialsMixin(KnowledgeBaseAccess):
 
     def ellipse_robustness_model(self, model: Any = None) -> Any:
         """A decomposition model (the shipped one by default) whose ``p(g | m_i, c)`` posterior is
-        also conditioned on the trials recorded here against its clusters (paper 001)."""
+        also conditioned on the trials recorded here against its clusters (the graspability paper)."""
         from gxprob.decomposition.model import DecompositionModel
 
         self._check_open()

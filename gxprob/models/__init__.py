@@ -1,4 +1,4 @@
-"""Pyro models with incremental posteriors (update / remove / merge / get, paper 000 sec. III-IV).
+"""Pyro models with incremental posteriors (update / remove / merge / get, Hjelm et al. 2014 sec. III-IV).
 
 The names below are imported on first use, so importing one model does not import the others.
 """

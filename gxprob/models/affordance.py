@@ -1,4 +1,4 @@
-"""Affordance induction (paper 000, sec. III-B): does an object afford a task, from its attributes?
+"""Affordance induction (Hjelm et al. 2014, sec. III-B): does an object afford a task, from its attributes?
 
 Two models of the same labelled examples, side by side:
 

@@ -1,6 +1,6 @@
 """Attribute belief: the posterior over an object's latent attribute vectors, updated view by view.
 
-Generative model (paper 000, sec. III-A: attributes A_k measured on partial views), per attribute k
+Generative model (Hjelm et al. 2014, sec. III-A: attributes A_k measured on partial views), per attribute k
 with range ``[low, high]`` and per-view noise ``sigma_k`` (``Attribute.noise``), independently per
 dimension::
 

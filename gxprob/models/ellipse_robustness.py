@@ -1,6 +1,6 @@
-"""Ellipse robustness clusters: per cluster and direction a Beta-Bernoulli posterior (paper 001).
+"""Ellipse robustness clusters: per cluster and direction a Beta-Bernoulli posterior (the graspability paper).
 
-Paper 001 (sec. 3-4) describes each ellipse cluster ``c`` by its grasp probability along each of the
+The graspability paper (sec. 3-4) describes each ellipse cluster ``c`` by its grasp probability along each of the
 six movement directions ``m_i`` (:data:`~gxprob.decomposition.robustness.DIRECTIONS`),
 ``p(g | m_i, c)``, and marginalises them into ``p(g | c)`` (eq. 12-16). gxprob learns them from
 trials: a robustness sweep moves a grasp of an ellipse of cluster ``c`` along ``m_i`` and each
@@ -44,7 +44,7 @@ DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
 def marginal_over_directions(
     p_direction: ArrayLike, direction_weights: ArrayLike | None = None
 ) -> FloatArray:
-    """Eq. (12)-(16) of paper 001: ``p(g | c) = sum_i p(g | m_i, c) p(m_i | c)``.
+    """Eq. (12)-(16) of the graspability paper: ``p(g | c) = sum_i p(g | m_i, c) p(m_i | c)``.
 
     Parameters
     ----------

@@ -1,5 +1,5 @@
 """Grasp success from trial outcomes: a Beta-Bernoulli posterior per (prototype, task) and a memory
-of the poses tried on each object, the evidence that closes the learning loop (paper 000 plans
+of the poses tried on each object, the evidence that closes the learning loop (Hjelm et al. 2014 plans
 with ``f1 f2``; this adds ``P(success | prototype, task, nearby outcomes)``).
 
 Generative model, per prototype ``i`` and task ``t``, and trial ``k`` of a grasp of prototype

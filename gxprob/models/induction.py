@@ -1,4 +1,4 @@
-"""The paper's TRANSFER BY ATTRIBUTE rule (paper 000, sec. III-B), with its epsilon-irrelevance.
+"""The paper's TRANSFER BY ATTRIBUTE rule (Hjelm et al. 2014, sec. III-B), with its epsilon-irrelevance.
 
 O_s affords T iff for every relevant attribute i, ``D(nearest positive_i, s_i) <= D(nearest negative_i, s_i)``.
 An attribute is irrelevant (skipped by the forall) when some current positive example lies within
@@ -322,7 +322,7 @@ def transfer_by_attribute(
     *,
     former_negatives: Sequence[Mapping[str, ArrayLike]] = (),
 ) -> RuleDecision:
-    """TRANSFER BY ATTRIBUTE (paper 000, sec. III-B) on explicit lists of examples.
+    """TRANSFER BY ATTRIBUTE (Hjelm et al. 2014, sec. III-B) on explicit lists of examples.
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Similarity of grasped parts, batched over a dictionary's prototypes (paper 000 sec. III-C: parts
+"""Similarity of grasped parts, batched over a dictionary's prototypes (Hjelm et al. 2014 sec. III-C: parts
 by which objects are recurrently grasped are grouped into prototypes).
 
 Two parts ``a`` and ``b`` (surface densities in the grasp frame, kernels ``(p_i, n_i, w_i)`` and

@@ -1,4 +1,4 @@
-"""Grasp prototypes: the gripper constraints of paper 000 sec. IV-C (after Detry et al. 2013).
+"""Grasp prototypes: the gripper constraints of Hjelm et al. 2014 sec. IV-C (after Detry et al. 2013).
 
 A *part* is the object surface within the gripper's local region around a taught grasp, expressed
 in the grasp frame, as a :class:`~gxprob.distributions.surface_density.SurfaceDensity`

@@ -1,4 +1,4 @@
-"""Bayesian relevance of each attribute to a task (beside the rule of paper 000, sec. III-B).
+"""Bayesian relevance of each attribute to a task (beside the rule of Hjelm et al. 2014, sec. III-B).
 
 Per task and attribute a relevance variable chooses between "the label matters" (afforded and
 not-afforded examples form two concentrated classes) and "it does not" (all examples spread like

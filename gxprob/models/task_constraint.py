@@ -1,4 +1,4 @@
-"""Task constraints (paper 000, sec. IV-B, eq. 3-5): where along the main axis to grasp for a task.
+"""Task constraints (Hjelm et al. 2014, sec. IV-B, eq. 3-5): where along the main axis to grasp for a task.
 
 Generative model of a task's grasps, one component per demonstration n (demonstrated fraction
 ``f_n`` of the main axis, object main-axis length over gripper palm height ``l_n / l_g``)::
@@ -47,7 +47,7 @@ __all__ = [
 ]
 
 COMPONENT_SIGMA = 0.10 / 1.96
-"""Component standard deviation: 95 % of the mass within +-0.10 of the mean (paper 000, IV-B)."""
+"""Component standard deviation: 95 % of the mass within +-0.10 of the mean (Hjelm et al. 2014, IV-B)."""
 
 LOCATION_NOISE = 0.02
 """Standard deviation of a demonstrated fraction about the grasp location it demonstrates."""

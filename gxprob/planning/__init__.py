@@ -1,4 +1,4 @@
-"""Planning: the task-grasp planner of paper 000 (eq. 8-11) as target (``PlanTarget``), samplers
+"""Planning: the task-grasp planner of Hjelm et al. 2014 (eq. 8-11) as target (``PlanTarget``), samplers
 (``ImportanceSampler``, ``MonteCarloSampler``), selection and the ``Planner`` facade; the plan query
 of a knowledge base is :func:`gxprob.knowledge.planning.plan`. Names load on first use."""
 

@@ -1,4 +1,4 @@
-"""The paper's plain Monte Carlo planner (paper 000 eq. 11, "in accordance with [13]"): draw poses
+"""The paper's plain Monte Carlo planner (Hjelm et al. 2014 eq. 11, "in accordance with [13]"): draw poses
 ``x_k`` from the object density by pairing surface samples with prototype kernels
 (:class:`~gxprob.planning.samplers.MonteCarloSampler`: the importance sampler's round-0 proposal,
 without the kernel perturbation, weights or refinement), score ``f1 f2``, keep the best

@@ -1,5 +1,5 @@
 """Vectorised hand collision check: the palm and finger boxes of a GripperSpec against a cloud and
-the supporting plane (the planner's rejection of infeasible poses, paper 000 sec. V-C).
+the supporting plane (the planner's rejection of infeasible poses, Hjelm et al. 2014 sec. V-C).
 
 A point is in a box when its coordinates in the hand frame, ``R^T (p - t)`` in float32, lie
 strictly between the box's faces; the coordinates of a block of poses and points are formed as

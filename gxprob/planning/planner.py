@@ -1,4 +1,4 @@
-"""The task-grasp planner of paper 000 (eq. 8-11): a thin facade over target, sampler and selection.
+"""The task-grasp planner of Hjelm et al. 2014 (eq. 8-11): a thin facade over target, sampler and selection.
 
 ``Planner(cloud, frame, dictionary, constraint, gripper=..., config=...).plan(k, proposals, seed)``
 builds the target of the view (:class:`~gxprob.planning.target.PlanTarget`: ``f1 f2 1[feasible]``),

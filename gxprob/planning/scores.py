@@ -1,4 +1,4 @@
-"""The two factors of the planner's target (paper 000, eq. 4 and 6-7).
+"""The two factors of the planner's target (Hjelm et al. 2014, eq. 4 and 6-7).
 
 * ``f1(x | theta, O) = t(g(x, O))``: the task constraint at the main-axis fraction of the grasp
   centre (eq. 4), :func:`log_f1`. Without a task, ``f1 = 1``.

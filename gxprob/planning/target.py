@@ -1,4 +1,4 @@
-"""The planner's target on one view (paper 000, eq. 8-10), and the ingredients of its proposals.
+"""The planner's target on one view (Hjelm et al. 2014, eq. 8-10), and the ingredients of its proposals.
 
 ``f(x, i) = f1(x | theta, O) f2(x | i, O) 1[x feasible]`` on SE(3) (Lebesgue measure on positions
 times the Haar measure on rotations) times the prototype ids:
@@ -125,7 +125,7 @@ class PlanTarget:
         )
         self._relaxed = False
         #: an extra ranking term ``log_prior(poses (M, 4, 4), ids (M,)) -> (M,)`` of the selection
-        #: (:meth:`with_prior`), None for the planner of paper 000 alone
+        #: (:meth:`with_prior`), None for the planner of Hjelm et al. 2014 alone
         self.log_prior: Callable[[FloatArray, NDArray[np.int64]], FloatArray] | None = None
         self.setup_time = time.perf_counter() - t0
 

@@ -1,8 +1,8 @@
-"""Robustness sweeps (paper 001, sec. 3): perturb a grasp along +- three axes and try every step.
+"""Robustness sweeps (the graspability paper, sec. 3): perturb a grasp along +- three axes and try every step.
 
 The grasp moves along each of three axes m (by default its own x, y, z), outwards and inwards, in
 ``S`` steps of ``step`` metres; a trial per step (or ``repeats`` seeded trials) estimates
-``p(g | s_j, m_i)``, and eq. (1-4) of paper 001 marginalise the steps with the uniform
+``p(g | s_j, m_i)``, and eq. (1-4) of the graspability paper marginalise the steps with the uniform
 ``p(s_j | m_i) = 1 / S``::
 
     p(g | m_i) = sum_j p(g | s_j, m_i) p(s_j | m_i) = (1 / S) sum_j p(g | s_j, m_i)
@@ -81,7 +81,7 @@ def sweep_poses(
 
 
 def direction_probability(p_step: ArrayLike) -> NDArray[np.float64]:
-    """Eq. (4) of paper 001: ``p(g | m_i) = sum_j p(g | s_j, m_i) / S`` for ``p_step`` (6, S)."""
+    """Eq. (4) of the graspability paper: ``p(g | m_i) = sum_j p(g | s_j, m_i) / S`` for ``p_step`` (6, S)."""
     p = np.asarray(p_step, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] == 0:
         raise ShapeError(
@@ -174,7 +174,7 @@ def sweep(
     scene : Scene
     grasp : Grasp or (4, 4) array_like
     axes : (3, 3) array_like, optional
-        World directions to move along (rows); the grasp's own x, y, z by default (for paper 001,
+        World directions to move along (rows); the grasp's own x, y, z by default (for the graspability paper,
         the ellipse's principal axes and their normal).
     step : float
         Step size (m).

@@ -1,4 +1,4 @@
-"""The attribute registry (paper 000, eq. 1): built-ins, validation, and checks run on every entry."""
+"""The attribute registry (Hjelm et al. 2014, eq. 1): built-ins, validation, and checks run on every entry."""
 
 from __future__ import annotations
 

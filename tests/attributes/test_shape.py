@@ -1,4 +1,4 @@
-"""Built-in shape attributes (paper 000, III-A, IV-A): elongation, roundness, size, measure()."""
+"""Built-in shape attributes (Hjelm et al. 2014, III-A, IV-A): elongation, roundness, size, measure()."""
 
 from __future__ import annotations
 

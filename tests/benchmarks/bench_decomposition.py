@@ -1,4 +1,4 @@
-"""Benchmarks of the geometric front half of the decomposition (issue 5, paper 001).
+"""Benchmarks of the geometric front half of the decomposition (issue 5, the graspability paper).
 
 The issue's target is ``decompose`` on a 20k-point view with the trained model: 300 ms on 2 cores.
 Measured here, before the model exists: supervoxels, contact pairs (eq. 6-7) and ellipse fits

@@ -1,4 +1,4 @@
-"""Benchmarks of the whole decomposition with the trained model (issue 5, paper 001).
+"""Benchmarks of the whole decomposition with the trained model (issue 5, the graspability paper).
 
 - ``decompose`` on a 20k-point two-Kinect view (two opposite ray-cast Kinect-like views of a 7 x 20
   cm cylinder, 10k points each, normals per view) with the shipped model loaded; target 300 ms on 2

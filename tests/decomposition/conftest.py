@@ -1,6 +1,6 @@
 """Shared clouds of the decomposition tests: ray-cast Kinect-like views of primitives.
 
-Paper 001 captures each object with two calibrated Kinects facing each other, because one view
+The graspability paper captures each object with two calibrated Kinects facing each other, because one view
 rarely shows both contact faces; ``two_kinect_view`` does the same with two seeded, noisy ray-cast
 views (normals estimated per view, oriented to its camera, then merged).
 """

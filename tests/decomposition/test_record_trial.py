@@ -1,4 +1,4 @@
-"""kb.record_trial feeds p(g | m_i, c) (paper 001): a tagged trial updates its cluster and direction."""
+"""kb.record_trial feeds p(g | m_i, c) (the graspability paper): a tagged trial updates its cluster and direction."""
 
 from __future__ import annotations
 

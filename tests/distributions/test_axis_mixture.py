@@ -1,4 +1,4 @@
-"""TruncatedNormalMixture: a Pyro distribution on [0, 1] (paper 000, eq. 3, truncated)."""
+"""TruncatedNormalMixture: a Pyro distribution on [0, 1] (Hjelm et al. 2014, eq. 3, truncated)."""
 
 from __future__ import annotations
 

@@ -41,7 +41,7 @@ def density(n: int = 3000, *, loc_h: float = 0.004, ori_h: float = 0.3, seed: in
 
 
 def reference_truncated(d: SurfaceDensity, x: np.ndarray, n: np.ndarray) -> np.ndarray:
-    """The truncated sum of paper 000's kernels over cKDTree ball neighbours, in plain numpy."""
+    """The truncated sum of Hjelm et al.'s kernels over cKDTree ball neighbours, in plain numpy."""
     h, k, w = d.loc_h, d.concentration, d.weights
     log_c = math.log(k / (4 * math.pi * math.sinh(k)))  # moderate kappa only
     out = np.full(x.shape[0], -np.inf)

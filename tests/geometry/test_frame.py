@@ -1,4 +1,4 @@
-"""The object frame (paper 000, IV-B): hand-computed boxes, partial views, outliers, invariances."""
+"""The object frame (Hjelm et al. 2014, IV-B): hand-computed boxes, partial views, outliers, invariances."""
 
 from __future__ import annotations
 

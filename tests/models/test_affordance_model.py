@@ -16,7 +16,7 @@ from gxprob.models.base import NormalStats, normal_log_marginal
 from gxprob.models.induction import TransferByAttribute, transfer_by_attribute
 from gxprob.models.relevance import RelevanceModel
 
-# Fig. 3 of paper 000: elongation (b/a, c/a).
+# Fig. 3 of Hjelm et al. 2014: elongation (b/a, c/a).
 SPRAY, CUBOID, POTATO, CYLINDER = (0.34, 0.19), (0.54, 0.26), (0.76, 0.28), (0.46, 0.16)
 BOX = (0.95, 0.9)  # a box that is not elongated
 
@@ -32,7 +32,7 @@ def elongation(make_attribute):
 
 
 def fig4(attr, cls=AffordanceModel):
-    """Fig. 4 of paper 000: spray and salt cuboid positive, mashed potato negative for pour."""
+    """Fig. 4 of Hjelm et al. 2014: spray and salt cuboid positive, mashed potato negative for pour."""
     m = cls([attr], "pour") if cls is AffordanceModel else cls([attr])
     m.update("spray", elo(SPRAY), True)
     m.update("salt cuboid", elo(CUBOID), True)
@@ -238,7 +238,7 @@ def test_relevance_and_predictive_equal_brute_force(make_attribute, scale):
 
 @pytest.mark.parametrize("scale", [0.05, 0.07, 0.09])
 def test_fig4_bayesian(make_attribute, scale):
-    """Fig. 4 of paper 000 for the range of class spreads an elongation attribute plausibly has."""
+    """Fig. 4 of Hjelm et al. 2014 for the range of class spreads an elongation attribute plausibly has."""
     m = fig4(make_attribute("elongation", 2, scale=scale, epsilon=0.03))
     cyl, potato = m.predict(elo(CYLINDER)), m.predict(elo(POTATO))
     assert cyl.probability > 0.5 and cyl.decision and cyl.rule_decision

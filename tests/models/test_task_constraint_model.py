@@ -1,4 +1,4 @@
-"""Task constraints, eq. (3)-(5) of paper 000: a truncated normal mixture on the main axis."""
+"""Task constraints, eq. (3)-(5) of Hjelm et al. 2014: a truncated normal mixture on the main axis."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from gxprob.models.task_constraint import (
     TaskConstraintModel,
 )
 
-# Fig. 3 and Fig. 5 of paper 000: l_o / l_g and the demonstrated fractions per task.
+# Fig. 3 and Fig. 5 of Hjelm et al. 2014: l_o / l_g and the demonstrated fractions per task.
 RATIOS = {"mashed potato": 2.76, "spray": 2.75, "salt cylinder": 2.02, "salt cuboid": 1.93}
 FIG5 = {
     "store": {"mashed potato": 0.21, "spray": 0.20, "salt cylinder": 0.29, "salt cuboid": 0.28},

@@ -1,4 +1,4 @@
-"""Robustness sweeps (paper 001, sec. 3, eq. 1-4) on a box whose clearances are known."""
+"""Robustness sweeps (the graspability paper, sec. 3, eq. 1-4) on a box whose clearances are known."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The training campaign of the decomposition (paper 001, sec. 3 and 5) and its Table 2, in simulation.
+"""The training campaign of the decomposition (the graspability paper, sec. 3 and 5) and its Table 2, in simulation.
 
 The only part of :mod:`gxprob.decomposition` that imports :mod:`gxprob.sim`:
 :mod:`~.objects` (training and held-out objects, the camera rig), :mod:`~.training` (the grasp

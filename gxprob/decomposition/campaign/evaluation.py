@@ -1,4 +1,4 @@
-"""The paper's Table 2 in simulation (paper 001, sec. 5): decompose held-out objects and grasp them.
+"""The paper's Table 2 in simulation (the graspability paper, sec. 5): decompose held-out objects and grasp them.
 
 For each test object (by default :func:`holdout_objects`: the primitives of
 :func:`~.objects.holdout_primitives` and the YCB objects of :data:`~.objects.TEST_YCB`, standing

@@ -1,4 +1,4 @@
-"""The objects and cameras of the decomposition's campaign (paper 001, sec. 5).
+"""The objects and cameras of the decomposition's campaign (the graspability paper, sec. 5).
 
 Training objects (:func:`training_objects`: primitives of several sizes and :data:`TRAIN_YCB`),
 held-out primitives for Table 2 (:func:`holdout_primitives`), and the camera rig: pairs of depth

@@ -1,4 +1,4 @@
-"""Training of the decomposition (paper 001, sec. 3 and 5) in simulation: the grasp campaign and the fit.
+"""Training of the decomposition (the graspability paper, sec. 3 and 5) in simulation: the grasp campaign and the fit.
 
 :func:`collect` runs the grasp campaign: each training object is captured by pairs of depth cameras
 facing each other (:data:`CAMERA_PAIRS`, +-x and +-y by default), its candidate ellipses are
