@@ -277,7 +277,7 @@ NB04 = [
         "md",
         "## Table 2: planning, grasp-ellipse and overall success on novel objects\n\n"
         "The evaluation of `tests/decomposition/test_table2.py` "
-        "(`gxprob.decomposition.evaluation.table2`): six primitives of sizes not in "
+        "(`gxprob.decomposition.campaign.evaluation.table2`): six primitives of sizes not in "
         "training and the eleven test YCB objects (from `../shared/datasets/ycb`, or `GXPROB_YCB`), "
         "upright at seeded yaws, seen by the training rig, decomposed, and the best region's grasp "
         "tried (lift and hold, 3 mm / 5 degrees execution noise). The paper's figures are from a "

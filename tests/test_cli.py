@@ -148,3 +148,19 @@ def test_suggest_and_why_refuse_bad_input(tmp_path, capsys):
     with KnowledgeBase.open(kb) as base:  # only the pack's events: suggest and why are reads
         kinds = {e.kind for e in base.history()}
     assert kinds <= {"observe", "teach", "simulated"}
+
+
+def test_practice_shows_its_curve_and_prototypes_their_record(tmp_path, capsys):
+    kb = str(tmp_path / "kb.sqlite")
+    assert main(["load-pack", "paper2014", "--kb", kb]) == 0
+    assert main(["observe", "bottle", "--sim", "cylinder:0.06x0.16", "--kb", kb]) == 0
+    png = tmp_path / "curve.png"
+    capsys.readouterr()
+    code = main(["practice", "bottle", "shake", "--kb", kb, "--trials", "2", "--curve", str(png)])
+    out = capsys.readouterr().out
+    assert code == 0 and "of 2 succeeded" in out and png.read_bytes()[:4] == b"\x89PNG"
+    assert main(["prototypes", "--kb", kb]) == 0
+    out = capsys.readouterr().out
+    assert "builtin" in out and "shake" in out  # the practised prototype's trial record
+    assert main(["practice", "bottle", "shake", "--kb", kb, "--trials", "0"]) == 2
+    assert "trials as a positive integer" in capsys.readouterr().out

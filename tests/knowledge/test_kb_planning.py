@@ -38,7 +38,10 @@ def test_kb_plan_follows_the_task_constraint(fig5):
 def test_kb_decompose_merges_the_views_of_an_object():
     box = Primitive("box", (0.05, 0.07, 0.12))
     with gx.KnowledgeBase.open() as kb:
-        for azimuth in (0.0, math.pi):  # two cameras facing each other, as in the graspability paper
+        for azimuth in (
+            0.0,
+            math.pi,
+        ):  # two cameras facing each other, as in the graspability paper
             kb.observe(
                 primitive_view(box, elevation=math.radians(20), azimuth=azimuth, seed=1), "box"
             )
