@@ -18,6 +18,7 @@ nav:
       - Grasp trials in simulation: concepts/simulation.md
       - Gripper constraints and the planner: concepts/planning.md
       - Decomposition by graspability: concepts/decomposition.md
+      - The learning loop: concepts/learning.md
   - Architecture: architecture.md
   - References: references.md
   - API reference:
