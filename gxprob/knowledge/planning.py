@@ -36,10 +36,7 @@ if TYPE_CHECKING:
     from gxprob.knowledge.base import KnowledgeBase
     from gxprob.knowledge.records import ObjectRecord
 
-__all__ = ["SUCCESS_WEIGHT", "builtin_dictionary", "plan"]
-
-SUCCESS_WEIGHT = float(__import__("os").environ.get("GXPROB_SUCCESS_WEIGHT", "1.0"))
-"""Weight of ``log P(success)`` beside ``log f1 f2`` in the selection's ranking."""
+__all__ = ["builtin_dictionary", "plan"]
 
 logger = logging.getLogger(__name__)
 
@@ -162,6 +159,6 @@ def _success_prior(
         x = pose_features(frame, poses, viewpoint)
         p = kb._success_factor(record.id, task, ids, x, explore, seed)
         with np.errstate(divide="ignore"):
-            return SUCCESS_WEIGHT * np.log(p)
+            return np.log(p)
 
     return log_prior
