@@ -2,9 +2,12 @@
 imports): every stored view as an ``.npz`` array file and the current demonstrations as the
 scenario ``exported``. Importing the pack into an empty knowledge base gives the same answers.
 
-Exported: objects with all their (voxelised) views and their simulated counterparts, and the
-current label of every (object, task) with its grasp fraction. Not exported: superseded labels (the
-history) and trial results.
+Exported: objects with all their (voxelised) views and their simulated counterparts, and every
+demonstration in teaching order, superseded ones included (importing them in that order gives the
+same current labels, the same "ever shown as negative" memory of the rule, and the same
+dictionary), each with its grasp fraction and, for a grasp taught as a pose, the pose and the part
+under the hand (``parts/*.npz``). Not exported: trial results. A pose's fraction is recomputed on import from the
+object's latest view, as a pose taught to that knowledge base would be.
 """
 
 from __future__ import annotations
@@ -16,7 +19,8 @@ from typing import TYPE_CHECKING
 import yaml
 
 from gxprob.errors import PackError
-from gxprob.knowledge.packs import PACK_FORMAT
+from gxprob.knowledge.packs import PACK_FORMAT, write_part
+from gxprob.knowledge.prototype_book import part_from_payload
 
 if TYPE_CHECKING:
     from gxprob.knowledge.base import KnowledgeBase
@@ -34,6 +38,15 @@ def _file_stem(name: str, used: set[str]) -> str:
         candidate = f"{stem}_{k}"
     used.add(candidate)
     return candidate
+
+
+def _taught_poses(kb: KnowledgeBase) -> dict[int, tuple[list[list[float]], dict]]:
+    """Demonstration id -> (pose, part payload) of every grasp taught as a pose (its event)."""
+    return {
+        int(e.payload["demo_id"]): (e.payload["pose"], e.payload["part"])
+        for e in kb.history(kind="teach")
+        if e.payload.get("part") is not None
+    }
 
 
 def export_pack(kb: KnowledgeBase, folder: str | Path, name: str = "exported") -> Path:
@@ -63,12 +76,19 @@ def export_pack(kb: KnowledgeBase, folder: str | Path, name: str = "exported") -
             entry["simulated"] = simulated
         objects.append(entry)
     demos = []
-    for d in kb.demonstrations(current=True):
-        entry = {"task": d["task"], "object": d["object"]}
+    taught = _taught_poses(kb)
+    for d in kb.demonstrations(current=False):  # in teaching order: the same supersessions
+        entry: dict[str, object] = {"task": d["task"], "object": d["object"]}
         if not d["afforded"]:
             entry["afforded"] = False
         elif d["fraction"] is not None:
             entry["fraction"] = float(d["fraction"])
+        if d["id"] in taught:
+            pose, part = taught[d["id"]]
+            rel = f"parts/{_file_stem(d['object'], used)}.npz"
+            (root / "parts").mkdir(exist_ok=True)
+            write_part(part_from_payload(part), root / rel)
+            entry.update(pose=pose, part=rel)
         demos.append(entry)
     doc = {
         "format": PACK_FORMAT,
@@ -77,6 +97,7 @@ def export_pack(kb: KnowledgeBase, folder: str | Path, name: str = "exported") -
         "objects": objects,
         "scenarios": {EXPORT_SCENARIO: {"demonstrations": demos}},
         "default_scenario": EXPORT_SCENARIO,
+        "prototypes": kb._prototypes,  # what its dictionary started from (informative)
     }
     (root / "pack.yaml").write_text(yaml.safe_dump(doc, sort_keys=False, allow_unicode=True))
     return root

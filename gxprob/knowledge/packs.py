@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
 import yaml
 
 from gxprob.errors import FileFormatError, GxprobError, PackError
@@ -154,8 +155,11 @@ def _pack_object(root: Path, i: int, entry: object) -> PackObject:
     )
 
 
-def _scenarios(doc: dict[str, Any], names: set[str]) -> dict[str, tuple[dict[str, Any], ...]]:
-    """The pack's scenarios, each a tuple of checked demonstrations of the objects ``names``."""
+def _scenarios(
+    doc: dict[str, Any], names: set[str], root: Path
+) -> dict[str, tuple[dict[str, Any], ...]]:
+    """The pack's scenarios, each a tuple of checked demonstrations of the objects ``names``; a
+    demonstration's ``part`` (a file of the pack) is read when the pack is loaded."""
     scenarios: dict[str, tuple[dict[str, Any], ...]] = {}
     for key, body in _mapping(doc.get("scenarios", {}), "scenarios").items():
         body = _mapping(body, f"scenario {key!r}")
@@ -165,7 +169,7 @@ def _scenarios(doc: dict[str, Any], names: set[str]) -> dict[str, tuple[dict[str
         checked = []
         for j, demo in enumerate(demos):
             demo = _mapping(demo, f"scenario {key!r} demonstration {j}")
-            unknown = set(demo) - {"task", "object", "fraction", "afforded"}
+            unknown = set(demo) - {"task", "object", "fraction", "afforded", "pose", "part"}
             if unknown:
                 raise PackError(
                     f"scenario {key!r} demonstration {j}: unknown fields {sorted(unknown)}"
@@ -174,11 +178,15 @@ def _scenarios(doc: dict[str, Any], names: set[str]) -> dict[str, tuple[dict[str
                 raise PackError(
                     f"scenario {key!r} demonstration {j}: unknown object {demo.get('object')!r}"
                 )
+            if "part" in demo:
+                if "pose" not in demo:
+                    raise PackError(f"scenario {key!r} demonstration {j}: a part needs its pose")
+                demo = {**demo, "part": _inside(root, demo["part"], f"part of demonstration {j}")}
             try:
                 Demonstration(
                     task=demo.get("task"),
                     object=demo["object"],
-                    grasp=demo.get("fraction"),
+                    grasp=demo["pose"] if "pose" in demo else demo.get("fraction"),
                     afforded=demo.get("afforded", True),
                 )
             except GxprobError as exc:
@@ -186,6 +194,38 @@ def _scenarios(doc: dict[str, Any], names: set[str]) -> dict[str, tuple[dict[str
             checked.append(demo)
         scenarios[str(key)] = tuple(checked)
     return scenarios
+
+
+MAX_PART_FILE = 4 << 20
+"""Largest part file of a pack (bytes): a part holds a few hundred kernels."""
+
+
+def write_part(part: Any, path: Path) -> None:
+    """Save a demonstration's part (grasp frame) as ``.npz``: positions, normals, weights and the
+    two bandwidths."""
+    np.savez_compressed(
+        path,
+        points=part.locations,
+        normals=part.normals,
+        weights=part.weights,
+        bandwidths=np.array([part.loc_h, part.ori_h]),
+    )
+
+
+def read_part(path: Path) -> Any:
+    """The part of :func:`write_part` (``np.load(allow_pickle=False)``, size-checked)."""
+    from gxprob.distributions.surface_density import SurfaceDensity
+
+    if path.stat().st_size > MAX_PART_FILE:
+        raise PackError(f"{path} is larger than {MAX_PART_FILE} bytes; is it a part file?")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            h, o = (float(v) for v in z["bandwidths"])
+            return SurfaceDensity(z["points"], z["normals"], h, o, z["weights"])
+    except (OSError, KeyError, ValueError, GxprobError) as exc:
+        raise PackError(
+            f"{path} is not a part file of a pack ({exc}); export the pack again"
+        ) from exc
 
 
 def read_pack(name: str | Path) -> Pack:
@@ -216,7 +256,7 @@ def read_pack(name: str | Path) -> Pack:
     names = {o.name for o in objects}
     if len(names) != len(objects):
         raise PackError("object names in a pack must be unique")
-    scenarios = _scenarios(doc, names)
+    scenarios = _scenarios(doc, names, root)
     default = doc.get("default_scenario")
     if default is not None and default not in scenarios:
         raise PackError(f"default_scenario {default!r} is not one of {sorted(scenarios)}")
@@ -295,9 +335,10 @@ def load_pack(kb: KnowledgeBase, name: str | Path, scenario: str | None = None) 
             Demonstration(
                 task=demo["task"],
                 object=demo["object"],
-                grasp=demo.get("fraction"),
+                grasp=demo["pose"] if "pose" in demo else demo.get("fraction"),
                 afforded=demo.get("afforded", True),
                 source=f"pack:{pack.name}/{scenario}/{j}",
+                part=read_part(demo["part"]) if "part" in demo else None,
             )
         )
     counts["demonstrations"] = len(kb.demonstrations(current=False)) - before

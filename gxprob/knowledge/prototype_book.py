@@ -55,7 +55,8 @@ def part_payload(part: SurfaceDensity) -> dict[str, Any]:
 
 
 def part_from_payload(data: Mapping[str, Any]) -> SurfaceDensity:
-    """The part of :func:`part_payload` (its normals renormalised after the float32 rounding)."""
+    """The part of :func:`part_payload`. The float32 normals stay unit within the densities'
+    tolerance, so that encoding a decoded part gives the same payload again."""
     try:
         raw = base64.b64decode(str(data["kernels"]), validate=True)
         rows = np.frombuffer(raw, dtype="<f4").astype(np.float64).reshape(int(data["n"]), 6)
@@ -63,8 +64,9 @@ def part_from_payload(data: Mapping[str, Any]) -> SurfaceDensity:
         raise ValidationError(f"a stored part does not decode: {exc}") from exc
     from gxprob.distributions.surface_density import SurfaceDensity
 
-    normals = rows[:, 3:] / np.linalg.norm(rows[:, 3:], axis=1, keepdims=True)
-    return SurfaceDensity(rows[:, :3], normals, data["loc_h"], data["ori_h"], data.get("weights"))
+    return SurfaceDensity(
+        rows[:, :3], rows[:, 3:], data["loc_h"], data["ori_h"], data.get("weights")
+    )
 
 
 class PrototypeBook:

@@ -186,6 +186,10 @@ class Demonstration:
         carries no grasp.
     source : str, optional
         A unique key for idempotent imports (packs use it); teaching a key twice is a no-op.
+    part : SurfaceDensity, optional
+        The surface under the hand at ``grasp`` (a pose), in the grasp frame, when it was cut out
+        already (an exported pack carries it); by default ``teach`` cuts it from the object's
+        latest view.
     """
 
     task: str
@@ -194,6 +198,7 @@ class Demonstration:
     pose: NDArray[np.float64] | None
     afforded: bool
     source: str | None
+    part: Any
 
     def __init__(
         self,
@@ -202,6 +207,7 @@ class Demonstration:
         grasp: float | ArrayLike | Grasp | None = None,
         afforded: bool = True,
         source: str | None = None,
+        part: Any = None,
     ) -> None:
         if not isinstance(afforded, bool | np.bool_):
             raise ValidationError(f"afforded must be True or False, got {afforded!r}")
@@ -229,6 +235,15 @@ class Demonstration:
         _set("pose", pose)
         _set("afforded", bool(afforded))
         _set("source", source)
+        if part is not None:
+            if pose is None:
+                raise ValidationError("a part belongs to a grasp pose; give grasp= a (4, 4) pose")
+            if not (hasattr(part, "locations") and hasattr(part, "normals")):
+                raise ValidationError(
+                    f"part must be a SurfaceDensity (models.prototypes.extract_part), got "
+                    f"{type(part).__name__}"
+                )
+        _set("part", part)
 
 
 @dataclass(frozen=True)

@@ -59,7 +59,7 @@ class TeachingMixin(KnowledgeBaseAccess):
             part = None
             if d.pose is not None:
                 fraction = float(obj.frame.fraction(d.pose[:3, 3][None])[0])
-                part = self._part_under_hand(conn, oid, d)
+                part = d.part if d.part is not None else self._part_under_hand(conn, oid, d)
             ratio = None if fraction is None else obj.frame.extents[0] / self._gripper.palm_height
             task_id = conn.execute(
                 sa.select(schema.tasks.c.id).where(schema.tasks.c.name == d.task)

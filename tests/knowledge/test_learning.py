@@ -162,3 +162,25 @@ def test_practice_refuses_bad_arguments_before_writing(views) -> None:
     with pytest.raises(ValidationError, match="no simulated counterpart"):
         kb.practice("can", "pour", trials=2)
     assert len(kb.history()) == before
+
+
+def test_export_and_import_carry_the_taught_parts(location, tmp_path, views) -> None:
+    from gxprob.knowledge.export import export_pack
+
+    _, where = location
+    source = gx.KnowledgeBase.open(":memory:")
+    _taught(source, views)
+    folder = export_pack(source, tmp_path / "pack")
+    assert len(list((folder / "parts").glob("*.npz"))) == 3  # the superseded pose too
+    with gx.KnowledgeBase.open(where) as copy:
+        copy.load_pack(folder)
+        strip = [{k: r[k] for k in ("id", "origin", "count")} for r in source.prototypes()]
+        assert [{k: r[k] for k in ("id", "origin", "count")} for r in copy.prototypes()] == strip
+        assert [len(r["demonstrations"]) for r in copy.prototypes()] == [
+            len(r["demonstrations"]) for r in source.prototypes()
+        ]
+        mine, theirs = source.prototype_dictionary(), copy.prototype_dictionary()
+        for a, b in zip(mine.parts, theirs.parts, strict=True):  # the same parts, to the bit
+            np.testing.assert_array_equal(a.locations, b.locations)
+            np.testing.assert_array_equal(a.normals, b.normals)
+        assert copy.verify() == []
