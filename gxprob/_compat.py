@@ -15,10 +15,11 @@ import importlib.machinery
 import importlib.util
 import sys
 import warnings
+from collections.abc import Callable, Mapping
 from types import ModuleType
 from typing import Any
 
-__all__ = ["MOVED_MODULES", "MovedModuleFinder", "install", "moved"]
+__all__ = ["MOVED_MODULES", "MovedModuleFinder", "install", "moved", "moved_names"]
 
 MOVED_MODULES: dict[str, str] = {
     "gxprob.planning.decomposition": "gxprob.decomposition",
@@ -99,3 +100,22 @@ def moved(old: str, new: str) -> Any:
     )
     module, _, attr = new.rpartition(".")
     return getattr(importlib.import_module(module), attr)
+
+
+def moved_names(old_module: str, targets: Mapping[str, str]) -> Callable[[str], Any]:
+    """A module ``__getattr__`` for names that left ``old_module``: ``targets`` maps each old name
+    to the dotted path of the object now (:func:`moved` warns); other names raise
+    ``AttributeError`` as usual.
+
+    Examples
+    --------
+    >>> __getattr__ = moved_names(__name__, {"hand_boxes": "gxprob.hand.hand_boxes"})
+    """
+    table = dict(targets)
+
+    def __getattr__(name: str) -> Any:  # noqa: N807 (a module's __getattr__)
+        if name in table:
+            return moved(f"{old_module}.{name}", table[name])
+        raise AttributeError(f"module {old_module!r} has no attribute {name!r}")
+
+    return __getattr__

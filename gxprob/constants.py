@@ -1,13 +1,15 @@
-"""Named tolerances and the gripper geometry: no magic numbers scattered through the code.
+"""Named tolerances: no magic numbers scattered through the code.
 
-``tol`` holds the numeric tolerances (a frozen dataclass, used as ``tol.zero``); :class:`GripperSpec`
-the dimensions of the parallel-jaw gripper that the task constraints (palm height ``l_g``), the planner
-and the simulation share. All lengths in metres, angles in radians, forces in newtons.
+``tol`` holds the numeric tolerances (a frozen dataclass, used as ``tol.zero``). The gripper's
+dimensions, :class:`~gxprob.hand.GripperSpec`, are in :mod:`gxprob.hand` (their old names here
+warn for one release). All lengths in metres, angles in radians, forces in newtons.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+from gxprob._compat import moved_names
 
 __all__ = ["Tolerances", "tol"]
 
@@ -45,10 +47,7 @@ class Tolerances:
 tol = Tolerances()
 
 
-def __getattr__(name: str) -> object:
-    # GripperSpec and DEFAULT_GRIPPER moved to gxprob.hand (kept here for one release)
-    if name in ("GripperSpec", "DEFAULT_GRIPPER"):
-        from gxprob._compat import moved
-
-        return moved(f"gxprob.constants.{name}", f"gxprob.hand.{name}")
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+# GripperSpec and DEFAULT_GRIPPER moved to gxprob.hand (kept here for one release)
+__getattr__ = moved_names(
+    __name__, {n: f"gxprob.hand.{n}" for n in ("DEFAULT_GRIPPER", "GripperSpec")}
+)

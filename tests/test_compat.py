@@ -12,9 +12,21 @@ import gxprob as gx
 from gxprob._compat import MOVED_MODULES
 
 
+@pytest.fixture(autouse=True)
+def _forget_old_names():
+    # an old name stays in sys.modules once imported: drop them, so that every test (here and in
+    # other files) imports them afresh and sees the warning
+    def forget() -> None:
+        for name in [n for n in sys.modules if any(n.startswith(o) for o in MOVED_MODULES)]:
+            del sys.modules[name]
+
+    forget()
+    yield
+    forget()
+
+
 @pytest.mark.parametrize(("old", "new"), sorted(MOVED_MODULES.items()))
 def test_an_old_module_name_warns_and_is_the_new_module(old: str, new: str) -> None:
-    sys.modules.pop(old, None)
     with pytest.warns(DeprecationWarning, match=f"{old} moved to {new}"):
         module = importlib.import_module(old)
     assert module is importlib.import_module(new)
@@ -22,8 +34,6 @@ def test_an_old_module_name_warns_and_is_the_new_module(old: str, new: str) -> N
 
 
 def test_a_submodule_of_a_moved_package_resolves() -> None:
-    for name in [n for n in sys.modules if n.startswith("gxprob.planning.decomposition")]:
-        sys.modules.pop(name)
     with pytest.warns(DeprecationWarning):
         from gxprob.planning.decomposition.regions import cluster_grasp_probability
     from gxprob.decomposition.regions import cluster_grasp_probability as new

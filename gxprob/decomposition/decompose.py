@@ -49,12 +49,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gxprob._compat import moved
+from gxprob._compat import moved_names
 from gxprob.decomposition.candidates import Candidates, candidate_ellipses
 from gxprob.decomposition.elevation import UP
 from gxprob.decomposition.ellipses import Ellipses, best_per_pair
@@ -435,7 +435,4 @@ _MOVED = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    if name in _MOVED:
-        return moved(f"gxprob.decomposition.decompose.{name}", _MOVED[name])
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = moved_names(__name__, _MOVED)

@@ -40,13 +40,12 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
-from gxprob._compat import moved
+from gxprob._compat import moved_names
 from gxprob.decomposition.contact_pairs import ALPHA, ContactPairs
 from gxprob.decomposition.elevation import UP, PriorLike, plane_elevation, prior_values
 from gxprob.decomposition.enclosing import minimal_ellipse
@@ -476,7 +475,4 @@ _MOVED = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    if name in _MOVED:
-        return moved(f"gxprob.decomposition.ellipses.{name}", _MOVED[name])
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = moved_names(__name__, _MOVED)

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gxprob import hand
-from gxprob._compat import moved
+from gxprob._compat import moved_names
 from gxprob.errors import ShapeError, ValidationError
 from gxprob.hand import GripperSpec
 
@@ -51,11 +51,8 @@ _ROUNDS = 3  # collision_free tests one point in 4**3 = 64, then 16, 4 and all o
 _TOL = 2.0**-16
 
 
-def __getattr__(name: str) -> object:
-    # hand_boxes moved to gxprob.hand, the one geometric model of the hand (kept for one release)
-    if name == "hand_boxes":
-        return moved(f"{__name__}.{name}", f"gxprob.hand.{name}")
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+# hand_boxes moved to gxprob.hand, the one geometric model of the hand (kept for one release)
+__getattr__ = moved_names(__name__, {"hand_boxes": "gxprob.hand.hand_boxes"})
 
 
 def _pose_tensors(T: FloatArray) -> tuple[torch.Tensor, torch.Tensor]:

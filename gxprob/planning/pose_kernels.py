@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from gxprob._compat import moved
+from gxprob._compat import moved_names
 from gxprob.geometry import se3, sphere
 
 __all__ = [
@@ -34,11 +34,10 @@ _MOVED_TO_SE3 = ("as_pose_batch", "exp_so3", "inverse", "log_so3", "rot_z", "rot
 FloatArray = NDArray[np.float64]
 
 
-def __getattr__(name: str) -> object:
-    # the SE(3) primitives moved to gxprob.geometry.se3 (kept here for one release)
-    if name in _MOVED_TO_SE3:
-        return moved(f"gxprob.planning.se3_kernel.{name}", f"gxprob.geometry.se3.{name}")
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+# the SE(3) primitives moved to gxprob.geometry.se3 (kept here for one release)
+__getattr__ = moved_names(
+    "gxprob.planning.se3_kernel", {n: f"gxprob.geometry.se3.{n}" for n in _MOVED_TO_SE3}
+)
 
 
 def point_frames(points: FloatArray, normals: FloatArray) -> FloatArray:

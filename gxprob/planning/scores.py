@@ -10,11 +10,10 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from gxprob._compat import moved_names
 from gxprob.distributions.cross_correlation import as_poses
 from gxprob.distributions.surface_density import SurfaceDensity
 from gxprob.errors import CloudError, ValidationError
@@ -30,12 +29,9 @@ _MOVED = ("CrossCorrelation", "log_f2_exact", "log_f2_is", "log_f2_mc")
 """Names that moved to :mod:`gxprob.distributions.cross_correlation` (kept one release)."""
 
 
-def __getattr__(name: str) -> Any:
-    if name in _MOVED:
-        from gxprob._compat import moved
-
-        return moved(f"{__name__}.{name}", f"gxprob.distributions.cross_correlation.{name}")
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = moved_names(
+    __name__, {n: f"gxprob.distributions.cross_correlation.{n}" for n in _MOVED}
+)
 
 
 DEFAULT_LOC_H = 0.004

@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gxprob._compat import moved
+from gxprob._compat import moved_names
 from gxprob.decomposition.campaign.objects import CAMERA_PAIRS, capture_views
 from gxprob.decomposition.contact_pairs import contact_pairs
 from gxprob.decomposition.elevation import ElevationPrior
@@ -489,7 +489,4 @@ _MOVED = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    if name in _MOVED:
-        return moved(f"gxprob.decomposition.training.{name}", _MOVED[name])
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = moved_names("gxprob.decomposition.training", _MOVED)
