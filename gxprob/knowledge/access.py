@@ -72,7 +72,12 @@ class KnowledgeBaseAccess:
         self, conn: sa.Connection, state: KnowledgeState, kind: str, payload: dict[str, Any]
     ) -> int:
         event_id = self._store.append_event(conn, kind, payload)
-        changed = state.apply(event_id, kind, payload)
+        try:
+            changed = state.apply(event_id, kind, payload)
+        except BaseException:
+            # the event may have half-changed the models: have the failed write rebuild them
+            state.head = -1
+            raise
         self._store.put_snapshots(conn, event_id, state.snapshot(changed))
         loading.write_head(conn, event_id, kind, payload)
         return event_id

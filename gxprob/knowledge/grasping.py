@@ -1,7 +1,7 @@
 """How the knowledge base grasps: its own prototype dictionary and the evidence of the trials of its
 planned grasps. A mixin of :class:`~gxprob.knowledge.base.KnowledgeBase`.
 
-The loop (``docs/concepts.md``, "The learning loop")::
+The loop (``docs/concepts/learning.md``)::
 
     teach(pose) -> part under the hand -> the dictionary (an event and its snapshot)
     plan -> GraspSet whose grasps carry their provenance -> trial -> record_trial
@@ -56,10 +56,12 @@ class GraspingMixin(KnowledgeBaseAccess):
             return rows
 
     def prototype_dictionary(self) -> PrototypeDictionary:
-        """A copy of the knowledge base's dictionary (what ``kb.plan`` scores ``f2`` with)."""
+        """A copy of the knowledge base's dictionary, what ``kb.plan`` scores ``f2`` and draws its
+        proposals with (:meth:`~gxprob.knowledge.prototype_book.PrototypeBook.planning_dictionary`:
+        the shipped training parts weigh as a prior of bounded mass beside the taught ones)."""
         self._check_open()
         with self._reading() as state:
-            return state.book.dictionary.copy()
+            return state.book.planning_dictionary()
 
     def grasp_success(self) -> GraspSuccess:
         """A copy of the success posteriors and the memories of tried poses."""
@@ -83,7 +85,7 @@ class GraspingMixin(KnowledgeBaseAccess):
         seed: int,
     ) -> np.ndarray:
         """``(M,)`` the posterior predictive success (or, exploring, a Thompson draw) of the
-        candidates of prototypes ``(M,)`` at pose features ``(M, 4)`` on object ``oid``."""
+        candidates of prototypes ``(M,)`` at pose features ``(M, 6)`` on object ``oid``."""
         with self._reading() as state:
             if explore:
                 return state.success.thompson(prototypes, task, oid, features, seed)

@@ -12,7 +12,10 @@ O(objects + tasks + current demonstrations) rows and updating no model:
   ``task/<task>``; its current labels, grasp components and the rule's examples from the current
   rows of the demonstrations table (the rule is built on first use, see
   :attr:`~gxprob.knowledge.state.TaskState.affordance`);
-- the decomposition-trial evidence from ``robustness/<model>``.
+- the decomposition-trial evidence from ``robustness/<model>``;
+- the prototype dictionary: the shipped (or empty) start with every prototype a demonstration
+  touched from ``prototype/<k>`` (a taught one with its part); the grasp-success evidence from
+  ``success/<prototype>/<task>`` and the memories of tried poses from ``memory/<object>/<task>``.
 
 Anything else (no head, a head behind the log or naming another event, a snapshot missing, newer
 than the head or disagreeing with the tables) makes :func:`load_state` decline with the reason, and

@@ -79,7 +79,9 @@ def plan(
     proposals : int
         Poses scored in all rounds together.
     dictionary : PrototypeDictionary, optional
-        Default: the knowledge base's own (:meth:`KnowledgeBase.prototype_dictionary`).
+        Default: the knowledge base's own (:meth:`KnowledgeBase.prototype_dictionary`). With
+        another one the plan neither reads nor carries the knowledge base's evidence: its
+        prototype ids are that dictionary's.
     explore : bool
         Rank by a draw from the success posteriors (Thompson sampling, seeded by ``seed``)
         instead of their mean.
@@ -100,13 +102,14 @@ def plan(
     constraint = None if task is None else kb.task_constraint(task)  # UnknownTaskError: teach
     if not isinstance(explore, bool):
         raise ValidationError(f"explore must be True or False, got {explore!r}")
+    own = dictionary is None  # another dictionary's prototype ids are not the KB's: no evidence
     if dictionary is None:
         dictionary = kb.prototype_dictionary()
     if not isinstance(dictionary, PrototypeDictionary):
         raise ValidationError(
             f"dictionary must be a PrototypeDictionary, got {type(dictionary).__name__}"
         )
-    evidence = task is not None and (explore or kb._has_success_evidence(record.id, task))
+    evidence = own and task is not None and (explore or kb._has_success_evidence(record.id, task))
     planner = Planner(
         cloud,
         record.frame,
@@ -122,7 +125,7 @@ def plan(
     )
     out = planner.plan(k=k, proposals=proposals, seed=seed)
     out.info.update({"object": record.name, "task": task or ""})
-    if task is None or len(out) == 0:
+    if task is None or len(out) == 0 or not own:
         return out
     features = pose_features(record.frame, out.poses, cloud.viewpoint)
     if evidence:

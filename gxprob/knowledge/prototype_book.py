@@ -29,6 +29,7 @@ from gxprob.hand import GripperSpec
 
 if TYPE_CHECKING:  # torch and pyro load when the dictionary is first used, not at open
     from gxprob.distributions.surface_density import SurfaceDensity
+    from gxprob.models.prototypes import PrototypeDictionary
 
 __all__ = ["PROTOTYPE_STARTS", "PrototypeBook", "part_from_payload", "part_payload"]
 
@@ -131,6 +132,23 @@ class PrototypeBook:
         self.joined[k].append(demo_id)
         return k
 
+    def planning_dictionary(self) -> PrototypeDictionary:
+        """A copy of the dictionary for planning, whose usage weighs the shipped training parts
+        as a prior of bounded mass: together they count as one part per shipped prototype, and
+        each taught part counts one. The shipped dictionary was learned from 347 simulated parts;
+        counted as they are, a prototype a demonstration opened would draw half a percent of the
+        planner's proposals. Without a taught part the usage is the shipped one, unchanged."""
+        out = self.dictionary.copy()
+        taught = np.array([len(j) for j in self.joined], dtype=np.float64)
+        if not taught.any():
+            return out
+        counts = out.counts.astype(np.float64)
+        trained = counts[: self.n_builtin] - taught[: self.n_builtin]
+        scale = self.n_builtin / trained.sum() if trained.sum() > 0 else 0.0
+        prior = np.concatenate([scale * trained, np.zeros(len(self) - self.n_builtin)])
+        out.concentration = out.alpha0 + prior + taught
+        return out
+
     # -- snapshots --------------------------------------------------------------------------------
     def touched(self) -> list[int]:
         """The prototypes that have a snapshot."""
@@ -168,7 +186,7 @@ class PrototypeBook:
 
     def rows(self) -> list[dict[str, Any]]:
         """Each prototype with its provenance and usage (for ``KnowledgeBase.prototypes``)."""
-        usage = self.dictionary.usage if len(self) else np.zeros(0)
+        usage = self.planning_dictionary().usage if len(self) else np.zeros(0)
         return [
             {
                 "id": k,

@@ -9,6 +9,7 @@ import json
 import time
 from typing import Any
 
+import numpy as np
 import sqlalchemy as sa
 
 from gxprob.errors import UnknownObjectError, ValidationError
@@ -56,7 +57,8 @@ class TrialsMixin(KnowledgeBaseAccess):
             from gxprob.decomposition.trials import check_tag
 
             tag = check_tag(tag)
-        provenance = info.get(PROVENANCE)
+        # a simulator error says nothing of the grasp: stored, but no evidence
+        provenance = info.get(PROVENANCE) if data.get("stage") != "error" else None
         with self._writing() as (conn, state):
             known = state.robustness.get(tag["model"]) if tag is not None else None
             if known is not None and known.n_clusters != tag["n_clusters"]:
@@ -122,11 +124,17 @@ class TrialsMixin(KnowledgeBaseAccess):
                 f"the trial ran task {task!r} but its grasp was planned for "
                 f"{provenance.get('task')!r}; run the trial with the task the grasp was planned for"
             )
-        features = provenance.get("features")
-        if not isinstance(k, int) or not 0 <= k < len(state.book):
+        if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k < len(state.book):
             raise ValidationError(f"the trial's grasp names prototype {k!r}, which does not exist")
-        if not isinstance(features, list) or len(features) != N_FEATURES:
-            raise ValidationError(f"the trial's provenance lacks its {N_FEATURES} pose features")
+        try:
+            features = np.asarray(provenance.get("features"), dtype=np.float64)
+        except (TypeError, ValueError):
+            features = np.full(0, np.nan)
+        if features.shape != (N_FEATURES,) or not np.all(np.isfinite(features)):
+            raise ValidationError(
+                f"the trial's provenance lacks its {N_FEATURES} finite pose features; record the "
+                "result of a trial of a grasp that kb.plan returned"
+            )
         return oid, {"prototype": k, "features": [float(v) for v in features]}
 
     def trials(

@@ -93,7 +93,9 @@ def pose_features(
     closing = np.arccos(np.clip(np.abs(x @ axis), 0.0, 1.0))
     ref = frame.axes[:, 1] if viewpoint is None else np.asarray(viewpoint, float) - frame.centroid
     ref = ref - (ref @ axis) * axis
-    ref = ref / max(float(np.linalg.norm(ref)), 1e-12)
+    if float(np.linalg.norm(ref)) < 1e-9:  # a sensor on the axis: the frame's second axis
+        ref = frame.axes[:, 1]
+    ref = ref / float(np.linalg.norm(ref))
     across = a - (a @ axis)[:, None] * axis  # the approach's part across the axis, towards it
     norm = np.linalg.norm(across, axis=1)
     cos = np.where(norm > 1e-9, (-across @ ref) / np.maximum(norm, 1e-12), 1.0)
@@ -121,7 +123,7 @@ class GraspSuccess(StreamingPosterior):
     Examples
     --------
     >>> s = GraspSuccess()
-    >>> s.update(prototype=3, task="pour", object_id=1, features=[0.0, 0.0, 1.6, 1.5], success=False)
+    >>> s.update(prototype=3, task="pour", object_id=1, features=[0, 0, 1.6, 1.5, 0, 0], success=False)
     >>> float(s.cell_mean(3, "pour"))
     0.3333333333333333
     """
@@ -131,7 +133,7 @@ class GraspSuccess(StreamingPosterior):
         self.beta0 = positive_number(beta0, "beta0")
         #: (prototype, task) -> [successes, failures]
         self._cells: dict[tuple[int, str], list[int]] = {}
-        #: (object id, task) -> list of (4 features, success)
+        #: (object id, task) -> list of (6 features, success)
         self._memory: dict[tuple[int, str], list[tuple[tuple[float, ...], bool]]] = {}
 
     # ------------------------------------------------------------------ input
@@ -222,8 +224,9 @@ class GraspSuccess(StreamingPosterior):
         x = np.asarray(features, dtype=np.float64).reshape(-1, N_FEATURES)
         if x.shape[0] != ids.shape[0]:
             raise ShapeError(f"{ids.shape[0]} prototypes but {x.shape[0]} feature rows")
-        sf = np.array([self.counts(int(i), task) for i in ids], dtype=np.float64).reshape(-1, 2)
-        a, b = self.alpha0 + sf[:, 0], self.beta0 + sf[:, 1]
+        uniq, where = np.unique(ids, return_inverse=True)  # a lookup per prototype, not per pose
+        sf = np.array([self.counts(int(i), task) for i in uniq], dtype=np.float64).reshape(-1, 2)
+        a, b = self.alpha0 + sf[where, 0], self.beta0 + sf[where, 1]
         if object_id is not None:
             tx, ty = self.tried(object_id, task)
             if len(ty):
@@ -249,16 +252,19 @@ class GraspSuccess(StreamingPosterior):
     ) -> FloatArray:
         """``(M,)`` draws of the candidates' success from their posteriors (Thompson sampling).
 
-        One uniform per prototype, put through each candidate's inverse Beta CDF (common random
-        numbers): candidates of a prototype with the same evidence get the same draw, and more
-        evidence of success draws higher, so the draw reorders prototypes, not neighbours."""
-        a, b = self.posterior(prototypes, task, object_id, features)
-        ids = np.asarray(prototypes, dtype=np.int64).reshape(-1)
-        uniq, inverse = np.unique(ids, return_inverse=True)
-        u = np.random.default_rng(seed).random(uniq.shape[0])
+        One uniform per prototype id, drawn from ``seed`` and the id alone, put through each
+        candidate's inverse Beta CDF (common random numbers): candidates of a prototype with the
+        same evidence get the same draw in every call with that seed, whichever other prototypes
+        are present, and more evidence of success draws higher, so the draw reorders prototypes,
+        not neighbours."""
         from scipy import stats
 
-        return stats.beta.ppf(u[inverse], a, b)
+        a, b = self.posterior(prototypes, task, object_id, features)
+        ids = np.asarray(prototypes, dtype=np.int64).reshape(-1)
+        if ids.size and ids.min() < 0:
+            raise ValidationError("prototype ids are non-negative")
+        u = np.random.default_rng(seed).random(int(ids.max(initial=-1)) + 1)
+        return stats.beta.ppf(u[ids], a, b)
 
     def model(
         self, prototype: ArrayLike, success: ArrayLike | None = None, n_cells: int = 1

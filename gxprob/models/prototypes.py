@@ -44,7 +44,6 @@ import torch
 import yaml
 from numpy.typing import ArrayLike, NDArray
 
-from gxprob.distributions.cross_correlation import CrossCorrelation
 from gxprob.distributions.surface_density import SurfaceDensity
 from gxprob.errors import CloudError, FileFormatError, ValidationError
 from gxprob.geometry import se3
@@ -67,7 +66,6 @@ FloatArray = NDArray[np.float64]
 MIN_PART_POINTS = 20
 """Fewest surface points a part needs (fewer: the hand was not around the object)."""
 
-_HALF_TURN = np.diag([-1.0, -1.0, 1.0, 1.0])  # rotation by pi about the approach axis z
 _FORMAT = "gxprob-prototypes/1"
 
 
@@ -126,23 +124,13 @@ def extract_part(
     return SurfaceDensity.from_cloud(part, loc_h, ori_h)
 
 
-def _log_cc(a: SurfaceDensity, b: SurfaceDensity, pose: FloatArray) -> float:
-    """log of the (convolved) cross-correlation of ``a`` moved by ``pose`` with ``b``."""
-    cc = CrossCorrelation(b, [a], max_points=64)
-    return float(cc(pose[None], np.zeros(1, dtype=np.int64))[0])
-
-
 def similarity(a: SurfaceDensity, b: SurfaceDensity) -> float:
-    """Normalised cross-correlation ``CC(a, b) / sqrt(CC(a, a) CC(b, b))`` in [0, 1].
+    """Normalised cross-correlation ``CC(a, b) / sqrt(CC(a, a) CC(b, b))`` in [0, 1], the better
+    of the identity and the half turn about the approach axis (the hand is symmetric):
+    :func:`~gxprob.models.part_similarity.similarities` of one pair."""
+    from gxprob.models.part_similarity import similarities
 
-    The best of the identity and the half turn about the approach axis (the hand is symmetric).
-    """
-    eye = np.eye(4)
-    saa, sbb = _log_cc(a, a, eye), _log_cc(b, b, eye)
-    sab = max(_log_cc(a, b, eye), _log_cc(a, b, _HALF_TURN))
-    if not np.isfinite(sab):
-        return 0.0
-    return float(min(1.0, math.exp(sab - 0.5 * (saa + sbb))))
+    return float(similarities(a, [b])[0])
 
 
 class PrototypeDictionary:
@@ -189,6 +177,10 @@ class PrototypeDictionary:
         self._parts: list[SurfaceDensity] = []
         self._grasps: list[FloatArray] = []
         self._counts: list[int] = []
+        #: the usage posterior's concentration when it is not ``alpha0 + counts`` (a knowledge base
+        #: weighs the shipped training parts as a prior of bounded mass beside its own
+        #: demonstrations, :meth:`~gxprob.knowledge.prototype_book.PrototypeBook.planning_dictionary`)
+        self.concentration: FloatArray | None = None
 
     # -- contents -------------------------------------------------------------------------------
     def __len__(self) -> int:
@@ -227,27 +219,20 @@ class PrototypeDictionary:
     # -- the streaming posterior -----------------------------------------------------------------
     def assign(self, part: SurfaceDensity) -> tuple[int, FloatArray]:
         """``(k, s)``: the prototype the rule picks (``len(self)`` = a new one) and similarities."""
+        from gxprob.models.part_similarity import similarities
+
         if not isinstance(part, SurfaceDensity):
             raise ValidationError(f"a part is a SurfaceDensity, got {type(part).__name__}")
-        s = np.array([similarity(part, p) for p in self._parts])  # O(#prototypes)
-        with np.errstate(divide="ignore"):
-            score = np.log(self.counts) + self.beta * np.log(np.maximum(s, 0.0))
-        new = math.log(self.alpha) + self.beta * math.log(self.tau)
-        if s.size and float(score.max()) >= new:
-            return int(np.argmax(score)), s
-        return len(self._parts), s
+        s = similarities(part, self._parts)  # one batched evaluation over the prototypes
+        return self.assign_from_similarities(s), s
 
     def update(self, part: SurfaceDensity, grasp: Grasp | ArrayLike) -> int:
         """Add one taught part with its grasp; returns its prototype id. No rebuild."""
         pose = as_grasp(grasp).pose
         k, s = self.assign(part)
         if k == len(self._parts):
-            self._parts.append(part)
-            self._grasps.append(np.array(pose))
-            self._counts.append(1)
             logger.debug("new prototype %d (best similarity %s)", k, s.max() if s.size else None)
-        else:
-            self._counts[k] += 1
+        self.add_assigned(k, part, pose)
         return k
 
     def assign_from_similarities(self, s: ArrayLike) -> int:
@@ -266,6 +251,7 @@ class PrototypeDictionary:
     def add_assigned(self, k: int, part: SurfaceDensity, pose: ArrayLike) -> None:
         """Count a part assigned to prototype ``k``, or open prototype ``k = len(self)`` with it
         as its representative and ``pose (4, 4)`` as its grasp."""
+        self.concentration = None  # set for planning only; a change of the counts drops it
         if k == len(self._parts):
             self._parts.append(part)
             self._grasps.append(np.array(pose, dtype=np.float64).reshape(4, 4))
@@ -304,12 +290,24 @@ class PrototypeDictionary:
             list(self._grasps),
             list(self._counts),
         )
+        out.concentration = None if self.concentration is None else self.concentration.copy()
         return out
 
+    def _concentration(self) -> FloatArray:
+        if self.concentration is None:
+            return self.alpha0 + self.counts
+        if self.concentration.shape != (len(self),):
+            raise ValidationError(
+                f"the usage concentration has {self.concentration.shape[0]} entries for "
+                f"{len(self)} prototypes; set it again after changing the dictionary"
+            )
+        return self.concentration
+
     def get(self) -> dist.Dirichlet:
-        """The usage posterior ``Dirichlet(alpha0 + counts)`` over the prototypes."""
+        """The usage posterior ``Dirichlet(alpha0 + counts)`` over the prototypes (or of the
+        :attr:`concentration` set on it)."""
         self.require()
-        return dist.Dirichlet(torch.tensor(self.alpha0 + self.counts, dtype=torch.float64))
+        return dist.Dirichlet(torch.tensor(self._concentration(), dtype=torch.float64))
 
     def usage_from_assignments(self, assignments: ArrayLike) -> dist.Dirichlet:
         """Batch fit of the usage posterior from all assignments ``(n,)`` at once."""
@@ -322,7 +320,7 @@ class PrototypeDictionary:
     @property
     def usage(self) -> FloatArray:
         """``(K,)`` posterior mean usage of each prototype."""
-        c = self.alpha0 + self.counts
+        c = self._concentration()
         return c / c.sum()
 
     def model(self, assignments: torch.Tensor | None = None, n: int = 1) -> torch.Tensor:

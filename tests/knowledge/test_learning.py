@@ -15,6 +15,7 @@ from gxprob.errors import (
     ValidationError,
 )
 from gxprob.grasp import PROVENANCE
+from gxprob.knowledge import loading
 from gxprob.knowledge.prototype_book import PrototypeBook, part_from_payload, part_payload
 from gxprob.models.prototypes import PrototypeDictionary, extract_part
 from tests.knowledge._support import FakeTrial
@@ -49,6 +50,10 @@ def test_a_pose_adds_its_part_and_the_log_rebuilds_it(location, views) -> None:
         taught = {k: v for k, v in kb.stored_snapshots().items() if k.startswith("prototype/")}
         assert taught and taught == {k: v for k, v in kb.rebuild().items() if k in taught}
     with gx.KnowledgeBase.open(where) as again, gx.KnowledgeBase.open(where, replay=True) as full:
+        with again._store.read() as conn:  # the fast open reads the prototype snapshots
+            loaded, reason = loading.load_state(conn, again._new_state())
+        assert loaded is not None, reason
+        assert [{**r, "success": {}} for r in loaded.book.rows()] == rows
         assert again.prototypes() == rows == full.prototypes()
         assert np.array_equal(again.prototype_dictionary().counts, counts)
 
@@ -127,6 +132,11 @@ def test_a_planned_grasp_carries_its_provenance_and_its_trial_is_evidence(locati
         assert len(again.info["success"]) == len(again) and max(again.info["success"]) < 0.5
         assert kb.verify() == []
     with gx.KnowledgeBase.open(where) as reopened:  # the evidence loads from its snapshots
+        with reopened._store.read() as conn:
+            loaded, reason = loading.load_state(conn, reopened._new_state())
+        assert loaded is not None, reason
+        assert loaded.success.counts(k, "pour") == (0, 2)
+        assert loaded.success.tried(reopened.object("can").id, "pour")[0].shape == (2, 6)
         assert reopened.prototypes()[k]["success"]["pour"]["failures"] == 2
         assert reopened.verify() == []
 
@@ -145,9 +155,14 @@ def test_a_trial_from_elsewhere_is_refused_and_writes_nothing(views) -> None:
         kb.record_trial(FakeTrial(True, "pour", "ghost", {PROVENANCE: forged}))
     with pytest.raises(ValidationError, match="planned for 'pour'"):
         kb.record_trial(FakeTrial(True, "shake", "can", {PROVENANCE: top.info[PROVENANCE]}))
-    bad = dict(top.info[PROVENANCE], prototype=10_000)
-    with pytest.raises(ValidationError, match="prototype"):
-        kb.record_trial(FakeTrial(True, "pour", "can", {PROVENANCE: bad}))
+    for bad in (
+        dict(top.info[PROVENANCE], prototype=10_000),
+        dict(top.info[PROVENANCE], prototype=True),
+        dict(top.info[PROVENANCE], features=[None] * 6),
+        dict(top.info[PROVENANCE], features=["x"] * 6),
+    ):
+        with pytest.raises(ValidationError, match=r"prototype|pose features"):
+            kb.record_trial(FakeTrial(True, "pour", "can", {PROVENANCE: bad}))
     assert len(kb.history()) == before and kb.trials() == []
 
 
@@ -184,3 +199,53 @@ def test_export_and_import_carry_the_taught_parts(location, tmp_path, views) -> 
             np.testing.assert_array_equal(a.locations, b.locations)
             np.testing.assert_array_equal(a.normals, b.normals)
         assert copy.verify() == []
+
+
+def test_the_planning_usage_weighs_the_shipped_parts_as_a_bounded_prior(views) -> None:
+    kb = gx.KnowledgeBase.open(":memory:")
+    builtin = PrototypeDictionary.builtin()
+    assert np.array_equal(kb.prototype_dictionary().usage, builtin.usage)  # untouched: the same
+    kb.observe(views(*CAN), "can")
+    kb.teach(gx.Demonstration(task="pour", object="can", grasp=side_grasp(0.06)))
+    d = kb.prototype_dictionary()
+    (row,) = [r for r in kb.prototypes() if r["demonstrations"]]
+    k, K = row["id"], len(builtin)
+    taught = np.zeros(len(d))
+    taught[k] = 1.0
+    trained = builtin.counts.astype(float)
+    prior = np.concatenate([K * trained / trained.sum(), np.zeros(len(d) - K)])
+    want = (d.alpha0 + prior + taught) / (d.alpha0 + prior + taught).sum()  # by hand
+    np.testing.assert_allclose(d.usage, want, rtol=1e-12)
+    assert d.usage[k] > 0.04  # a taught part draws its share of proposals (0.5 % if counted raw)
+    assert row["usage"] == pytest.approx(float(d.usage[k]))
+
+
+def test_a_teach_that_fails_while_applied_changes_nothing(views) -> None:
+    from gxprob.distributions.surface_density import SurfaceDensity
+
+    kb = gx.KnowledgeBase.open(":memory:")
+    _taught(kb, views)
+    before = (kb.demonstrations(), kb.prototypes(), kb.stored_snapshots())
+    part = extract_part(kb.view("can"), side_grasp(0.05), kb.gripper)
+    wide = SurfaceDensity(part.locations, part.normals, 0.006, part.ori_h)  # other bandwidths
+    with pytest.raises(ValidationError, match="bandwidths"):
+        kb.teach(gx.Demonstration(task="pour", object="can", grasp=side_grasp(0.05), part=wide))
+    assert (kb.demonstrations(), kb.prototypes(), kb.stored_snapshots()) == before
+    assert kb.verify() == []
+
+
+def test_a_plan_with_another_dictionary_carries_no_evidence(views) -> None:
+    kb = gx.KnowledgeBase.open(":memory:")
+    _taught(kb, views)
+    plans = kb.plan("can", "pour", k=1, proposals=256, dictionary=PrototypeDictionary.builtin())
+    assert PROVENANCE not in plans.info and "success" not in plans.info
+
+
+def test_thompson_draws_are_common_whatever_the_other_prototypes() -> None:
+    from gxprob.models.grasp_success import GraspSuccess
+
+    s = GraspSuccess()
+    s.update(5, "pour", 1, [0.0] * 6, False)
+    alone = s.thompson([5], "pour", None, [[0.0] * 6], seed=4)
+    mixed = s.thompson([0, 5, 9], "pour", None, [[0.0] * 6] * 3, seed=4)
+    assert alone[0] == mixed[1]
