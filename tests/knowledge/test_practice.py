@@ -67,3 +67,21 @@ def test_a_knowledge_base_from_before_the_learning_loop_opens_and_plans_as_befor
         kb.teach(gx.Demonstration(task="shake", object=salt, grasp=pose))
         assert sum(len(r["demonstrations"]) for r in kb.prototypes()) == 1
         assert kb.verify() == []
+
+
+def test_practice_in_batches_on_a_process_pool(tmp_path) -> None:
+    from gxprob import sim
+
+    kb = gx.KnowledgeBase.open(tmp_path / "pool.sqlite")
+    kb.load_pack("paper2014")
+    spec = sim.ObjectSpec.box([0.05, 0.05, 0.14], mass=0.2)
+    with sim.Scene(seed=2) as scene:
+        kb.observe(scene.camera.capture(spec.add_to(scene)), "box", simulated=spec)
+    result = kb.practice("box", "shake", trials=4, workers=2, seed=3, proposals=512)
+    assert [t["index"] for t in result.trials] == [0, 1, 2, 3]
+    recorded = kb.trials(object="box")
+    assert [t["id"] for t in recorded] == [t["trial_id"] for t in result.trials]
+    assert all(t["stage"] != "error" for t in result.trials), result.trials
+    assert len({t["seed"] for t in result.trials}) == 4  # four placements and noise seeds
+    assert all(t["info"]["provenance"]["task"] == "shake" for t in recorded)  # through the pool
+    assert kb.verify() == []
