@@ -60,7 +60,11 @@ def _view(root: Path, name: str, shape: dict | None, task: str, scene):  # -> (b
 
 def _plan_row(kb, obj, name: str, task: str, seed: int) -> dict:
     from gxprob.errors import ValidationError
-    from gxprob.knowledge.planning import plan
+
+    try:
+        from gxprob.knowledge.planning import plan
+    except ImportError:  # a checkout before the architecture of session 5
+        from gxprob.planning.api import plan
 
     try:
         gs = plan(kb, obj, task, k=3, seed=seed)
@@ -86,8 +90,12 @@ def dump(what: str) -> object:
 
     root = Path(gx.__file__).resolve().parent.parent
     if what == "table2":
-        from gxprob.decomposition import DecompositionModel
-        from gxprob.decomposition.campaign.evaluation import holdout_objects, table2
+        try:
+            from gxprob.decomposition import DecompositionModel
+            from gxprob.decomposition.campaign.evaluation import holdout_objects, table2
+        except ImportError:  # a checkout before the architecture of session 5
+            from gxprob.planning.decomposition import DecompositionModel
+            from gxprob.planning.decomposition.evaluation import holdout_objects, table2
 
         return repr(table2(holdout_objects(_ycb_dir(root)), DecompositionModel.default(), seed=100))
     if what == "demo":
