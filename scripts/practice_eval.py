@@ -1,0 +1,87 @@
+"""Does practice help? The top plan's success on 8 fresh scene seeds before and after N practice
+trials (issue 14's acceptance item), as session 5 measured it:
+
+    OMP_NUM_THREADS=1 .venv/bin/python scripts/practice_eval.py OBJECT TASK [TRIALS]
+
+OBJECT is ``potato`` (the pack's mashed potato box), ``heavybox`` (7 x 12 x 20 cm, 1.2 kg),
+``flatbox`` (2.5 x 16 x 22 cm, 0.5 kg) or a YCB name (from ``$GXPROB_SHARED/datasets/ycb``). The
+object is placed at a yaw drawn from each seed (``gxprob.knowledge.practice.placement``), seen by
+the simulated camera, observed into a knowledge base holding the paper2014 pack, planned for
+(``kb.plan``, top grasp) and tried in PyBullet; the fresh seeds are 900-907, practice uses seed 1.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import yaml
+
+
+def spec_of(name: str):  # -> sim.ObjectSpec
+    from gxprob import sim
+
+    root = Path(__file__).resolve().parent.parent
+    if name == "potato":
+        pack = yaml.safe_load((root / "kb" / "paper2014" / "pack.yaml").read_text())
+        shapes = {o["name"]: o["shape"] for o in pack["objects"]}
+        return sim.ObjectSpec.from_shape(shapes["mashed potato cuboid"])
+    if name == "heavybox":
+        return sim.ObjectSpec.box([0.07, 0.12, 0.2], mass=1.2)
+    if name == "flatbox":
+        return sim.ObjectSpec.box([0.025, 0.16, 0.22], mass=0.5)
+    shared = Path(os.environ.get("GXPROB_SHARED", root.parent / "shared"))
+    return sim.ycb_object(shared / "datasets" / "ycb", name)
+
+
+def top_plan_successes(kb, name: str, spec, task: str, seeds) -> list[bool]:
+    """The outcome of the top plan of a fresh view at each seed (no plan: a failure)."""
+    from gxprob import sim
+    from gxprob.errors import ValidationError
+    from gxprob.knowledge.practice import placement
+    from gxprob.sim.tasks import needs_shelf
+
+    out = []
+    for s in seeds:
+        placed, _ = placement(spec, s)
+        with sim.Scene(seed=s, shelf=needs_shelf(task)) as scene:
+            obj = kb.observe(scene.camera.capture(placed.add_to(scene)), name=name)
+            try:
+                plans = kb.plan(obj, task, k=1, seed=s)
+            except ValidationError:
+                out.append(False)
+                continue
+            out.append(bool(scene.trial(plans[0], task=task).success))
+    return out
+
+
+def main(argv: list[str]) -> int:
+    import gxprob as gx
+    from gxprob import sim
+
+    if len(argv) not in (2, 3):
+        print(__doc__)
+        return 2
+    warnings.simplefilter("ignore")
+    name, task = argv[0], argv[1]
+    trials = int(argv[2]) if len(argv) == 3 else 20
+    spec = spec_of(name)
+    kb = gx.KnowledgeBase.open(":memory:")
+    kb.load_pack("paper2014")
+    with sim.Scene(seed=7) as scene:
+        kb.observe(scene.camera.capture(spec.add_to(scene)), name=name, simulated=spec)
+    fresh = range(900, 908)
+    before = top_plan_successes(kb, name, spec, task, fresh)
+    start = time.time()
+    result = kb.practice(name, task, trials=trials, seed=1)
+    after = top_plan_successes(kb, name, spec, task, fresh)
+    print(f"{name} {task}: before {sum(before)}/8, practice {int(result.successes.sum())}/"
+          f"{trials} in {time.time() - start:.0f} s, after {sum(after)}/8; verify {kb.verify()}")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
