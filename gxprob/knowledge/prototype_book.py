@@ -19,6 +19,7 @@ from __future__ import annotations
 import base64
 import binascii
 import copy
+import functools
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
@@ -70,6 +71,14 @@ def part_from_payload(data: Mapping[str, Any]) -> SurfaceDensity:
     )
 
 
+@functools.cache
+def _builtin() -> PrototypeDictionary:
+    """The shipped dictionary, read once per process."""
+    from gxprob.models.prototypes import PrototypeDictionary
+
+    return PrototypeDictionary.builtin()
+
+
 class PrototypeBook:
     """The dictionary and who made it: per prototype the demonstration that opened it and those
     that joined it.
@@ -92,7 +101,7 @@ class PrototypeBook:
 
         self.start = start
         if start == "builtin":
-            self.dictionary = PrototypeDictionary.builtin().copy()
+            self.dictionary = _builtin().copy()  # its parts are shared, read-only
         elif gripper is None:
             raise ValidationError("an empty prototype dictionary needs the knowledge base's hand")
         else:
