@@ -70,7 +70,11 @@ def test_one_at_a_time_equals_the_dictionary_fitted_in_order(views) -> None:
         book.add(part_from_payload(part_payload(part)), side_grasp(h), demo)
     mine = kb.prototype_dictionary()
     assert np.array_equal(mine.counts, book.dictionary.counts) and len(mine) == len(book)
-    assert [len(j) for j in book.joined] == [len(r["demonstrations"]) for r in kb.prototypes()]
+    # each part went to the same prototype (the book numbers its demonstrations 0, 1, 2)
+    ids = [d["id"] for d in kb.demonstrations(current=False)]
+    assert [[ids[i] for i in j] for j in book.joined] == [
+        r["demonstrations"] for r in kb.prototypes()
+    ]
 
 
 def test_an_empty_start_learns_only_the_taught_grasps(tmp_path, views) -> None:
