@@ -13,8 +13,6 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from gxprob.knowledge.access import KnowledgeBaseAccess
 from gxprob.models.grasp_success import GraspSuccess
 
@@ -68,25 +66,3 @@ class GraspingMixin(KnowledgeBaseAccess):
         self._check_open()
         with self._reading() as state:
             return GraspSuccess.from_dict(state.success.to_dict())
-
-    def _has_success_evidence(self, oid: int, task: str) -> bool:
-        """Whether any trial of ``task`` was recorded (on any prototype, or on this object)."""
-        with self._reading() as state:
-            cells, memories = state.success.keys()
-            return any(t == task for _, t in cells) or (oid, task) in memories
-
-    def _success_factor(
-        self,
-        oid: int,
-        task: str,
-        prototypes: np.ndarray,
-        features: np.ndarray,
-        explore: bool,
-        seed: int,
-    ) -> np.ndarray:
-        """``(M,)`` the posterior predictive success (or, exploring, a Thompson draw) of the
-        candidates of prototypes ``(M,)`` at pose features ``(M, 6)`` on object ``oid``."""
-        with self._reading() as state:
-            if explore:
-                return state.success.thompson(prototypes, task, oid, features, seed)
-            return state.success.predictive(prototypes, task, oid, features)

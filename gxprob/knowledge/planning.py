@@ -27,7 +27,8 @@ import numpy as np
 
 from gxprob.errors import ValidationError
 from gxprob.grasp import PROVENANCE, GraspSet
-from gxprob.models.grasp_success import pose_features
+from gxprob.knowledge.prototype_book import builtin_dictionary  # re-exported: its old home
+from gxprob.models.grasp_success import GraspSuccess, pose_features
 from gxprob.models.prototypes import PrototypeDictionary
 from gxprob.planning.config import PlannerConfig
 from gxprob.planning.planner import Planner
@@ -39,16 +40,6 @@ if TYPE_CHECKING:
 __all__ = ["builtin_dictionary", "plan"]
 
 logger = logging.getLogger(__name__)
-
-_BUILTIN: PrototypeDictionary | None = None
-
-
-def builtin_dictionary() -> PrototypeDictionary:
-    """The shipped dictionary (:meth:`PrototypeDictionary.builtin`), loaded once per process."""
-    global _BUILTIN
-    if _BUILTIN is None:
-        _BUILTIN = PrototypeDictionary.builtin()
-    return _BUILTIN
 
 
 def plan(
@@ -109,7 +100,9 @@ def plan(
         raise ValidationError(
             f"dictionary must be a PrototypeDictionary, got {type(dictionary).__name__}"
         )
-    evidence = own and task is not None and (explore or kb._has_success_evidence(record.id, task))
+    # the evidence as of this plan, read once (a copy: other writers do not change it meanwhile)
+    success = kb.grasp_success() if own and task is not None else None
+    evidence = success is not None and (explore or success.has_evidence(record.id, task))
     planner = Planner(
         cloud,
         record.frame,
@@ -119,8 +112,8 @@ def plan(
         config=config,
         plane_z=plane_z,
         admissible=record.admissible_fractions(kb.gripper) if task else (0.0, 1.0),
-        log_prior=_success_prior(kb, record, task, cloud.viewpoint, explore, seed)
-        if evidence and task is not None
+        log_prior=_success_prior(success, record, task, cloud.viewpoint, explore, seed)
+        if evidence
         else None,
     )
     out = planner.plan(k=k, proposals=proposals, seed=seed)
@@ -129,7 +122,7 @@ def plan(
         return out
     features = pose_features(record.frame, out.poses, cloud.viewpoint)
     if evidence:
-        factor = kb._success_factor(record.id, task, out.prototypes, features, False, seed)
+        factor = success.predictive(out.prototypes, task, record.id, features)
         out.info["success"] = [float(v) for v in factor]
     out.info[PROVENANCE] = [
         {
@@ -147,7 +140,7 @@ def plan(
 
 
 def _success_prior(
-    kb: KnowledgeBase,
+    success: GraspSuccess,
     record: ObjectRecord,
     task: str,
     viewpoint: Any,
@@ -160,7 +153,10 @@ def _success_prior(
 
     def log_prior(poses: np.ndarray, ids: np.ndarray) -> np.ndarray:
         x = pose_features(frame, poses, viewpoint)
-        p = kb._success_factor(record.id, task, ids, x, explore, seed)
+        if explore:
+            p = success.thompson(ids, task, record.id, x, seed)
+        else:
+            p = success.predictive(ids, task, record.id, x)
         with np.errstate(divide="ignore"):
             return np.log(p)
 

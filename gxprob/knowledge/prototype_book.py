@@ -32,7 +32,13 @@ if TYPE_CHECKING:  # torch and pyro load when the dictionary is first used, not 
     from gxprob.distributions.surface_density import SurfaceDensity
     from gxprob.models.prototypes import PrototypeDictionary
 
-__all__ = ["PROTOTYPE_STARTS", "PrototypeBook", "part_from_payload", "part_payload"]
+__all__ = [
+    "PROTOTYPE_STARTS",
+    "PrototypeBook",
+    "builtin_dictionary",
+    "part_from_payload",
+    "part_payload",
+]
 
 PROTOTYPE_STARTS = ("builtin", "empty")
 """What a new knowledge base's dictionary starts from."""
@@ -72,8 +78,9 @@ def part_from_payload(data: Mapping[str, Any]) -> SurfaceDensity:
 
 
 @functools.cache
-def _builtin() -> PrototypeDictionary:
-    """The shipped dictionary, read once per process."""
+def builtin_dictionary() -> PrototypeDictionary:
+    """The shipped dictionary (:meth:`PrototypeDictionary.builtin`), read once per process; every
+    knowledge base's book starts from a copy (the parts are shared, read-only)."""
     from gxprob.models.prototypes import PrototypeDictionary
 
     return PrototypeDictionary.builtin()
@@ -101,7 +108,7 @@ class PrototypeBook:
 
         self.start = start
         if start == "builtin":
-            self.dictionary = _builtin().copy()  # its parts are shared, read-only
+            self.dictionary = builtin_dictionary().copy()
         elif gripper is None:
             raise ValidationError("an empty prototype dictionary needs the knowledge base's hand")
         else:

@@ -203,6 +203,10 @@ class GraspSuccess(StreamingPosterior):
         s, f = self._cells.get((int(prototype), str(task)), (0, 0))
         return int(s), int(f)
 
+    def has_evidence(self, object_id: int, task: str) -> bool:
+        """Whether a trial of ``task`` was recorded, on any prototype or on this object."""
+        return any(t == task for _, t in self._cells) or (int(object_id), task) in self._memory
+
     def cell_mean(self, prototype: int, task: str) -> float:
         """Posterior mean success of one cell."""
         s, f = self.counts(prototype, task)

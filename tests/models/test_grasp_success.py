@@ -133,6 +133,8 @@ def test_memory_predictive_by_hand() -> None:
     want = (2 + k2) / (4 + k1 + k2)
     got = s.predictive([0], "pour", 7, [near])
     assert got[0] == pytest.approx(want)
+    assert s.has_evidence(7, "pour") and s.has_evidence(8, "pour")  # the cell is shared
+    assert not s.has_evidence(7, "shake")
     # on another object only the cell counts; the failed pose itself ranks below the success
     assert s.predictive([0], "pour", 8, [near])[0] == pytest.approx(0.5)
     p = s.predictive([0, 0], "pour", 7, [failed, [0.05, 0.0, math.pi / 2, math.pi / 2, 0.0, 0.0]])
