@@ -28,7 +28,12 @@ import numpy as np
 from gxprob.errors import ValidationError
 from gxprob.grasp import PROVENANCE, GraspSet
 from gxprob.knowledge.prototype_book import builtin_dictionary  # re-exported: its old home
-from gxprob.models.grasp_success import GraspSuccess, pose_features
+from gxprob.models.grasp_success import (
+    GraspSuccess,
+    frame_symmetries,
+    local_pose,
+    pose_features,
+)
 from gxprob.models.prototypes import PrototypeDictionary
 from gxprob.planning.config import PlannerConfig
 from gxprob.planning.planner import Planner
@@ -115,12 +120,14 @@ def plan(
         log_prior=_success_prior(success, record, task, cloud.viewpoint, explore, seed)
         if evidence
         else None,
+        candidates=_worked_before(success, record, task) if evidence else None,
     )
     out = planner.plan(k=k, proposals=proposals, seed=seed)
     out.info.update({"object": record.name, "task": task or ""})
     if task is None or len(out) == 0 or not own:
         return out
     features = pose_features(record.frame, out.poses, cloud.viewpoint)
+    local = local_pose(record.frame, out.poses)
     if evidence:
         factor = success.predictive(out.prototypes, task, record.id, features)
         out.info["success"] = [float(v) for v in factor]
@@ -133,10 +140,26 @@ def plan(
             "prototype": int(p),
             "seed": int(seed),
             "features": [float(v) for v in f],
+            "local": [float(v) for v in pose],
         }
-        for p, f in zip(out.prototypes, features, strict=True)
+        for p, f, pose in zip(out.prototypes, features, local, strict=True)
     ]
     return out
+
+
+def _worked_before(
+    success: GraspSuccess, record: ObjectRecord, task: str
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The grasps that succeeded on this object for ``task``, in its current frame: each local
+    pose under every turn its frame cannot tell apart (:func:`frame_symmetries`), ``(S, 4, 4)``
+    poses and ``(S,)`` prototype ids; None when none did. The selection centres and scores them
+    on this view like its own candidates, so a lesson of one placement is tried on the next."""
+    local, ids = success.successes(record.id, task)
+    if not len(ids):
+        return None
+    turns = frame_symmetries(record.frame)
+    poses = record.frame.pose @ turns[:, None] @ local[None]  # (turns, S, 4, 4)
+    return poses.reshape(-1, 4, 4), np.tile(ids, turns.shape[0])
 
 
 def _success_prior(

@@ -256,7 +256,7 @@ class KnowledgeState:
         if not g or p.get("task") is None or p.get("object_id") is None:
             return set()
         k, task, oid = int(g["prototype"]), str(p["task"]), int(p["object_id"])
-        self.success.update(k, task, oid, g["features"], bool(p["success"]))
+        self.success.update(k, task, oid, g["features"], bool(p["success"]), g.get("local"))
         return {f"success/{k}/{task}", f"memory/{oid}/{task}"}
 
     # -- snapshots --------------------------------------------------------------------------------

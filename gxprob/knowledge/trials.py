@@ -135,7 +135,20 @@ class TrialsMixin(KnowledgeBaseAccess):
                 f"the trial's provenance lacks its {N_FEATURES} finite pose features; record the "
                 "result of a trial of a grasp that kb.plan returned"
             )
-        return oid, {"prototype": k, "features": [float(v) for v in features]}
+        grasp: dict[str, Any] = {"prototype": k, "features": [float(v) for v in features]}
+        local = provenance.get("local")  # absent from the plans of before session 6
+        if local is not None:
+            try:
+                pose = np.asarray(local, dtype=np.float64)
+            except (TypeError, ValueError):
+                pose = np.full(0, np.nan)
+            if pose.shape != (7,) or not np.all(np.isfinite(pose)):
+                raise ValidationError(
+                    "the trial's provenance has a local pose that is not 7 finite numbers "
+                    "(position, xyzw quaternion); record the result of a grasp kb.plan returned"
+                )
+            grasp["local"] = [float(v) for v in pose]
+        return oid, grasp
 
     def trials(
         self, *, task: str | None = None, object: ObjectRecord | str | int | None = None

@@ -20,14 +20,20 @@ literature)::
     P(y = 1 | x) = (a_it + sum_j k(x, x_j) y_j) / (a_it + b_it + sum_j k(x, x_j))
 
 The features (:func:`pose_features`) are the grasp's pose relative to the object's main axis and
-to the sensor: height along the axis (m), distance of the grasp centre from the axis (m), the angle
+section: height along the axis (m), distance of the grasp centre from the axis (m), the angle
 of the approach to the axis and of the closing axis to it (rad, folded by the hand's half-turn
-symmetry), the azimuth of the approach about the axis from the sensor's side (the seen side of
-the object, where its surface is measured, against the side its completion guesses), and the
-angle of the closing axis to the object's shortest axis (across a box's thin or wide faces).
-They do not change when the object turns on its support in front of the same sensor, the way
-the placements of an object resting on a table differ, so the memory carries over to new views of
-the object. The kernel is Gaussian with bandwidths :data:`POSITION_BANDWIDTH` (1 cm),
+symmetry), the azimuth of the approach about the axis, and the angle of the closing axis to the
+object's shortest axis (across a box's thin or wide faces). The azimuth of a flat section (a box:
+shortest extent under :data:`ROUND_SECTION` times the second) is the approach's angle to the
+section's second axis, folded by the section's mirror symmetries to ``[0, pi / 2]`` (onto the wide
+faces or the narrow ones); that of a round section, which has no faces to tell, is measured from
+the sensor's side (the seen surface against the side the completion guesses). None of them
+changes when the object turns on its support, the way the placements of an object resting on a
+table differ, so the memory carries over to new views of the object.
+
+A trial's row also keeps the grasp's pose in the object frame (:func:`local_pose`) and its
+prototype: the poses that succeeded on an object are where the planner looks again on its next
+view (:meth:`GraspSuccess.successes`, mapped by :func:`frame_symmetries`). The kernel is Gaussian with bandwidths :data:`POSITION_BANDWIDTH` (1 cm),
 :data:`ANGLE_BANDWIDTH` (0.25 rad) and :data:`AZIMUTH_BANDWIDTH` (0.35 rad).
 """
 
@@ -50,7 +56,10 @@ __all__ = [
     "AZIMUTH_BANDWIDTH",
     "N_FEATURES",
     "POSITION_BANDWIDTH",
+    "ROUND_SECTION",
     "GraspSuccess",
+    "frame_symmetries",
+    "local_pose",
     "pose_features",
     "pose_kernel",
 ]
@@ -63,7 +72,11 @@ ANGLE_BANDWIDTH = 0.25
 AZIMUTH_BANDWIDTH = 0.35
 """Bandwidth (rad) of the memory kernel on the approach's azimuth and the closing axis's face."""
 
+ROUND_SECTION = 0.8
+"""Ratio of the shortest extent to the second at or above which a section counts as round."""
+
 N_FEATURES = 6
+_LOCAL = 7  # a local pose: position (3) and xyzw quaternion (4)
 _SCALES = np.array([POSITION_BANDWIDTH] * 2 + [ANGLE_BANDWIDTH] * 2 + [AZIMUTH_BANDWIDTH] * 2)
 
 
@@ -71,14 +84,16 @@ def pose_features(
     frame: ObjectFrame, poses: ArrayLike, viewpoint: ArrayLike | None = None
 ) -> FloatArray:
     """``(M, 6)`` features of grasp poses ``(M, 4, 4)`` (or one ``(4, 4)``) relative to the object
-    and the sensor (module docstring).
+    (module docstring).
 
     Columns: height along the main axis from the centroid (m); distance of the grasp centre from
     the axis (m); angle between the approach and the axis, in ``[0, pi]``; angle between the
     closing axis and the axis, in ``[0, pi / 2]`` (the hand's half turn flips the closing axis);
-    azimuth of the approach about the axis from the direction of the sensor (``viewpoint``, or
-    the frame's second axis without one), in ``[0, pi]`` (0: the hand comes from the seen side);
-    angle between the closing axis and the frame's third (shortest) axis, in ``[0, pi / 2]``.
+    azimuth of the approach about the axis: for a flat section its angle to the frame's second
+    axis, in ``[0, pi / 2]``, for a round one (:data:`ROUND_SECTION`) its angle from the direction
+    of the sensor (``viewpoint``, or the frame's second axis without one), in ``[0, pi]`` (0: the
+    hand comes from the seen side); angle between the closing axis and the frame's third
+    (shortest) axis, in ``[0, pi / 2]``.
     """
     T = np.asarray(poses, dtype=np.float64)
     T = T[None] if T.ndim == 2 else T
@@ -91,17 +106,47 @@ def pose_features(
     a, x = T[:, :3, 2], T[:, :3, 0]
     approach = np.arccos(np.clip(a @ axis, -1.0, 1.0))
     closing = np.arccos(np.clip(np.abs(x @ axis), 0.0, 1.0))
-    ref = frame.axes[:, 1] if viewpoint is None else np.asarray(viewpoint, float) - frame.centroid
-    ref = ref - (ref @ axis) * axis
-    if float(np.linalg.norm(ref)) < 1e-9:  # a sensor on the axis: the frame's second axis
-        ref = frame.axes[:, 1]
-    ref = ref / float(np.linalg.norm(ref))
     across = a - (a @ axis)[:, None] * axis  # the approach's part across the axis, towards it
     norm = np.linalg.norm(across, axis=1)
-    cos = np.where(norm > 1e-9, (-across @ ref) / np.maximum(norm, 1e-12), 1.0)
+    round_ = float(frame.extents[2]) >= ROUND_SECTION * float(frame.extents[1])
+    if round_:
+        ref = (
+            frame.axes[:, 1] if viewpoint is None else np.asarray(viewpoint, float) - frame.centroid
+        )
+        ref = ref - (ref @ axis) * axis
+        if float(np.linalg.norm(ref)) < 1e-9:  # a sensor on the axis: the frame's second axis
+            ref = frame.axes[:, 1]
+        cos = -across @ (ref / float(np.linalg.norm(ref)))
+    else:  # the section's faces: folded by its mirror symmetries
+        cos = np.abs(across @ frame.axes[:, 1])
+    cos = np.where(norm > 1e-9, cos / np.maximum(norm, 1e-12), 1.0)
     azimuth = np.arccos(np.clip(cos, -1.0, 1.0))
     face = np.arccos(np.clip(np.abs(x @ frame.axes[:, 2]), 0.0, 1.0))
     return np.column_stack([h, r, approach, closing, azimuth, face])
+
+
+def local_pose(frame: ObjectFrame, poses: ArrayLike) -> FloatArray:
+    """``(M, 7)`` grasp poses ``(M, 4, 4)`` in the object frame: position (m) and xyzw quaternion."""
+    from gxprob.geometry.se3 import pos_quat_from_matrix
+
+    T = np.asarray(poses, dtype=np.float64)
+    T = T[None] if T.ndim == 2 else T
+    if T.ndim != 3 or T.shape[1:] != (4, 4) or not np.all(np.isfinite(T)):
+        raise ShapeError(f"expected finite poses of shape (M, 4, 4), actual shape = {T.shape}")
+    L = np.linalg.inv(frame.pose) @ T
+    pos, quat = pos_quat_from_matrix(L, check=False)
+    return np.concatenate([pos, quat], axis=1)
+
+
+def frame_symmetries(frame: ObjectFrame) -> FloatArray:
+    """``(S, 4, 4)`` turns in the object frame that its axes cannot tell apart: the half turn
+    about the main axis (the second axis's sign follows the view's skewness), and for an object
+    that is not upright the half turns that reverse the main axis too."""
+    eye = np.eye(4)
+    turns = [eye, np.diag([1.0, -1.0, -1.0, 1.0])]
+    if not frame.upright:
+        turns += [np.diag([-1.0, 1.0, -1.0, 1.0]), np.diag([-1.0, -1.0, 1.0, 1.0])]
+    return np.stack(turns)
 
 
 def pose_kernel(a: ArrayLike, b: ArrayLike) -> FloatArray:
@@ -110,6 +155,21 @@ def pose_kernel(a: ArrayLike, b: ArrayLike) -> FloatArray:
     y = np.asarray(b, dtype=np.float64).reshape(-1, N_FEATURES) / _SCALES
     d2 = np.square(x[:, None, :] - y[None, :, :]).sum(-1)
     return np.exp(-0.5 * d2)
+
+
+_Row = tuple[tuple[float, ...], bool, tuple[float, ...]]
+
+
+def _extra(prototype: int, local: ArrayLike | None) -> tuple[float, ...]:
+    """A memory row's tail: ``()`` without a local pose, else the prototype id and the pose."""
+    if local is None:
+        return ()
+    v = np.asarray(local, dtype=np.float64).reshape(-1)
+    if v.shape != (_LOCAL,) or not np.all(np.isfinite(v)):
+        raise ShapeError(f"local must be {_LOCAL} finite numbers (local_pose), got {v.shape}")
+    if abs(float(np.linalg.norm(v[3:])) - 1.0) > 1e-3:
+        raise ValidationError("local's quaternion (xyzw) must have unit norm")
+    return (float(prototype), *(float(c) for c in v))
 
 
 class GraspSuccess(StreamingPosterior):
@@ -133,8 +193,8 @@ class GraspSuccess(StreamingPosterior):
         self.beta0 = positive_number(beta0, "beta0")
         #: (prototype, task) -> [successes, failures]
         self._cells: dict[tuple[int, str], list[int]] = {}
-        #: (object id, task) -> list of (6 features, success)
-        self._memory: dict[tuple[int, str], list[tuple[tuple[float, ...], bool]]] = {}
+        #: (object id, task) -> list of (6 features, success, (prototype, 7 local) or ())
+        self._memory: dict[tuple[int, str], list[_Row]] = {}
 
     # ------------------------------------------------------------------ input
     @staticmethod
@@ -158,25 +218,40 @@ class GraspSuccess(StreamingPosterior):
 
     # ------------------------------------------------------------------ contract
     def update(
-        self, prototype: int, task: str, object_id: int, features: ArrayLike, success: bool
+        self,
+        prototype: int,
+        task: str,
+        object_id: int,
+        features: ArrayLike,
+        success: bool,
+        local: ArrayLike | None = None,
     ) -> None:
-        """Condition on one trial (in place, O(1))."""
+        """Condition on one trial (in place, O(1)); ``local`` is the grasp's pose in the object
+        frame (:func:`local_pose`, 7 numbers), kept so that :meth:`successes` can return it."""
         i, t, o, x, y = self._trial(prototype, task, object_id, features, success)
+        row = (x, y, _extra(i, local))
         cell = self._cells.setdefault((i, t), [0, 0])
         cell[0 if y else 1] += 1
-        self._memory.setdefault((o, t), []).append((x, y))
+        self._memory.setdefault((o, t), []).append(row)
 
     def remove(
-        self, prototype: int, task: str, object_id: int, features: ArrayLike, success: bool
+        self,
+        prototype: int,
+        task: str,
+        object_id: int,
+        features: ArrayLike,
+        success: bool,
+        local: ArrayLike | None = None,
     ) -> None:
         """Exactly undo :meth:`update` with the same trial."""
         i, t, o, x, y = self._trial(prototype, task, object_id, features, success)
+        row = (x, y, _extra(i, local))
         cell = self._cells.get((i, t))
         tried = self._memory.get((o, t), [])
-        if cell is None or cell[0 if y else 1] == 0 or (x, y) not in tried:
+        if cell is None or cell[0 if y else 1] == 0 or row not in tried:
             raise ValidationError("cannot remove a trial that was never added to the posterior")
         cell[0 if y else 1] -= 1
-        tried.remove((x, y))
+        tried.remove(row)
 
     def merge(self, other: GraspSuccess) -> GraspSuccess:
         """A new posterior conditioned on the trials of both (same prior)."""
@@ -206,6 +281,18 @@ class GraspSuccess(StreamingPosterior):
     def has_evidence(self, object_id: int, task: str) -> bool:
         """Whether a trial of ``task`` was recorded, on any prototype or on this object."""
         return any(t == task for _, t in self._cells) or (int(object_id), task) in self._memory
+
+    def successes(self, object_id: int, task: str) -> tuple[FloatArray, NDArray[np.int64]]:
+        """The poses that succeeded on an object for ``task``: ``(S, 4, 4)`` in its object frame
+        (trials recorded with their local pose; each distinct pose once, sorted) and ``(S,)``
+        their prototype ids."""
+        from gxprob.geometry.se3 import matrix_from_pos_quat
+
+        rows = [r[2] for r in self._memory.get((int(object_id), str(task)), []) if r[1] and r[2]]
+        if not rows:
+            return np.zeros((0, 4, 4)), np.zeros(0, dtype=np.int64)
+        e = np.unique(np.array(rows, dtype=np.float64), axis=0)  # a pose tried again: once
+        return matrix_from_pos_quat(e[:, 1:4], e[:, 4:]), e[:, 0].astype(np.int64)
 
     def cell_mean(self, prototype: int, task: str) -> float:
         """Posterior mean success of one cell."""
@@ -306,8 +393,10 @@ class GraspSuccess(StreamingPosterior):
         return {"successes": s, "failures": f}
 
     def memory_state(self, object_id: int, task: str) -> list[list[float]]:
-        """The snapshot of one object's memory for ``task``: rows of 6 features and 0 / 1."""
-        return [[*x, float(y)] for x, y in self._memory.get((int(object_id), str(task)), [])]
+        """The snapshot of one object's memory for ``task``: rows of 6 features and 0 / 1, then,
+        for a trial with its local pose, the prototype id and the 7 numbers of the pose."""
+        rows = self._memory.get((int(object_id), str(task)), [])
+        return [[*x, float(y), *e] for x, y, e in rows]
 
     def keys(self) -> tuple[list[tuple[int, str]], list[tuple[int, str]]]:
         """The tried cells and the (object, task) pairs with a memory."""
@@ -340,7 +429,14 @@ class GraspSuccess(StreamingPosterior):
         """Restore one object's memory from its snapshot (:meth:`memory_state`)."""
         out = []
         for row in rows:
-            if len(row) != N_FEATURES + 1 or not all(math.isfinite(float(v)) for v in row):
-                raise ValidationError(f"a memory row is {N_FEATURES} features and an outcome")
-            out.append((tuple(float(v) for v in row[:N_FEATURES]), bool(row[N_FEATURES])))
+            if len(row) not in (N_FEATURES + 1, N_FEATURES + 2 + _LOCAL) or not all(
+                math.isfinite(float(v)) for v in row
+            ):
+                raise ValidationError(
+                    f"a memory row is {N_FEATURES} features and an outcome, then optionally a "
+                    f"prototype id and a {_LOCAL}-number local pose"
+                )
+            extra = tuple(float(v) for v in row[N_FEATURES + 1 :])
+            x = tuple(float(v) for v in row[:N_FEATURES])
+            out.append((x, bool(row[N_FEATURES]), extra))
         self._memory[(int(object_id), str(task))] = out

@@ -124,6 +124,9 @@ class Planner:
     log_prior : callable, optional
         An extra ranking term of the selection, ``log_prior(poses (M, 4, 4), ids (M,)) -> (M,)``
         (:meth:`PlanTarget.with_prior`), such as the knowledge base's log success probability.
+    candidates : (poses (S, 4, 4), ids (S,)), optional
+        Poses the selection considers beside the sampler's (:meth:`PlanTarget.with_prior`), such
+        as the grasps that succeeded on this object before.
     """
 
     def __init__(
@@ -139,6 +142,7 @@ class Planner:
         admissible: tuple[float, float] = (0.0, 1.0),
         sampler: Sampler | None = None,
         log_prior: Callable[[FloatArray, NDArray[np.int64]], FloatArray] | None = None,
+        candidates: tuple[FloatArray, NDArray[np.int64]] | None = None,
     ) -> None:
         if gripper is None:  # release 0.2 defaulted to the reference hand
             warnings.warn(
@@ -158,7 +162,7 @@ class Planner:
             config=cfg,
             plane_z=plane_z,
             admissible=admissible,
-        ).with_prior(log_prior)
+        ).with_prior(log_prior, candidates)
         self.sampler: Sampler = sampler or ImportanceSampler(cfg.proposal)
 
     # -- the target's parts, read through ---------------------------------------------------------

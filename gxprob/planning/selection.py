@@ -133,6 +133,12 @@ def _select(
     prior = target.log_prior
     first = LF1 + LF2 if prior is None else LF1 + LF2 + prior(X, ID)
     top = nms(X, first, max(cfg.centre_top, 4 * k), cfg.nms_distance, cfg.nms_angle)
+    if target.candidates is not None:  # the caller's own (grasps that worked here before)
+        Xe, ie = target.candidates
+        lf1e, lf2e = target.evaluate(Xe, ie)
+        top = np.concatenate([top, X.shape[0] + np.arange(Xe.shape[0])])
+        X, ID = np.concatenate([X, Xe]), np.concatenate([ID, ie])
+        LF1, LF2 = np.concatenate([LF1, lf1e]), np.concatenate([LF2, lf2e])
     # each candidate turned square onto the faces it closes on, then centred on the axis
     # and, failing that, between its contacts; the unturned variants come next, and the raw
     # particle competes only where no variant is feasible

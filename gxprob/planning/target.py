@@ -27,13 +27,13 @@ import time
 from collections.abc import Callable
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from gxprob.distributions.cross_correlation import CrossCorrelation
 from gxprob.errors import CloudError, ValidationError
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.geometry.pointcloud import PointCloud
-from gxprob.geometry.se3 import as_pose_batch, inverse, rot_z
+from gxprob.geometry.se3 import as_pose_batch, inverse, rot_z, validate_pose
 from gxprob.hand import GripperSpec
 from gxprob.models.prototypes import PrototypeDictionary
 from gxprob.models.task_constraint import TaskConstraint
@@ -127,6 +127,9 @@ class PlanTarget:
         #: an extra ranking term ``log_prior(poses (M, 4, 4), ids (M,)) -> (M,)`` of the selection
         #: (:meth:`with_prior`), None for the planner of Hjelm et al. 2014 alone
         self.log_prior: Callable[[FloatArray, NDArray[np.int64]], FloatArray] | None = None
+        #: poses ``(S, 4, 4)`` and prototype ids ``(S,)`` the selection considers beside the
+        #: sampler's (:meth:`with_prior`), None for none
+        self.candidates: tuple[FloatArray, NDArray[np.int64]] | None = None
         self.setup_time = time.perf_counter() - t0
 
     @property
@@ -135,14 +138,29 @@ class PlanTarget:
         return self._relaxed
 
     def with_prior(
-        self, log_prior: Callable[[FloatArray, NDArray[np.int64]], FloatArray] | None
+        self,
+        log_prior: Callable[[FloatArray, NDArray[np.int64]], FloatArray] | None,
+        candidates: tuple[ArrayLike, ArrayLike] | None = None,
     ) -> PlanTarget:
         """The same target whose selection also ranks by ``log_prior(poses, ids) -> (M,)`` (a
         new object; this one is unchanged): the knowledge base's log success probability of a
         grasp (:mod:`gxprob.knowledge.planning`). The sampler's target and its weights stay
-        ``f1 f2``; the prior reorders the candidates it found."""
+        ``f1 f2``; the prior reorders the candidates it found, and ``candidates`` (poses
+        ``(S, 4, 4)``, prototype ids ``(S,)``: the grasps that succeeded on the object before,
+        in this view's frame) join them in the selection, scored like the sampler's."""
         out = copy.copy(self)
         out.log_prior = log_prior
+        out.candidates = None
+        if candidates is not None:
+            poses = validate_pose(candidates[0]).reshape(-1, 4, 4)
+            ids = np.asarray(candidates[1], dtype=np.int64).reshape(-1)
+            if ids.shape != (poses.shape[0],) or np.any((ids < 0) | (ids >= len(self.dictionary))):
+                raise ValidationError(
+                    f"candidates need one prototype id of the dictionary (0 .. "
+                    f"{len(self.dictionary) - 1}) per pose; got {ids.shape[0]} ids for "
+                    f"{poses.shape[0]} poses"
+                )
+            out.candidates = (poses, ids) if len(ids) else None
         return out
 
     def relax(self) -> PlanTarget:

@@ -253,3 +253,38 @@ def test_thompson_draws_are_common_whatever_the_other_prototypes() -> None:
     alone = s.thompson([5], "pour", None, [[0.0] * 6], seed=4)
     mixed = s.thompson([0, 5, 9], "pour", None, [[0.0] * 6] * 3, seed=4)
     assert alone[0] == mixed[1]
+
+
+def test_a_grasp_that_worked_is_planned_again_on_the_next_view(views) -> None:
+    from gxprob.geometry import se3
+    from gxprob.models.grasp_success import frame_symmetries, local_pose
+
+    def nearest(frame, local, pose) -> float:  # metres, over the frame's symmetries
+        got = frame_symmetries(frame) @ se3.matrix_from_pos_quat(local[:3], local[3:])
+        return float(np.min(np.linalg.norm(got[:, :3, 3] - local_pose(frame, pose)[0, :3], axis=1)))
+
+    with gx.KnowledgeBase.open(":memory:") as kb:
+        _taught(kb, views)
+        box = views("box", (0.06, 0.15, 0.2), 25.0)
+        kb.observe(box, "carton")
+        plans = kb.plan("carton", "pour", k=5, seed=0, proposals=256)
+        failed, worked = plans[0], plans[1]  # the planner's first pick fails, its second works
+        for g, ok in ((failed, False), (failed, False), (worked, True), (worked, True)):
+            kb.record_trial(FakeTrial(ok, "pour", "carton", {PROVENANCE: g.info[PROVENANCE]}))
+        _, ids = kb.grasp_success().successes(kb.object("carton").id, "pour")
+        assert ids.tolist() == [int(plans.prototypes[1])]  # the pose tried twice: kept once
+        # the carton turned by 1.1 rad about the vertical through its middle: a new placement
+        about = se3.matrix_from_rotation_translation(
+            se3.rotation_about_axis([0.0, 0.0, 1.0], 1.1), np.zeros(3)
+        )
+        centre = np.eye(4)
+        centre[:3, 3] = box.points.mean(axis=0)
+        kb.observe(box.transformed(centre @ about @ np.linalg.inv(centre)), "carton")
+        again = kb.plan("carton", "pour", k=1, seed=1, proposals=256)
+        frame = kb.object("carton").frame
+        # the top plan is the grasp that worked, moved with the box (within 1.5 cm), not the
+        # one that failed
+        assert nearest(frame, np.asarray(worked.info[PROVENANCE]["local"]), again.poses) < 0.015
+        assert nearest(frame, np.asarray(failed.info[PROVENANCE]["local"]), again.poses) > 0.02
+        assert again.info["success"][0] > 0.6
+        assert kb.verify() == []

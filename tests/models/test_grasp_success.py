@@ -11,11 +11,14 @@ import torch
 
 from gxprob.errors import ShapeError, ValidationError
 from gxprob.geometry.frame import ObjectFrame
+from gxprob.geometry.se3 import matrix_from_pos_quat
 from gxprob.models.grasp_success import (
     ANGLE_BANDWIDTH,
     AZIMUTH_BANDWIDTH,
     POSITION_BANDWIDTH,
     GraspSuccess,
+    frame_symmetries,
+    local_pose,
     pose_features,
     pose_kernel,
 )
@@ -178,3 +181,98 @@ def test_bad_input_is_a_typed_error() -> None:
         s.predictive([0, 1], "pour", 1, [[0, 0, 0, 0, 0, 0]])
     with pytest.raises(ShapeError):
         pose_features(_frame(), np.full((4, 4), np.nan))
+
+
+def _box_frame(yaw: float = 0.0) -> ObjectFrame:
+    # an upright box 20 x 12 x 7 cm turned by yaw about its vertical axis through (0.1, 0.2, 0.1)
+    c, s = math.cos(yaw), math.sin(yaw)
+    second, third = np.array([c, s, 0.0]), np.array([-s, c, 0.0])
+    return ObjectFrame(
+        centroid=np.array([0.1, 0.2, 0.1]),
+        axes=np.column_stack([[0.0, 0.0, 1.0], second, third]),
+        extents=np.array([0.2, 0.12, 0.07]),
+        lower=-0.1,
+        upper=0.1,
+        upright=True,
+    )
+
+
+def test_a_flat_section_measures_the_azimuth_from_its_faces() -> None:
+    f = _box_frame()
+    g = _side_grasp(0.02)  # approach +x: along the box's second axis, closing along y (third)
+    x = pose_features(f, g, viewpoint=[2.0, -1.0, 0.5])
+    # onto the wide faces: azimuth 0 whatever the sensor; closing across the thin side: face 0
+    assert x[0, 4] == pytest.approx(0.0, abs=1e-12) and x[0, 5] == pytest.approx(0.0, abs=1e-9)
+    # from the opposite side the mirror symmetry folds it back to 0; from the narrow face pi / 2
+    back = g.copy()
+    back[:3, :3] = g[:3, :3] @ np.diag([-1.0, 1.0, -1.0])
+    assert pose_features(f, back)[0, 4] == pytest.approx(0.0, abs=1e-9)
+    narrow = g.copy()
+    # approach +y (onto the narrow face), closing axis along x: columns x, y, z of the hand
+    narrow[:3, :3] = np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+    assert pose_features(f, narrow)[0, 4] == pytest.approx(math.pi / 2, abs=1e-9)
+    # 30 degrees off the wide face's normal, by hand
+    t = math.radians(30.0)
+    off = g.copy()
+    R = np.array([[math.cos(t), -math.sin(t), 0.0], [math.sin(t), math.cos(t), 0.0], [0, 0, 1.0]])
+    off[:3, :3] = R @ g[:3, :3]
+    assert pose_features(f, off)[0, 4] == pytest.approx(t, abs=1e-9)
+    # the box and the grasp turned together about the vertical: the same features, any sensor
+    yaw = 1.3
+    Rz = np.eye(4)
+    Rz[:3, :3] = [[math.cos(yaw), -math.sin(yaw), 0], [math.sin(yaw), math.cos(yaw), 0], [0, 0, 1]]
+    about = np.eye(4)
+    about[:3, 3] = f.centroid
+    move = about @ Rz @ np.linalg.inv(about)
+    np.testing.assert_allclose(
+        pose_features(_box_frame(yaw), move @ off, viewpoint=[0.0, -2.0, 0.6]),
+        pose_features(f, off, viewpoint=[1.0, 1.0, 0.6]),
+        atol=1e-9,
+    )
+
+
+def test_local_poses_and_the_frame_symmetries_by_hand() -> None:
+    f = _box_frame(0.4)
+    g = _side_grasp(0.03, offset=-0.05)
+    local = local_pose(f, g)
+    assert local.shape == (1, 7)
+    back = f.pose @ matrix_from_pos_quat(local[:, :3], local[:, 3:])
+    np.testing.assert_allclose(back[0], g, atol=1e-12)
+    # in the frame: the main axis is z of the world, so the height is the local x
+    assert local[0, 0] == pytest.approx(0.03)
+    turns = frame_symmetries(f)
+    assert turns.shape == (2, 4, 4)  # upright: the identity and the half turn about the axis
+    np.testing.assert_allclose(turns[1][:3, :3], np.diag([1.0, -1.0, -1.0]))
+    lying = ObjectFrame(
+        centroid=f.centroid, axes=f.axes, extents=f.extents, lower=-0.1, upper=0.1, upright=False
+    )
+    turns = frame_symmetries(lying)
+    assert turns.shape == (4, 4, 4)
+    for R in turns[:, :3, :3]:  # proper turns that keep or reverse each axis
+        assert np.linalg.det(R) == pytest.approx(1.0) and np.allclose(np.abs(R), np.eye(3))
+
+
+def test_the_memory_keeps_the_local_poses_of_its_successes() -> None:
+    s = GraspSuccess()
+    f = _box_frame()
+    good, bad = _side_grasp(0.02), _side_grasp(-0.04)
+    s.update(4, "pour", 1, pose_features(f, good)[0], True, local_pose(f, good)[0])
+    s.update(5, "pour", 1, pose_features(f, bad)[0], False, local_pose(f, bad)[0])
+    s.update(6, "pour", 1, [0.0] * 6, True)  # a trial of before: no local pose
+    poses, ids = s.successes(1, "pour")
+    assert ids.tolist() == [4] and poses.shape == (1, 4, 4)
+    np.testing.assert_allclose(f.pose @ poses[0], good, atol=1e-12)
+    assert s.successes(2, "pour")[0].shape == (0, 4, 4)
+    # the snapshot carries them, and removing a trial needs its pose too
+    again = GraspSuccess.from_dict(s.to_dict())
+    np.testing.assert_allclose(again.successes(1, "pour")[0], poses)
+    with pytest.raises(ValidationError, match="never added"):
+        again.remove(4, "pour", 1, pose_features(f, good)[0], True)
+    again.remove(4, "pour", 1, pose_features(f, good)[0], True, local_pose(f, good)[0])
+    assert again.successes(1, "pour")[1].size == 0
+    with pytest.raises(ShapeError, match="local"):
+        s.update(4, "pour", 1, [0.0] * 6, True, [0.0] * 6)
+    with pytest.raises(ValidationError, match="unit norm"):
+        s.update(4, "pour", 1, [0.0] * 6, True, [0.0] * 7)
+    with pytest.raises(ValidationError, match="memory row"):
+        s.set_memory(1, "pour", [[0.0] * 9])

@@ -365,3 +365,30 @@ def test_relaxed_closing_test_asks_for_surface_on_both_sides(planner) -> None:
     lo, hi = closing_span(T, model.points, model.gripper)
     assert lo[0] < 0.0 < hi[0] and hi[1] < 0.0  # by hand: the surface's side of the centre
     np.testing.assert_array_equal(model.antipodal(T, relaxed=True), [True, False])
+
+
+def test_the_callers_candidates_join_the_selection(planner) -> None:
+    from gxprob.errors import ValidationError
+
+    top = planner.plan(k=1, proposals=128, seed=0)
+    z0 = float(top.poses[0, 2, 3])
+    # a feasible side grasp 4 cm above or below the planner's pick, and one inside the object
+    heights = [z0 + d for d in (-0.04, 0.04)]
+    sides = np.stack([_side(h) for h in heights] + [_side(z0, centre=(0.0, 0.0))])
+    sides[2, :3, 3] = planner.frame.centroid  # the hand's centre at the object's: it collides
+    lf1, lf2 = planner.target.evaluate(sides, np.zeros(3, dtype=np.int64))
+    good = int(np.flatnonzero(np.isfinite(lf1 + lf2))[0])
+    assert not np.isfinite(lf2[2])
+    want = float(sides[good, 2, 3])
+
+    def prior(poses: np.ndarray, ids: np.ndarray) -> np.ndarray:  # the evidence: only there
+        return np.where(np.abs(poses[:, 2, 3] - want) < 0.01, 0.0, -30.0)
+
+    p = copy.copy(planner)
+    p.target = planner.target.with_prior(prior, (sides[[good, 2]], np.zeros(2, dtype=np.int64)))
+    got = p.plan(k=1, proposals=128, seed=0)
+    assert abs(float(got.poses[0, 2, 3]) - want) < 0.01  # the caller's grasp, re-centred
+    assert got.f2[0] > 0.0  # and feasible: the colliding one never ranks
+    with pytest.raises(ValidationError, match="prototype id"):
+        planner.target.with_prior(prior, (sides[:2], np.array([0, 10**6])))
+    assert planner.target.candidates is None  # with_prior returns a new target
