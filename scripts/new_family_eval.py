@@ -42,7 +42,7 @@ def main(argv: list[str]) -> int:
     test, taught = rod(0.0055, 0.22), rod(0.007, 0.18)
     kb = gx.KnowledgeBase.open(":memory:")
     kb.load_pack("paper2014")
-    seeds = range(900, 908)
+    seeds = range(900, 916)
     before = top_plan_successes(kb, "test rod", test, task, seeds)
     with sim.Scene(seed=3, shelf=needs_shelf(task)) as scene:
         body = taught.add_to(scene)
@@ -56,8 +56,8 @@ def main(argv: list[str]) -> int:
     kb.teach(gx.Demonstration(task=task, object="taught rod", grasp=grasp))
     opened = [r["id"] for r in kb.prototypes() if r["demonstrations"]]
     after = top_plan_successes(kb, "test rod", test, task, seeds)
-    print(f"rods, {task}: before {sum(before)}/8; the taught grasp: {tried.stage} (prototype "
-          f"{opened}); after {sum(after)}/8; verify {kb.verify()}")  # fmt: skip
+    print(f"rods, {task}: before {sum(before)}/16; the taught grasp: {tried.stage} (prototype "
+          f"{opened}); after {sum(after)}/16; verify {kb.verify()}")  # fmt: skip
     return 0
 
 

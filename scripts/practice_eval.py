@@ -4,7 +4,8 @@ trials (issue 14's acceptance item), as session 5 measured it:
     OMP_NUM_THREADS=1 .venv/bin/python scripts/practice_eval.py OBJECT TASK [TRIALS [SEEDS]]
 
 OBJECT is ``potato`` (the pack's mashed potato box), ``heavybox`` (7 x 12 x 20 cm, 1.2 kg),
-``flatbox`` (2.5 x 16 x 22 cm, 0.5 kg) or a YCB name (from ``$GXPROB_SHARED/datasets/ycb``). The
+``flatbox`` (2.5 x 16 x 22 cm, 0.5 kg), ``lemon`` (an ellipsoid of 7 x 5.4 x 5.4 cm, 0.12 kg, an
+open3d sphere scaled) or a YCB name (from ``$GXPROB_SHARED/datasets/ycb``). The
 object is placed at a yaw drawn from each seed (``gxprob.knowledge.practice.placement``), seen by
 the simulated camera, observed into a knowledge base holding the paper2014 pack, planned for
 (``kb.plan``, top grasp) and tried in PyBullet; the fresh seeds are 900 to 900 + SEEDS - 1
@@ -34,6 +35,19 @@ def spec_of(name: str):  # -> sim.ObjectSpec
         return sim.ObjectSpec.box([0.07, 0.12, 0.2], mass=1.2)
     if name == "flatbox":
         return sim.ObjectSpec.box([0.025, 0.16, 0.22], mass=0.5)
+    if name == "lemon":  # an ellipsoid 7 x 5.4 x 5.4 cm, 0.12 kg, lying on its side
+        import tempfile
+
+        import numpy as np
+        import open3d as o3d
+
+        path = Path(tempfile.gettempdir()) / "gxprob_lemon.obj"
+        if not path.exists():
+            mesh = o3d.geometry.TriangleMesh.create_sphere(radius=1.0, resolution=24)
+            v = np.asarray(mesh.vertices) * np.array([0.035, 0.027, 0.027])
+            mesh.vertices = o3d.utility.Vector3dVector(v)
+            o3d.io.write_triangle_mesh(str(path), mesh)
+        return sim.ObjectSpec.mesh(str(path), mass=0.12)
     shared = Path(os.environ.get("GXPROB_SHARED", root.parent / "shared"))
     return sim.ycb_object(shared / "datasets" / "ycb", name)
 

@@ -66,6 +66,9 @@ class ProposalConfig:
     temper: float = 1.0  # exponent of the weights when resampling centres (< 1 flattens)
     task_tilt: float = 0.5  # share of round-0 object samples drawn in proportion to f1
     antipodal: bool = True  # half the round-0 pool from antipodal pairs of the completed cloud
+    # on an object lower than the pads (PlanTarget.low), pool poses that dip into the support
+    # by up to this (m) are raised clear of it
+    lift: float = 0.02
 
     def __post_init__(self) -> None:
         _check_kinds(self)
@@ -73,6 +76,8 @@ class ProposalConfig:
             raise ValidationError(f"rounds must be >= 1, got {self.rounds}")
         if not 0.0 < self.first_share <= 1.0:
             raise ValidationError(f"first_share must lie in (0, 1], got {self.first_share}")
+        if not 0.0 <= self.lift <= 0.1:
+            raise ValidationError(f"lift must lie in [0, 0.1] m, got {self.lift}")
 
 
 @dataclass(frozen=True)
@@ -126,9 +131,19 @@ class SelectionConfig:
     align_max: float = 0.4  # candidates turn onto the faces they close on by at most this (0: off)
     advance_steps: int = 3  # deeper copies of each candidate ranked beside it ...
     advance_step: float = 0.004  # ... this far apart along the approach (m)
+    to_support: bool = True  # and on a low object a copy as deep as the support lets it go
+    # with a success prior: candidates within this many nats of the best f1 f2 rank by their
+    # success alone (the model's order breaks ties); below it, by f1 f2 times success
+    trust_window: float = 3.0
+    trust_tiebreak: float = 0.05  # weight of f1 f2 inside the window
 
     def __post_init__(self) -> None:
         _check_kinds(self)
+        if not (self.trust_window >= 0.0 and 0.0 < self.trust_tiebreak <= 1.0):
+            raise ValidationError(
+                f"trust_window must be >= 0 (nats) and trust_tiebreak in (0, 1], got "
+                f"{self.trust_window} and {self.trust_tiebreak}"
+            )
         if not 0.0 < self.robust_infeasible <= 1.0:
             raise ValidationError(
                 f"robust_infeasible must lie in (0, 1], got {self.robust_infeasible}"

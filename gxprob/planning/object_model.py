@@ -222,7 +222,7 @@ class ObjectModel:
         along the main axis: the task's fraction stays where the planner put it."""
         return self._moved(poses, shift[:, None] * poses[:, :3, 0])
 
-    def advanced(self, poses: FloatArray, distance: float) -> FloatArray:
+    def advanced(self, poses: FloatArray, distance: float | FloatArray) -> FloatArray:
         """Poses moved ``distance`` (m) along their approach (+z, deeper), less the part of that
         move along the main axis: the task's fraction stays. An approach along the main axis
         does not move.
@@ -231,7 +231,7 @@ class ObjectModel:
         ----------
         poses : (M, 4, 4) float array
             Grasp poses (world frame).
-        distance : float
+        distance : float or (M,) float array
             How far to move (m); negative backs the hand off.
 
         Returns
@@ -239,7 +239,8 @@ class ObjectModel:
         (M, 4, 4) float array
             The moved poses, rotations unchanged.
         """
-        return self._moved(poses, float(distance) * poses[:, :3, 2])
+        d = np.asarray(distance, dtype=np.float64)
+        return self._moved(poses, (d[:, None] if d.ndim else d) * poses[:, :3, 2])
 
     def _moved(self, poses: FloatArray, d: FloatArray) -> FloatArray:
         """Poses translated by ``d (M, 3)`` less its part along the main axis (the fraction

@@ -216,6 +216,8 @@ class ImportanceSampler:
             c = np.concatenate([c, a])
             ids = np.concatenate([ids, a_ids])
             anch = np.concatenate([anch, a_anch])
+        if cfg.lift > 0.0 and target.low:  # hands that would meet the support, raised clear
+            c = target.lifted(c, cfg.lift)
         s = target.screen(c)
         fin = np.isfinite(s)
         if np.any(fin):

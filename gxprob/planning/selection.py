@@ -27,7 +27,7 @@ from gxprob.planning.pose_kernels import logsumexp0, nms, random_offsets
 from gxprob.planning.samplers import Particles
 from gxprob.planning.target import PlanTarget
 
-__all__ = ["Selection", "robust_log_f2", "select", "select_top"]
+__all__ = ["Selection", "robust_log_f2", "select", "select_top", "trusted"]
 
 logger = logging.getLogger(__name__)
 
@@ -76,6 +76,23 @@ def robust_log_f2(
         lj = np.where(feasible, lj, lj + math.log(cfg.robust_infeasible))
     avg = logsumexp0(lj.reshape(-1, S).T) - math.log(S)  # log of the mean over the copies
     return np.where(np.isfinite(lf2), avg, -np.inf)
+
+
+def trusted(rank: FloatArray, log_success: FloatArray, cfg: SelectionConfig) -> FloatArray:
+    """``(M,)`` the ranking with the evidence: ``min(r - max r + w, 0) + e r + log P``, with
+    ``r`` the model's ranking (``log f1 f2`` with its robust and lever terms), ``w`` the trust
+    window and ``e`` the tie-break. Inside the window the candidates differ by their success
+    probability (and by ``e r``, the model's order, where that is equal); below it, by the model
+    and the evidence together. The map of ``r`` is strictly increasing, so with an equal ``P``
+    everywhere the order is the model's own. ``log f2`` is a density on SE(3) whose peaks span
+    several nats within millimetres, which would otherwise drown a posterior whose logarithm
+    moves by one or two: a grasp that failed twice would be planned again."""
+    fin = np.isfinite(rank)
+    if not np.any(fin):
+        return rank + log_success
+    top = float(rank[fin].max())
+    w, e = float(cfg.trust_window), float(cfg.trust_tiebreak)
+    return np.minimum(rank - top + w, 0.0) + e * rank + log_success
 
 
 def select_top(
@@ -166,8 +183,11 @@ def _select(
         # deeper copies along the approach (the fraction kept): a deeper hand holds a box by
         # more of its pads and nearer its centre of mass; the ranking decides
         steps = cfg.advance_step * np.arange(1, cfg.advance_steps + 1)
-        deeper = np.concatenate([model.advanced(Xc, float(d)) for d in steps])
-        ids_d = np.tile(IDc, steps.shape[0])
+        copies = [model.advanced(Xc, float(d)) for d in steps]
+        if cfg.to_support and target.low:  # as deep as the table lets it
+            copies.append(target.down_to_support(Xc, float(steps[-1])))
+        deeper = np.concatenate(copies)
+        ids_d = np.tile(IDc, len(copies))
         lf1d, lf2d = target.evaluate(deeper, ids_d)
         ok = np.isfinite(lf1d + lf2d)
         Xc, IDc = np.concatenate([Xc, deeper[ok]]), np.concatenate([IDc, ids_d[ok]])
@@ -175,7 +195,7 @@ def _select(
         best = max(best, float(np.max(lf1d + lf2d, initial=-np.inf)))
     rank = lf1c + robust_log_f2(target, Xc, IDc, lf2c, rng, cfg) + model.log_lever(Xc)
     if prior is not None:
-        rank = rank + prior(Xc, IDc)
+        rank = trusted(rank, prior(Xc, IDc), cfg)
     if model.round_section and cfg.round_miss > 0.0:
         # a parallel jaw that closes off a round section's axis squeezes the object out
         # along its curve: such poses rank only when no centred one is left

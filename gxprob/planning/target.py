@@ -204,6 +204,63 @@ class PlanTarget:
             ok[ok] = collision_free(poses[ok], np.zeros((0, 3)), self.model.plane_z, self.gripper)
         return lf1, ok
 
+    def lifted(self, poses: FloatArray, max_lift: float = 0.02) -> FloatArray:
+        """Poses whose open hand dips into the support plane by at most ``max_lift`` (m), raised
+        straight up until every box corner clears it (by the collision test's 3 mm and 1 mm
+        more); the others as they are. A grasp on an object lower than the pads reach below
+        the closing line (a pencil, a spoon lying on the table) holds it with the pads' lower
+        part, as a person's fingertips stop at the table; a proposal drawn at the object's
+        centre height would otherwise meet the table and never be scored.
+
+        Parameters
+        ----------
+        poses : (M, 4, 4) float array
+        max_lift : float
+
+        Returns
+        -------
+        (M, 4, 4) float array
+        """
+        out = np.array(poses, dtype=np.float64, copy=True)
+        deficit = -self.plane_margin(out)
+        up = (deficit > 0.0) & (deficit <= float(max_lift))
+        out[up, 2, 3] += deficit[up]
+        return out
+
+    @property
+    def low(self) -> bool:
+        """Whether the object stands lower above its support than the pads are deep: a hand
+        from above then meets the support before its pads pass the object's widest line, and
+        :meth:`lifted` and :meth:`down_to_support` apply (a pencil, a spoon, a key)."""
+        top = float(self.model.points[:, 2].max(initial=-np.inf))
+        top = max(top, float(self.cloud.points[:, 2].max()))
+        return top - self.model.plane_z < self.gripper.pad_depth
+
+    def plane_margin(self, poses: FloatArray) -> FloatArray:
+        """``(M,)`` height (m) of the open hand's lowest box corner above the support plane, less
+        the collision test's 3 mm clearance and 1 mm more: negative where the hand meets it."""
+        from gxprob.hand import hand_boxes
+
+        if poses.shape[0] == 0:
+            return np.zeros(0)
+        boxes = hand_boxes(self.gripper)  # (3, 2, 3)
+        corner = np.stack(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij"), -1).reshape(-1, 3)
+        c = np.where(corner[None] == 1, boxes[:, None, 1], boxes[:, None, 0]).reshape(-1, 3)
+        low = (np.einsum("mj,cj->mc", poses[:, 2, :3], c) + poses[:, 2, 3, None]).min(axis=1)
+        return low - (self.model.plane_z + 0.004)
+
+    def down_to_support(self, poses: FloatArray, max_advance: float) -> FloatArray:
+        """Poses approaching from above (at least 60 degrees down) moved along their approach
+        until the fingertips stand just clear of the support, by at most ``max_advance`` (m);
+        the others as they are. A hand closing on an object lower than its pads holds it best
+        with the fingertips as deep as the table lets them (past a rod's widest line), which
+        the fixed steps of the deeper copies miss by up to a step."""
+        a_z = poses[:, 2, 2]
+        room = self.plane_margin(poses)
+        down = (a_z < -0.5) & (room > 0.0)
+        d = np.where(down, np.minimum(room / np.maximum(-a_z, 1e-9), float(max_advance)), 0.0)
+        return self.model.advanced(poses, d)
+
     def screen(self, poses: FloatArray) -> FloatArray:
         """The cheap factors of the target, ``(M,)``: ``log f1`` (``-inf`` outside the admissible
         range), ``-inf`` where the approach is out of view or the hand box corners meet the plane."""

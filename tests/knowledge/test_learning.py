@@ -288,3 +288,25 @@ def test_a_grasp_that_worked_is_planned_again_on_the_next_view(views) -> None:
         assert nearest(frame, np.asarray(failed.info[PROVENANCE]["local"]), again.poses) > 0.02
         assert again.info["success"][0] > 0.6
         assert kb.verify() == []
+
+
+def test_a_grasp_that_failed_is_not_planned_again_unchanged(views) -> None:
+    with gx.KnowledgeBase.open(":memory:") as kb:
+        _taught(kb, views)
+        kb.observe(views("box", (0.06, 0.15, 0.2), 25.0), "carton")
+        first = kb.plan("carton", "pour", k=1, seed=0, proposals=256)[0]
+        for _ in range(2):
+            kb.record_trial(
+                FakeTrial(False, "pour", "carton", {PROVENANCE: first.info[PROVENANCE]})
+            )
+        again = kb.plan("carton", "pour", k=1, seed=0, proposals=256)
+        # the same view and seed: without the evidence the plan would be the same pose; now the
+        # top is another grasp, 2 cm or more away, with a better predictive than the failure's
+        assert np.linalg.norm(again.poses[0, :3, 3] - first.pose[:3, 3]) > 0.02
+        worse = kb.grasp_success().predictive(
+            [first.info[PROVENANCE]["prototype"]],
+            "pour",
+            kb.object("carton").id,
+            [first.info[PROVENANCE]["features"]],
+        )
+        assert again.info["success"][0] > float(worse[0])

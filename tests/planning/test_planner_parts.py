@@ -186,3 +186,60 @@ def test_plan_target_factors(planner) -> None:
     assert ok.any() and not ok.all()
     np.testing.assert_array_equal(lf2[ok], t.log_f2(x[ok], ids[ok]))
     assert np.all(t.feasible(x[ok]))
+
+
+def _top_grasp(x: float, z: float, tilt: float = 0.0) -> np.ndarray:
+    """A hand coming down (approach -z, tilted by ``tilt`` about y), closing along x."""
+    c, s = np.cos(tilt), np.sin(tilt)
+    T = np.eye(4)
+    T[:3, 2] = (s, 0.0, -c)
+    T[:3, 0] = (c, 0.0, s)
+    T[:3, 1] = np.cross(T[:3, 2], T[:3, 0])
+    T[:3, 3] = (x, 0.0, z)
+    return T
+
+
+def test_hands_meeting_the_support_are_lifted_clear_and_lowered_onto_it(planner) -> None:
+    from gxprob.planning.collision import collision_free
+
+    target = planner.target
+    plane = target.model.plane_z
+    tip = 0.5 * planner.gripper.pad_depth  # the fingertips lie half a pad ahead of the origin
+    poses = np.stack(
+        [
+            _top_grasp(0.3, plane + tip - 0.005),  # 5 mm into the table: lifted
+            _top_grasp(0.3, plane + tip - 0.03),  # 3 cm into it: beyond max_lift, as it was
+            _top_grasp(0.3, plane + tip + 0.02),  # 2 cm above it: as it was
+            _top_grasp(0.3, plane + tip + 0.005, tilt=0.3),  # its finger corner dips in
+        ]
+    )
+    up = target.lifted(poses, max_lift=0.02)
+    # the brute-force plane test of the collision module: the lifted hands clear it, by 1 mm
+    # more than its 3 mm; the one too deep and the one above it did not move
+    empty = np.zeros((0, 3))
+    assert collision_free(up[[0, 3]], empty, plane, planner.gripper).all()
+    assert not collision_free(up[[0, 3]], empty, plane + 0.0015, planner.gripper).any()
+    np.testing.assert_array_equal(up[[1, 2]], poses[[1, 2]])
+    np.testing.assert_allclose(up[:, :3, :3], poses[:, :3, :3])
+    np.testing.assert_allclose(up[0, :3, 3] - poses[0, :3, 3], [0.0, 0.0, 0.005 + 0.004])
+    assert target.plane_margin(up[[0, 3]]) == pytest.approx([0.0, 0.0], abs=1e-12)
+    # down to the support keeps the fraction: on this upright cylinder a hand from above stays
+    np.testing.assert_allclose(target.down_to_support(poses[[2]], 0.1), poses[[2]], atol=1e-4)
+    # on the cylinder lying along y, the hand 2 cm above goes down its approach until it
+    # stands clear; max_advance bounds the move, a side approach does not move
+    turn = np.eye(4)
+    turn[:3, :3] = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]  # +z onto +y
+    view = cylinder_view().transformed(turn)
+    lying = Planner(
+        view, ObjectFrame.from_cloud(view), PrototypeDictionary.builtin(), gripper=DEFAULT_GRIPPER
+    ).target
+    high = _top_grasp(0.0, lying.model.plane_z + tip + 0.02)[None]
+    down = lying.down_to_support(high, max_advance=0.1)
+    assert lying.plane_margin(down)[0] == pytest.approx(0.0, abs=1e-6)
+    np.testing.assert_allclose(down[0, :2, 3], high[0, :2, 3], atol=1e-4)
+    short = lying.down_to_support(high, max_advance=0.01)
+    assert short[0, 2, 3] == pytest.approx(high[0, 2, 3] - 0.01)
+    side = np.eye(4)
+    side[:3, :3] = [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]  # approach +x
+    side[:3, 3] = (0.2, 0.0, 0.1)
+    np.testing.assert_array_equal(lying.down_to_support(side[None], 0.1)[0], side)

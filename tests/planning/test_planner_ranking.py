@@ -392,3 +392,24 @@ def test_the_callers_candidates_join_the_selection(planner) -> None:
     with pytest.raises(ValidationError, match="prototype id"):
         planner.target.with_prior(prior, (sides[:2], np.array([0, 10**6])))
     assert planner.target.candidates is None  # with_prior returns a new target
+
+
+def test_the_evidence_ranks_inside_the_trust_window_by_hand() -> None:
+    from gxprob.planning.config import SelectionConfig
+    from gxprob.planning.selection import trusted
+
+    cfg = SelectionConfig(trust_window=3.0, trust_tiebreak=0.05)
+    r = np.array([10.0, 9.0, 8.5, 5.0, -np.inf])
+    lp = np.log([0.2, 0.5, 0.5, 0.9, 0.9])
+    got = trusted(r, lp, cfg)
+    # by hand: min(r - 10 + 3, 0) + 0.05 r + log P
+    want = [0.5 + math.log(0.2), 0.45 + math.log(0.5), 0.425 + math.log(0.5)]
+    want += [-2.0 + 0.25 + math.log(0.9), -np.inf]
+    np.testing.assert_allclose(got, want)
+    # inside the window success decides (the grasp that failed ranks below), then the model
+    assert np.argsort(-got)[:3].tolist() == [1, 2, 0]
+    # an equal P keeps the model's order, whatever the window
+    same = trusted(r, np.full(5, math.log(0.5)), cfg)
+    assert np.argsort(-same, kind="stable").tolist() == np.argsort(-r, kind="stable").tolist()
+    # nothing finite: the sum as it is
+    assert np.all(np.isneginf(trusted(np.full(2, -np.inf), np.zeros(2), cfg)))

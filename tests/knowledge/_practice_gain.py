@@ -1,0 +1,73 @@
+"""The measurement behind issue 14's practice item, as a worker function for a process pool:
+the top plan's success on fresh scene seeds before and after 20 practice trials
+(``scripts/practice_eval.py`` prints the same figures for any object)."""
+
+from __future__ import annotations
+
+import os
+import warnings
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parents[2]
+FRESH = range(900, 916)  # 16 fresh scene seeds, none of them a practice seed
+
+
+def spec_of(name: str):  # -> sim.ObjectSpec
+    from gxprob import sim
+
+    if name == "mashed potato cuboid":
+        pack = yaml.safe_load((ROOT / "kb" / "paper2014" / "pack.yaml").read_text())
+        return sim.ObjectSpec.from_shape({o["name"]: o["shape"] for o in pack["objects"]}[name])
+    shared = Path(os.environ.get("GXPROB_SHARED", ROOT.parent / "shared"))
+    return sim.ycb_object(shared / "datasets" / "ycb", name)
+
+
+def top_plan_successes(kb, name: str, spec, task: str) -> list[bool]:
+    """The outcome of the top plan of a fresh view at each fresh seed (no plan: a failure)."""
+    from gxprob import sim
+    from gxprob.errors import ValidationError
+    from gxprob.knowledge.practice import placement
+    from gxprob.sim.tasks import needs_shelf
+
+    out = []
+    for s in FRESH:
+        placed, _ = placement(spec, s)
+        with sim.Scene(seed=s, shelf=needs_shelf(task)) as scene:
+            obj = kb.observe(scene.camera.capture(placed.add_to(scene)), name=name)
+            try:
+                plans = kb.plan(obj, task, k=1, seed=s)
+            except ValidationError:
+                out.append(False)
+                continue
+            out.append(bool(scene.trial(plans[0], task=task).success))
+    return out
+
+
+def gain(name: str, task: str, trials: int = 20) -> dict:
+    """Before and after ``trials`` practice trials (seed 1) of ``name`` for ``task``."""
+    import torch
+
+    import gxprob as gx
+    from gxprob import sim
+
+    torch.set_num_threads(1)  # two workers on two cores
+    warnings.simplefilter("ignore")
+    spec = spec_of(name)
+    with gx.KnowledgeBase.open(":memory:") as kb:
+        kb.load_pack("paper2014")
+        with sim.Scene(seed=7) as scene:
+            kb.observe(scene.camera.capture(spec.add_to(scene)), name=name, simulated=spec)
+        before = top_plan_successes(kb, name, spec, task)
+        practice = kb.practice(name, task, trials=trials, seed=1)
+        after = top_plan_successes(kb, name, spec, task)
+        return {
+            "object": name,
+            "task": task,
+            "before": sum(before),
+            "after": sum(after),
+            "practice": int(practice.successes.sum()),
+            "n": len(FRESH),
+            "verify": kb.verify(),
+        }
