@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = ROOT / "gxprob"
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("errors", "_lazy", "_validate", "_compat", "constants"),
+    ("errors", "_lazy", "_validate", "_compat", "_threads", "constants"),
     ("geometry",),
     ("hand", "grasp"),
     ("attributes",),
