@@ -47,8 +47,8 @@ from gxprob.errors import ValidationError
 from gxprob.hand import GripperSpec
 from gxprob.knowledge.access import KnowledgeBaseAccess
 from gxprob.knowledge.state import KnowledgeState, TaskState
-from gxprob.models.base import FloatArray, normal_log_predictive
-from gxprob.models.relevance import RelevanceModel
+from gxprob.models.base import FloatArray
+from gxprob.models.relevance import RelevanceModel, batch_posterior, predict_batch
 
 __all__ = [
     "KINDS",
@@ -67,8 +67,6 @@ KINDS = ("label", "demonstration", "grasp trials")
 
 LOCATION_PRIOR_VARIANCE = 1.0 / 12.0
 """Variance of the uniform prior on [0, 1] of a task's grasp location (demonstration gains)."""
-
-_LOG_2PI = math.log(2.0 * math.pi)
 
 
 @dataclass(frozen=True)
@@ -119,112 +117,6 @@ def _sigmoid(z: FloatArray) -> FloatArray:
     return 0.5 * (1.0 + np.tanh(0.5 * np.asarray(z, dtype=np.float64)))
 
 
-class _BatchStats:
-    """Normal statistics of H hypotheses at once: ``n (H, 1, 1)``, ``s1, s2 (H, 1, d)`` (the
-    duck type :func:`~gxprob.models.base.normal_log_predictive` reads)."""
-
-    def __init__(self, n: FloatArray, s1: FloatArray, s2: FloatArray) -> None:
-        self.n, self.s1, self.s2 = n, s1, s2
-
-    def __add__(self, other: _BatchStats) -> _BatchStats:
-        return _BatchStats(self.n + other.n, self.s1 + other.s1, self.s2 + other.s2)
-
-    def log_marginal(self, m0: FloatArray, s0: FloatArray, t: FloatArray) -> FloatArray:
-        """``(H,)`` :func:`~gxprob.models.base.normal_log_marginal` of each hypothesis."""
-        n = self.n[:, 0, :]  # (H, 1)
-        s1, s2 = self.s1[:, 0, :], self.s2[:, 0, :]
-        safe = np.maximum(n, 1.0)
-        mean = s1 / safe
-        scatter = np.maximum(s2 - s1 * s1 / safe, 0.0)
-        t2 = np.square(t)
-        v = t2 + n * np.square(s0)
-        dev = mean - m0
-        per_dim = (
-            -0.5 * n * (_LOG_2PI + np.log(t2))
-            - scatter / (2.0 * t2)
-            + 0.5 * np.log(t2 / v)
-            - n * dev * dev / (2.0 * v)
-        )
-        return np.where(n[:, 0] > 0, per_dim.sum(-1), 0.0)
-
-
-def _stats(model: RelevanceModel, side: str, name: str, H: int) -> _BatchStats:
-    st = getattr(model, side)[name]
-    return _BatchStats(
-        np.full((H, 1, 1), float(st.n)),
-        np.broadcast_to(st.s1, (H, 1, st.dim)).copy(),
-        np.broadcast_to(st.s2, (H, 1, st.dim)).copy(),
-    )
-
-
-def predict_batch(
-    model: RelevanceModel,
-    X: Mapping[str, FloatArray],
-    added: Mapping[str, FloatArray] | None = None,
-    labels: FloatArray | None = None,
-) -> FloatArray:
-    """``P(affords | x_j, D_h)`` of M queries under H hypothetical example sets at once.
-
-    Hypothesis ``h`` is the model's examples plus one more, ``added[name][h]`` labelled
-    ``labels[h]``; without ``added`` there is one hypothesis, the model itself. The maths is
-    :meth:`RelevanceModel.predict` evaluated on arrays (a test checks that they agree).
-
-    Parameters
-    ----------
-    model : RelevanceModel
-    X : dict name -> (M, dim) array
-        The queries' attribute values.
-    added : dict name -> (H, dim) array, optional
-    labels : (H,) array of 0. / 1., optional
-
-    Returns
-    -------
-    (H, M) float64
-    """
-    return _batch(model, X, added, labels)[0]
-
-
-def _batch(
-    model: RelevanceModel,
-    X: Mapping[str, FloatArray],
-    added: Mapping[str, FloatArray] | None = None,
-    labels: FloatArray | None = None,
-) -> tuple[FloatArray, FloatArray]:
-    """``(H, M)`` predictions and ``(H, K)`` relevance log-odds of :func:`predict_batch`."""
-    H = 1 if added is None else len(np.asarray(labels))
-    y = np.zeros(H) if labels is None else np.asarray(labels, dtype=np.float64)
-    rho0 = model.prior_relevance
-    logit0 = math.log(rho0) - math.log1p(-rho0)
-    log_p0 = log_p1 = None
-    odds = []
-    for s in model._specs:
-        pos, neg = _stats(model, "_pos", s.name, H), _stats(model, "_neg", s.name, H)
-        if added is not None:
-            a = np.asarray(added[s.name], dtype=np.float64).reshape(H, 1, s.dim)
-            pos = pos + _BatchStats(
-                y[:, None, None], a * y[:, None, None], a * a * y[:, None, None]
-            )
-            w = (1.0 - y)[:, None, None]
-            neg = neg + _BatchStats(w, a * w, a * a * w)
-        if log_p0 is None:
-            log_p0 = np.log(neg.n[:, 0, 0] + 1.0)[:, None]
-            log_p1 = np.log(pos.n[:, 0, 0] + 1.0)[:, None]
-        m0, s0, tau, pop = model._hyper(s)
-        lo = (
-            logit0
-            + pos.log_marginal(m0, s0, tau)
-            + neg.log_marginal(m0, s0, tau)
-            - (pos + neg).log_marginal(m0, s0, pop)
-        )[:, None]
-        odds.append(lo[:, 0])
-        log_r1, log_r0 = -np.logaddexp(0.0, -lo), -np.logaddexp(0.0, lo)
-        x = np.asarray(X[s.name], dtype=np.float64)  # (M, dim)
-        irr = log_r0 + normal_log_predictive(x, pos + neg, m0, s0, pop)
-        log_p0 = log_p0 + np.logaddexp(log_r1 + normal_log_predictive(x, neg, m0, s0, tau), irr)
-        log_p1 = log_p1 + np.logaddexp(log_r1 + normal_log_predictive(x, pos, m0, s0, tau), irr)
-    return _sigmoid(log_p1 - log_p0), np.stack(odds, axis=1)
-
-
 def label_information_gain(
     model: RelevanceModel, X: Mapping[str, FloatArray]
 ) -> tuple[FloatArray, FloatArray]:
@@ -249,13 +141,13 @@ def label_information_gain(
         The current ``P(affords)`` of each object.
     """
     M = len(next(iter(X.values())))
-    now, odds = _batch(model, X)
+    now, odds = batch_posterior(model, X)
     p = now[0]
     if M == 0:
         return np.zeros(0), p
     added = {k: np.concatenate([v, v]) for k, v in X.items()}  # candidate c answered 1, then 0
     labels = np.concatenate([np.ones(M), np.zeros(M)])
-    predictions, odds_after = _batch(model, X, added, labels)  # (2M, M), (2M, K)
+    predictions, odds_after = batch_posterior(model, X, added, labels)  # (2M, M), (2M, K)
     after = _entropy(predictions)
     after[np.arange(2 * M), np.tile(np.arange(M), 2)] = 0.0  # the asked object is then known
     after = after.sum(1) + _entropy(_sigmoid(odds_after)).sum(1)

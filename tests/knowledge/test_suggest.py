@@ -18,10 +18,9 @@ from gxprob.knowledge.suggest import (
     KINDS,
     beta_information_gain,
     label_information_gain,
-    predict_batch,
     trial_questions,
 )
-from gxprob.models.relevance import RelevanceModel
+from gxprob.models.relevance import RelevanceModel, predict_batch
 from tests.conftest import require_ycb
 
 ROOT = Path(__file__).resolve().parents[2]
