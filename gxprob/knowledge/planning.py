@@ -20,6 +20,7 @@ call back into); the old module name warns for one release.
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -36,7 +37,7 @@ from gxprob.models.grasp_success import (
 )
 from gxprob.models.prototypes import PrototypeDictionary
 from gxprob.planning.config import PlannerConfig
-from gxprob.planning.planner import Planner
+from gxprob.planning.planner import Planner, budget_seconds
 
 if TYPE_CHECKING:
     from gxprob.knowledge.base import KnowledgeBase
@@ -59,6 +60,7 @@ def plan(
     config: PlannerConfig | None = None,
     plane_z: float | None = None,
     explore: bool = False,
+    budget_ms: float | None = None,
 ) -> GraspSet:
     """Grasps on ``obj`` for ``task`` (eq. 8-11), best first; by f2 alone without a task.
 
@@ -81,6 +83,12 @@ def plan(
     explore : bool
         Rank by a draw from the success posteriors (Thompson sampling, seeded by ``seed``)
         instead of their mean.
+    budget_ms : float, optional
+        A time budget (ms) from this call: the best grasps found within it (the search stops
+        early; ``info["search_completed"]`` says how much of it ran, ``info["within_budget"]``
+        whether the plan kept to it; :meth:`Planner.plan`). A robot asks for a plan within its
+        cycle time. The view's set-up (its density and completion) counts; a budget shorter
+        than the set-up and the first round returns what they give, late.
 
     Raises
     ------
@@ -93,11 +101,14 @@ def plan(
     ValidationError
         An empty dictionary or bad arguments.
     """
+    start = time.perf_counter()
     record = kb.object(obj)
     cloud = kb.view(record)
     constraint = None if task is None else kb.task_constraint(task)  # UnknownTaskError: teach
     if not isinstance(explore, bool):
         raise ValidationError(f"explore must be True or False, got {explore!r}")
+    if budget_ms is not None:
+        budget_seconds(budget_ms)  # a ValidationError before any work
     own = dictionary is None  # another dictionary's prototype ids are not the KB's: no evidence
     if dictionary is None:
         dictionary = kb.prototype_dictionary()
@@ -122,7 +133,7 @@ def plan(
         else None,
         candidates=_worked_before(success, record, task) if evidence else None,
     )
-    out = planner.plan(k=k, proposals=proposals, seed=seed)
+    out = planner.plan(k=k, proposals=proposals, seed=seed, budget_ms=budget_ms, start=start)
     out.info.update({"object": record.name, "task": task or ""})
     if task is None or len(out) == 0 or not own:
         return out

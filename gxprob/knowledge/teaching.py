@@ -220,7 +220,7 @@ class TeachingMixin(KnowledgeBaseAccess):
 
         Returns a :class:`~gxprob.grasp.GraspSet` (best first); without a task the
         grasps are ranked by the gripper constraint f2 alone. See :func:`gxprob.knowledge.planning.plan`
-        for the options (``dictionary``, ``config``, ``plane_z``).
+        for the options (``dictionary``, ``config``, ``plane_z``, ``explore``, ``budget_ms``).
         """
         from gxprob.knowledge.planning import plan
 

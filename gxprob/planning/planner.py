@@ -46,18 +46,44 @@ from gxprob.planning.samplers import ImportanceSampler, Particles, Sampler
 from gxprob.planning.selection import robust_log_f2, select
 from gxprob.planning.target import Centres, PlanTarget
 
-__all__ = ["Planner", "PlannerConfig", "point_frames", "rotation_angle"]  # the latter re-exported
+__all__ = [
+    "SEARCH_SHARE",
+    "Planner",
+    "PlannerConfig",
+    "budget_seconds",
+    "point_frames",
+    "rotation_angle",
+]  # PlannerConfig, point_frames and rotation_angle re-exported
 
 logger = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
 
+SEARCH_SHARE = 0.7
+"""Share of a plan's time budget (``budget_ms``) the sampler may use; the selection (centring,
+the robust re-ranking) takes the rest: 15-30 % of a plan on the simulated views of session 6."""
+
+
+def budget_seconds(budget_ms: Any) -> float:
+    """``budget_ms`` in seconds, or a ValidationError saying what to give."""
+    if isinstance(budget_ms, bool) or not isinstance(budget_ms, int | float | np.number):
+        raise ValidationError(f"budget_ms must be a number of milliseconds, got {budget_ms!r}")
+    if not (math.isfinite(float(budget_ms)) and float(budget_ms) > 0.0):
+        raise ValidationError(f"budget_ms must be a positive finite number, got {budget_ms!r}")
+    return float(budget_ms) / 1e3
+
 
 def search(
-    target: PlanTarget, sampler: Sampler, budget: int, seed: int
+    target: PlanTarget,
+    sampler: Sampler,
+    budget: int,
+    seed: int,
+    deadline: float | None = None,
 ) -> tuple[PlanTarget, Particles, np.random.Generator]:
     """One search: ``sampler`` on ``target``, then on the relaxed target when nothing is feasible
-    and the section is not round (each from a fresh generator seeded by ``seed``).
+    and the section is not round (each from a fresh generator seeded by ``seed``). With a
+    ``deadline`` (``time.perf_counter()``) the sampler stops drawing once it has passed
+    (:attr:`Particles.completed`).
 
     Returns the target searched last, its particles and the generator (for the selection).
 
@@ -66,8 +92,14 @@ def search(
     ValidationError
         No feasible pose (on a round section: the object is too wide for the gripper).
     """
+
+    def draw(t: PlanTarget, rng: np.random.Generator) -> Particles:
+        if deadline is None:
+            return sampler.sample(t, budget, rng)
+        return sampler.sample(t, budget, rng, deadline=deadline)  # type: ignore[call-arg]
+
     rng = np.random.default_rng(seed)
-    particles = sampler.sample(target, budget, rng)
+    particles = draw(target, rng)
     model = target.model
     if not particles.found and not target.relaxed and not model.round_section:
         # the half-turn completion is a guess that fails on objects without that symmetry
@@ -76,7 +108,7 @@ def search(
         logger.info("no antipodal grasp on the completed view; relaxing to a closing test")
         target = target.relax()
         rng = np.random.default_rng(seed)
-        particles = sampler.sample(target, budget, rng)
+        particles = draw(target, rng)
     if not particles.found and model.round_section:
         d = target.density.locations - model.section_centre
         d -= (d @ model.axis)[:, None] * model.axis
@@ -204,7 +236,15 @@ class Planner:
         return self.target.best_log_f1(grid)
 
     # -- planning ---------------------------------------------------------------------------------
-    def plan(self, k: int = 5, proposals: int = 1024, seed: int = 0) -> GraspSet:
+    def plan(
+        self,
+        k: int = 5,
+        proposals: int = 1024,
+        seed: int = 0,
+        *,
+        budget_ms: float | None = None,
+        start: float | None = None,
+    ) -> GraspSet:
         """Top ``k`` grasps after sampling with ``proposals`` scored poses in all.
 
         When the top grasp's ``log f1`` lies more than ``config.escalation.escalate_f1`` below
@@ -217,6 +257,15 @@ class Planner:
         ``info["escalations"]`` counts the extra runs, ``info["proposals"]`` is the returned
         run's budget, ``info["proposals_total"]`` what all runs scored, and
         ``info["plan_time"]`` their time.
+
+        Anytime: with ``budget_ms`` the plan returns within about that many milliseconds from
+        ``start`` (a ``time.perf_counter()`` value; default: now), with the best grasps found
+        by then. The sampler stops drawing at :data:`SEARCH_SHARE` of the budget (the selection
+        needs the rest), after at least its first round; no escalation starts past that point.
+        ``info["budget_ms"]`` echoes the budget, ``info["search_completed"]`` is the share of
+        the returned run's proposals that were drawn (1.0: the whole search) and
+        ``info["within_budget"]`` whether ``plan_time`` (from ``start``) kept to it. The sampler
+        must take ``deadline=`` (both of gxprob's do).
         """
         if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
             raise ValidationError(f"k must be a positive integer, got {k!r}")
@@ -226,16 +275,19 @@ class Planner:
         if proposals < least:
             raise ValidationError(f"proposals must be at least {least}, got {proposals}")
         esc = self.config.escalation
-        t0 = time.perf_counter()
-        best = self._plan_once(int(k), int(proposals), seed)
+        t0 = time.perf_counter() if start is None else float(start)
+        deadline = None if budget_ms is None else t0 + SEARCH_SHARE * budget_seconds(budget_ms)
+        best = self._plan_once(int(k), int(proposals), seed, deadline)
         runs, budget, total = 0, int(proposals), int(proposals)
         if self.target.constraint is not None:
             want = self.target.best_log_f1() - esc.escalate_f1
             while runs < esc.escalate and math.log(max(float(best.f1[0]), 1e-300)) < want:
+                if deadline is not None and time.perf_counter() > deadline:
+                    break
                 runs, budget = runs + 1, 2 * budget
                 total += budget
                 try:
-                    again = self._plan_once(int(k), budget, seed)
+                    again = self._plan_once(int(k), budget, seed, deadline)
                 except ValidationError as exc:  # a larger search found nothing: keep the first
                     logger.info("escalated search with %d proposals failed: %s", budget, exc)
                     continue
@@ -250,12 +302,17 @@ class Planner:
         best.info["escalations"] = runs
         best.info["proposals_total"] = total
         best.info["plan_time"] = time.perf_counter() - t0
+        if budget_ms is not None:
+            best.info["budget_ms"] = float(budget_ms)
+            best.info["within_budget"] = best.info["plan_time"] <= budget_seconds(budget_ms)
         return best
 
-    def _plan_once(self, k: int, proposals: int, seed: int) -> GraspSet:
+    def _plan_once(
+        self, k: int, proposals: int, seed: int, deadline: float | None = None
+    ) -> GraspSet:
         """One search and selection with ``proposals`` scored poses (see :meth:`plan`)."""
         t0 = time.perf_counter()
-        target, particles, rng = search(self.target, self.sampler, proposals, seed)
+        target, particles, rng = search(self.target, self.sampler, proposals, seed, deadline)
         best_target = particles.best
         picked = select(target, particles, int(k), rng)
         best_target = max(best_target, picked.best)
@@ -277,6 +334,7 @@ class Planner:
                 # what the grasps are ranked by: f1 times f2 averaged over jittered poses
                 "ranking": picked.ranking.tolist(),
                 "proposals": int(proposals),
+                **({} if deadline is None else {"search_completed": particles.completed}),
                 "rounds": particles.rounds,
                 "seed": int(seed),
                 "plan_time": time.perf_counter() - t0,

@@ -17,7 +17,12 @@ prototype ids, ``log f1``, ``log f2`` and, when it weighs them, their importance
 
 A third sampler (say, a sequential Monte Carlo over tempered targets) needs only a ``name`` and a
 ``sample(target, budget, rng) -> Particles`` that consumes ``rng``; it may use any of the target's
-factors and proposal ingredients. The samplers live here, not in :mod:`gxprob.inference`: their
+factors and proposal ingredients. A sampler that also takes ``deadline=`` (a
+``time.perf_counter()`` value, or None) can serve a plan with a time budget
+(``Planner.plan(..., budget_ms=)``): it stops drawing once the deadline has passed, after at least
+one batch, and says how much it drew in ``Particles.completed``.
+
+The samplers live here, not in :mod:`gxprob.inference`: their
 proposals are SE(3) x prototype-id kernels (:mod:`gxprob.planning.pose_kernels`) around the target's
 centres, planning's own machinery; what is target-agnostic (log weights, ESS, systematic
 resampling) is :mod:`gxprob.inference.importance`, which they use.
@@ -26,6 +31,7 @@ resampling) is :mod:`gxprob.inference.importance`, which they use.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
@@ -61,6 +67,8 @@ class Particles:
         Whether any draw has a non-zero target.
     rounds : list of dict
         Per-round diagnostics (``n``, ``ess``, ``log_normalizer``, ``sigma_t``).
+    completed : float
+        Share of the budget drawn (1: all of it; less when a deadline stopped the sampler).
     """
 
     poses: FloatArray
@@ -70,6 +78,7 @@ class Particles:
     log_weights: LogWeights | None = None
     found: bool = False
     rounds: list[dict[str, Any]] = field(default_factory=list)
+    completed: float = 1.0
 
     def __len__(self) -> int:
         return int(self.poses.shape[0])
@@ -101,10 +110,27 @@ class MonteCarloSampler:
 
     name = "monte-carlo"
 
-    def sample(self, target: PlanTarget, budget: int, rng: np.random.Generator) -> Particles:
+    def sample(
+        self,
+        target: PlanTarget,
+        budget: int,
+        rng: np.random.Generator,
+        deadline: float | None = None,
+    ) -> Particles:
         x, ids, _ = target.pair_centres(int(budget), rng, tilt=0.0)
-        lf1, lf2 = target.evaluate(x, ids)
-        return Particles(x, ids, lf1, lf2, found=bool(np.isfinite(lf1 + lf2).any()))
+        if deadline is None:
+            lf1, lf2 = target.evaluate(x, ids)
+            return Particles(x, ids, lf1, lf2, found=bool(np.isfinite(lf1 + lf2).any()))
+        parts, done = [], 0  # in four batches, the later ones only while there is time
+        for chunk in np.array_split(np.arange(x.shape[0]), 4):
+            parts.append(target.evaluate(x[chunk], ids[chunk]))
+            done += chunk.shape[0]
+            if time.perf_counter() > deadline:
+                break
+        lf1, lf2 = (np.concatenate(v) for v in zip(*parts, strict=True))
+        x, ids = x[:done], ids[:done]
+        found = bool(np.isfinite(lf1 + lf2).any())
+        return Particles(x, ids, lf1, lf2, found=found, completed=done / max(int(budget), 1))
 
 
 class ImportanceSampler:
@@ -124,7 +150,15 @@ class ImportanceSampler:
         """The smallest budget: 16 poses a round."""
         return 16 * self.config.rounds
 
-    def sample(self, target: PlanTarget, budget: int, rng: np.random.Generator) -> Particles:
+    def sample(
+        self,
+        target: PlanTarget,
+        budget: int,
+        rng: np.random.Generator,
+        deadline: float | None = None,
+    ) -> Particles:
+        """``budget`` poses in ``config.rounds`` rounds; past ``deadline`` (``perf_counter``),
+        the rounds left are skipped (round 0 always runs) and the rounds drawn are pooled."""
         cfg = self.config
         if budget < self.min_budget():
             raise ValidationError(f"proposals must be at least {self.min_budget()}, got {budget}")
@@ -150,8 +184,14 @@ class ImportanceSampler:
                     centres, cids, anch = good[0][pick], good[1][pick], good[3][pick]
             x = perturb(cfg, centres, st, sr, rng, anch)
             ids = cids
+            if deadline is None:
+                lf1, lf2 = target.evaluate(x, ids)
+            else:  # in batches; the round ends early at the deadline (its first batch runs)
+                lf1, lf2, m = _evaluate_until(target, x, ids, deadline)
+                # the first m particles and their centres: an i.i.d. round of size m
+                x, ids, centres, cids, anch = x[:m], ids[:m], centres[:m], cids[:m], anch[:m]
+                n = m
             all_c.append((centres, cids, st, sr, anch))
-            lf1, lf2 = target.evaluate(x, ids)
             lq = log_proposal(cfg, x, ids, centres, cids, st, sr, anch)
             own.append(lq)
             lw = LogWeights(lf1 + lf2 - lq)
@@ -161,12 +201,15 @@ class ImportanceSampler:
             all_x.append(x), all_i.append(ids), all_f1.append(lf1), all_f2.append(lf2)
             if np.any(np.isfinite(lw.values)):
                 good = (x, ids, lw, anch)
+            if deadline is not None and r + 1 < len(sizes) and time.perf_counter() > deadline:
+                break
+        drawn = sum(x.shape[0] for x in all_x) / max(int(budget), 1)
         X, ID = np.concatenate(all_x), np.concatenate(all_i)
         LF1, LF2 = np.concatenate(all_f1), np.concatenate(all_f2)
         if good is None:  # nothing to pool: no weights
-            return Particles(X, ID, LF1, LF2, None, False, rounds)
+            return Particles(X, ID, LF1, LF2, None, False, rounds, drawn)
         pooled = LogWeights(LF1 + LF2 - self._pooled_log_q(all_x, all_i, all_c, own))
-        return Particles(X, ID, LF1, LF2, pooled, True, rounds)
+        return Particles(X, ID, LF1, LF2, pooled, True, rounds, drawn)
 
     def _pooled_log_q(
         self,
@@ -230,6 +273,25 @@ class ImportanceSampler:
         w = (1.0 - defensive) * w / w.sum() + defensive / w.shape[0]
         pick = rng.choice(w.shape[0], n, replace=True, p=w)
         return c[pick], ids[pick], anch[pick]
+
+
+def _evaluate_until(
+    target: PlanTarget,
+    x: FloatArray,
+    ids: NDArray[np.int64],
+    deadline: float,
+    batch: int = 64,
+) -> tuple[FloatArray, FloatArray, int]:
+    """``(log f1, log f2, m)`` of the first ``m`` poses of ``x (M, 4, 4)``, evaluated in batches
+    of ``batch`` until the batch that ends past ``deadline`` (the first always runs)."""
+    parts, m = [], 0
+    while m < x.shape[0]:
+        parts.append(target.evaluate(x[m : m + batch], ids[m : m + batch]))
+        m = min(m + batch, x.shape[0])
+        if time.perf_counter() > deadline:
+            break
+    lf1, lf2 = (np.concatenate(v) for v in zip(*parts, strict=True))
+    return lf1, lf2, m
 
 
 def _split(n: int, parts: int) -> list[int]:
