@@ -24,6 +24,7 @@ __all__ = [
     "logsumexp_pairs",
     "nms",
     "pair_distances",
+    "pair_traces",
     "point_frames",
     "random_offsets",
     "same_id_pairs",
@@ -79,14 +80,29 @@ def same_id_pairs(
     return n, m.astype(np.int64)
 
 
+def pair_traces(poses: FloatArray, centres: FloatArray) -> FloatArray:
+    """Traces ``sum_ij R_x,ij R_c,ij`` of ``R_c^T R_x`` for every pose of ``poses (N, 4, 4)`` and
+    centre of ``centres (M, 4, 4)``, ``(N, M)``, by one matrix product.
+
+    The product is formed whole, never in blocks of poses: BLAS computes an entry by a kernel
+    that depends on where its row falls in the product's register tiles, so a block of rows
+    need not reproduce the whole product's bits."""
+    return poses[:, :3, :3].reshape(-1, 9) @ centres[:, :3, :3].reshape(-1, 9).T
+
+
 def pair_distances(
-    poses: FloatArray, centres: FloatArray, n: NDArray[np.int64], m: NDArray[np.int64]
+    poses: FloatArray,
+    centres: FloatArray,
+    n: NDArray[np.int64],
+    m: NDArray[np.int64],
+    traces: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Rotation angles (rad) and squared distances (m^2) between ``poses[n]`` and ``centres[m]``
     for index pairs ``n, m (K,)`` into ``poses (N, 4, 4)`` and ``centres (M, 4, 4)``, ``(K,)``
     each: the arguments of :func:`log_kernel`. The angle of ``R_c^T R_x`` comes from its trace
-    ``sum_ij R_x,ij R_c,ij``, formed for all ``(N, M)`` pairs by one matrix product."""
-    tr = poses[:, :3, :3].reshape(-1, 9) @ centres[:, :3, :3].reshape(-1, 9).T
+    ``sum_ij R_x,ij R_c,ij``, formed for all ``(N, M)`` pairs by one matrix product
+    (:func:`pair_traces`) unless ``traces (N, M)`` (C-contiguous) holds them already."""
+    tr = pair_traces(poses, centres) if traces is None else traces
     tp, tc = poses[:, :3, 3].T.copy(), centres[:, :3, 3].T.copy()  # one contiguous row per axis
     dx, dy, dz = (tp[k][n] - tc[k][m] for k in range(3))
     return se3.rotation_angle(tr.ravel()[n * centres.shape[0] + m]), dx * dx + dy * dy + dz * dz

@@ -20,13 +20,19 @@ from gxprob.planning.pose_kernels import (
     log_kernel,
     logsumexp_pairs,
     pair_distances,
+    pair_traces,
     random_offsets,
     same_id_pairs,
 )
 
-__all__ = ["kernel_sds", "log_proposal", "perturb"]
+__all__ = ["PAIRS_PER_BLOCK", "kernel_sds", "log_proposal", "perturb"]
 
 FloatArray = NDArray[np.float64]
+
+PAIRS_PER_BLOCK = 1 << 18
+"""(pose, centre) entries per block of :func:`log_proposal`'s isotropic kernel: its pair arrays
+(a dozen of float64 and int64, about 25 MB a block) stay bounded however many poses and centres
+meet (a whole 2048 x 2048 round took about 230 MB at once)."""
 
 
 def kernel_sds(config: ProposalConfig, st: float, sr: float) -> tuple[FloatArray, FloatArray]:
@@ -74,21 +80,32 @@ def log_proposal(
     st: float,
     sr: float,
     anchors: FloatArray | None = None,
+    block: int = PAIRS_PER_BLOCK,
 ) -> FloatArray:
     """Deterministic-mixture log density ``log (1/M) sum_{m: i_m = i} K(x; c_m)``, ``(N,)``, of
     poses ``(N, 4, 4)`` with ids ``(N,)`` under centres ``(M, 4, 4)`` with ids ``(M,)``.
 
     Only the (pose, centre) pairs of one prototype are evaluated
-    (:func:`~gxprob.planning.pose_kernels.same_id_pairs`).
+    (:func:`~gxprob.planning.pose_kernels.same_id_pairs`). The isotropic kernel takes the poses
+    in blocks of about ``block`` (pose, centre) entries, which bound the pair arrays; every
+    pose's density is computed as without blocks, to the bit (the traces come from one matrix
+    product, :func:`~gxprob.planning.pose_kernels.pair_traces`).
     """
-    n, m = same_id_pairs(ids, cids)
-    if anchors is None or not config.anisotropic:
-        angle, d2 = pair_distances(poses, centres, n, m)
-        lk = log_kernel(angle, d2, st, sr)
-    else:
+    if anchors is not None and config.anisotropic:
+        n, m = same_id_pairs(ids, cids)
         lk = _anchored_log_kernel(config, poses, centres, st, sr, anchors)[n, m]
-    shape = (poses.shape[0], centres.shape[0])
-    return logsumexp_pairs(lk, n, m, shape) - math.log(centres.shape[0])
+        shape = (poses.shape[0], centres.shape[0])
+        return logsumexp_pairs(lk, n, m, shape) - math.log(centres.shape[0])
+    traces = pair_traces(poses, centres)
+    out = np.empty(poses.shape[0])
+    rows = max(1, int(block) // max(centres.shape[0], 1))
+    for a in range(0, poses.shape[0], rows):  # each block: its poses' pairs, their sums
+        b = min(poses.shape[0], a + rows)
+        n, m = same_id_pairs(ids[a:b], cids)
+        angle, d2 = pair_distances(poses[a:b], centres, n, m, traces[a:b])
+        lk = log_kernel(angle, d2, st, sr)
+        out[a:b] = logsumexp_pairs(lk, n, m, (b - a, centres.shape[0]))
+    return out - math.log(centres.shape[0])
 
 
 def _anchored_log_kernel(

@@ -19,6 +19,7 @@ from gxprob.planning.pose_kernels import (
     logsumexp0,
     logsumexp_pairs,
     pair_distances,
+    pair_traces,
     same_id_pairs,
 )
 from gxprob.planning.proposal import kernel_sds, log_proposal, perturb
@@ -106,6 +107,34 @@ def test_log_proposal_against_the_dense_mixture(anisotropic) -> None:
     lk = np.where(cids[:, None] == cids[None, :], lk, -np.inf)
     ref = np.log(np.exp(lk).sum(axis=1)) - math.log(60)
     np.testing.assert_allclose(got, ref, rtol=1e-9)
+
+
+@pytest.mark.parametrize("block", [1, 40, 41, 7 * 40 + 3, 1000, 10**9])
+def test_log_proposal_in_blocks_is_the_whole_computation_to_the_bit(block) -> None:
+    """Blocks of poses (one pose, odd and even rows, a ragged last block) give the bits of the
+    unblocked pipeline: one trace product, all pairs at once, one masked logsumexp."""
+    rng = np.random.default_rng(5)
+    cfg = ProposalConfig()
+    x, centres = poses(97, rng), poses(40, rng)
+    ids, cids = rng.integers(0, 4, 97), rng.integers(0, 3, 40)  # id 3: poses without centres
+    st, sr = cfg.sigma_t, cfg.sigma_r
+    n, m = same_id_pairs(ids, cids)
+    angle, d2 = pair_distances(x, centres, n, m)
+    whole = logsumexp_pairs(log_kernel(angle, d2, st, sr), n, m, (97, 40)) - math.log(40)
+    got = log_proposal(cfg, x, ids, centres, cids, st, sr, block=block)
+    assert np.isinf(got[ids == 3]).all()
+    np.testing.assert_array_equal(got.view(np.int64), whole.view(np.int64))
+
+
+def test_pair_distances_take_the_traces_given() -> None:
+    rng = np.random.default_rng(6)
+    X, C = poses(30, rng), poses(12, rng)
+    n, m = same_id_pairs(rng.integers(0, 2, 10), rng.integers(0, 2, 12))
+    traces = pair_traces(X, C)
+    got = pair_distances(X[5:15], C, n, m, traces[5:15])
+    ref = pair_distances(X[5:15], C, n, m)
+    for g, r in zip(got, ref, strict=True):
+        np.testing.assert_array_equal(g.view(np.int64), r.view(np.int64))
 
 
 def _log_rotation(R: np.ndarray) -> np.ndarray:
