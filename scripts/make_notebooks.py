@@ -234,6 +234,40 @@ NB03 = [
         "ax.legend()\n"
         "fig.savefig(os.devnull, format='png')",
     ),
+    (
+        "md",
+        "## Importance sampling against the paper's Monte Carlo, at fixed time budgets\n\n"
+        "What a user gets from each sampler within a budget: the top plan's success in PyBullet "
+        "on the 108 simulated views of `bench_plan_real` (12 objects, 3 yaws, 3 tasks), each "
+        "planned with `budget_ms` of 50 to 400 ms counted from before its set-up "
+        "(`tests/benchmarks/bench_sampler_budget.py`, run by `make bench`, which writes "
+        "`reports/sampler_budget.json`; without that file the figure shows the measurement "
+        "shipped in `docs/figures/sampler_budget.json`). Bars: Wilson 95 % intervals.",
+    ),
+    (
+        "code",
+        "import json\n"
+        "from pathlib import Path\n"
+        "root = Path(gx.__file__).resolve().parent.parent\n"
+        "src = root / 'reports' / 'sampler_budget.json'\n"
+        "if not src.exists():\n"
+        "    src = root / 'docs' / 'figures' / 'sampler_budget.json'\n"
+        "curves = json.loads(src.read_text())\n"
+        "fig, ax = plt.subplots(figsize=(5, 3.2))\n"
+        "for sampler in ('importance', 'monte-carlo'):\n"
+        "    rows = sorted((int(k.split('@')[1]), v) for k, v in curves['rows'].items()\n"
+        "                  if k.split('@')[0] == sampler)\n"
+        "    b = [r[0] for r in rows]\n"
+        "    rate = [100 * r[1]['rate'] for r in rows]\n"
+        "    err = [[100 * (r[1]['rate'] - r[1]['wilson'][0]) for r in rows],\n"
+        "           [100 * (r[1]['wilson'][1] - r[1]['rate']) for r in rows]]\n"
+        "    ax.errorbar(b, rate, yerr=err, marker='o', capsize=3, label=sampler)\n"
+        '    print(sampler, [f"{x} ms: {r:.0f} %" for x, r in zip(b, rate, strict=True)])\n'
+        "ax.set(xscale='log', xlabel='budget (ms)', ylabel='top-plan success (%)',\n"
+        "       title=f\"{curves['queries']} views ({src.parent.name})\")\n"
+        "ax.legend()\n"
+        "fig.savefig(os.devnull, format='png')",
+    ),
 ]
 
 NB04 = [

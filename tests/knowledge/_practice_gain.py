@@ -55,13 +55,14 @@ def gain(name: str, task: str, trials: int = 20) -> dict:
     torch.set_num_threads(1)  # two workers on two cores
     warnings.simplefilter("ignore")
     spec = spec_of(name)
+    own = f"practised {name}"  # the pack holds the potato box already, without a counterpart
     with gx.KnowledgeBase.open(":memory:") as kb:
         kb.load_pack("paper2014")
         with sim.Scene(seed=7) as scene:
-            kb.observe(scene.camera.capture(spec.add_to(scene)), name=name, simulated=spec)
-        before = top_plan_successes(kb, name, spec, task)
-        practice = kb.practice(name, task, trials=trials, seed=1)
-        after = top_plan_successes(kb, name, spec, task)
+            kb.observe(scene.camera.capture(spec.add_to(scene)), name=own, simulated=spec)
+        before = top_plan_successes(kb, own, spec, task)
+        practice = kb.practice(own, task, trials=trials, seed=1)
+        after = top_plan_successes(kb, own, spec, task)
         return {
             "object": name,
             "task": task,
