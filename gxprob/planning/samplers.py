@@ -164,7 +164,9 @@ class ImportanceSampler:
             raise ValidationError(f"proposals must be at least {self.min_budget()}, got {budget}")
         n0 = round(int(budget) * (cfg.first_share if cfg.rounds > 1 else 1.0))
         sizes = [n0, *_split(budget - n0, cfg.rounds - 1)]
-        centres, cids, anch = self.screened_centres(target, sizes[0], rng)
+        # with a deadline, round 0's pool is screened until half the time left (a smaller pool)
+        pool_by = None if deadline is None else (time.perf_counter() + deadline) / 2.0
+        centres, cids, anch = self.screened_centres(target, sizes[0], rng, deadline=pool_by)
         st, sr = cfg.sigma_t, cfg.sigma_r
         all_x, all_i, all_f1, all_f2 = [], [], [], []
         all_c: list[tuple[FloatArray, NDArray[np.int64], float, float, FloatArray]] = []
@@ -244,13 +246,17 @@ class ImportanceSampler:
         rng: np.random.Generator,
         pool: int = 4,
         defensive: float = 0.1,
+        deadline: float | None = None,
     ) -> Centres:
         """``n`` centres resampled from a pool of ``pool * n`` candidates by their cheap factors
         (:meth:`PlanTarget.screen`) and feasibility, mixed with a ``defensive`` share drawn
         uniformly from the pool. Half the pool pairs object samples with prototype kernels (the
         paper's proposal, :meth:`PlanTarget.pair_centres`), half closes across antipodal pairs
         of the completed cloud (:meth:`PlanTarget.antipodal_centres`). The deterministic-mixture
-        weights stay unbiased for any choice of centres."""
+        weights stay unbiased for any choice of centres. With a ``deadline``
+        (``perf_counter``) the feasibility test runs on batches of 256 candidates, taken from
+        both halves in turn, until it passes; the pool is then the candidates screened (the
+        first batch always runs)."""
         cfg = self.config
         half = pool * n // 2
         c, ids, anch = target.pair_centres(pool * n - half, rng, tilt=cfg.task_tilt)
@@ -263,7 +269,10 @@ class ImportanceSampler:
             c = target.lifted(c, cfg.lift)
         s = target.screen(c)
         fin = np.isfinite(s)
-        if np.any(fin):
+        if deadline is not None and np.any(fin):
+            keep = _screen_until(target, c, s, pool * n - half, deadline)
+            c, ids, anch, s = c[keep], ids[keep], anch[keep], s[keep]
+        elif np.any(fin):
             feasible = target.feasible(c[fin])
             s[np.flatnonzero(fin)[~feasible]] = -np.inf
         if not np.any(np.isfinite(s)):
@@ -273,6 +282,33 @@ class ImportanceSampler:
         w = (1.0 - defensive) * w / w.sum() + defensive / w.shape[0]
         pick = rng.choice(w.shape[0], n, replace=True, p=w)
         return c[pick], ids[pick], anch[pick]
+
+
+def _screen_until(
+    target: PlanTarget,
+    c: FloatArray,
+    s: FloatArray,
+    split: int,
+    deadline: float,
+    batch: int = 256,
+) -> NDArray[np.int64]:
+    """Indices of the pool ``c (P, 4, 4)`` kept when its feasibility test stops at ``deadline``:
+    the candidates whose cheap factors ``s (P,)`` are finite are tested in batches, taken from
+    the two halves of the pool (before and after ``split``) in turn; ``s`` is set to ``-inf``
+    where a tested candidate is not feasible. The candidates not tested are dropped, and so are
+    the ones the cheap factors ruled out after the last tested one."""
+    idx = np.flatnonzero(np.isfinite(s))
+    order = idx[np.argsort(np.where(idx < split, idx, idx - split), kind="stable")]
+    done = 0
+    while done < order.shape[0]:
+        part = order[done : done + batch]
+        s[part[~target.feasible(c[part])]] = -np.inf
+        done += part.shape[0]
+        if time.perf_counter() > deadline:
+            break
+    if done >= order.shape[0]:
+        return np.arange(c.shape[0])
+    return np.sort(order[:done])
 
 
 def _evaluate_until(
