@@ -37,6 +37,10 @@ def plan(
     k: Annotated[int, typer.Option("-k", "--top", help="grasps to return")] = 5,
     seed: Annotated[int, typer.Option(help="seed of the planner and of the trials")] = 0,
     proposals: Annotated[int, typer.Option(help="poses scored in all rounds together")] = 1024,
+    budget_ms: Annotated[
+        float | None,
+        typer.Option(help="a time budget (ms): the best grasps found within it (anytime)"),
+    ] = None,
     execute: Annotated[
         bool,
         typer.Option(
@@ -53,8 +57,15 @@ def plan(
             from gxprob.cli_sim import executable
 
             executable(base, record, task)
-        plans = base.plan(record, task, k=k, seed=seed, proposals=proposals)
+        plans = base.plan(record, task, k=k, seed=seed, proposals=proposals, budget_ms=budget_ms)
         n = plans.info.get("proposals", proposals)
+        if budget_ms is not None:
+            console.print(
+                f"within {budget_ms:g} ms: {100 * plans.info['search_completed']:.0f} % of the "
+                f"search in {1e3 * plans.info['plan_time']:.0f} ms"
+                + ("" if plans.info["within_budget"] else " [yellow](over the budget)[/]"),
+                soft_wrap=True,
+            )
         console.print(
             f"[bold]{len(plans)} grasps[/] on {escape(record.name)} for {escape(task or '(no task: f2 alone)')}: "
             f"ESS {plans.ess:.1f} of {n} proposals, log normaliser {plans.log_normalizer:.3f}",

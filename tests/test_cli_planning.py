@@ -63,6 +63,16 @@ def test_plan_prints_the_api_answer(kb):
     assert "trial" not in table  # no trial column without --execute
 
 
+def test_plan_within_a_budget_says_how_much_of_the_search_ran(kb):
+    out = run("plan", "salt cuboid", "--task", "shake", "-k", "1", "--budget-ms", "1",
+              "--kb", kb)  # fmt: skip
+    assert out.exit_code == 0, out.output
+    # a 1 ms budget: one batch of 64 of the 1024 proposals (6 %), over the budget
+    assert re.search(r"within 1 ms: 6 % of the search in \d+ ms \(over the budget\)", out.output)
+    bad = run("plan", "salt cuboid", "--task", "shake", "--budget-ms", "-3", "--kb", kb)
+    assert bad.exit_code != 0 and "budget_ms must be a positive" in bad.output
+
+
 def test_execute_records_trials_that_trials_lists(kb):
     out = run("plan", "carton", "--task", "shake", "-k", "2", "--proposals", PROPOSALS,
               "--execute", "--kb", kb)  # fmt: skip
