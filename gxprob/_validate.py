@@ -8,7 +8,10 @@ import numpy as np
 
 from gxprob.errors import ValidationError
 
-__all__ = ["positive_number"]
+__all__ = ["MAX_SEED", "optional_count", "optional_name", "positive_number", "seed_value"]
+
+MAX_SEED = 2**63 - 1
+"""The largest seed a public function takes (numpy's generators take any non-negative int)."""
 
 
 def positive_number(value: object, name: str) -> float:
@@ -25,3 +28,36 @@ def positive_number(value: object, name: str) -> float:
     if not (math.isfinite(x) and x > 0.0):
         raise ValidationError(f"{name} must be a positive number, got {value!r}")
     return x
+
+
+def seed_value(value: object, name: str = "seed") -> int:
+    """``value`` as an int when it is an integer (not a bool) in ``[0, MAX_SEED]``.
+
+    Raises
+    ------
+    ValidationError
+        Naming ``name``, the value it got and what to give.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise ValidationError(f"{name} must be a non-negative integer, got {value!r}")
+    if not 0 <= int(value) <= MAX_SEED:
+        raise ValidationError(f"{name} must lie in [0, 2**63 - 1], got {value!r}")
+    return int(value)
+
+
+def optional_count(value: object, name: str) -> int | None:
+    """``value`` as an int when it is None or an integer (not a bool) >= 0."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or int(value) < 0:
+        raise ValidationError(f"{name} must be None or an integer >= 0, got {value!r}")
+    return int(value)
+
+
+def optional_name(value: object, name: str) -> str | None:
+    """``value`` when it is None or a non-empty string."""
+    if value is None:
+        return None
+    if not isinstance(value, str) or not value:
+        raise ValidationError(f"{name} must be None or a non-empty name, got {value!r}")
+    return value

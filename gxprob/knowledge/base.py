@@ -29,6 +29,7 @@ from typing import Any
 import sqlalchemy as sa
 
 from gxprob import attributes as attribute_registry
+from gxprob._validate import optional_count, optional_name
 from gxprob.errors import KnowledgeBaseError, ValidationError
 from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 from gxprob.knowledge import loading, schema
@@ -51,6 +52,25 @@ from gxprob.knowledge.trials import TrialsMixin
 __all__ = ["KnowledgeBase"]
 
 log = logging.getLogger(__name__)
+
+
+def _check_settings(gripper: Any, attributes: Any) -> None:
+    """The ``gripper`` and ``attributes`` of :meth:`KnowledgeBase.open`, or a ValidationError."""
+    if gripper is not None and not isinstance(gripper, GripperSpec):
+        raise ValidationError(
+            f"gripper must be a GripperSpec (gxprob.hand.GripperSpec(...), or "
+            f"gxprob.hand.DEFAULT_GRIPPER), got {gripper!r}"
+        )
+    if attributes is None:
+        return
+    if isinstance(attributes, str) or not all(isinstance(a, str) for a in attributes):
+        raise ValidationError(f"attributes must be a list of attribute names, got {attributes!r}")
+    names = list(attributes)
+    if not names or len(set(names)) != len(names):
+        raise ValidationError(
+            f"attributes must name at least one attribute, each once, got {names}"
+        )
+    attribute_registry.registered(names)  # unknown names raise here
 
 
 class KnowledgeBase(
@@ -133,6 +153,7 @@ class KnowledgeBase(
         KnowledgeBaseError
             A corrupt or foreign file, or a gripper / attribute set that differs from the stored one.
         """
+        _check_settings(gripper, attributes)  # before the store: a refused open creates nothing
         store = Store(path_or_url)
         try:
             gripper, names, start = cls._settings(store, gripper, attributes, prototypes)
@@ -150,9 +171,7 @@ class KnowledgeBase(
     ) -> tuple[GripperSpec, list[str], str]:
         with store.read() as conn:
             rows = dict(conn.execute(sa.select(schema.meta.c.key, schema.meta.c.value)).all())
-        wanted_names = None if attributes is None else [str(a) for a in attributes]
-        if wanted_names is not None:
-            attribute_registry.registered(wanted_names)  # unknown names raise here
+        wanted_names = None if attributes is None else list(attributes)
         if prototypes is not None and prototypes not in PROTOTYPE_STARTS:
             raise ValidationError(
                 f"prototypes must be one of {PROTOTYPE_STARTS} (what a new knowledge base's "
@@ -308,6 +327,7 @@ class KnowledgeBase(
     def history(self, *, kind: str | None = None, limit: int | None = None) -> list[Event]:
         """The event log, oldest first (the newest ``limit`` events when given)."""
         self._check_open()
+        kind, limit = optional_name(kind, "kind"), optional_count(limit, "limit")
         query = sa.select(schema.events).order_by(schema.events.c.id.desc())
         if kind is not None:
             query = query.where(schema.events.c.kind == kind)

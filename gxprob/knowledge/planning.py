@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from gxprob._validate import seed_value
 from gxprob.errors import ValidationError
 from gxprob.grasp import PROVENANCE, GraspSet
 from gxprob.knowledge.prototype_book import builtin_dictionary  # re-exported: its old home
@@ -37,7 +38,7 @@ from gxprob.models.grasp_success import (
 )
 from gxprob.models.prototypes import PrototypeDictionary
 from gxprob.planning.config import PlannerConfig
-from gxprob.planning.planner import Planner, budget_seconds
+from gxprob.planning.planner import MAX_PROPOSALS, Planner, budget_seconds
 
 if TYPE_CHECKING:
     from gxprob.knowledge.base import KnowledgeBase
@@ -109,6 +110,11 @@ def plan(
         raise ValidationError(f"explore must be True or False, got {explore!r}")
     if budget_ms is not None:
         budget_seconds(budget_ms)  # a ValidationError before any work
+    seed = seed_value(seed)
+    if isinstance(proposals, bool) or not isinstance(proposals, int | np.integer):
+        raise ValidationError(f"proposals must be an integer, got {proposals!r}")
+    if not 1 <= int(proposals) <= MAX_PROPOSALS:
+        raise ValidationError(f"proposals must lie in [1, {MAX_PROPOSALS}], got {proposals}")
     own = dictionary is None  # another dictionary's prototype ids are not the KB's: no evidence
     if dictionary is None:
         dictionary = kb.prototype_dictionary()

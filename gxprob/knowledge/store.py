@@ -63,6 +63,10 @@ def url_from(path_or_url: str | Path) -> str:
 
     ``postgresql://`` and ``postgres://`` URLs use the psycopg (3) driver of the ``postgres`` extra.
     """
+    if "\x00" in str(path_or_url):
+        raise ValidationError(
+            f"open() got a path with a NUL character, which no file system takes: {path_or_url!r}"
+        )
     if isinstance(path_or_url, Path):
         return f"sqlite:///{path_or_url.expanduser().resolve()}"
     if not isinstance(path_or_url, str) or not path_or_url:

@@ -11,6 +11,7 @@ from typing import Any
 import sqlalchemy as sa
 from numpy.typing import ArrayLike
 
+from gxprob._validate import optional_name
 from gxprob.errors import CloudError, UnknownTaskError, ValidationError
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.knowledge import schema
@@ -20,7 +21,10 @@ from gxprob.knowledge.records import Demonstration, ObjectRecord
 from gxprob.models.affordance import AffordanceBelief
 from gxprob.models.task_constraint import TaskConstraint
 
-__all__ = ["TeachingMixin"]
+__all__ = ["PLAN_OPTIONS", "TeachingMixin"]
+
+PLAN_OPTIONS = frozenset({"budget_ms", "config", "dictionary", "explore", "plane_z"})
+"""The keyword options ``kb.plan`` passes to :func:`gxprob.knowledge.planning.plan`."""
 
 
 class TeachingMixin(KnowledgeBaseAccess):
@@ -130,6 +134,9 @@ class TeachingMixin(KnowledgeBaseAccess):
     ) -> list[dict[str, Any]]:
         """Demonstrations as dicts (task, object, afforded, fraction, ...); superseded ones too when ``current=False``."""
         self._check_open()
+        task = optional_name(task, "task")
+        if not isinstance(current, bool):
+            raise ValidationError(f"current must be True or False, got {current!r}")
         d, t, o = schema.demonstrations, schema.tasks, schema.objects
         query = (
             sa.select(
@@ -224,4 +231,10 @@ class TeachingMixin(KnowledgeBaseAccess):
         """
         from gxprob.knowledge.planning import plan
 
+        unknown = sorted(set(options) - PLAN_OPTIONS)
+        if unknown:
+            raise ValidationError(
+                f"kb.plan() takes no option {', '.join(unknown)}; its options are "
+                f"{', '.join(sorted(PLAN_OPTIONS))}"
+            )
         return plan(self, obj, task, k=k, seed=seed, proposals=proposals, **options)

@@ -45,6 +45,17 @@ class TrialsMixin(KnowledgeBaseAccess):
                 "record_trial() takes a TrialResult (gxprob.sim), got " + type(result).__name__
             )
         data = to_dict()
+        if not isinstance(data, dict):
+            raise ValidationError(
+                f"record_trial() takes a result whose to_dict() is a dict, got "
+                f"{type(data).__name__}"
+            )
+        if not isinstance(result.success, bool | np.bool_):
+            raise ValidationError(
+                f"a trial's success must be True or False, got {result.success!r}"
+            )
+        if getattr(result, "task", None) is not None and not isinstance(result.task, str):
+            raise ValidationError(f"a trial's task must be a task name, got {result.task!r}")
         try:
             json.dumps(data, allow_nan=False)
         except (TypeError, ValueError) as exc:

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from gxprob._validate import seed_value
 from gxprob.errors import ValidationError
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.geometry.pointcloud import PointCloud
@@ -47,6 +48,7 @@ from gxprob.planning.selection import robust_log_f2, select
 from gxprob.planning.target import Centres, PlanTarget
 
 __all__ = [
+    "MAX_PROPOSALS",
     "SEARCH_SHARE",
     "Planner",
     "PlannerConfig",
@@ -58,6 +60,11 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
+
+MAX_PROPOSALS = 2**14
+"""The most poses one plan may score (16,384): the proposal density's traces are a matrix of the
+pooled rounds' poses by their centres, 8 bytes an entry (about 2 GB at this ceiling, 8 MB at the
+default 1,024)."""
 
 SEARCH_SHARE = 0.7
 """Share of a plan's time budget (``budget_ms``) the sampler may use; the selection (centring,
@@ -272,8 +279,12 @@ class Planner:
         if isinstance(proposals, bool) or not isinstance(proposals, int | np.integer):
             raise ValidationError(f"proposals must be an integer, got {proposals!r}")
         least = getattr(self.sampler, "min_budget", lambda: 1)()
-        if proposals < least:
-            raise ValidationError(f"proposals must be at least {least}, got {proposals}")
+        if not least <= proposals <= MAX_PROPOSALS:
+            raise ValidationError(
+                f"proposals must lie in [{least}, {MAX_PROPOSALS}] (the planner's memory grows "
+                f"with their square), got {proposals}"
+            )
+        seed = seed_value(seed)
         esc = self.config.escalation
         t0 = time.perf_counter() if start is None else float(start)
         deadline = None if budget_ms is None else t0 + SEARCH_SHARE * budget_seconds(budget_ms)
