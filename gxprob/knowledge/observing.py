@@ -21,7 +21,11 @@ from gxprob.knowledge import schema
 from gxprob.knowledge.access import KnowledgeBaseAccess
 from gxprob.knowledge.records import ObjectRecord, validate_name, validate_simulated
 
-__all__ = ["VIEW_VOXEL", "ObservingMixin"]
+__all__ = ["MAX_OBJECT_LENGTH", "VIEW_VOXEL", "ObservingMixin"]
+
+MAX_OBJECT_LENGTH = 2.0
+"""The longest object (m, its main axis) a view may show: the planner's hands hold objects, not
+rooms; a longer one is most often a cloud in millimetres."""
 
 #: Voxel size (m) of the stored, measured view: 3 mm keeps the detail a gripper feels.
 VIEW_VOXEL = 0.003
@@ -78,6 +82,13 @@ class ObservingMixin(KnowledgeBaseAccess):
         spec = None if simulated is None else validate_simulated(simulated)
         view = self._prepare_view(cloud, segment)
         frame = ObjectFrame.from_cloud(view)
+        if frame.length > MAX_OBJECT_LENGTH:
+            raise CloudError(
+                f"the observed object is {frame.length:.3g} m long, more than the "
+                f"{MAX_OBJECT_LENGTH} m a hand-held object can be; gxprob takes points in metres "
+                "(were they in millimetres?), and with segment=False the cloud must hold the "
+                "object alone"
+            )
         measurement = measure(view, frame=frame, gripper=self._gripper, names=self._attribute_names)
         blob = view.to_bytes()
         now = time.time()

@@ -3,6 +3,7 @@ written (the event log and the trials as they were)."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 import gxprob as gx
@@ -86,3 +87,14 @@ def test_the_good_forms_still_work(kb) -> None:
     assert kb.history(limit=0) == [] and len(kb.history(kind="label", limit=2)) <= 2
     with gx.KnowledgeBase.open(":memory:", gripper=DEFAULT_GRIPPER, attributes=["size"]) as small:
         assert [a.name for a in small._state.attributes] == ["size"]
+
+
+def test_a_cloud_in_millimetres_is_refused_and_nothing_is_written(kb) -> None:
+    from gxprob.errors import CloudError
+
+    view = kb.view("salt cylinder")
+    big = gx.PointCloud(view.points * 1000.0, viewpoint=np.asarray(view.viewpoint) * 1000.0)
+    events, objects = len(kb.history()), len(kb.objects())
+    with pytest.raises(CloudError, match="millimetres"):
+        kb.observe(big, name="big")
+    assert len(kb.history()) == events and len(kb.objects()) == objects
