@@ -6,8 +6,8 @@ docs/architecture.md ("Open work") and the note of issue 14.
 Measured (session 6, ``scripts/practice_eval.py OBJECT TASK 20 16`` gives the same rows): the
 mashed potato box's pour 3 -> 10 of 16, the YCB cracker box's pour 5 -> 11, the YCB mustard
 bottle's store 8 -> 14 (+40 points on average); already succeeding: the tennis ball's pour and the
-gelatin box's store (rows in the note). Not in this test, measured the same way and reported:
-the strawberry's pour 7 -> 5, a 1.2 kg box's pour 3 -> 6.
+gelatin box's store 16 -> 16 and 13 -> 16. Not in this test, measured the same way and reported:
+the strawberry's pour 6 -> 8, the clamp's pour 7 -> 6.
 """
 
 from __future__ import annotations
