@@ -29,10 +29,8 @@ def rod(radius: float, length: float):  # -> sim.ObjectSpec, lying along the wor
 def main(argv: list[str]) -> int:
     import gxprob as gx
     from gxprob import sim
+    from gxprob.knowledge.practice import top_plan_outcomes
     from gxprob.sim.tasks import needs_shelf
-
-    sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parent))
-    from practice_eval import top_plan_successes
 
     if len(argv) != 1:
         print(__doc__)
@@ -43,7 +41,7 @@ def main(argv: list[str]) -> int:
     kb = gx.KnowledgeBase.open(":memory:")
     kb.load_pack("paper2014")
     seeds = range(900, 916)
-    before = top_plan_successes(kb, "test rod", test, task, seeds)
+    before = top_plan_outcomes(kb, "test rod", test, task, seeds)
     with sim.Scene(seed=3, shelf=needs_shelf(task)) as scene:
         body = taught.add_to(scene)
         kb.observe(scene.camera.capture(body), name="taught rod")
@@ -55,7 +53,7 @@ def main(argv: list[str]) -> int:
         tried = scene.trial(grasp, task=task)
     kb.teach(gx.Demonstration(task=task, object="taught rod", grasp=grasp))
     opened = [r["id"] for r in kb.prototypes() if r["demonstrations"]]
-    after = top_plan_successes(kb, "test rod", test, task, seeds)
+    after = top_plan_outcomes(kb, "test rod", test, task, seeds)
     print(f"rods, {task}: before {sum(before)}/16; the taught grasp: {tried.stage} (prototype "
           f"{opened}); after {sum(after)}/16; verify {kb.verify()}")  # fmt: skip
     return 0

@@ -52,27 +52,6 @@ def spec_of(name: str):  # -> sim.ObjectSpec
     return sim.ycb_object(shared / "datasets" / "ycb", name)
 
 
-def top_plan_successes(kb, name: str, spec, task: str, seeds) -> list[bool]:
-    """The outcome of the top plan of a fresh view at each seed (no plan: a failure)."""
-    from gxprob import sim
-    from gxprob.errors import ValidationError
-    from gxprob.knowledge.practice import placement
-    from gxprob.sim.tasks import needs_shelf
-
-    out = []
-    for s in seeds:
-        placed, _ = placement(spec, s)
-        with sim.Scene(seed=s, shelf=needs_shelf(task)) as scene:
-            obj = kb.observe(scene.camera.capture(placed.add_to(scene)), name=name)
-            try:
-                plans = kb.plan(obj, task, k=1, seed=s)
-            except ValidationError:
-                out.append(False)
-                continue
-            out.append(bool(scene.trial(plans[0], task=task).success))
-    return out
-
-
 def _rate(outcomes: list[bool]) -> str:
     k, n, z = sum(outcomes), len(outcomes), 1.959964  # Wilson 95 %
     centre, half = (k + z * z / 2) / (n + z * z), z * ((k * (n - k) / n + z * z / 4) ** 0.5)
@@ -83,6 +62,7 @@ def _rate(outcomes: list[bool]) -> str:
 def main(argv: list[str]) -> int:
     import gxprob as gx
     from gxprob import sim
+    from gxprob.knowledge.practice import top_plan_outcomes
 
     if len(argv) not in (2, 3, 4):
         print(__doc__)
@@ -97,10 +77,10 @@ def main(argv: list[str]) -> int:
     with sim.Scene(seed=7) as scene:
         kb.observe(scene.camera.capture(spec.add_to(scene)), name=name, simulated=spec)
     fresh = range(900, 900 + n)
-    before = top_plan_successes(kb, name, spec, task, fresh)
+    before = top_plan_outcomes(kb, name, spec, task, fresh)
     start = time.time()
     result = kb.practice(name, task, trials=trials, seed=1)
-    after = top_plan_successes(kb, name, spec, task, fresh)
+    after = top_plan_outcomes(kb, name, spec, task, fresh)
     print(f"{name} {task}: before {_rate(before)}, practice {int(result.successes.sum())}/"
           f"{trials} in {time.time() - start:.0f} s, after {_rate(after)}; verify {kb.verify()}")  # fmt: skip
     return 0

@@ -28,7 +28,7 @@ from gxprob.errors import ValidationError
 from gxprob.knowledge.access import KnowledgeBaseAccess
 from gxprob.knowledge.records import ObjectRecord
 
-__all__ = ["PracticeMixin", "PracticeResult", "placement"]
+__all__ = ["PracticeMixin", "PracticeResult", "placement", "top_plan_outcomes"]
 
 
 @dataclass(frozen=True)
@@ -90,6 +90,35 @@ def placement(spec: Any, seed: int) -> Any:
     base = Rotation.from_quat(spec.orientation or (0.0, 0.0, 0.0, 1.0))
     q = (Rotation.from_euler("z", yaw) * base).as_quat()
     return dataclasses.replace(spec, orientation=tuple(float(v) for v in q)), yaw
+
+
+def top_plan_outcomes(kb: Any, obj: str, spec: Any, task: str, seeds: Any) -> list[bool]:
+    """How the top plan does on fresh placements: per seed of ``seeds``, ``spec`` (an
+    ``ObjectSpec``) is placed at that seed's yaw (:func:`placement`), seen by the simulated
+    camera and observed as ``obj``, planned for (``kb.plan(obj, task, k=1, seed=seed)``) and
+    tried in PyBullet. A view with no feasible plan counts as a failure. The measurement of
+    practice's learning curve on views it did not practise on (issue 14).
+
+    Returns
+    -------
+    list of bool
+        One outcome per seed, in order.
+    """
+    from gxprob import sim
+    from gxprob.sim.tasks import needs_shelf
+
+    out = []
+    for s in seeds:
+        placed, _ = placement(spec, int(s))
+        with sim.Scene(seed=int(s), shelf=needs_shelf(task)) as scene:
+            record = kb.observe(scene.camera.capture(placed.add_to(scene)), name=obj)
+            try:
+                plans = kb.plan(record, task, k=1, seed=int(s))
+            except ValidationError:
+                out.append(False)
+                continue
+            out.append(bool(scene.trial(plans[0], task=task).success))
+    return out
 
 
 class PracticeMixin(KnowledgeBaseAccess):

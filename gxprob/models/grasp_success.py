@@ -199,8 +199,14 @@ class GraspSuccess(StreamingPosterior):
     # ------------------------------------------------------------------ input
     @staticmethod
     def _trial(
-        prototype: Any, task: Any, object_id: Any, features: ArrayLike, success: Any
-    ) -> tuple[int, str, int, tuple[float, ...], bool]:
+        prototype: Any,
+        task: Any,
+        object_id: Any,
+        features: ArrayLike,
+        success: Any,
+        local: ArrayLike | None,
+    ) -> tuple[int, str, int, _Row]:
+        """``(prototype, task, object id, memory row)`` of one trial, checked."""
         if isinstance(prototype, bool) or not isinstance(prototype, int | np.integer):
             raise ValidationError(f"prototype must be an integer id, got {prototype!r}")
         if not isinstance(task, str) or not task:
@@ -214,7 +220,8 @@ class GraspSuccess(StreamingPosterior):
             raise ShapeError(
                 f"features must be {N_FEATURES} finite numbers (pose_features), got {x.shape}"
             )
-        return int(prototype), task, int(object_id), tuple(float(v) for v in x), bool(success)
+        row = (tuple(float(v) for v in x), bool(success), _extra(int(prototype), local))
+        return int(prototype), task, int(object_id), row
 
     # ------------------------------------------------------------------ contract
     def update(
@@ -228,10 +235,9 @@ class GraspSuccess(StreamingPosterior):
     ) -> None:
         """Condition on one trial (in place, O(1)); ``local`` is the grasp's pose in the object
         frame (:func:`local_pose`, 7 numbers), kept so that :meth:`successes` can return it."""
-        i, t, o, x, y = self._trial(prototype, task, object_id, features, success)
-        row = (x, y, _extra(i, local))
+        i, t, o, row = self._trial(prototype, task, object_id, features, success, local)
         cell = self._cells.setdefault((i, t), [0, 0])
-        cell[0 if y else 1] += 1
+        cell[0 if row[1] else 1] += 1
         self._memory.setdefault((o, t), []).append(row)
 
     def remove(
@@ -244,8 +250,8 @@ class GraspSuccess(StreamingPosterior):
         local: ArrayLike | None = None,
     ) -> None:
         """Exactly undo :meth:`update` with the same trial."""
-        i, t, o, x, y = self._trial(prototype, task, object_id, features, success)
-        row = (x, y, _extra(i, local))
+        i, t, o, row = self._trial(prototype, task, object_id, features, success, local)
+        y = row[1]
         cell = self._cells.get((i, t))
         tried = self._memory.get((o, t), [])
         if cell is None or cell[0 if y else 1] == 0 or row not in tried:

@@ -39,6 +39,7 @@ __all__ = [
     "closing_normal",
     "closing_span",
     "collision_free",
+    "lowest_corner_z",
     "symmetric_completion",
 ]
 
@@ -439,6 +440,16 @@ def symmetric_completion(
     return np.concatenate([P, turned]), np.concatenate([N, 2.0 * (N @ m)[:, None] * m - N])
 
 
+def lowest_corner_z(poses: FloatArray, boxes: NDArray[np.float64]) -> FloatArray:
+    """``(M,)`` height (m) of the lowest of the 24 corners of the hand boxes ``boxes (3, 2, 3)``
+    (:func:`gxprob.hand.hand_boxes`) at poses ``(M, 4, 4)``: what the support-plane test reads."""
+    corners = np.stack(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij"), axis=-1).reshape(-1, 3)
+    c = np.where(corners[None, :, :] == 1, boxes[:, None, 1, :], boxes[:, None, 0, :])
+    c = c.reshape(-1, 3)  # (24, 3)
+    z = np.einsum("mj,cj->mc", poses[:, 2, :3], c) + poses[:, 2, 3, None]
+    return z.min(axis=1)
+
+
 def collision_free(
     poses: ArrayLike,
     points: ArrayLike,
@@ -470,16 +481,9 @@ def collision_free(
     if not (np.isfinite(sweep) and sweep >= 0.0):
         raise ValidationError(f"sweep must be a finite distance >= 0 (m), got {sweep!r}")
     boxes = hand.hand_boxes(gripper, width, float(sweep))
-    R, t = T[:, :3, :3], T[:, :3, 3]
     ok = np.ones(T.shape[0], dtype=bool)
     if plane_z is not None:
-        corners = np.stack(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij"), axis=-1).reshape(
-            -1, 3
-        )
-        c = np.where(corners[None, :, :] == 1, boxes[:, None, 1, :], boxes[:, None, 0, :])
-        c = c.reshape(-1, 3)  # (24, 3)
-        z = np.einsum("mj,cj->mc", R[:, 2, :], c) + t[:, 2, None]
-        ok &= z.min(axis=1) > float(plane_z) + clearance
+        ok &= lowest_corner_z(T, boxes) > float(plane_z) + clearance
     if P.shape[0] and np.any(ok):  # only the poses that clear the plane need the cloud test
         lo, hi = boxes[:, 0] + margin, boxes[:, 1] - margin
         hi[2, 0] += margin + finger_clearance  # left finger (x < 0): its inner face moves inwards

@@ -121,13 +121,8 @@ class MonteCarloSampler:
         if deadline is None:
             lf1, lf2 = target.evaluate(x, ids)
             return Particles(x, ids, lf1, lf2, found=bool(np.isfinite(lf1 + lf2).any()))
-        parts, done = [], 0  # in four batches, the later ones only while there is time
-        for chunk in np.array_split(np.arange(x.shape[0]), 4):
-            parts.append(target.evaluate(x[chunk], ids[chunk]))
-            done += chunk.shape[0]
-            if time.perf_counter() > deadline:
-                break
-        lf1, lf2 = (np.concatenate(v) for v in zip(*parts, strict=True))
+        # in four batches, the later ones only while there is time
+        lf1, lf2, done = _evaluate_until(target, x, ids, deadline, batch=-(-x.shape[0] // 4))
         x, ids = x[:done], ids[:done]
         found = bool(np.isfinite(lf1 + lf2).any())
         return Particles(x, ids, lf1, lf2, found=found, completed=done / max(int(budget), 1))

@@ -38,7 +38,7 @@ from gxprob.hand import GripperSpec
 from gxprob.models.prototypes import PrototypeDictionary
 from gxprob.models.task_constraint import TaskConstraint
 from gxprob.planning.antipodal import antipodal_poses
-from gxprob.planning.collision import collision_free
+from gxprob.planning.collision import collision_free, lowest_corner_z
 from gxprob.planning.config import PlannerConfig
 from gxprob.planning.object_model import ObjectModel
 from gxprob.planning.pose_kernels import point_frames
@@ -243,11 +243,7 @@ class PlanTarget:
 
         if poses.shape[0] == 0:
             return np.zeros(0)
-        boxes = hand_boxes(self.gripper)  # (3, 2, 3)
-        corner = np.stack(np.meshgrid([0, 1], [0, 1], [0, 1], indexing="ij"), -1).reshape(-1, 3)
-        c = np.where(corner[None] == 1, boxes[:, None, 1], boxes[:, None, 0]).reshape(-1, 3)
-        low = (np.einsum("mj,cj->mc", poses[:, 2, :3], c) + poses[:, 2, 3, None]).min(axis=1)
-        return low - (self.model.plane_z + 0.004)
+        return lowest_corner_z(poses, hand_boxes(self.gripper)) - (self.model.plane_z + 0.004)
 
     def down_to_support(self, poses: FloatArray, max_advance: float) -> FloatArray:
         """Poses approaching from above (at least 60 degrees down) moved along their approach

@@ -24,33 +24,13 @@ def spec_of(name: str):  # -> sim.ObjectSpec
     return sim.ycb_object(shared / "datasets" / "ycb", name)
 
 
-def top_plan_successes(kb, name: str, spec, task: str) -> list[bool]:
-    """The outcome of the top plan of a fresh view at each fresh seed (no plan: a failure)."""
-    from gxprob import sim
-    from gxprob.errors import ValidationError
-    from gxprob.knowledge.practice import placement
-    from gxprob.sim.tasks import needs_shelf
-
-    out = []
-    for s in FRESH:
-        placed, _ = placement(spec, s)
-        with sim.Scene(seed=s, shelf=needs_shelf(task)) as scene:
-            obj = kb.observe(scene.camera.capture(placed.add_to(scene)), name=name)
-            try:
-                plans = kb.plan(obj, task, k=1, seed=s)
-            except ValidationError:
-                out.append(False)
-                continue
-            out.append(bool(scene.trial(plans[0], task=task).success))
-    return out
-
-
 def gain(name: str, task: str, trials: int = 20) -> dict:
     """Before and after ``trials`` practice trials (seed 1) of ``name`` for ``task``."""
     import torch
 
     import gxprob as gx
     from gxprob import sim
+    from gxprob.knowledge.practice import top_plan_outcomes
 
     torch.set_num_threads(1)  # two workers on two cores
     warnings.simplefilter("ignore")
@@ -60,9 +40,9 @@ def gain(name: str, task: str, trials: int = 20) -> dict:
         kb.load_pack("paper2014")
         with sim.Scene(seed=7) as scene:
             kb.observe(scene.camera.capture(spec.add_to(scene)), name=own, simulated=spec)
-        before = top_plan_successes(kb, own, spec, task)
+        before = top_plan_outcomes(kb, own, spec, task, FRESH)
         practice = kb.practice(own, task, trials=trials, seed=1)
-        after = top_plan_successes(kb, own, spec, task)
+        after = top_plan_outcomes(kb, own, spec, task, FRESH)
         return {
             "object": name,
             "task": task,
