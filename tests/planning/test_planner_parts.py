@@ -243,3 +243,17 @@ def test_hands_meeting_the_support_are_lifted_clear_and_lowered_onto_it(planner)
     side[:3, :3] = [[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]  # approach +x
     side[:3, 3] = (0.2, 0.0, 0.1)
     np.testing.assert_array_equal(lying.down_to_support(side[None], 0.1)[0], side)
+
+
+def test_an_object_is_low_when_it_stands_lower_than_the_pads_are_deep(planner) -> None:
+    # the 16 cm upright cylinder is not low; a 1.2 cm rod lying along y (its top 1.2 cm above
+    # the support, the pads 2 cm deep) is
+    assert not planner.target.low
+    turn = np.eye(4)
+    turn[:3, :3] = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]  # +z onto +y
+    turn[2, 3] = 0.006  # the rod's axis 6 mm above the plane
+    view = cylinder_view(radius=0.006, height=0.2, spacing=0.002).transformed(turn)
+    rod = Planner(
+        view, ObjectFrame.from_cloud(view), PrototypeDictionary.builtin(), gripper=DEFAULT_GRIPPER
+    ).target
+    assert rod.low
