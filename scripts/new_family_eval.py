@@ -1,7 +1,12 @@
-"""Does a taught grasp carry to a new object of its shape family? Issue 14's first acceptance item,
-as session 5 measured it on thin rods lying on the table:
+"""Does a taught grasp carry to a new object of its shape family? Issue 14's first acceptance item:
 
-    OMP_NUM_THREADS=1 .venv/bin/python scripts/new_family_eval.py TASK
+    OMP_NUM_THREADS=1 .venv/bin/python scripts/new_family_eval.py lid|rods TASK
+
+``lid`` (session 7, the family of tests/knowledge/test_new_family.py): lids with a knob, a plate
+wider than the hand opens with a knob on top; one top grasp taught on one lid's knob, the top plan
+tried on another lid on 16 fresh scene seeds before and after (tests/knowledge/_new_family.py).
+
+``rods`` (session 5): thin rods lying on the table, as follows.
 
 A knowledge base holding the paper2014 pack plans for a test rod (1.1 cm across, 22 cm long) on 8
 fresh scene seeds (900-907, random yaw) and tries the top plan in PyBullet; then a top grasp
@@ -13,6 +18,7 @@ from __future__ import annotations
 
 import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
 
@@ -32,11 +38,22 @@ def main(argv: list[str]) -> int:
     from gxprob.knowledge.practice import top_plan_outcomes
     from gxprob.sim.tasks import needs_shelf
 
-    if len(argv) != 1:
+    if len(argv) != 2 or argv[0] not in ("lid", "rods"):
         print(__doc__)
         return 2
     warnings.simplefilter("ignore")
-    task = argv[0]
+    family, task = argv
+    if family == "lid":
+        import tempfile
+
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+        from tests.knowledge._new_family import lid_gain
+
+        with tempfile.TemporaryDirectory() as folder:
+            r = lid_gain(task, folder)
+        print(f"lids, {task}: before {r['before']}/{r['n']}, after {r['after']}/{r['n']} "
+              f"(taught trial {r['taught_trial']}, prototype {r['opened']}); verify {r['verify']}")  # fmt: skip
+        return 0
     test, taught = rod(0.0055, 0.22), rod(0.007, 0.18)
     kb = gx.KnowledgeBase.open(":memory:")
     kb.load_pack("paper2014")

@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from gxprob.geometry.pointcloud import PointCloud
     from gxprob.hand import GripperSpec
 
-__all__ = ["Attribute", "euclidean", "get", "names", "register", "registered"]
+__all__ = ["Attribute", "defaults", "euclidean", "get", "names", "register", "registered"]
 
 FloatArray = NDArray[np.float64]
 AttributeFn = Callable[["PointCloud", "ObjectFrame", "GripperSpec"], FloatArray]
@@ -59,10 +59,18 @@ class Attribute:
     epsilon : float
         Distance below which a positive example counts as coinciding with a negative one
         (the epsilon-irrelevance of Hjelm et al. 2014, sec. III-B).
+    negative_scale : (dim,) float64, optional
+        Spread of the not-afforded examples when the attribute is relevant. Default: ``scale``
+        (the paper's hypothesis: the negatives form a class of their own). An attribute whose
+        afforded objects share a value while the others take any (a one-sided property) sets it
+        to about ``population_std``.
     population_mean, population_std : (dim,) float64, optional
         Mean and spread of the attribute over household objects in general (not one class); the
         affordance model's "irrelevant" hypothesis and its prior on class means use them.
         Default: the centre of the range and the std of a uniform distribution on it.
+    optional : bool
+        Registered but not measured by default: a knowledge base measures it only when its
+        ``attributes`` name it, and :func:`defaults` leaves it out.
     doc : str
         What it measures.
     """
@@ -77,6 +85,8 @@ class Attribute:
     epsilon: float
     population_mean: tuple[float, ...] | None = None
     population_std: tuple[float, ...] | None = None
+    negative_scale: tuple[float, ...] | None = None
+    optional: bool = False
     doc: str = ""
     distance: Callable[[FloatArray, FloatArray], FloatArray] = field(default=euclidean, repr=False)
 
@@ -94,17 +104,23 @@ class Attribute:
                 (hi - lo) / 12.0**0.5 for lo, hi in zip(self.low, self.high, strict=True)
             )
             object.__setattr__(self, "population_std", spread)
-        for key in ("population_mean", "population_std"):
+        if self.negative_scale is None:
+            object.__setattr__(self, "negative_scale", tuple(self.scale))
+        for key in ("population_mean", "population_std", "negative_scale"):
             if len(getattr(self, key)) != self.dim:
                 raise ValidationError(
                     f"attribute {self.name!r}: {key} must have {self.dim} entries"
                 )
         if (
-            any(s <= 0 for s in (*self.noise, *self.scale, *self.population_std))
+            any(
+                s <= 0
+                for s in (*self.noise, *self.scale, *self.population_std, *self.negative_scale)
+            )
             or self.epsilon < 0
         ):
             raise ValidationError(
-                f"attribute {self.name!r}: noise, scale and population_std must be > 0, epsilon >= 0"
+                f"attribute {self.name!r}: noise, scale, negative_scale and population_std must be "
+                "> 0, epsilon >= 0"
             )
 
     def __call__(self, cloud: PointCloud, frame: ObjectFrame, gripper: GripperSpec) -> FloatArray:
@@ -120,9 +136,12 @@ _REGISTRY: dict[str, Attribute] = {}
 _BUILTINS_LOADED = False
 
 
+_BUILTIN_MODULES = ("gxprob.attributes.shape", "gxprob.attributes.surface")
+
+
 def register(attribute: Attribute, *, replace: bool = False) -> Attribute:
     """Add an attribute to the registry; re-registering a name needs ``replace=True``."""
-    if attribute.fn.__module__ != "gxprob.attributes.shape":
+    if attribute.fn.__module__ not in _BUILTIN_MODULES:
         _ensure_builtins()  # built-ins first, so that registration order is stable
     if attribute.name in _REGISTRY and not replace:
         raise ValidationError(
@@ -136,7 +155,9 @@ def _ensure_builtins() -> None:
     global _BUILTINS_LOADED
     if not _BUILTINS_LOADED:
         _BUILTINS_LOADED = True
-        import gxprob.attributes.shape  # noqa: F401  (registers the built-in attributes)
+        # importing them registers the built-in attributes, then the optional developability
+        import gxprob.attributes.shape
+        import gxprob.attributes.surface  # noqa: F401
 
 
 def get(name: str) -> Attribute:
@@ -154,6 +175,14 @@ def names() -> list[str]:
     """Names of the registered attributes, in registration order."""
     _ensure_builtins()
     return list(_REGISTRY)
+
+
+def defaults() -> list[str]:
+    """Names of the registered attributes that are not optional: what a new knowledge base measures
+    when its ``attributes`` are not given (the paper's elongation, roundness and size, then any
+    attribute a user registered)."""
+    _ensure_builtins()
+    return [n for n, a in _REGISTRY.items() if not a.optional]
 
 
 def registered(selection: Iterable[str] | None = None) -> list[Attribute]:

@@ -26,7 +26,7 @@ import logging
 import numpy as np
 from numpy.typing import NDArray
 
-from gxprob.attributes.registry import Attribute, register, registered
+from gxprob.attributes.registry import Attribute, defaults, register, registered
 from gxprob.constants import tol
 from gxprob.errors import CloudError, ValidationError
 from gxprob.geometry.frame import ObjectFrame
@@ -251,7 +251,8 @@ def measure(
     gripper : GripperSpec
         Gripper whose palm height scales ``size``.
     names : sequence of str, optional
-        Attributes to evaluate, in order; all registered ones when None.
+        Attributes to evaluate, in order; the default ones (:func:`~gxprob.attributes.defaults`,
+        no optional attribute) when None.
 
     Returns
     -------
@@ -276,7 +277,7 @@ def measure(
         frame = ObjectFrame.from_cloud(cloud)
     elif not isinstance(frame, ObjectFrame):
         raise ValidationError(f"frame must be an ObjectFrame or None, got {type(frame).__name__}")
-    attributes = registered(names)
+    attributes = registered(defaults() if names is None else names)
     if any(attr.fn is roundness for attr in attributes):
         cloud = _with_normals(cloud)
     values = {attr.name: attr(cloud, frame, gripper) for attr in attributes}

@@ -139,7 +139,8 @@ class KnowledgeBase(
             The gripper whose palm height scales the task constraints. Stored in a new knowledge
             base; an existing one keeps its own and refuses a different one.
         attributes : sequence of str, optional
-            Attribute names to measure (default: every registered attribute). Stored likewise.
+            Attribute names to measure (default: :func:`gxprob.attributes.defaults`, every
+            registered attribute that is not optional). Stored likewise.
         replay : bool
             Ignore the snapshots and replay the whole event log (as :meth:`rebuild` does).
         prototypes : {"builtin", "empty"}, optional
@@ -199,7 +200,7 @@ class KnowledgeBase(
             return stored, names, start
         chosen = gripper or DEFAULT_GRIPPER
         start = prototypes or "builtin"
-        names = wanted_names or attribute_registry.names()
+        names = wanted_names or attribute_registry.defaults()
         try:
             with store.write() as conn:
                 conn.execute(

@@ -70,6 +70,8 @@ class AttributeSpec:
         Coincidence distance of the induction rule.
     population_mean, population_std : (dim,) float64
         Mean and spread of the attribute over household objects in general.
+    negative_scale : (dim,) float64
+        Spread of the not-afforded class (``scale`` unless the attribute says otherwise).
     """
 
     name: str
@@ -81,6 +83,11 @@ class AttributeSpec:
     epsilon: float
     population_mean: tuple[float, ...]
     population_std: tuple[float, ...]
+    negative_scale: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not self.negative_scale:
+            object.__setattr__(self, "negative_scale", tuple(self.scale))
 
     @classmethod
     def from_attribute(cls, attribute: Attribute) -> AttributeSpec:
@@ -107,6 +114,7 @@ class AttributeSpec:
             epsilon=float(attribute.epsilon),
             population_mean=tuple(_floats(attribute.population_mean)),
             population_std=tuple(_floats(attribute.population_std)),
+            negative_scale=tuple(_floats(attribute.negative_scale)),
         )
 
     @property
@@ -120,8 +128,9 @@ class AttributeSpec:
         return np.asarray(self.high) - np.asarray(self.low)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-serialisable form."""
-        return {
+        """JSON-serialisable form (``negative_scale`` only where it differs from ``scale``, so
+        that the snapshots of attributes without it read as before)."""
+        out = {
             "name": self.name,
             "dim": self.dim,
             "low": list(self.low),
@@ -132,6 +141,9 @@ class AttributeSpec:
             "population_mean": list(self.population_mean),
             "population_std": list(self.population_std),
         }
+        if tuple(self.negative_scale) != tuple(self.scale):
+            out["negative_scale"] = list(self.negative_scale)
+        return out
 
 
 def specs_from_attributes(attributes: Sequence[Attribute]) -> tuple[AttributeSpec, ...]:

@@ -48,11 +48,12 @@ class RelevanceModel(StreamingPosterior):
 
         theta ~ Beta(1, 1);  y_i ~ Bernoulli(theta)                   (label of example i)
         r_k ~ Bernoulli(rho0)                                         (does T depend on A_k?)
-        r_k = 1:  mu_pos, mu_neg ~ N(m0, s0^2 I);  x_ik ~ N(mu_{y_i}, tau_k^2 I)
+        r_k = 1:  mu_pos, mu_neg ~ N(m0, s0^2 I);  x_ik ~ N(mu_{y_i}, tau_{k,y_i}^2 I)
         r_k = 0:  mu ~ N(m0, s0^2 I);              x_ik ~ N(mu, sigma_pop^2 I)
 
-    with ``m0`` the middle of the attribute's range, ``tau_k = Attribute.scale`` (a class is
-    concentrated) and ``s0 = sigma_pop = width / sqrt(12)``, the standard deviation of a uniform
+    with ``m0`` the middle of the attribute's range, ``tau_{k,1} = Attribute.scale`` (a class is
+    concentrated), ``tau_{k,0} = Attribute.negative_scale`` (by default the same: the paper's
+    negatives form a class too; a one-sided attribute lets them spread like the population) and ``s0 = sigma_pop = width / sqrt(12)``, the standard deviation of a uniform
     distribution over the range: without knowledge of the task, class centres and the population
     itself spread like values drawn anywhere in the range. For the model to mean anything
     ``tau_k`` should be well below ``sigma_pop``.
@@ -60,7 +61,7 @@ class RelevanceModel(StreamingPosterior):
     Relevance posterior: the marginal likelihoods are closed-form Gaussians of the per-class
     statistics ``(n, sum x, sum x^2)`` (:func:`~gxprob.models.base.normal_log_marginal`)::
 
-        logit P(r_k = 1 | D) = logit rho0 + log p(D_k^+ | tau) + log p(D_k^- | tau)
+        logit P(r_k = 1 | D) = logit rho0 + log p(D_k^+ | tau_{k,1}) + log p(D_k^- | tau_{k,0})
                                           - log p(D_k | sigma_pop)
 
     Predictive probability of a query x (derived from the joint): the labels are exchangeable and
@@ -71,7 +72,7 @@ class RelevanceModel(StreamingPosterior):
     and, since ``p(D_k, x_k | y) = sum_r P(r) p(D_k, x_k | y, r)`` and ``p(D_k)`` does not depend
     on y,
 
-        p(x_k | y, D_k) = P(r_k = 1 | D_k) p(x_k | D_k^y, tau)
+        p(x_k | y, D_k) = P(r_k = 1 | D_k) p(x_k | D_k^y, tau_{k,y})
                         + P(r_k = 0 | D_k) p(x_k | D_k, sigma_pop)
 
     with the Gaussian posterior predictives :func:`~gxprob.models.base.normal_log_predictive`. The
@@ -95,10 +96,18 @@ class RelevanceModel(StreamingPosterior):
         self._pos = {s.name: NormalStats(s.dim) for s in self._specs}
         self._neg = {s.name: NormalStats(s.dim) for s in self._specs}
 
-    def _hyper(self, s: AttributeSpec) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """``(m0, s0, tau, sigma_pop)`` of an attribute, each (dim,)."""
+    def _hyper(
+        self, s: AttributeSpec
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(m0, s0, tau_pos, tau_neg, sigma_pop)`` of an attribute, each (dim,)."""
         pop = np.asarray(s.population_std)
-        return np.asarray(s.population_mean), pop, np.asarray(s.scale), pop
+        return (
+            np.asarray(s.population_mean),
+            pop,
+            np.asarray(s.scale),
+            np.asarray(s.negative_scale),
+            pop,
+        )
 
     @property
     def n_positive(self) -> int:
@@ -145,9 +154,9 @@ class RelevanceModel(StreamingPosterior):
         out = {}
         logit0 = math.log(self.prior_relevance) - math.log1p(-self.prior_relevance)
         for s in self._specs:
-            m0, s0, tau, pop = self._hyper(s)
+            m0, s0, tau, tau_neg, pop = self._hyper(s)
             pos, neg = self._pos[s.name], self._neg[s.name]
-            rel = normal_log_marginal(pos, m0, s0, tau) + normal_log_marginal(neg, m0, s0, tau)
+            rel = normal_log_marginal(pos, m0, s0, tau) + normal_log_marginal(neg, m0, s0, tau_neg)
             irr = normal_log_marginal(pos + neg, m0, s0, pop)
             out[s.name] = logit0 + rel - irr
         return out
@@ -162,15 +171,15 @@ class RelevanceModel(StreamingPosterior):
         log_odds = self.log_odds()
         log_p = np.array([math.log(self.n_negative + 1.0), math.log(self.n_positive + 1.0)])
         for s in self._specs:
-            m0, s0, tau, pop = self._hyper(s)
+            m0, s0, tau, tau_neg, pop = self._hyper(s)
             v = values[s.name]
             lo = log_odds[s.name]
             log_r1, log_r0 = -np.logaddexp(0.0, -lo), -np.logaddexp(0.0, lo)
             irr = log_r0 + normal_log_predictive(
                 v, self._pos[s.name] + self._neg[s.name], m0, s0, pop
             )
-            for y, stats in ((0, self._neg[s.name]), (1, self._pos[s.name])):
-                rel = log_r1 + normal_log_predictive(v, stats, m0, s0, tau)
+            for y, stats, t in ((0, self._neg[s.name], tau_neg), (1, self._pos[s.name], tau)):
+                rel = log_r1 + normal_log_predictive(v, stats, m0, s0, t)
                 log_p[y] += np.logaddexp(rel, irr)
         return float(_sigmoid(log_p[1] - log_p[0]))
 
@@ -241,7 +250,7 @@ class RelevanceModel(StreamingPosterior):
             y = pyro.sample("afforded", dist.Bernoulli(theta), obs=labels)
         relevant: dict[str, torch.Tensor] = {}
         for s in self._specs:
-            m0, s0, tau, pop = (torch.as_tensor(a, dtype=f64) for a in self._hyper(s))
+            m0, s0, tau, tau_neg, pop = (torch.as_tensor(a, dtype=f64) for a in self._hyper(s))
             r = pyro.sample(f"relevant_{s.name}", dist.Bernoulli(self.prior_relevance * one))
             prior = dist.Normal(m0, s0).to_event(1)
             mu_pos = pyro.sample(f"{s.name}_mu_pos", prior)
@@ -249,7 +258,7 @@ class RelevanceModel(StreamingPosterior):
             mu_pop = pyro.sample(f"{s.name}_mu_pop", prior)
             is_rel = r.unsqueeze(-1) > 0.5
             loc = torch.where(is_rel, torch.where(y.unsqueeze(-1) > 0.5, mu_pos, mu_neg), mu_pop)
-            scale = torch.where(is_rel, tau, pop)
+            scale = torch.where(is_rel, torch.where(y.unsqueeze(-1) > 0.5, tau, tau_neg), pop)
             obs = None if values is None else values[s.name]
             with examples:
                 pyro.sample(s.name, dist.Normal(loc, scale).to_event(1), obs=obs)
@@ -354,18 +363,18 @@ def batch_posterior(
         if log_p0 is None:
             log_p0 = np.log(neg.n[:, 0, 0] + 1.0)[:, None]
             log_p1 = np.log(pos.n[:, 0, 0] + 1.0)[:, None]
-        m0, s0, tau, pop = model._hyper(s)
+        m0, s0, tau, tau_neg, pop = model._hyper(s)
         lo = (
             logit0
             + pos.log_marginal(m0, s0, tau)
-            + neg.log_marginal(m0, s0, tau)
+            + neg.log_marginal(m0, s0, tau_neg)
             - (pos + neg).log_marginal(m0, s0, pop)
         )[:, None]
         odds.append(lo[:, 0])
         log_r1, log_r0 = -np.logaddexp(0.0, -lo), -np.logaddexp(0.0, lo)
         x = np.asarray(X[s.name], dtype=np.float64)  # (M, dim)
         irr = log_r0 + normal_log_predictive(x, pos + neg, m0, s0, pop)
-        log_p0 = log_p0 + np.logaddexp(log_r1 + normal_log_predictive(x, neg, m0, s0, tau), irr)
+        log_p0 = log_p0 + np.logaddexp(log_r1 + normal_log_predictive(x, neg, m0, s0, tau_neg), irr)
         log_p1 = log_p1 + np.logaddexp(log_r1 + normal_log_predictive(x, pos, m0, s0, tau), irr)
     return _sigmoid(log_p1 - log_p0), np.stack(odds, axis=1)
 

@@ -108,6 +108,7 @@ class FeasibilityConfig:
     axis_snap: float = 0.17  # a main axis this close to vertical or horizontal is snapped to it
     visibility: bool = True  # drop completed points the camera saw through (.completion)
     sliced: bool = True  # complete slice by slice about each slice's centre (.section)
+    support_relief: float | None = 0.015  # the support at most this below the lowest seen point
 
     def __post_init__(self) -> None:
         _check_kinds(self)

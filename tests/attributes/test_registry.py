@@ -121,9 +121,32 @@ def test_a_custom_attribute_registered_first_keeps_the_builtins():
         "registry.register(registry.Attribute('custom', 1, lambda c, f, g: np.zeros(1), (0.0,), (1.0,),"
         " (0.1,), (0.1,), 0.1))\n"
         "print(registry.names())\n"
+        "print(registry.defaults())\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "['elongation', 'roundness', 'size', 'custom']"
+    assert out.stdout.split("\n")[:2] == [
+        "['elongation', 'roundness', 'size', 'developability', 'custom']",
+        "['elongation', 'roundness', 'size', 'custom']",  # the optional one is no default
+    ]
+
+
+def test_a_negative_scale_is_validated_and_defaults_to_the_scale():
+    import numpy as np
+
+    from gxprob.attributes.registry import Attribute
+    from gxprob.errors import ValidationError
+    from gxprob.models.base import AttributeSpec
+
+    args = ("t", 1, lambda c, f, g: np.zeros(1), (0.0,), (1.0,), (0.1,), (0.2,), 0.1)
+    plain = Attribute(*args)
+    assert plain.negative_scale == (0.2,)
+    assert "negative_scale" not in AttributeSpec.from_attribute(plain).to_dict()  # as before
+    wide = Attribute(*args, negative_scale=(0.3,))
+    assert AttributeSpec.from_attribute(wide).to_dict()["negative_scale"] == [0.3]
+    with pytest.raises(ValidationError, match="negative_scale must have 1 entries"):
+        Attribute(*args, negative_scale=(0.3, 0.3))
+    with pytest.raises(ValidationError, match="negative_scale and population_std must be > 0"):
+        Attribute(*args, negative_scale=(0.0,))
 
 
 def test_a_length_mismatch_is_a_typed_error():

@@ -190,9 +190,14 @@ def _truth() -> tuple[list[str], dict[str, dict[str, bool]]]:
 @pytest.fixture(scope="module")
 def clouds():
     """One simulated Kinect view of each object of the ground truth (fixed seeds)."""
+    return capture_clouds(require_ycb())
+
+
+def capture_clouds(ycb: Path) -> dict:
+    """``{name: PointCloud}``: one simulated Kinect view of each ground-truth object, scene seed =
+    the object's index in name order."""
     from gxprob import sim
 
-    ycb = require_ycb()
     _, truth = _truth()
     pack = yaml.safe_load((ROOT / "kb" / "paper2014" / "pack.yaml").read_text())
     shapes = {o["name"]: o["shape"] for o in pack["objects"]}
@@ -212,13 +217,14 @@ def clouds():
 class Teacher:
     """A simulated teacher over a pool and a held-out set: learning curves of ``affords``."""
 
-    def __init__(self, clouds, tasks, truth, n_held_out=8, seed=0):
+    def __init__(self, clouds, tasks, truth, n_held_out=8, seed=0, attributes=None):
         names = sorted(truth)
+        self.attributes = attributes
         perm = np.random.default_rng(seed).permutation(len(names))
         self.held_out = sorted(names[i] for i in perm[:n_held_out])
         self.pool = [names[i] for i in perm[n_held_out:]]
         self.clouds, self.tasks, self.truth = clouds, tasks, truth
-        with gx.KnowledgeBase.open(":memory:", prototypes="empty") as ref:
+        with gx.KnowledgeBase.open(":memory:", prototypes="empty", attributes=attributes) as ref:
             self.x = {n: ref.observe(clouds[n], name=n).attributes for n in self.held_out}
         # every order starts with the same answers: the first pool object for every task
         self.first = [(self.pool[0], t) for t in tasks]
@@ -236,7 +242,9 @@ class Teacher:
 
     def curve(self, order=None) -> np.ndarray:
         """Accuracy after 0, 1, ... answers; ``order=None`` asks ``kb.suggest``'s label questions."""
-        with gx.KnowledgeBase.open(":memory:", prototypes="empty") as kb:
+        with gx.KnowledgeBase.open(
+            ":memory:", prototypes="empty", attributes=self.attributes
+        ) as kb:
             for n in self.pool:
                 kb.observe(self.clouds[n], name=n)
             out = [self.accuracy(kb)]
@@ -285,28 +293,85 @@ def _compare(teacher: Teacher, n_orderings: int = 10) -> dict:
     }
 
 
+#: The paper's attributes and the optional developability (gxprob.attributes.surface), which tells
+#: the flat and singly curved surfaces of stocked goods from fruit and tools.
+WITH_SURFACE = ["elongation", "roundness", "size", "developability"]
+
+
+@pytest.mark.slow
+def test_the_surface_attribute_makes_the_common_sense_labels_learnable(clouds):
+    """Held-out accuracy after all 36 pool answers, averaged over 8 pool / held-out splits (seeds
+    0-7): with the paper's three attributes the model learns nothing of the common-sense ground
+    truth; with developability it learns pour and store (shake, "shaken in use", no shape
+    attribute expresses).
+
+    Measured (session 7): paper's attributes 0.547 (no answer) -> 0.500 (all answers); with
+    developability 0.547 -> 0.740, pour 0.73, store 0.91, shake 0.58 (0.66 with no answer).
+    """
+    tasks, truth = _truth()
+    result = {}
+    for attributes in (None, WITH_SURFACE):
+        base, final, per_task = [], [], []
+        for seed in range(8):
+            teacher = Teacher(clouds, tasks, truth, seed=seed, attributes=attributes)
+            with gx.KnowledgeBase.open(":memory:", prototypes="empty", attributes=attributes) as kb:
+                for n in teacher.pool:
+                    kb.observe(clouds[n], name=n)
+                base.append(teacher.accuracy(kb))
+                for o, t in teacher.first + teacher.rest:
+                    kb.teach(Demonstration(task=t, object=o, afforded=truth[o][t]))
+                final.append(teacher.accuracy(kb))
+                per_task.append(
+                    {
+                        t: np.mean(
+                            [
+                                kb.predict_affordance(teacher.x[n], t).decision == truth[n][t]
+                                for n in teacher.held_out
+                            ]
+                        )
+                        for t in tasks
+                    }
+                )
+                assert kb.verify() == []
+        result[attributes is None] = (
+            np.mean(base),
+            np.mean(final),
+            {t: np.mean([p[t] for p in per_task]) for t in tasks},
+        )
+    (b0, f0, _), (b1, f1, tasks1) = result[True], result[False]
+    assert f0 <= b0 + 0.02, result  # nothing learned (measured 0.547 -> 0.500)
+    assert f1 >= b1 + 0.12, result  # measured +0.19
+    assert tasks1["store"] >= 0.8 and tasks1["pour"] >= 0.65, result  # measured 0.91, 0.73
+
+
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="with the common-sense ground truth the affordance model does not learn: elongation, "
-    "roundness and size do not separate containers from the rest, the relevance posterior of "
-    "every attribute goes to ~0 for pour and store, and held-out accuracy falls from 0.50 (no "
-    "answer) to 0.42 after all 36 pool answers, for either order (see the docstring)",
+    reason="with the common-sense ground truth and the surface attribute the model learns (held-out "
+    "accuracy 0.50 -> 0.71 on this split) but suggest's order does not reach it sooner than "
+    "random orders: answers 29 against 28.4 on average (see the docstring)",
 )
 def test_suggest_needs_thirty_percent_fewer_answers_than_random_orders(clouds):
-    """Acceptance test of issue 14 item 4 with the ground truth of kb/paper2014/ground_truth.yaml.
+    """Acceptance test of issue 14 item 4 with the ground truth of kb/paper2014/ground_truth.yaml,
+    the knowledge bases measuring :data:`WITH_SURFACE`.
 
     Pool: 12 of the 20 objects (seeded permutation), held out: 8; 3 tasks, 36 answers; every
     order starts with the first pool object's 3 answers; 10 random orderings (seeds 100-109).
     "Reaches" = stays at or above the random orders' final accuracy from that answer on, and the
     criterion is meaningful only when that final accuracy beats the no-answer baseline.
 
-    Measured (commit of this test): baseline 0.50, final 0.42; suggest stays from answer 24,
-    random orderings [0, 0, 0, 21, 0, 32, 36, 0, 0, 30], mean curve 0. The criterion fails
-    because there is nothing learned to reach, not because of the order.
+    Measured (session 7, this split): baseline 0.50, final 0.71; suggest stays from answer 29,
+    the random orderings from [36, 36, 34, 32, 7, 18, 29, 32, 32, 28] (mean 28.4). Over 8 splits
+    (seeds 0-7) suggest needs 125 answers in all against 143.9 for the random orders' means (13 %
+    fewer); the other gains tried (predictive entropy alone, uncertainty sampling, expected error
+    reduction) needed 142, 132 and 131. With 12 objects in the pool every order learns what the
+    attributes can express within about 10 answers; what is left is the labels no attribute
+    separates (shake; the foam brick and the potted meat can among the boxes and cans), which
+    no order of questions fixes. (Before the surface attribute, session 5: nothing was learned,
+    0.50 -> 0.42.)
     """
     tasks, truth = _truth()
-    r = _compare(Teacher(clouds, tasks, truth))
+    r = _compare(Teacher(clouds, tasks, truth, attributes=WITH_SURFACE))
     assert r["final"] > r["baseline"], r
     assert r["suggest"] <= 0.7 * r["random_mean_curve"], r
 

@@ -27,6 +27,7 @@ def attribute(
     noise: float = 0.02,
     scale: float = 0.07,
     epsilon: float = 0.03,
+    negative_scale: float | None = None,
 ) -> Attribute:
     """An Attribute with a dummy function and uniform per-dimension numbers."""
     return Attribute(
@@ -38,6 +39,7 @@ def attribute(
         noise=(noise,) * dim,
         scale=(scale,) * dim,
         epsilon=epsilon,
+        negative_scale=None if negative_scale is None else (negative_scale,) * dim,
     )
 
 

@@ -186,16 +186,19 @@ def brute_log_marginal(x, m0, s0, t):
     return sum(multivariate_normal(np.full(n, m0), cov).logpdf(x[:, j]) for j in range(x.shape[1]))
 
 
-def brute_relevance(pos, neg, m0, s0, tau, pop, rho0=0.5):
+def brute_relevance(pos, neg, m0, s0, tau, pop, rho0=0.5, tau_neg=None):
     pos, neg = np.reshape(pos, (-1, 2)), np.reshape(neg, (-1, 2))
+    tau_neg = tau if tau_neg is None else tau_neg
     l1 = (
-        math.log(rho0) + brute_log_marginal(pos, m0, s0, tau) + brute_log_marginal(neg, m0, s0, tau)
+        math.log(rho0)
+        + brute_log_marginal(pos, m0, s0, tau)
+        + brute_log_marginal(neg, m0, s0, tau_neg)
     )
     l0 = math.log(1 - rho0) + brute_log_marginal(np.vstack([pos, neg]), m0, s0, pop)
     return l1, l0
 
 
-def brute_predictive(x, pos, neg, m0, s0, tau, pop, rho0=0.5):
+def brute_predictive(x, pos, neg, m0, s0, tau, pop, rho0=0.5, tau_neg=None):
     """P(y=1 | x, D) from the joint p(labels) p(D, x | labels), summed over the relevance."""
     log_joint = []
     for y in (0, 1):
@@ -205,7 +208,9 @@ def brute_predictive(x, pos, neg, m0, s0, tau, pop, rho0=0.5):
         log_labels = (
             math.lgamma(n1 + 1) + math.lgamma(n0 + 1) - math.lgamma(n1 + n0 + 2)
         )  # Beta(1,1)
-        log_joint.append(log_labels + np.logaddexp(*brute_relevance(P, N, m0, s0, tau, pop, rho0)))
+        log_joint.append(
+            log_labels + np.logaddexp(*brute_relevance(P, N, m0, s0, tau, pop, rho0, tau_neg))
+        )
     return 1 / (1 + math.exp(log_joint[0] - log_joint[1]))
 
 
@@ -234,6 +239,49 @@ def test_relevance_and_predictive_equal_brute_force(make_attribute, scale):
     for q in (CYLINDER, POTATO, BOX):
         brute = brute_predictive(q, [SPRAY, CUBOID], [POTATO], 0.5, POP, scale, POP)
         assert m.predict(elo(q)) == pytest.approx(brute, abs=1e-9)
+
+
+def test_a_one_sided_attribute_lets_the_negatives_spread(make_attribute):
+    """``negative_scale``: the not-afforded class spreads by its own figure (here the population's)
+    in the relevance posterior and the predictive, against the brute-force joint Gaussians; a
+    spread of negatives that makes a two-class attribute irrelevant leaves a one-sided one
+    relevant."""
+    pos = [(0.85, 0.9), (0.9, 0.88), (0.88, 0.93)]
+    neg = [(0.1, 0.2), (0.9, 0.85), (0.4, 0.6), (0.2, 0.9)]  # everything else, one near the class
+    two = RelevanceModel([make_attribute("elongation", 2, scale=0.07)])
+    one = RelevanceModel([make_attribute("elongation", 2, scale=0.07, negative_scale=POP)])
+    for m in (two, one):
+        for x in pos:
+            m.update(elo(x), True)
+        for x in neg:
+            m.update(elo(x), False)
+    l1, l0 = brute_relevance(pos, neg, 0.5, POP, 0.07, POP, tau_neg=POP)
+    assert one.get()["elongation"] == pytest.approx(1 / (1 + math.exp(l0 - l1)), abs=1e-9)
+    for q in ((0.87, 0.9), (0.3, 0.5), BOX):
+        brute = brute_predictive(q, pos, neg, 0.5, POP, 0.07, POP, tau_neg=POP)
+        assert one.predict(elo(q)) == pytest.approx(brute, abs=1e-9)
+    assert two.get()["elongation"] < 0.01 < 0.99 < one.get()["elongation"]
+    assert one.predict(elo((0.87, 0.9))) > 0.5 > one.predict(elo((0.3, 0.5)))
+
+
+def test_one_sided_relevance_matches_pyro_model(make_attribute, importance):
+    """The Pyro program draws the negatives with ``negative_scale`` too (the same check as
+    :func:`test_relevance_matches_pyro_model`, 5 standard errors)."""
+    attr = make_attribute("elongation", 2, scale=0.15, negative_scale=0.25)
+    m = RelevanceModel([attr])
+    X = np.array([SPRAY, CUBOID, POTATO, BOX])
+    y = np.array([1.0, 1.0, 0.0, 0.0])
+    for xi, yi in zip(X, y, strict=True):
+        m.update(elo(xi), bool(yi))
+    P = 1 << 17
+    w, trace, _ = importance(
+        m.model, {"elongation": torch.tensor(X)}, torch.tensor(y), num_samples=P, seed=2
+    )
+    ess = float(1 / (w**2).sum())
+    assert ess > 1000
+    r = trace.nodes["relevant_elongation"]["value"].reshape(P)
+    p = m.get()["elongation"]
+    assert float((w * r).sum()) == pytest.approx(p, abs=5 * math.sqrt(p * (1 - p) / ess))
 
 
 @pytest.mark.parametrize("scale", [0.05, 0.07, 0.09])
