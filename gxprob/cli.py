@@ -15,7 +15,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from gxprob import cli_learning, cli_planning
+from gxprob import cli_evaluate, cli_learning, cli_planning
 from gxprob.cli_common import EXIT_ERROR, KbOption, console, guarded, print_error
 from gxprob.cli_common import open_kb as _open
 from gxprob.errors import GxprobError, ValidationError
@@ -468,6 +468,7 @@ app.command("decompose")(guarded(cli_planning.decompose))
 app.command("trials")(guarded(cli_planning.trials))
 app.command("practice")(guarded(cli_learning.practice))
 app.command("prototypes")(guarded(cli_learning.prototypes))
+app.command("evaluate")(guarded(cli_evaluate.evaluate))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -29,6 +29,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("decomposition",),
     ("sim",),
     ("knowledge",),
+    ("evaluation",),
     ("cli", "cli_common", "cli_learning", "cli_planning", "cli_sim", "demo", "demo_figures"),
 )
 """The layers, bottom first: a unit (a top-level module or subpackage of gxprob) imports units of
@@ -37,11 +38,13 @@ its own layer or below only. ``gxprob/__init__.py`` is the facade and may name a
 SIM_IMPORTERS = (
     "gxprob.decomposition.campaign",
     "gxprob.knowledge.practice",
+    "gxprob.evaluation",
     "gxprob.cli",
     "gxprob.demo",
 )
 """Module prefixes allowed to import gxprob.sim, besides sim itself: the campaigns (the
-decomposition's training and Table 2, the knowledge base's practice), the CLI and the demo."""
+decomposition's training and Table 2, the knowledge base's practice, the evaluation harness), the
+CLI and the demo."""
 
 MAX_MODULE_LINES = 500
 MAX_FUNCTION_LINES = 80

@@ -30,7 +30,7 @@ from gxprob.errors import DependencyError, SimulationError, ValidationError
 from gxprob.sim.jobs import SceneCache, TrialJob
 from gxprob.sim.result import TrialResult
 
-__all__ = ["BACKENDS", "TrialRecorder", "run_trials"]
+__all__ = ["BACKENDS", "CampaignJob", "TrialRecorder", "run_jobs", "run_trials"]
 
 log = logging.getLogger(__name__)
 
@@ -44,7 +44,17 @@ class TrialRecorder(Protocol):
     def record_trial(self, result: TrialResult) -> Any: ...
 
 
-def _run_one(job: TrialJob, cache: SceneCache) -> TrialResult:
+class CampaignJob(Protocol):
+    """What the backends run: a picklable job whose ``run(cache)`` returns its result in a worker
+    (a :class:`~gxprob.sim.jobs.TrialJob`, or an evaluation's job) and whose
+    ``error_result(message)`` stands for it when it could not run."""
+
+    def run(self, cache: SceneCache) -> Any: ...
+
+    def error_result(self, message: str) -> Any: ...
+
+
+def _run_one(job: CampaignJob, cache: SceneCache) -> Any:
     try:
         return job.run(cache)
     except Exception as exc:  # a job must never take its worker down
@@ -82,7 +92,7 @@ class _Process:
         self.started = 0.0
         self.ready = False  # set once the worker has imported everything and said so
 
-    def submit(self, index: int, job: TrialJob) -> None:
+    def submit(self, index: int, job: CampaignJob) -> None:
         self.index, self.started = index, time.monotonic()
         self.conn.send((index, job))
 
@@ -100,10 +110,10 @@ class _Process:
 
 
 def _process_backend(
-    jobs: Sequence[TrialJob],
+    jobs: Sequence[CampaignJob],
     workers: int,
     timeout: float | None,
-    done: Callable[[int, TrialResult], None],
+    done: Callable[[int, Any], None],
 ) -> None:
     ctx = mp.get_context("spawn")
     pending = list(range(len(jobs)))[::-1]
@@ -168,10 +178,10 @@ def _process_backend(
 
 
 def _ray_backend(
-    jobs: Sequence[TrialJob],
+    jobs: Sequence[CampaignJob],
     workers: int,
     timeout: float | None,
-    done: Callable[[int, TrialResult], None],
+    done: Callable[[int, Any], None],
 ) -> None:
     try:
         import ray
@@ -239,7 +249,7 @@ class _RayWorker:
     def __init__(self) -> None:
         self.cache = SceneCache()
 
-    def run(self, job: TrialJob) -> TrialResult:
+    def run(self, job: CampaignJob) -> Any:
         return _run_one(job, self.cache)
 
 
@@ -321,18 +331,35 @@ def run_trials(
                 kb.record_trial(results[recorded])  # type: ignore[arg-type]
                 recorded += 1
 
-        if backend == "local":
-            cache = SceneCache()
-            try:
-                for i, job in enumerate(jobs):
-                    done(i, _run_one(job, cache))
-            finally:
-                cache.close()
-        elif backend == "process":
-            _process_backend(jobs, workers, timeout, done)
-        else:
-            _ray_backend(jobs, workers, timeout, done)
+        run_jobs(jobs, done, backend=backend, workers=workers, timeout=timeout)
     missing = [i for i, r in enumerate(results) if r is None]
     if missing:  # pragma: no cover - every path above fills every slot
         raise RuntimeError(f"the campaign lost the results of jobs {missing[:10]}")
     return results  # type: ignore[return-value]
+
+
+def run_jobs(
+    jobs: Sequence[CampaignJob],
+    done: Callable[[int, Any], None],
+    *,
+    backend: str = "process",
+    workers: int = 1,
+    timeout: float | None = None,
+) -> None:
+    """Run ``jobs`` on a backend and call ``done(index, result)`` in this process as each ends
+    (in the order they end; ``"local"``: in job order). A job that raises, overruns ``timeout``
+    or takes its worker down gives its ``error_result``. :func:`run_trials` and
+    :mod:`gxprob.evaluation` run their campaigns through it."""
+    if backend == "local":
+        cache = SceneCache()
+        try:
+            for i, job in enumerate(jobs):
+                done(i, _run_one(job, cache))
+        finally:
+            cache.close()
+    elif backend == "process":
+        _process_backend(jobs, workers, timeout, done)
+    elif backend == "ray":
+        _ray_backend(jobs, workers, timeout, done)
+    else:
+        raise ValidationError(f"backend must be one of {BACKENDS}, got {backend!r}")

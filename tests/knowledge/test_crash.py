@@ -140,7 +140,8 @@ def test_a_pack_import_killed_at_random_resumes_to_a_clean_import(tmp_path, requ
                 os.kill(child.pid, signal.SIGKILL)
             child.join(30)
         done = b"done" in log_path.read_bytes()
-        assert child.exitcode == (0 if done else -signal.SIGKILL)
+        # a child that wrote "done" may still be killed on its way out, before it exits
+        assert child.exitcode in ((0, -signal.SIGKILL) if done else (-signal.SIGKILL,))
         finished += done
         with gx.KnowledgeBase.open(url) as kb:
             assert kb.verify() == []

@@ -1,0 +1,91 @@
+"""``gxprob evaluate decomposition|planner``: the evaluation harness (:mod:`gxprob.evaluation`) from
+the shell, with a progress bar and its ETA, the table of rates with Wilson 95 % intervals and the
+folder it wrote. :mod:`gxprob.cli` registers it on the app."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.markup import escape
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+from rich.table import Table
+
+from gxprob.cli_common import console
+
+__all__ = ["evaluate"]
+
+
+def evaluate(
+    kind: Annotated[str, typer.Argument(metavar="KIND", help="decomposition or planner")],
+    objects: Annotated[
+        list[str],
+        typer.Option(
+            "--objects",
+            help="an object set, repeatable: pack, holdout, ycb[:NAME,...], procedural:A-B "
+            "(0-499), folder:PATH",
+        ),
+    ],
+    tasks: Annotated[
+        list[str] | None, typer.Option("--tasks", help="planner tasks, repeatable")
+    ] = None,
+    seeds: Annotated[int, typer.Option(help="seeds per object (and task)")] = 1,
+    pairs: Annotated[
+        int, typer.Option(help="decomposition: camera pairs (1 the paper's rig, 2 four cameras)")
+    ] = 2,
+    workers: Annotated[int, typer.Option(help="parallel workers")] = 2,
+    backend: Annotated[str, typer.Option(help="process, ray or local")] = "process",
+    out: Annotated[Path, typer.Option(help="the run's folder (resumed when it exists)")] = Path(
+        "evaluation"
+    ),
+    restart: Annotated[bool, typer.Option(help="discard a run of other settings in --out")] = False,
+    noise: Annotated[bool, typer.Option(help="execution noise (3 mm, 5 degrees)")] = True,
+) -> None:
+    """Evaluate the decomposition or the task planner on object sets: one row per object, seed
+    (and task), resumable after an interruption; writes results.csv, summary.json, results.md and
+    PNG figures into --out."""
+    from gxprob.evaluation import evaluate as run
+
+    chosen = tuple(tasks) if tasks else ("store", "pour", "shake")
+    columns = (
+        "[progress.description]{task.description}",
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+    )
+    with Progress(*columns, console=console) as bar:
+        job = bar.add_task(f"evaluating the {escape(kind)}", total=None)
+
+        def on_row(row: dict, done: int, total: int) -> None:
+            bar.update(job, completed=done, total=total)
+
+        summary, rows = run(
+            kind, objects, out, tasks=chosen, seeds=seeds, pairs=pairs, workers=workers,
+            backend=backend, noise="default" if noise else None, restart=restart, on_row=on_row,
+        )  # fmt: skip
+    table = Table(title=f"{escape(kind)}: {len(rows)} rows in {escape(str(out))}")
+    for column in ("rate", "k / n", "Wilson 95 %"):
+        table.add_column(column, justify="right")
+    named = [("overall", summary.overall), ("planned", summary.planned)]
+    if summary.ellipse is not None:
+        named.insert(1, ("grasp ellipse", summary.ellipse))
+    named += [(f"task {t}", r) for t, r in summary.by_task.items()]
+    for name, r in named:
+        lo, hi = r.interval
+        table.add_row(
+            name, f"{r.k} / {r.n}", f"{100 * r.value:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]"
+        )
+    console.print(table)
+    cats = ", ".join(f"{escape(c)} {n}" for c, n in summary.categories.items())
+    console.print(f"outcomes: {cats or 'none'}")
+    for name, why in summary.skipped.items():
+        console.print(f"[yellow]skipped[/] {escape(name)}: {escape(why)}")
+    console.print(f"report: {escape(str(out / 'results.md'))}")
