@@ -30,7 +30,16 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("sim",),
     ("knowledge",),
     ("evaluation",),
-    ("cli", "cli_common", "cli_learning", "cli_planning", "cli_sim", "demo", "demo_figures"),
+    (
+        "cli",
+        "cli_common",
+        "cli_evaluate",
+        "cli_learning",
+        "cli_planning",
+        "cli_sim",
+        "demo",
+        "demo_figures",
+    ),
 )
 """The layers, bottom first: a unit (a top-level module or subpackage of gxprob) imports units of
 its own layer or below only. ``gxprob/__init__.py`` is the facade and may name anything lazily."""
