@@ -19,6 +19,8 @@ nav:
       - Gripper constraints and the planner: concepts/planning.md
       - Decomposition by graspability: concepts/decomposition.md
       - The learning loop: concepts/learning.md
+      - Evaluation at scale: concepts/evaluation.md
+  - Results at scale: results.md
   - Architecture: architecture.md
   - References: references.md
   - API reference:
@@ -30,6 +32,7 @@ nav:
       - Simulation: api/sim.md
       - Planning: api/planning.md
       - Decomposition: api/decomposition.md
+      - Evaluation: api/evaluation.md
   - Contributing: contributing.md
 markdown_extensions:
   - admonition

@@ -46,12 +46,25 @@ def evaluate(
         "evaluation"
     ),
     restart: Annotated[bool, typer.Option(help="discard a run of other settings in --out")] = False,
-    noise: Annotated[bool, typer.Option(help="execution noise (3 mm, 5 degrees)")] = True,
+    noise_mm: Annotated[float, typer.Option(help="execution noise: position (mm)")] = 3.0,
+    noise_deg: Annotated[float, typer.Option(help="execution noise: rotation (degrees)")] = 5.0,
+    depth_noise: Annotated[float, typer.Option(help="depth noise, times the Kinect model")] = 1.0,
+    elevation: Annotated[
+        float | None, typer.Option(help="camera elevation (degrees; default: the usual rigs)")
+    ] = None,
 ) -> None:
     """Evaluate the decomposition or the task planner on object sets: one row per object, seed
     (and task), resumable after an interruption; writes results.csv, summary.json, results.md and
     PNG figures into --out."""
+    import math
+
     from gxprob.evaluation import evaluate as run
+    from gxprob.evaluation.jobs import Conditions
+    from gxprob.sim.config import GraspNoise
+
+    noise = (
+        GraspNoise(noise_mm / 1000.0, math.radians(noise_deg)) if noise_mm or noise_deg else None
+    )
 
     chosen = tuple(tasks) if tasks else ("store", "pour", "shake")
     columns = (
@@ -69,7 +82,8 @@ def evaluate(
 
         summary, rows = run(
             kind, objects, out, tasks=chosen, seeds=seeds, pairs=pairs, workers=workers,
-            backend=backend, noise="default" if noise else None, restart=restart, on_row=on_row,
+            backend=backend, noise=noise, restart=restart, on_row=on_row,
+            conditions=Conditions(depth_noise, elevation),
         )  # fmt: skip
     table = Table(title=f"{escape(kind)}: {len(rows)} rows in {escape(str(out))}")
     for column in ("rate", "k / n", "Wilson 95 %"):

@@ -17,15 +17,19 @@ an ``error`` with its message (the campaign backends also turn a dead or overrun
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 __all__ = [
     "CATEGORIES",
     "FRACTION_TOLERANCE",
     "ROW_FIELDS",
+    "Conditions",
     "DecompositionJob",
     "PlannerJob",
     "category_of",
@@ -87,6 +91,50 @@ def _skipped(kind: str, obj: Any, seed: int, exc: Exception, **values: Any) -> d
     )  # fmt: skip
 
 
+@dataclass(frozen=True)
+class Conditions:
+    """The sensing conditions of a job (the sensitivity curves vary them).
+
+    Attributes
+    ----------
+    depth_noise : float
+        The depth noise's standard deviations times this (1: the Kinect model of
+        :class:`~gxprob.geometry.camera.DepthNoise`, 0: exact depth; dropout and range stay).
+    elevation : float or None
+        The cameras' elevation above the object's support (degrees), at their default distance;
+        None: the default rigs (the planner's camera about 31 degrees, the decomposition's
+        cameras 45 cm up at 65 cm: about 35 degrees).
+    """
+
+    depth_noise: float = 1.0
+    elevation: float | None = None
+
+    def camera_noise(self) -> Any:
+        from gxprob.geometry.camera import DepthNoise
+
+        base = DepthNoise()
+        k = float(self.depth_noise)
+        return dataclasses.replace(
+            base, sigma_a=k * base.sigma_a, sigma_b=k * base.sigma_b, sigma_c=k * base.sigma_c
+        )
+
+    def aim(self, scene: Any) -> None:
+        """Set the planner camera's noise and, with an elevation, its pose (same distance)."""
+        scene.camera.noise = self.camera_noise()
+        if self.elevation is not None:
+            z = scene.support_height
+            target = np.array([0.0, 0.0, z + 0.06])
+            r = math.hypot(0.65, 0.39)  # the default camera's distance to its target
+            e = math.radians(float(self.elevation))
+            scene.camera.look_at(target + r * np.array([math.cos(e), 0.0, math.sin(e)]), target)
+
+    def rig_height(self, distance: float = 0.65) -> float:
+        """The decomposition cameras' height above the support (m) at ``distance``."""
+        if self.elevation is None:
+            return 0.45
+        return distance * math.tan(math.radians(float(self.elevation)))
+
+
 def _placed(spec: Any, seed: int) -> Any:
     """``spec`` turned about the vertical by a yaw drawn from ``seed`` (0: as given)."""
     from gxprob.knowledge.practice import placement
@@ -103,6 +151,7 @@ class DecompositionJob:
     seed: int
     pairs: int
     noise: Any = None
+    conditions: Conditions = field(default_factory=Conditions)
 
     def error_result(self, message: str) -> dict[str, Any]:
         return _row(
@@ -126,7 +175,10 @@ class DecompositionJob:
                 body = _placed(self.obj.spec, self.seed).add_to(scene)
             except GxprobError as exc:
                 return _skipped("decomposition", self.obj, self.seed, exc, pairs=self.pairs)
-            cloud = capture_views(scene, body, seed=self.seed, pairs=self.pairs)
+            scene.camera.noise = self.conditions.camera_noise()
+            cloud = capture_views(
+                scene, body, seed=self.seed, pairs=self.pairs, height=self.conditions.rig_height()
+            )
             t1 = time.perf_counter()
             d = decompose(
                 cloud, DecompositionModel.default(), gripper=spec.gripper,
@@ -175,6 +227,7 @@ class PlannerJob:
     task: str
     seed: int
     noise: Any = None
+    conditions: Conditions = field(default_factory=Conditions)
     options: dict[str, Any] = field(default_factory=dict)
 
     def error_result(self, message: str) -> dict[str, Any]:
@@ -195,6 +248,7 @@ class PlannerJob:
                 body = _placed(self.obj.spec, self.seed).add_to(scene)
             except GxprobError as exc:
                 return _skipped("planner", self.obj, self.seed, exc, task=self.task)
+            self.conditions.aim(scene)
             name = f"eval {self.obj.name} {self.task} {self.seed}"
             record = kb.observe(scene.camera.capture(body), name=name)
             mode = float(

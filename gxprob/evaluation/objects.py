@@ -6,7 +6,9 @@ A set is named by a string (``gxprob evaluate --objects SET``; several sets add 
   that two faces show, as the execution test places them);
 - ``holdout``: the six held-out primitives of Table 2 (never trained on);
 - ``ycb`` or ``ycb:NAME,NAME``: the YCB objects of ``$GXPROB_SHARED/datasets/ycb``
-  (``../shared`` by default), their URDF's mass and friction;
+  (``../shared`` by default), their URDF's mass and friction; ``ycb:planner`` names the eight the
+  built-in prototype dictionary is never trained on (``sim.ycb.PLANNER_EVALUATION``),
+  ``ycb:table2`` the eleven the decomposition model is never trained on;
 - ``procedural:A-B`` (or ``procedural:N``): PyBullet's procedural objects
   ``pybullet_data/random_urdfs/NNN`` with indices in ``[0, 499]``, at their own scale (largest
   extent 9-15 cm: household size already), mass (0.1 kg) and friction (1.0). Indices 500-999 are
@@ -101,8 +103,14 @@ def _ycb(source: str, names: str) -> list[EvalObject]:
     root = shared_dir() / "datasets" / "ycb"
     if not root.is_dir():
         return [EvalObject(source, source, skip=f"no YCB folder at {root} (set GXPROB_SHARED)")]
-    wanted = [n for n in names.split(",") if n] or sorted(
-        p.name for p in root.iterdir() if (p / "model.urdf").is_file()
+    from gxprob.decomposition.campaign.objects import TEST_YCB
+    from gxprob.sim.ycb import PLANNER_EVALUATION
+
+    named = {"planner": PLANNER_EVALUATION, "table2": TEST_YCB}
+    wanted = (
+        list(named.get(names, ()))
+        or [n for n in names.split(",") if n]
+        or sorted(p.name for p in root.iterdir() if (p / "model.urdf").is_file())
     )
     out = []
     for name in wanted:

@@ -64,6 +64,7 @@ class Summary:
     ellipse: Rate | None
     by_object: dict[str, Rate]
     by_task: dict[str, Rate]
+    by_source: dict[str, Rate]
     categories: dict[str, int]
     skipped: dict[str, str]
 
@@ -74,6 +75,7 @@ class Summary:
             "ellipse": None if self.ellipse is None else self.ellipse.to_dict(),
             "by_object": {k: v.to_dict() for k, v in self.by_object.items()},
             "by_task": {k: v.to_dict() for k, v in self.by_task.items()},
+            "by_source": {k: v.to_dict() for k, v in self.by_source.items()},
             "categories": self.categories,
             "skipped": self.skipped,
         }
@@ -98,6 +100,10 @@ def summarise(rows: Sequence[dict[str, Any]]) -> Summary:
         ellipse=_rate(done, "ellipse") if decomposition else None,
         by_object={o: _rate([r for r in done if r["object"] == o]) for o in objects},
         by_task={t: _rate([r for r in done if r["task"] == t]) for t in tasks},
+        by_source={
+            s: _rate([r for r in done if r["source"] == s])
+            for s in sorted({r["source"] for r in done})
+        },
         categories={c: counts[c] for c in CATEGORIES if counts[c]},
         skipped=skipped,
     )
@@ -120,6 +126,8 @@ def _markdown(summary: Summary, manifest: dict[str, Any]) -> str:
     if summary.ellipse is not None:
         named.insert(1, ("grasp ellipse", summary.ellipse))
     named += [(f"task {t}", r) for t, r in summary.by_task.items()]
+    if len(summary.by_source) > 1:
+        named += [(f"set {s}", r) for s, r in summary.by_source.items()]
     for name, r in named:
         lo, hi = r.interval
         lines.append(f"| {name} | {r.k} / {r.n} | [{100 * lo:.1f}, {100 * hi:.1f}] % |")

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from gxprob.errors import ValidationError
-from gxprob.evaluation.jobs import DecompositionJob, PlannerJob
+from gxprob.evaluation.jobs import Conditions, DecompositionJob, PlannerJob
 from gxprob.evaluation.objects import EvalObject, resolve
 from gxprob.evaluation.report import Summary, write_report
 
@@ -54,7 +54,9 @@ def read_rows(path: Path) -> list[dict[str, Any]]:
 
 
 def _manifest(kind: str, sets: Sequence[str], tasks: Sequence[str], seeds: int, pairs: int,
-              noise: Any) -> dict[str, Any]:  # fmt: skip
+              noise: Any, conditions: Conditions) -> dict[str, Any]:  # fmt: skip
+    import dataclasses
+
     import gxprob
 
     return {
@@ -62,16 +64,20 @@ def _manifest(kind: str, sets: Sequence[str], tasks: Sequence[str], seeds: int, 
         "seeds": int(seeds), "pairs": int(pairs) if kind == "decomposition" else None,
         "noise": None if noise is None else {"position_m": noise.position,
                                              "rotation_rad": noise.rotation},
-        "version": gxprob.__version__,
+        "conditions": dataclasses.asdict(conditions), "version": gxprob.__version__,
     }  # fmt: skip
 
 
 def _jobs(kind: str, objects: Sequence[EvalObject], tasks: Sequence[str], seeds: int,
-          pairs: int, noise: Any) -> list[Any]:  # fmt: skip
+          pairs: int, noise: Any, conditions: Conditions) -> list[Any]:  # fmt: skip
     ready = [o for o in objects if not o.skip]
     if kind == "decomposition":
-        return [DecompositionJob(o, s, pairs, noise) for o in ready for s in range(seeds)]
-    return [PlannerJob(o, t, s, noise) for o in ready for t in tasks for s in range(seeds)]
+        return [
+            DecompositionJob(o, s, pairs, noise, conditions) for o in ready for s in range(seeds)
+        ]
+    return [
+        PlannerJob(o, t, s, noise, conditions) for o in ready for t in tasks for s in range(seeds)
+    ]
 
 
 def _novel_only(objects: Sequence[EvalObject]) -> list[EvalObject]:
@@ -99,6 +105,13 @@ def _check(kind: str, tasks: Sequence[str], seeds: int, workers: int, pairs: int
             raise ValidationError(f"{name} must be a positive integer, got {value!r}")
 
 
+def _default_conditions() -> dict[str, Any]:
+    """A run written before the conditions were recorded ran with the default ones."""
+    import dataclasses
+
+    return dataclasses.asdict(Conditions())
+
+
 def _open_folder(out: Path, manifest: dict[str, Any], restart: bool) -> list[dict[str, Any]]:
     """The rows already done in ``out`` (none on a new folder); writes ``run.json``."""
     out.mkdir(parents=True, exist_ok=True)
@@ -107,6 +120,7 @@ def _open_folder(out: Path, manifest: dict[str, Any], restart: bool) -> list[dic
     if stored.is_file() and not restart:
         old = json.loads(stored.read_text())
         mine = {k: v for k, v in old.items() if k != "date"}
+        mine.setdefault("conditions", _default_conditions())
         if mine != manifest:
             raise ValidationError(
                 f"{out} holds an evaluation with other settings ({mine}); pass another --out, "
@@ -130,6 +144,7 @@ def evaluate(
     workers: int = 1,
     backend: str = "process",
     noise: Any = "default",
+    conditions: Conditions | None = None,
     restart: bool = False,
     figures: bool = True,
     on_row: Callable[[dict[str, Any], int, int], None] | None = None,
@@ -156,6 +171,9 @@ def evaluate(
         As :func:`gxprob.sim.run_trials`.
     noise : GraspNoise, None or "default"
         Execution noise of the trials; ``"default"``: 3 mm, 5 degrees.
+    conditions : Conditions, optional
+        Depth noise and camera elevation (:class:`~gxprob.evaluation.jobs.Conditions`; the
+        defaults by default).
     restart : bool
         Discard a run of other settings in ``out`` instead of refusing it.
     figures : bool
@@ -176,13 +194,18 @@ def evaluate(
     _check(kind, tasks, seeds, workers, pairs)
     if isinstance(noise, str) and noise == "default":
         noise = GraspNoise()
+    conditions = Conditions() if conditions is None else conditions
+    if not isinstance(conditions, Conditions) or not conditions.depth_noise >= 0.0:
+        raise ValidationError(
+            f"conditions must be a Conditions with depth_noise >= 0, got {conditions!r}"
+        )
     folder = Path(out)
-    manifest = _manifest(kind, objects, tasks, seeds, pairs, noise)
+    manifest = _manifest(kind, objects, tasks, seeds, pairs, noise, conditions)
     previous = _open_folder(folder, manifest, restart)
     listed = resolve(list(objects))
     if kind == "decomposition":
         listed = _novel_only(listed)
-    jobs = _jobs(kind, listed, tasks, seeds, pairs, noise)
+    jobs = _jobs(kind, listed, tasks, seeds, pairs, noise, conditions)
     done_keys = {job_key(r) for r in previous}
     todo = [j for j in jobs if job_key(j) not in done_keys]
     rows = [r for r in previous if r["category"] != "skipped"]

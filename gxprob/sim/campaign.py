@@ -17,9 +17,11 @@ itself raises only for bad arguments. Results go to a knowledge base in job orde
 
 from __future__ import annotations
 
+import ast
 import logging
 import multiprocessing as mp
 import os
+import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager, suppress
@@ -30,7 +32,14 @@ from gxprob.errors import DependencyError, SimulationError, ValidationError
 from gxprob.sim.jobs import SceneCache, TrialJob
 from gxprob.sim.result import TrialResult
 
-__all__ = ["BACKENDS", "CampaignJob", "TrialRecorder", "run_jobs", "run_trials"]
+__all__ = [
+    "BACKENDS",
+    "CampaignJob",
+    "TrialRecorder",
+    "run_jobs",
+    "run_trials",
+    "unguarded_call_site",
+]
 
 log = logging.getLogger(__name__)
 
@@ -109,12 +118,64 @@ class _Process:
         self.conn.close()
 
 
+def _is_main_guard(node: ast.stmt) -> bool:
+    """``if __name__ == "__main__":`` (either side of the ``==``)."""
+    if not isinstance(node, ast.If) or not isinstance(node.test, ast.Compare):
+        return False
+    t = node.test
+    sides = [t.left, *t.comparators]
+    names = [n for n in sides if isinstance(n, ast.Name) and n.id == "__name__"]
+    mains = [n for n in sides if isinstance(n, ast.Constant) and n.value == "__main__"]
+    return len(t.ops) == 1 and isinstance(t.ops[0], ast.Eq) and bool(names) and bool(mains)
+
+
+def unguarded_call_site() -> str | None:
+    """``"script.py:LINE"`` when the running main script reached this call from a top-level
+    statement outside ``if __name__ == "__main__":``, else None (a guarded call, an interactive
+    session, ``python -c``, a console script, a spawned worker).
+
+    The process backend's workers are spawned interpreters that import the main script again
+    (as ``__mp_main__``): an unguarded campaign would run again in every worker, with its side
+    effects (trials recorded into a knowledge base), before the workers die.
+    """
+    main = sys.modules.get("__main__")
+    path = getattr(main, "__file__", None)
+    if not path or not str(path).endswith(".py") or not os.path.isfile(path):
+        return None
+    frame = sys._getframe(1)
+    while frame is not None and not (
+        frame.f_code.co_name == "<module>"
+        and frame.f_globals.get("__name__") == "__main__"
+        and os.path.abspath(frame.f_code.co_filename) == os.path.abspath(path)
+    ):
+        frame = frame.f_back
+    if frame is None:
+        return None
+    try:
+        with open(path, encoding="utf-8") as f:
+            tree = ast.parse(f.read(), filename=path)
+    except (OSError, SyntaxError, ValueError):
+        return None
+    line = frame.f_lineno
+    for node in tree.body:
+        if _is_main_guard(node) and node.lineno <= line <= (node.end_lineno or node.lineno):
+            return None
+    return f"{os.path.basename(path)}:{line}"
+
+
 def _process_backend(
     jobs: Sequence[CampaignJob],
     workers: int,
     timeout: float | None,
     done: Callable[[int, Any], None],
 ) -> None:
+    site = unguarded_call_site()
+    if site is not None:
+        raise SimulationError(
+            f"{site} starts a campaign of worker processes outside `if __name__ == '__main__':`; "
+            "the workers import the script again and would run it (and its side effects) once "
+            "each. Put the call under that guard, or use backend='local'"
+        )
     ctx = mp.get_context("spawn")
     pending = list(range(len(jobs)))[::-1]
     startup_failures = 0

@@ -20,7 +20,6 @@ from gxprob.evaluation import CATEGORIES, evaluate, read_rows, resolve, wilson
 from gxprob.evaluation.jobs import category_of
 
 ROOT = Path(__file__).resolve().parents[2]
-OBJECTS = ["holdout", "procedural:0"]  # 6 held-out primitives and one procedural object
 CLI = "import sys; from gxprob.cli import main; sys.exit(main(sys.argv[1:]))"
 
 
@@ -105,15 +104,15 @@ def _cli(args: list[str], stdout: int = subprocess.DEVNULL) -> subprocess.Popen:
 
 @pytest.mark.slow
 def test_a_killed_run_resumes_to_the_rows_of_an_uninterrupted_one(tmp_path):
-    """3 objects x 2 seeds through the CLI, killed (SIGKILL to the process group, its workers
+    """3 procedural objects x 2 seeds through the CLI, killed (SIGKILL to the process group, its workers
     included) once rows are being written, then run again: every job exactly once, each with the
     outcome of the uninterrupted run."""
-    objects = ["--objects", "holdout", "--objects", "procedural:0", "--seeds", "2"]
+    objects = ["--objects", "procedural:0-2", "--seeds", "2"]
     whole = evaluate(
-        "decomposition", ["holdout", "procedural:0"], tmp_path / "whole", seeds=2,
-        workers=2, figures=False,
+        "decomposition", ["procedural:0-2"], tmp_path / "whole", seeds=2, workers=2,
+        figures=False,
     )[1]  # fmt: skip
-    keep = {"test_cylinder_a", "test_box_0", "procedural 000"}
+    keep = {"procedural 000", "procedural 001", "procedural 002"}
     args = [*objects, "--out", str(tmp_path / "cut"), "--workers", "1"]
     child = _cli(["decomposition", *args])
     rows_path = tmp_path / "cut" / "rows.jsonl"
@@ -136,7 +135,7 @@ def test_a_killed_run_resumes_to_the_rows_of_an_uninterrupted_one(tmp_path):
     report = json.loads((tmp_path / "cut" / "summary.json").read_text())
     assert report["summary"]["overall"]["n"] == len(whole)
     assert (tmp_path / "cut" / "success_per_object.png").stat().st_size > 1000
-    assert keep <= {r["object"] for r in rows}
+    assert keep == {r["object"] for r in rows}
     # the same folder with other settings is refused, saying how to go on
     out = ["--out", str(tmp_path / "cut")]
     other = _cli(["decomposition", *objects[:-1], "3", *out], stdout=subprocess.PIPE)

@@ -179,16 +179,50 @@ def test_ray_campaign_survives_a_crashed_worker(ray_session, jobs, local_results
 def test_a_script_without_a_main_guard_gets_a_clear_error_not_a_storm_of_dead_workers(tmp_path):
     import subprocess
     import sys
+    import time
 
     script = tmp_path / "campaign.py"
     script.write_text(
         "import numpy as np\n"
         "from gxprob.sim.campaign import run_trials\n"
         "from gxprob.sim.jobs import ObjectSpec, TrialJob\n"
-        "run_trials([TrialJob(ObjectSpec.box((0.06, 0.06, 0.12)), np.eye(4))] * 4, workers=2, progress=False)\n"
+        "print('the script ran', flush=True)\n"
+        "def main():\n"
+        "    jobs = [TrialJob(ObjectSpec.box((0.06, 0.06, 0.12)), np.eye(4))] * 4\n"
+        "    run_trials(jobs, workers=2, progress=False)\n"
+        "main()\n"
     )
+    start = time.perf_counter()
     done = subprocess.run(
         [sys.executable, str(script)], capture_output=True, text=True, timeout=120
     )
     assert done.returncode != 0
-    assert "SimulationError" in done.stderr and "__main__" in done.stderr
+    assert "SimulationError" in done.stderr and "campaign.py:8" in done.stderr
+    assert "__main__" in done.stderr
+    # refused before any worker started: the script ran once, and at once
+    assert done.stdout.count("the script ran") == 1
+    assert time.perf_counter() - start < 30
+
+
+def test_a_guarded_script_runs_its_campaign(tmp_path):
+    import subprocess
+    import sys
+
+    script = tmp_path / "campaign.py"
+    script.write_text(
+        "import numpy as np\n"
+        "from gxprob.sim.campaign import run_trials, unguarded_call_site\n"
+        "from gxprob.sim.jobs import ObjectSpec, TrialJob\n"
+        "print('unguarded here:', unguarded_call_site())\n"
+        "if __name__ == '__main__':\n"
+        "    print('guarded:', unguarded_call_site())\n"
+        "    jobs = [TrialJob(ObjectSpec.box((0.06, 0.06, 0.12)), np.eye(4))] * 2\n"
+        "    print(len(run_trials(jobs, workers=2, progress=False)), 'results')\n"
+    )
+    done = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    lines = done.stdout.splitlines()
+    assert "unguarded here: campaign.py:4" in lines and "guarded: None" in lines
+    assert "2 results" in lines

@@ -105,12 +105,18 @@ def camera_azimuths(pairs: int = CAMERA_PAIRS) -> FloatArray:
 
 
 def capture_views(
-    scene: Any, body: int, *, seed: int = 0, pairs: int = CAMERA_PAIRS, distance: float = 0.65
+    scene: Any,
+    body: int,
+    *,
+    seed: int = 0,
+    pairs: int = CAMERA_PAIRS,
+    distance: float = 0.65,
+    height: float = 0.45,
 ) -> PointCloud:
     """Kinect-like views of ``body`` by ``pairs`` pairs of cameras facing each other
-    (:func:`camera_azimuths`), 45 cm above its support and ``distance`` (m) from it, merged with
-    per-view normals. The default rig is :data:`CAMERA_PAIRS` pairs (+-x and +-y); ``pairs=1`` is
-    the paper's two calibrated Kinects."""
+    (:func:`camera_azimuths`), ``height`` (m, 45 cm) above its support and ``distance`` (m) from
+    it, merged with per-view normals. The default rig is :data:`CAMERA_PAIRS` pairs (+-x and +-y);
+    ``pairs=1`` is the paper's two calibrated Kinects."""
     az = camera_azimuths(pairs)
     scene.reset()
     lo, hi = scene.aabb(body)
@@ -119,7 +125,7 @@ def capture_views(
         [
             centre[0] + distance * np.cos(az),
             centre[1] + distance * np.sin(az),
-            np.full(len(az), scene.support_height + 0.45),
+            np.full(len(az), scene.support_height + height),
         ]
     )
     return scene.camera.capture_views(eyes, centre, body, seed=seed)
