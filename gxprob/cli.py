@@ -29,6 +29,24 @@ kb_app = typer.Typer(no_args_is_help=True, help="inspect, export and import know
 app.add_typer(kb_app, name="kb")
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        from gxprob import __version__
+
+        console.print(f"gxprob {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option("--version", callback=_print_version, is_eager=True, help="print the version"),
+    ] = False,
+) -> None:
+    """gxprob: task-oriented grasp transfer."""
+
+
 @kb_app.command("info")
 @guarded
 def info(kb: KbOption = "gxprob.sqlite") -> None:

@@ -1,10 +1,12 @@
 """Write docs/results.md from evaluation runs (the folders ``gxprob evaluate --out`` wrote):
 
-    .venv/bin/python scripts/results_page.py docs/results.md TITLE=DIR [TITLE=DIR ...]
+    .venv/bin/python scripts/results_page.py docs/results.md TITLE=DIR [...] [sensitivity=JSON]
 
 Each section is the run's own ``results.md`` (the harness's report: rates with Wilson 95 %
 intervals, categories, skipped objects) under the title given, with the command that reproduces
-it (rebuilt from the run's ``run.json``).
+it (rebuilt from the run's ``run.json``). ``sensitivity=JSON`` adds the curves of
+``scripts/sensitivity.py`` (its ``sensitivity.json``; the PNG beside it is shown from
+``docs/figures/sensitivity.png``).
 """
 
 from __future__ import annotations
@@ -24,6 +26,28 @@ def _command(manifest: dict) -> str:
     return " ".join(parts) + " --workers 2"
 
 
+def _sensitivity(path: Path) -> list[str]:
+    doc = json.loads(path.read_text())
+    lines = [
+        "## Sensitivity",
+        "",
+        "`python scripts/sensitivity.py` (each condition varied alone from the defaults: 1 x the "
+        "Kinect noise model, the usual camera rigs, 3 mm / 5 degrees of execution noise; one seed; "
+        f"decomposition on {', '.join(doc['sets']['decomposition'])}, four cameras; planner on "
+        f"{', '.join(doc['sets']['planner'])}, store, pour and shake). Overall success, k / n:",
+        "",
+        "![sensitivity](figures/sensitivity.png)",
+        "",
+        "| kind | condition | " + " | ".join(["value: k / n"] * 1) + " |",
+        "|---|---|---|",
+    ]
+    for kind, axes in doc["curves"].items():
+        for axis, pts in axes.items():
+            row = ", ".join(f"{p['value']:g}: {p['k']}/{p['n']}" for p in pts)
+            lines.append(f"| {kind} | {axis} | {row} |")
+    return [*lines, ""]
+
+
 def main(argv: list[str]) -> int:
     if len(argv) < 2:
         print(__doc__)
@@ -40,6 +64,9 @@ def main(argv: list[str]) -> int:
     ]
     for item in argv[1:]:
         title, _, folder = item.partition("=")
+        if title == "sensitivity":
+            lines += _sensitivity(Path(folder))
+            continue
         run = Path(folder)
         manifest = json.loads((run / "run.json").read_text())
         body = (run / "results.md").read_text().split("\n", 2)[2]  # without its own title

@@ -52,6 +52,13 @@ def test_errors_are_reported_with_exit_code_2(tmp_path, capsys):
     assert main(["no-such-command"]) == 2
 
 
+def test_version_prints_the_package_version(capsys):
+    import gxprob
+
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"gxprob {gxprob.__version__}"
+
+
 def test_console_script_is_installed():
     out = subprocess.run(
         [sys.executable, "-m", "gxprob.cli", "--help"], capture_output=True, text=True, check=False

@@ -109,6 +109,12 @@ def summarise(rows: Sequence[dict[str, Any]]) -> Summary:
     )
 
 
+def _noise_text(noise: dict[str, float] | None) -> str:
+    if not noise:
+        return "none"
+    return f"{1e3 * noise['position_m']:.1f} mm, {math.degrees(noise['rotation_rad']):.1f} degrees"
+
+
 def _markdown(summary: Summary, manifest: dict[str, Any]) -> str:
     lines = [
         f"# gxprob evaluation: {manifest['kind']}",
@@ -117,10 +123,10 @@ def _markdown(summary: Summary, manifest: dict[str, Any]) -> str:
         f"{', '.join(manifest['objects'])}; seeds {manifest['seeds']}; "
         + (f"tasks {', '.join(manifest['tasks'])}; " if manifest.get("tasks") else "")
         + (f"camera pairs {manifest['pairs']}; " if manifest.get("pairs") else "")
-        + f"execution noise {manifest.get('noise')}.",
+        + f"execution noise {_noise_text(manifest.get('noise'))}.",
         "",
-        "| rate | k / n | Wilson 95 % |",
-        "|---|---|---|",
+        "| rate | k / n | % | Wilson 95 % |",
+        "|---|---|---|---|",
     ]
     named = [("overall", summary.overall), ("planned", summary.planned)]
     if summary.ellipse is not None:
@@ -130,7 +136,9 @@ def _markdown(summary: Summary, manifest: dict[str, Any]) -> str:
         named += [(f"set {s}", r) for s, r in summary.by_source.items()]
     for name, r in named:
         lo, hi = r.interval
-        lines.append(f"| {name} | {r.k} / {r.n} | [{100 * lo:.1f}, {100 * hi:.1f}] % |")
+        lines.append(
+            f"| {name} | {r.k} / {r.n} | {100 * r.value:.1f} | [{100 * lo:.1f}, {100 * hi:.1f}] |"
+        )
     lines += ["", "| category | rows |", "|---|---|"]
     lines += [f"| {c} | {n} |" for c, n in summary.categories.items()]
     if summary.skipped:

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial.transform import Rotation
 
 from gxprob.constants import tol
 from gxprob.errors import PoseError, ShapeError
@@ -142,6 +141,8 @@ def rotation_from_quat(q: ArrayLike) -> FloatArray:
             "normalise them, and give them in xyzw order"
         )
     flat = q.reshape(-1, 4)
+    from scipy.spatial.transform import Rotation  # lazily: 0.3-0.4 s at start
+
     return Rotation.from_quat(flat).as_matrix().reshape(*q.shape[:-1], 3, 3)
 
 
@@ -149,6 +150,8 @@ def quat_from_rotation(R: ArrayLike) -> FloatArray:
     """Unit quaternions ``(..., 4)`` (xyzw, w >= 0) of rotation matrices ``(..., 3, 3)``."""
     R = _as_float(R, "rotation")
     flat = R.reshape(-1, 3, 3)
+    from scipy.spatial.transform import Rotation
+
     q = Rotation.from_matrix(flat).as_quat()
     q = np.where(q[:, 3:4] < 0.0, -q, q)
     return q.reshape(*R.shape[:-2], 4)
@@ -225,6 +228,8 @@ def rotation_about_axis(axis: ArrayLike, angle: ArrayLike) -> FloatArray:
     k = axis / norm
     rotvec = k * angle[..., None]
     shape = rotvec.shape[:-1]
+    from scipy.spatial.transform import Rotation
+
     return Rotation.from_rotvec(rotvec.reshape(-1, 3)).as_matrix().reshape(*shape, 3, 3)
 
 

@@ -41,7 +41,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.special import digamma
 
 from gxprob.errors import ValidationError
 from gxprob.hand import GripperSpec
@@ -160,6 +159,8 @@ def beta_information_gain(a: FloatArray, b: FloatArray) -> FloatArray:
     ``h(a / (a + b)) - E[h(theta)]``, elementwise."""
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     m = a / (a + b)
+    from scipy.special import digamma  # lazily: scipy.special costs 0.3 s at start
+
     expected = digamma(a + b + 1.0) - m * digamma(a + 1.0) - (1.0 - m) * digamma(b + 1.0)
     return _entropy(m) - expected
 

@@ -24,7 +24,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import stats
 
 from gxprob._validate import positive_number
 from gxprob.errors import ShapeError, ValidationError
@@ -235,6 +234,8 @@ class EllipseRobustness(StreamingPosterior):
         if not (isinstance(level, float | int) and 0.0 < float(level) < 1.0):
             raise ValidationError(f"level must be a probability in (0, 1), got {level!r}")
         q = (1.0 - float(level)) / 2.0
+        from scipy import stats  # imported here: scipy.stats costs 0.4-0.7 s at start
+
         return stats.beta.ppf(q, self.alpha, self.beta), stats.beta.ppf(
             1 - q, self.alpha, self.beta
         )

@@ -28,7 +28,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import minimize_scalar
 
 from gxprob.errors import ValidationError
 from gxprob.models.base import StreamingPosterior
@@ -236,6 +235,8 @@ class TaskConstraint:
         lp = self.log_prob(grid)
         i = int(np.argmax(lp))
         a, b = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
+        from scipy.optimize import minimize_scalar  # lazily: 0.7 s at start
+
         res = minimize_scalar(
             lambda t: -float(self.log_prob(np.array([t]))[0]),
             bounds=(a, b),
