@@ -1,5 +1,9 @@
 """Executing the top plan in PyBullet (issue 4 acceptance: success with the task's fraction within
-0.1 of the mode). The scene builds each paper2014 pack object from its primitive ``shape``, captures
+0.1 of the mode), without execution noise, on the **design-selection set**: the pack and the eight
+YCB objects below are the objects the planner was tuned beside, so this test guards against
+regressions and does not measure generality. The generality claim is
+``tests/evaluation/test_headline.py`` (execution noise, procedural objects that chose nothing, a
+floor on the lower end of the Wilson interval). The scene builds each paper2014 pack object from its primitive ``shape``, captures
 a view with the simulated Kinect, observes it into a knowledge base holding the pack's tasks, plans
 and runs a trial with the task's motion.
 
@@ -12,7 +16,9 @@ Each pair runs at four planner seeds (``SEEDS``; scene seed 1), since the figure
 pairs with the seed; the acceptance item is read as the rate over all 144 trials. Measured
 (session 4: the 11 cm hand, the dictionary relearned for it with 18 prototypes, and the planner's
 square pads, deeper copies, budget escalation and two-sided relaxed test): 32, 33, 34 and 32 of 36
-at seeds 0-3, 131 of 144 (91 %): pack 45 of 48, YCB 86 of 96. Session 3's planner with the 8 cm
+at seeds 0-3, 131 of 144 (91 %): pack 45 of 48, YCB 86 of 96 (unchanged to session 7: the
+plans are identical to the bit, ``scripts/behaviour_dump.py plans``; another machine of the same
+kind measured 130, the mustard bottle's store failing there at seeds 2 and 3). Session 3's planner with the 8 cm
 hand gave 30, 28, 24 and 26 of 36 (75 %). What fails:
 - the mashed potato box's pour (seeds 0, 1 and 3). It is held at its edge, 4 cm from its centre
   of mass, and the 0.76 kg box turns in the pads as the hand tilts;
