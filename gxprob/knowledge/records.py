@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from gxprob._validate import json_shape
 from gxprob.errors import ValidationError
 from gxprob.geometry import se3
 from gxprob.geometry.frame import ObjectFrame
@@ -44,18 +45,6 @@ def validate_name(name: object, what: str) -> str:
     return stripped
 
 
-def _text_keys(value: object) -> None:
-    """Refuse mapping keys that JSON would silently turn into text (numbers, None, booleans)."""
-    if isinstance(value, Mapping):
-        for key, item in value.items():
-            if not isinstance(key, str):
-                raise TypeError(f"key {key!r} is not text")
-            _text_keys(item)
-    elif isinstance(value, list | tuple):
-        for item in value:
-            _text_keys(item)
-
-
 def validate_simulated(spec: object) -> dict[str, Any]:
     """An object's simulated counterpart as a plain JSON object.
 
@@ -72,8 +61,8 @@ def validate_simulated(spec: object) -> dict[str, Any]:
             "a simulated counterpart is a mapping (a JSON object) or a gxprob.sim ObjectSpec, "
             f"got {type(spec).__name__}"
         )
+    json_shape(dict(spec), "the simulated counterpart")
     try:
-        _text_keys(spec)
         text = json.dumps(dict(spec), allow_nan=False)
     except (TypeError, ValueError) as exc:
         raise ValidationError(

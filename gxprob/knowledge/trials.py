@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 import sqlalchemy as sa
 
+from gxprob._validate import json_shape
 from gxprob.errors import UnknownObjectError, ValidationError
 from gxprob.grasp import PROVENANCE
 from gxprob.knowledge import schema
@@ -21,6 +22,9 @@ from gxprob.knowledge.state import KnowledgeState
 from gxprob.models.grasp_success import N_FEATURES
 
 __all__ = ["TrialsMixin"]
+
+MAX_TRIAL_JSON = 1 << 20
+"""The largest trial result (bytes of JSON) ``record_trial`` stores."""
 
 
 class TrialsMixin(KnowledgeBaseAccess):
@@ -56,10 +60,16 @@ class TrialsMixin(KnowledgeBaseAccess):
             )
         if getattr(result, "task", None) is not None and not isinstance(result.task, str):
             raise ValidationError(f"a trial's task must be a task name, got {result.task!r}")
+        json_shape(data, "the trial result")
         try:
-            json.dumps(data, allow_nan=False)
+            size = len(json.dumps(data, allow_nan=False))
         except (TypeError, ValueError) as exc:
             raise ValidationError(f"the trial result is not JSON-serialisable: {exc}") from exc
+        if size > MAX_TRIAL_JSON:
+            raise ValidationError(
+                f"the trial result is {size} bytes of JSON; at most {MAX_TRIAL_JSON} (a trial "
+                "records its outcome, pose and provenance, not data)"
+            )
         name = getattr(result, "object_name", None)
         task = getattr(result, "task", None)
         info = data.get("info") or {}

@@ -31,6 +31,17 @@ class _Result:
 
 
 PLAN = ("salt cylinder", "pour")
+
+
+def _deep(depth: int) -> dict:
+    """``{"a": {"a": ... {"a": 1}}}`` nested ``depth`` deep (built without recursion)."""
+    value: object = 1
+    for _ in range(depth):
+        value = {"a": value}
+    return value  # type: ignore[return-value]
+
+
+BOX = {"kind": "box", "size": [0.05, 0.06, 0.12]}
 CALLS = {
     "seed -1": (lambda kb: kb.plan(*PLAN, seed=-1), "seed"),
     "seed None": (lambda kb: kb.plan(*PLAN, seed=None), "seed"),
@@ -47,6 +58,31 @@ CALLS = {
     "trial as a list": (lambda kb: kb.record_trial(_Result(data=[1, 2])), "dict"),
     "success 'no'": (lambda kb: kb.record_trial(_Result(success="no")), "success"),
     "task 12345": (lambda kb: kb.record_trial(_Result(task=12345)), "task"),
+    # nested payloads: refused before any recursive code meets them (issue 18: RecursionError)
+    "trial 3000 deep": (
+        lambda kb: kb.record_trial(_Result(data={"success": True, "info": _deep(3000)})),
+        "more than 32 deep",
+    ),
+    "simulated 3000 deep": (
+        lambda kb: kb.set_simulated("salt cylinder", {**BOX, "extra": _deep(3000)}),
+        "more than 32 deep",
+    ),
+    "simulated with a number key": (
+        lambda kb: kb.set_simulated("salt cylinder", {**BOX, "extra": {1: 2}}),
+        "not text",
+    ),
+    "trial of 2 MB": (
+        lambda kb: kb.record_trial(_Result(data={"success": True, "info": {"x": "y" * 2**21}})),
+        "at most 1048576",
+    ),
+    "trial with NaN": (
+        lambda kb: kb.record_trial(_Result(data={"success": True, "score": float("nan")})),
+        "finite",
+    ),
+    "trial with an array": (
+        lambda kb: kb.record_trial(_Result(data={"success": True, "pose": np.eye(4)})),
+        "ndarray",
+    ),
 }
 
 
