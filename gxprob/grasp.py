@@ -286,6 +286,40 @@ class GraspSet:
             "info": dict(self.info),
         }
 
+    def to_graspnet(self, gripper: GripperSpec, object_id: int = -1) -> FloatArray:
+        """The grasps in graspnetAPI's ``GraspGroup`` layout, ``(k, 17)`` float64 rows of
+        ``[score, width, height, depth, R (9, row-major), t (3), object_id]``.
+
+        graspnetAPI's gripper frame has its x along the approach, y along the closing (width)
+        and z along the fingers' height, its translation on the closing line with the fingertips
+        ``depth`` ahead along x. In gxprob's grasp frame (+z the approach, +x the closing axis,
+        the origin on the closing line, the fingertips half a pad ahead) that is
+        ``R = [z, x, y]`` (columns), ``t`` the origin and ``depth = pad_depth / 2``; ``width`` is
+        the planned opening (the hand's stroke when the set has none), ``height`` the fingers'
+        width. ``score`` is gxprob's ``f1 f2`` as is (not in [0, 1]).
+
+        Parameters
+        ----------
+        gripper : GripperSpec
+            The hand the grasps were planned for.
+        object_id : int
+            graspnetAPI's object index of every row (-1: none).
+        """
+        if not isinstance(gripper, GripperSpec):
+            raise ValidationError(f"gripper must be a GripperSpec, got {type(gripper).__name__}")
+        if isinstance(object_id, bool) or not isinstance(object_id, int | np.integer):
+            raise ValidationError(f"object_id must be an integer, got {object_id!r}")
+        k = len(self)
+        R = self.poses[:, :3, [2, 0, 1]]  # columns: approach, closing, their cross product
+        width = gripper.stroke if np.isnan(self.width) else float(self.width)
+        out = np.empty((k, 17), dtype=np.float64)
+        out[:, 0] = self.scores
+        out[:, 1], out[:, 2], out[:, 3] = width, gripper.finger_width, 0.5 * gripper.pad_depth
+        out[:, 4:13] = R.reshape(k, 9)
+        out[:, 13:16] = self.poses[:, :3, 3]
+        out[:, 16] = int(object_id)
+        return out
+
     def __repr__(self) -> str:
         best = (
             f", best={self.scores[0]:.3g} at fraction {self.fractions[0]:.2f}" if len(self) else ""

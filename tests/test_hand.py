@@ -79,3 +79,30 @@ def test_closing_region_lies_between_the_pads():
     assert hi[1] == b[1, 1, 1] and lo[1] == b[1, 0, 1]
     lo, hi = closing_region(FRANKA, 0.03)
     assert hi[0] == 0.015
+
+
+def test_graspnet_rows_by_hand_and_the_fingertips_they_place():
+    """A top grasp (approach -z, closing along world y) at (0.1, 0.2, 0.3): graspnetAPI's x is
+    the approach, its y the closing, its z their cross product; the fingertips lie ``depth``
+    ahead of the translation along x, where hand_boxes puts them (half a pad ahead)."""
+    pose = np.eye(4)
+    pose[:3, 0], pose[:3, 2] = (0.0, 1.0, 0.0), (0.0, 0.0, -1.0)
+    pose[:3, 1] = np.cross(pose[:3, 2], pose[:3, 0])  # y = z x x = (1, 0, 0)
+    pose[:3, 3] = (0.1, 0.2, 0.3)
+    planned = GraspSet(np.stack([pose, np.eye(4)]), [2.5, 1.0], [1.0, 1.0], [2.5, 1.0],
+                       [0.5, 0.4], [3, 4], width=0.06)  # fmt: skip
+    rows = planned.to_graspnet(FRANKA, object_id=7)
+    assert rows.shape == (2, 17)
+    want_r = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # cols x_g, y_g, z_g
+    np.testing.assert_array_equal(rows[0, 4:13].reshape(3, 3), want_r)
+    assert rows[0, :4].tolist() == [2.5, 0.06, FRANKA.finger_width, 0.5 * FRANKA.pad_depth]
+    assert rows[0, 13:].tolist() == [0.1, 0.2, 0.3, 7.0]
+    R = rows[0, 4:13].reshape(3, 3)
+    assert np.linalg.det(R) == pytest.approx(1.0)
+    tips = rows[0, 13:16] + rows[0, 3] * R[:, 0]
+    tip_z = hand_boxes(FRANKA, 0.06)[1, 1, 2]  # the right finger's tip, grasp frame
+    np.testing.assert_allclose(tips, pose[:3, 3] + tip_z * pose[:3, 2], atol=1e-12)
+    unplanned = GraspSet(np.eye(4)[None], [1.0], [1.0], [1.0], [0.5], [0])
+    assert unplanned.to_graspnet(FRANKA)[0, 1] == FRANKA.stroke  # no width: the stroke
+    with pytest.raises(ValidationError, match="GripperSpec"):
+        planned.to_graspnet(0.08)  # type: ignore[arg-type]
