@@ -16,7 +16,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from gxprob import cli_evaluate, cli_learning, cli_planning
-from gxprob.cli_common import EXIT_ERROR, KbOption, console, guarded, print_error
+from gxprob.cli_common import EXIT_ERROR, KbOption, console, guarded, print_error, root_options
 from gxprob.cli_common import open_kb as _open
 from gxprob.errors import GxprobError, ValidationError
 
@@ -29,22 +29,7 @@ kb_app = typer.Typer(no_args_is_help=True, help="inspect, export and import know
 app.add_typer(kb_app, name="kb")
 
 
-def _print_version(value: bool) -> None:
-    if value:
-        from gxprob import __version__
-
-        console.print(f"gxprob {__version__}")
-        raise typer.Exit()
-
-
-@app.callback()
-def _root(
-    version: Annotated[
-        bool,
-        typer.Option("--version", callback=_print_version, is_eager=True, help="print the version"),
-    ] = False,
-) -> None:
-    """gxprob: task-oriented grasp transfer."""
+app.callback()(root_options)
 
 
 @kb_app.command("info")

@@ -17,7 +17,7 @@ from rich.markup import escape
 
 from gxprob.errors import GxprobError
 
-__all__ = ["EXIT_ERROR", "KbOption", "console", "guarded", "open_kb", "print_error"]
+__all__ = ["EXIT_ERROR", "KbOption", "console", "guarded", "open_kb", "print_error", "root_options"]
 
 #: Exit code of a command that stopped on a gxprob error.
 EXIT_ERROR = 2
@@ -56,3 +56,20 @@ def guarded(fn: F) -> F:
             raise typer.Exit(EXIT_ERROR) from exc
 
     return run  # type: ignore[return-value]
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        from gxprob import __version__
+
+        console.print(f"gxprob {__version__}")
+        raise typer.Exit()
+
+
+def root_options(
+    version: Annotated[
+        bool,
+        typer.Option("--version", callback=_print_version, is_eager=True, help="print the version"),
+    ] = False,
+) -> None:
+    """gxprob: task-oriented grasp transfer."""

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import json
+import math
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -14,7 +16,7 @@ from rich.table import Table
 from gxprob.cli_common import KbOption, console, open_kb
 from gxprob.errors import ValidationError
 
-__all__ = ["decompose", "plan", "trials"]
+__all__ = ["decompose", "plan", "plans_json", "trials"]
 
 ObjectArg = Annotated[str, typer.Argument(metavar="OBJECT", help="object name")]
 
@@ -26,6 +28,42 @@ def _xyz(p: Any) -> str:
 def _outcome(success: bool, stage: str) -> str:
     """``success``, or the stage the trial failed at (collision, close, lift, hold, the task)."""
     return "[green]success[/]" if success else f"[red]{escape(stage)}[/]"
+
+
+def plans_json(
+    name: str, task: str | None, plans: Any, results: list[Any], url: str
+) -> dict[str, Any]:
+    """The JSON form of ``gxprob plan --json``: each grasp's pose as a position (m) and an xyzw
+    quaternion in the frame ``frame_id`` (the knowledge base's world frame: the views' frame),
+    with its score, factors, fraction, prototype and opening, and the trial when executed."""
+    grasps = []
+    for i in range(len(plans)):
+        g = plans[i]
+        row: dict[str, Any] = {
+            "position": [float(v) for v in g.position],
+            "quaternion_xyzw": [float(v) for v in g.quaternion],
+            "score": float(plans.scores[i]),
+            "f1": float(plans.f1[i]),
+            "f2": float(plans.f2[i]),
+            "fraction": float(plans.fractions[i]),
+            "prototype": int(plans.prototypes[i]),
+            "width": None if math.isnan(plans.width) else float(plans.width),
+        }
+        if results:
+            trial_id, result = results[i]
+            row["trial"] = {"id": int(trial_id), "success": bool(result.success),
+                            "stage": str(result.stage)}  # fmt: skip
+        grasps.append(row)
+    return {
+        "object": name,
+        "task": task,
+        "frame_id": "world",
+        "knowledge_base": url,
+        "ess": float(plans.ess),
+        "log_normalizer": float(plans.log_normalizer),
+        "proposals": int(plans.info.get("proposals", 0)),
+        "grasps": grasps,
+    }
 
 
 def plan(
@@ -47,6 +85,10 @@ def plan(
             "--execute", help="run each grasp as a PyBullet trial and record it (see `trials`)"
         ),
     ] = False,
+    as_json: Annotated[
+        bool,
+        typer.Option("--json", help="print the plans as JSON (poses: position, xyzw quaternion)"),
+    ] = False,
 ) -> None:
     """Plan grasps on OBJECT (for --task) by importance sampling of f1 * f2; --execute runs them."""
     if k < 1 or proposals < 1:
@@ -59,55 +101,71 @@ def plan(
             executable(base, record, task)
         plans = base.plan(record, task, k=k, seed=seed, proposals=proposals, budget_ms=budget_ms)
         n = plans.info.get("proposals", proposals)
-        if budget_ms is not None:
-            console.print(
-                f"within {budget_ms:g} ms: {100 * plans.info['search_completed']:.0f} % of the "
-                f"search in {1e3 * plans.info['plan_time']:.0f} ms"
-                + ("" if plans.info["within_budget"] else " [yellow](over the budget)[/]"),
-                soft_wrap=True,
-            )
+        if as_json:
+            results = []
+            if execute:
+                from gxprob.cli_sim import execute_plans
+
+                results = execute_plans(base, record, plans, task, seed)
+            typer.echo(json.dumps(plans_json(record.name, task, plans, results, base.url)))
+            return
+        _print_plans(base, record, task, plans, n, budget_ms, execute, seed)
+
+
+def _print_plans(
+    base: Any, record: Any, task: str | None, plans: Any, n: int, budget_ms: float | None,
+    execute: bool, seed: int,
+) -> None:  # fmt: skip
+    """The tables of ``gxprob plan``: the search's figures, the grasps and their trials."""
+    if budget_ms is not None:
         console.print(
-            f"[bold]{len(plans)} grasps[/] on {escape(record.name)} for {escape(task or '(no task: f2 alone)')}: "
-            f"ESS {plans.ess:.1f} of {n} proposals, log normaliser {plans.log_normalizer:.3f}",
+            f"within {budget_ms:g} ms: {100 * plans.info['search_completed']:.0f} % of the "
+            f"search in {1e3 * plans.info['plan_time']:.0f} ms"
+            + ("" if plans.info["within_budget"] else " [yellow](over the budget)[/]"),
             soft_wrap=True,
         )
-        results = []
-        if execute:
-            from gxprob.cli_sim import execute_plans
+    console.print(
+        f"[bold]{len(plans)} grasps[/] on {escape(record.name)} for {escape(task or '(no task: f2 alone)')}: "
+        f"ESS {plans.ess:.1f} of {n} proposals, log normaliser {plans.log_normalizer:.3f}",
+        soft_wrap=True,
+    )
+    results = []
+    if execute:
+        from gxprob.cli_sim import execute_plans
 
-            results = execute_plans(base, record, plans, task, seed)
-        table = Table(
-            title=f"grasps on {escape(record.name)}, best first",
-            box=box.SIMPLE,
-            collapse_padding=True,
-            pad_edge=False,
-        )
-        cols = ["#", "score", "f1", "f2", "frac", "proto", "x y z (m)"]
-        for col in cols + (["trial"] if execute else []):
-            table.add_column(col, no_wrap=col in ("x y z (m)", "trial"))
-        for i in range(len(plans)):
-            row = [
-                str(i + 1),
-                f"{plans.scores[i]:.4g}",
-                f"{plans.f1[i]:.4g}",
-                f"{plans.f2[i]:.4g}",
-                f"{plans.fractions[i]:.3f}",
-                str(int(plans.prototypes[i])),
-                _xyz(plans.poses[i][:3, 3]),
-            ]
-            if execute:
-                trial_id, result = results[i]
-                row.append(f"{trial_id}: {_outcome(result.success, result.stage)}")
-            table.add_row(*row)
-        console.print(table)
+        results = execute_plans(base, record, plans, task, seed)
+    table = Table(
+        title=f"grasps on {escape(record.name)}, best first",
+        box=box.SIMPLE,
+        collapse_padding=True,
+        pad_edge=False,
+    )
+    cols = ["#", "score", "f1", "f2", "frac", "proto", "x y z (m)"]
+    for col in cols + (["trial"] if execute else []):
+        table.add_column(col, no_wrap=col in ("x y z (m)", "trial"))
+    for i in range(len(plans)):
+        row = [
+            str(i + 1),
+            f"{plans.scores[i]:.4g}",
+            f"{plans.f1[i]:.4g}",
+            f"{plans.f2[i]:.4g}",
+            f"{plans.fractions[i]:.3f}",
+            str(int(plans.prototypes[i])),
+            _xyz(plans.poses[i][:3, 3]),
+        ]
         if execute:
-            won = sum(r.success for _, r in results)
-            console.print(
-                f"executed {len(results)} grasps in PyBullet: {won} succeeded (a failure names the "
-                "stage it failed at); recorded as trials "
-                f"{', '.join(str(i) for i, _ in results)} (see gxprob trials)",
-                soft_wrap=True,
-            )
+            trial_id, result = results[i]
+            row.append(f"{trial_id}: {_outcome(result.success, result.stage)}")
+        table.add_row(*row)
+    console.print(table)
+    if execute:
+        won = sum(r.success for _, r in results)
+        console.print(
+            f"executed {len(results)} grasps in PyBullet: {won} succeeded (a failure names the "
+            "stage it failed at); recorded as trials "
+            f"{', '.join(str(i) for i, _ in results)} (see gxprob trials)",
+            soft_wrap=True,
+        )
 
 
 def decompose(

@@ -35,6 +35,28 @@ def test_pack_then_queries(tmp_path, capsys):
     assert "salt cuboid" in capsys.readouterr().out
 
 
+def test_plan_json_gives_poses_as_position_and_xyzw_quaternion(tmp_path, capsys):
+    import json
+
+    import gxprob as gx
+    from gxprob.geometry import se3
+
+    kb = str(tmp_path / "kb.sqlite")
+    assert main(["load-pack", "paper2014", "--kb", kb]) == 0
+    capsys.readouterr()
+    assert main(["plan", "salt cuboid", "--task", "pour", "-k", "2", "--json", "--kb", kb]) == 0
+    doc = json.loads(capsys.readouterr().out)  # JSON alone on stdout
+    assert doc["object"] == "salt cuboid" and doc["task"] == "pour" and doc["frame_id"] == "world"
+    with gx.KnowledgeBase.open(kb) as base:
+        want = base.plan("salt cuboid", "pour", k=2, seed=0)
+    assert len(doc["grasps"]) == len(want) == 2
+    for got, pose in zip(doc["grasps"], want.poses, strict=True):
+        q = np.array(got["quaternion_xyzw"])
+        np.testing.assert_allclose(se3.rotation_from_quat(q), pose[:3, :3], atol=1e-9)
+        np.testing.assert_allclose(got["position"], pose[:3, 3], atol=1e-12)
+        assert abs(np.linalg.norm(q) - 1.0) < 1e-9
+
+
 def test_observe_a_cloud_file(tmp_path, capsys):
     from gxprob.geometry.synthetic import Primitive, primitive_view
 

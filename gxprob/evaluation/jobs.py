@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from gxprob.errors import ValidationError
+
 __all__ = [
     "CATEGORIES",
     "FRACTION_TOLERANCE",
@@ -109,7 +111,19 @@ class Conditions:
     depth_noise: float = 1.0
     elevation: float | None = None
 
+    def __post_init__(self) -> None:
+        d = self.depth_noise
+        if isinstance(d, bool) or not isinstance(d, int | float) or not 0.0 <= d <= 100.0:
+            raise ValidationError(f"depth_noise must be a number in [0, 100], got {d!r}")
+        e = self.elevation
+        if e is not None and (isinstance(e, bool) or not isinstance(e, int | float)
+                              or not 0.0 < e <= 85.0):  # fmt: skip
+            raise ValidationError(
+                f"elevation must be None or in (0, 85] degrees above the support, got {e!r}"
+            )
+
     def camera_noise(self) -> Any:
+        """The Kinect model with its standard deviations times ``depth_noise``."""
         from gxprob.geometry.camera import DepthNoise
 
         base = DepthNoise()
@@ -208,13 +222,21 @@ _WORKER_KB: dict[str, Any] = {}
 """The in-memory knowledge base of this worker process (the paper2014 pack), built on first use."""
 
 
+_WORKER_KB_JOBS = 200
+"""A worker's knowledge base is opened afresh after this many jobs (each observes a new object)."""
+
+
 def _worker_kb() -> Any:
-    if "kb" not in _WORKER_KB:
+    uses = _WORKER_KB.get("uses", 0)
+    if "kb" not in _WORKER_KB or uses >= _WORKER_KB_JOBS:
         import gxprob as gx
 
+        if "kb" in _WORKER_KB:
+            _WORKER_KB["kb"].close()
         kb = gx.KnowledgeBase.open(":memory:")
         kb.load_pack("paper2014")
-        _WORKER_KB["kb"] = kb
+        _WORKER_KB.update(kb=kb, uses=0)
+    _WORKER_KB["uses"] = _WORKER_KB.get("uses", 0) + 1
     return _WORKER_KB["kb"]
 
 

@@ -51,6 +51,9 @@ class Rate:
         return f"{self.k}/{self.n} = {100 * self.value:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]"
 
     def to_dict(self) -> dict[str, Any]:
+        """``{k, n, rate, low, high}`` (None for the rate and the interval of ``n = 0``)."""
+        if not self.n:
+            return {"k": self.k, "n": 0, "rate": None, "low": None, "high": None}
         lo, hi = self.interval
         return {"k": self.k, "n": self.n, "rate": self.value, "low": lo, "high": hi}
 
@@ -147,10 +150,9 @@ def _markdown(summary: Summary, manifest: dict[str, Any]) -> str:
 
 
 def _figures(summary: Summary, out: Path) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    """The PNGs, drawn on ``matplotlib.figure.Figure`` (no pyplot: the caller's backend and open
+    figures are left alone)."""
+    from matplotlib.figure import Figure
 
     paths = []
     panels = [("object", summary.by_object), ("task", summary.by_task)]
@@ -163,7 +165,8 @@ def _figures(summary: Summary, out: Path) -> list[Path]:
             [100 * (rates[n].value - rates[n].interval[0]) for n in names],
             [100 * (rates[n].interval[1] - rates[n].value) for n in names],
         ]
-        fig, ax = plt.subplots(figsize=(max(4.0, 0.25 * len(names) + 2.0), 3.5))
+        fig = Figure(figsize=(max(4.0, 0.25 * len(names) + 2.0), 3.5))
+        ax = fig.subplots()
         ax.bar(range(len(names)), values, yerr=err, color="C0", capsize=2, label="success")
         ax.set_xticks(range(len(names)), names, rotation=90, fontsize=6 if len(names) > 30 else 8)
         ax.set(ylabel="success (%)", ylim=(0, 105), title=f"success per {what} (Wilson 95 %)")
@@ -171,8 +174,8 @@ def _figures(summary: Summary, out: Path) -> list[Path]:
         fig.tight_layout()
         paths.append(out / f"success_per_{what}.png")
         fig.savefig(paths[-1], dpi=120)
-        plt.close(fig)
-    fig, ax = plt.subplots(figsize=(6, 3.5))
+    fig = Figure(figsize=(6, 3.5))
+    ax = fig.subplots()
     cats = list(summary.categories)
     ax.barh(range(len(cats)), [summary.categories[c] for c in cats], color="C1", label="rows")
     ax.set_yticks(range(len(cats)), cats)
@@ -182,7 +185,6 @@ def _figures(summary: Summary, out: Path) -> list[Path]:
     fig.tight_layout()
     paths.append(out / "categories.png")
     fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
     return paths
 
 

@@ -94,12 +94,21 @@ def _novel_only(objects: Sequence[EvalObject]) -> list[EvalObject]:
     ]
 
 
-def _check(kind: str, tasks: Sequence[str], seeds: int, workers: int, pairs: int) -> None:
+def _check(kind: str, objects: Any, tasks: Sequence[str], seeds: int, workers: int,
+           pairs: int, timeout: float | None) -> None:  # fmt: skip
     if kind not in KINDS:
         raise ValidationError(f"evaluate needs a kind of {KINDS}, got {kind!r}")
+    if isinstance(objects, str) or not all(isinstance(o, str) for o in objects) or not objects:
+        raise ValidationError(
+            f"objects must be a list of object-set names (e.g. ['pack']), got {objects!r}"
+        )
     unknown = sorted(set(tasks) - set(_TASKS))
-    if kind == "planner" and (unknown or not tasks):
-        raise ValidationError(f"tasks must be a non-empty subset of {_TASKS}, got {list(tasks)}")
+    if kind == "planner" and (unknown or not tasks or len(set(tasks)) != len(tasks)):
+        raise ValidationError(
+            f"tasks must be a non-empty subset of {_TASKS}, each once, got {list(tasks)}"
+        )
+    if timeout is not None and not (isinstance(timeout, int | float) and timeout > 0):
+        raise ValidationError(f"timeout must be a positive number of seconds, got {timeout!r}")
     for name, value in (("seeds", seeds), ("workers", workers), ("pairs", pairs)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ValidationError(f"{name} must be a positive integer, got {value!r}")
@@ -118,7 +127,14 @@ def _open_folder(out: Path, manifest: dict[str, Any], restart: bool) -> list[dic
     stored = out / "run.json"
     rows_path = out / "rows.jsonl"
     if stored.is_file() and not restart:
-        old = json.loads(stored.read_text())
+        try:
+            old = json.loads(stored.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ValidationError(
+                f"{stored} is not a run's settings ({exc}); pass another --out, or --restart"
+            ) from None
+        if not isinstance(old, dict):
+            raise ValidationError(f"{stored} is not a run's settings; pass another --out")
         mine = {k: v for k, v in old.items() if k != "date"}
         mine.setdefault("conditions", _default_conditions())
         if mine != manifest:
@@ -191,14 +207,14 @@ def evaluate(
     from gxprob.sim.campaign import run_jobs
     from gxprob.sim.config import GraspNoise
 
-    _check(kind, tasks, seeds, workers, pairs)
+    _check(kind, objects, tasks, seeds, workers, pairs, timeout)
     if isinstance(noise, str) and noise == "default":
         noise = GraspNoise()
+    if noise is not None and not isinstance(noise, GraspNoise):
+        raise ValidationError(f"noise must be a GraspNoise, None or 'default', got {noise!r}")
     conditions = Conditions() if conditions is None else conditions
-    if not isinstance(conditions, Conditions) or not conditions.depth_noise >= 0.0:
-        raise ValidationError(
-            f"conditions must be a Conditions with depth_noise >= 0, got {conditions!r}"
-        )
+    if not isinstance(conditions, Conditions):
+        raise ValidationError(f"conditions must be a Conditions, got {conditions!r}")
     folder = Path(out)
     manifest = _manifest(kind, objects, tasks, seeds, pairs, noise, conditions)
     previous = _open_folder(folder, manifest, restart)
@@ -206,9 +222,11 @@ def evaluate(
     if kind == "decomposition":
         listed = _novel_only(listed)
     jobs = _jobs(kind, listed, tasks, seeds, pairs, noise, conditions)
+    wanted = {job_key(j) for j in jobs}
+    previous = [r for r in previous if job_key(r) in wanted]  # objects still in the sets only
     done_keys = {job_key(r) for r in previous}
     todo = [j for j in jobs if job_key(j) not in done_keys]
-    rows = [r for r in previous if r["category"] != "skipped"]
+    rows = list(previous)
     logger.info("%s: %d jobs, %d done before, %d to run", kind, len(jobs), len(jobs) - len(todo),
                 len(todo))  # fmt: skip
     with (folder / "rows.jsonl").open("a") as sink:
@@ -219,7 +237,7 @@ def evaluate(
             os.fsync(sink.fileno())
             rows.append(row)
             if on_row is not None:
-                on_row(row, len(jobs) - len(todo) + len(rows) - len(previous), len(jobs))
+                on_row(row, len(rows), len(jobs))
 
         run_jobs(todo, done, backend=backend, workers=min(workers, max(1, len(todo))),
                  timeout=timeout)  # fmt: skip

@@ -95,7 +95,7 @@ class AttributeSpec:
         if not isinstance(attribute, Attribute):
             raise ValidationError(
                 f"expected a gxprob.attributes.Attribute, got {type(attribute).__name__}; "
-                "pass registered attributes (gxprob.attributes.registered())"
+                "pass registered attributes (gxprob.attributes.registered(gxprob.attributes.defaults()))"
             )
         low = np.asarray(attribute.low, dtype=np.float64)
         high = np.asarray(attribute.high, dtype=np.float64)
@@ -151,7 +151,8 @@ def specs_from_attributes(attributes: Sequence[Attribute]) -> tuple[AttributeSpe
     attributes = list(attributes)
     if not attributes:
         raise ValidationError(
-            "a model needs at least one attribute; pass gxprob.attributes.registered()"
+            "a model needs at least one attribute; pass "
+            "gxprob.attributes.registered(gxprob.attributes.defaults())"
         )
     specs = tuple(AttributeSpec.from_attribute(a) for a in attributes)
     names = [s.name for s in specs]

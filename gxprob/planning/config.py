@@ -20,6 +20,7 @@ The flat construction of release 0.2 (``PlannerConfig(pregrasp=0.04)``) and flat
 from __future__ import annotations
 
 import dataclasses
+import math
 import numbers
 import warnings
 from dataclasses import dataclass, field, fields
@@ -114,6 +115,9 @@ class FeasibilityConfig:
         _check_kinds(self)
         if not 0.0 <= self.axis_snap < 0.7853981633974483:
             raise ValidationError(f"axis_snap must lie in [0, pi / 4) rad, got {self.axis_snap}")
+        r = self.support_relief
+        if r is not None and not (math.isfinite(r) and r >= 0.0):
+            raise ValidationError(f"support_relief must be None or a distance >= 0 (m), got {r!r}")
 
 
 @dataclass(frozen=True)

@@ -106,10 +106,10 @@ class ObjectModel:
         self.points, self.normals = P[keep], completed.normals[keep]
         # the support: given, or the bottom of the completed object (a low, rounded object such
         # as a banana hides its underside, and its lowest visible point sits a centimetre up)
-        seen = float(cloud.points[:, 2].min())
-        low = min(seen, float(P[keep, 2].min())) if keep.any() else seen
+        lowest_seen = float(cloud.points[:, 2].min())
+        low = min(lowest_seen, float(P[keep, 2].min())) if keep.any() else lowest_seen
         if cfg.support_relief is not None:  # a guess mirrored below the support is not the support
-            low = max(low, seen - cfg.support_relief)
+            low = max(low, lowest_seen - cfg.support_relief)
         self.plane_z = low if plane_z is None else float(plane_z)
 
     def feasible(self, poses: FloatArray, *, relaxed: bool = False) -> NDArray[np.bool_]:

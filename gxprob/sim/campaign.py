@@ -118,21 +118,48 @@ class _Process:
         self.conn.close()
 
 
-def _is_main_guard(node: ast.stmt) -> bool:
-    """``if __name__ == "__main__":`` (either side of the ``==``)."""
-    if not isinstance(node, ast.If) or not isinstance(node.test, ast.Compare):
+def _is_main_test(test: ast.expr) -> bool:
+    """``__name__ == "__main__"`` (either side), alone or as a term of an ``and``."""
+    if isinstance(test, ast.BoolOp) and isinstance(test.op, ast.And):
+        return any(_is_main_test(v) for v in test.values)
+    if not isinstance(test, ast.Compare) or len(test.ops) != 1:
         return False
-    t = node.test
-    sides = [t.left, *t.comparators]
-    names = [n for n in sides if isinstance(n, ast.Name) and n.id == "__name__"]
-    mains = [n for n in sides if isinstance(n, ast.Constant) and n.value == "__main__"]
-    return len(t.ops) == 1 and isinstance(t.ops[0], ast.Eq) and bool(names) and bool(mains)
+    sides = [test.left, *test.comparators]
+    named = any(isinstance(n, ast.Name) and n.id == "__name__" for n in sides)
+    main = any(isinstance(n, ast.Constant) and n.value == "__main__" for n in sides)
+    return isinstance(test.ops[0], ast.Eq) and named and main
+
+
+def _spans(body: list[ast.stmt], line: int) -> ast.stmt | None:
+    """The statement of ``body`` whose lines hold ``line``, if any."""
+    for node in body:
+        if node.lineno <= line <= (node.end_lineno or node.lineno):
+            return node
+    return None
+
+
+def _guarded(body: list[ast.stmt], line: int) -> bool:
+    """Whether ``line`` lies in the body of an ``if __name__ == "__main__":`` among ``body``'s
+    statements, or inside the top-level ``if``, ``with`` and ``try`` blocks that hold one (a
+    guard's ``else`` branch is what the workers run: not guarded)."""
+    node = _spans(body, line)
+    if isinstance(node, ast.If) and _is_main_test(node.test):
+        return _spans(node.body, line) is not None
+    if isinstance(node, ast.If):
+        return _guarded(node.body + node.orelse, line)
+    if isinstance(node, ast.With):
+        return _guarded(node.body, line)
+    if isinstance(node, ast.Try):
+        handlers = [s for h in node.handlers for s in h.body]
+        return _guarded(node.body + handlers + node.orelse + node.finalbody, line)
+    return False
 
 
 def unguarded_call_site() -> str | None:
     """``"script.py:LINE"`` when the running main script reached this call from a top-level
     statement outside ``if __name__ == "__main__":``, else None (a guarded call, an interactive
-    session, ``python -c``, a console script, a spawned worker).
+    session, ``python -c``, ``python -m`` (multiprocessing never re-runs a ``__main__`` module in
+    its workers), a console script, a spawned worker).
 
     The process backend's workers are spawned interpreters that import the main script again
     (as ``__mp_main__``): an unguarded campaign would run again in every worker, with its side
@@ -140,6 +167,9 @@ def unguarded_call_site() -> str | None:
     """
     main = sys.modules.get("__main__")
     path = getattr(main, "__file__", None)
+    spec = getattr(main, "__spec__", None)
+    if spec is not None and (spec.name == "__main__" or spec.name.endswith(".__main__")):
+        return None
     if not path or not str(path).endswith(".py") or not os.path.isfile(path):
         return None
     frame = sys._getframe(1)
@@ -156,11 +186,9 @@ def unguarded_call_site() -> str | None:
             tree = ast.parse(f.read(), filename=path)
     except (OSError, SyntaxError, ValueError):
         return None
-    line = frame.f_lineno
-    for node in tree.body:
-        if _is_main_guard(node) and node.lineno <= line <= (node.end_lineno or node.lineno):
-            return None
-    return f"{os.path.basename(path)}:{line}"
+    if _guarded(tree.body, frame.f_lineno):
+        return None
+    return f"{os.path.basename(path)}:{frame.f_lineno}"
 
 
 def _process_backend(
@@ -411,6 +439,10 @@ def run_jobs(
     (in the order they end; ``"local"``: in job order). A job that raises, overruns ``timeout``
     or takes its worker down gives its ``error_result``. :func:`run_trials` and
     :mod:`gxprob.evaluation` run their campaigns through it."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValidationError(f"workers must be a positive integer, got {workers!r}")
+    if timeout is not None and not (isinstance(timeout, int | float) and timeout > 0):
+        raise ValidationError(f"timeout must be a positive number of seconds, got {timeout!r}")
     if backend == "local":
         cache = SceneCache()
         try:

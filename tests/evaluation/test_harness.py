@@ -17,7 +17,7 @@ import pytest
 
 from gxprob.errors import ValidationError
 from gxprob.evaluation import CATEGORIES, evaluate, read_rows, resolve, wilson
-from gxprob.evaluation.jobs import category_of
+from gxprob.evaluation.jobs import Conditions, category_of
 
 ROOT = Path(__file__).resolve().parents[2]
 CLI = "import sys; from gxprob.cli import main; sys.exit(main(sys.argv[1:]))"
@@ -73,11 +73,23 @@ def test_bad_arguments_are_typed_errors(tmp_path):
         ({"kind": "planner", "tasks": ("juggle",)}, "subset of"),
         ({"kind": "planner", "seeds": 0}, "seeds must be"),
         ({"kind": "decomposition", "workers": True}, "workers must be"),
+        ({"kind": "decomposition", "objects": "pack"}, "list of object-set names"),
+        ({"kind": "planner", "tasks": ("pour", "pour")}, "each once"),
+        ({"kind": "planner", "timeout": 0}, "timeout"),
+        ({"kind": "planner", "noise": 0.003}, "GraspNoise"),
     ):
         kind = kwargs.pop("kind")
+        objects = kwargs.pop("objects", ["pack"])
         with pytest.raises(ValidationError, match=match):
-            evaluate(kind, ["pack"], tmp_path / "out", **kwargs)
+            evaluate(kind, objects, tmp_path / "out", **kwargs)
     assert not (tmp_path / "out").exists()
+    for bad in ({"depth_noise": -1.0}, {"depth_noise": "x"}, {"elevation": 90.0}):
+        with pytest.raises(ValidationError):
+            Conditions(**bad)
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "run.json").write_text("{not json")
+    with pytest.raises(ValidationError, match="not a run's settings"):
+        evaluate("planner", ["pack"], tmp_path / "junk")
 
 
 def test_a_bad_object_is_reported_skipped_and_the_run_goes_on(tmp_path):

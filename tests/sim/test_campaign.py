@@ -226,3 +226,51 @@ def test_a_guarded_script_runs_its_campaign(tmp_path):
     lines = done.stdout.splitlines()
     assert "unguarded here: campaign.py:4" in lines and "guarded: None" in lines
     assert "2 results" in lines
+
+
+@pytest.mark.parametrize(
+    ("source", "line", "guarded"),
+    [
+        ("if __name__ == '__main__':\n    run()\n", 2, True),
+        ("if '__main__' == __name__:\n    run()\n", 2, True),
+        ("if __name__ == '__main__' and ok:\n    run()\n", 2, True),
+        ("try:\n    if __name__ == '__main__':\n        run()\nexcept E:\n    pass\n", 3, True),
+        ("if __name__ == '__main__':\n    pass\nelse:\n    run()\n", 4, False),  # workers run it
+        ("if __name__ != '__main__':\n    run()\n", 2, False),
+        ("run()\n", 1, False),
+        ("with lock:\n    run()\n", 2, False),
+    ],
+)
+def test_the_guard_is_read_from_the_scripts_syntax(source, line, guarded):
+    import ast
+
+    from gxprob.sim.campaign import _guarded
+
+    assert _guarded(ast.parse(source).body, line) is guarded
+
+
+def test_a_main_module_run_with_dash_m_is_not_refused(tmp_path):
+    """``python -m pkg`` runs ``pkg/__main__.py``, which multiprocessing never re-runs in its
+    workers: an unguarded campaign there is safe and must run."""
+    import subprocess
+    import sys
+
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "__main__.py").write_text(
+        "from gxprob.sim.campaign import unguarded_call_site\n"
+        "print('site:', unguarded_call_site())\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-m", "pkg"], capture_output=True, text=True, timeout=120, cwd=tmp_path
+    )
+    assert done.returncode == 0 and "site: None" in done.stdout, done.stderr[-1500:]
+
+
+def test_run_jobs_refuses_bad_workers_and_timeouts():
+    from gxprob.sim.campaign import run_jobs
+
+    for kwargs in ({"workers": 0}, {"workers": True}, {"timeout": 0}, {"timeout": "1"}):
+        with pytest.raises(ValidationError):
+            run_jobs([], lambda i, r: None, **kwargs)
