@@ -32,7 +32,7 @@ from gxprob import attributes as attribute_registry
 from gxprob._validate import optional_count, optional_name
 from gxprob.errors import KnowledgeBaseError, ValidationError
 from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
-from gxprob.knowledge import loading, schema
+from gxprob.knowledge import integrity, loading, schema
 from gxprob.knowledge.explain import ExplainMixin
 from gxprob.knowledge.grasping import GraspingMixin
 from gxprob.knowledge.observing import (
@@ -367,8 +367,23 @@ class KnowledgeBase(
             }
 
     def verify(self) -> list[str]:
-        """Keys whose stored snapshot differs from a rebuild from the event log (empty when sound)."""
-        rebuilt = self.rebuild()
+        """What is not sound, empty when all is: the keys whose stored snapshot differs from a
+        rebuild from the event log, then sentences for the rows (:mod:`~gxprob.knowledge.
+        integrity`): events whose payload does not parse, rows without their event and events
+        without their row, view clouds whose bytes differ from their event's digest. Never
+        raises for what it finds; a log that cannot be replayed is reported too."""
+        self._check_open()
+        with self._store.read() as conn:
+            events, problems = integrity.event_payloads(conn)
+            problems += integrity.row_problems(conn, events)
+        if problems:  # a replay of a damaged log would fail or mislead: report what was found
+            return problems
+        try:
+            fresh = self._new_state()
+            fresh.replay(events)
+            rebuilt = fresh.snapshot(fresh.all_snapshot_keys())
+        except Exception as exc:
+            return [f"the event log does not replay: {type(exc).__name__}: {exc}"]
         stored = self.stored_snapshots()
         keys = set(rebuilt) | set(stored)
         return sorted(k for k in keys if not snapshot_close(rebuilt.get(k), stored.get(k)))

@@ -19,6 +19,7 @@ from gxprob.geometry.frame import ObjectFrame
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.knowledge import schema
 from gxprob.knowledge.access import KnowledgeBaseAccess
+from gxprob.knowledge.integrity import cloud_digest
 from gxprob.knowledge.records import ObjectRecord, validate_name, validate_simulated
 
 __all__ = ["MAX_OBJECT_LENGTH", "VIEW_VOXEL", "ObservingMixin"]
@@ -123,6 +124,7 @@ class ObservingMixin(KnowledgeBaseAccess):
                 "object_id": oid,
                 "name": name,
                 "view_id": view_id,
+                "cloud_sha256": cloud_digest(blob),
                 "measurement": {k: v.tolist() for k, v in measurement.items()},
                 "frame": frame.to_dict(),
                 **({} if spec is None else {"simulated": spec}),
