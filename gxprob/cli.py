@@ -15,7 +15,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from gxprob import cli_evaluate, cli_learning, cli_planning
+from gxprob import cli_evaluate, cli_learning, cli_observe, cli_planning
 from gxprob.cli_common import EXIT_ERROR, KbOption, console, guarded, print_error, root_options
 from gxprob.cli_common import open_kb as _open
 from gxprob.errors import GxprobError, ValidationError
@@ -79,73 +79,6 @@ def import_(
     with _open(kb) as base:
         counts = base.load_pack(folder)
         console.print(f"imported {folder}: {counts}")
-
-
-@app.command()
-@guarded
-def observe(
-    source: Annotated[
-        list[str],
-        typer.Argument(
-            metavar="[CLOUD] NAME",
-            help="a .ply, .pcd, .xyz or .npz cloud and the object's name; only the name with "
-            "--sim or --ycb",
-        ),
-    ],
-    kb: KbOption = "gxprob.sqlite",
-    segment: Annotated[
-        bool, typer.Option(help="remove the table plane, keep the largest cluster")
-    ] = False,
-    sim: Annotated[
-        str | None,
-        typer.Option(
-            help="observe a simulated primitive: box:XxYxZ or cylinder:DIAMETERxHEIGHT (m)"
-        ),
-    ] = None,
-    ycb: Annotated[
-        str | None, typer.Option(help="observe a simulated YCB object (mustard_bottle, ...)")
-    ] = None,
-    ycb_dir: Annotated[
-        Path | None, typer.Option(help="folder of the YCB objects", envvar="GXPROB_YCB")
-    ] = None,
-    azimuth: Annotated[
-        float, typer.Option(help="simulated camera azimuth about the object (deg)")
-    ] = 0.0,
-    seed: Annotated[int, typer.Option(help="seed of the simulated depth noise")] = 0,
-) -> None:
-    """Add a view of an object: a cloud file, or a simulated Kinect view of a simulated object.
-
-    A simulated object is remembered, so `gxprob plan NAME --execute` can run trials on it.
-    """
-    simulated = (sim is not None) + (ycb is not None)
-    if simulated > 1:
-        raise ValidationError("give --sim or --ycb, not both")
-    if simulated and segment:
-        raise ValidationError("--segment applies to cloud files; a simulated view is the object's")
-    wanted = 1 if simulated else 2
-    if len(source) != wanted:
-        usage = (
-            "observe NAME --sim box:0.06x0.06x0.12 | --ycb NAME"
-            if simulated
-            else "observe CLOUD NAME"
-        )
-        raise ValidationError(f"expected {wanted} argument(s), got {len(source)}; usage: {usage}")
-    with _open(kb) as base:
-        if simulated:
-            from gxprob import cli_sim
-
-            spec = cli_sim.parse_shape(sim) if sim is not None else cli_sim.ycb_spec(ycb, ycb_dir)
-            record = cli_sim.observe_simulated(base, spec, source[0], seed=seed, azimuth=azimuth)
-        else:
-            from gxprob.geometry.pointcloud import PointCloud
-
-            cloud = PointCloud.from_file(Path(source[0]))
-            record = base.observe(cloud, source[1], segment=segment)
-        values = {k: [round(float(x), 3) for x in v] for k, v in record.attributes.items()}
-        console.print(
-            f"[bold]{escape(record.name)}[/] (id {record.id}, {record.n_views} views): "
-            f"{escape(str(values))}"
-        )
 
 
 @app.command()
@@ -466,6 +399,7 @@ def demo(
     console.print(f"report written to [bold]{folder}[/] (report.json and PNG figures)")
 
 
+app.command("observe")(guarded(cli_observe.observe))
 app.command("plan")(guarded(cli_planning.plan))
 app.command("decompose")(guarded(cli_planning.decompose))
 app.command("trials")(guarded(cli_planning.trials))

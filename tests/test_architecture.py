@@ -35,6 +35,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
         "cli_common",
         "cli_evaluate",
         "cli_learning",
+        "cli_observe",
         "cli_planning",
         "cli_sim",
         "demo",

@@ -66,6 +66,48 @@ def test_observe_a_cloud_file(tmp_path, capsys):
     assert "carton" in capsys.readouterr().out
 
 
+def test_observe_a_file_without_normals_needs_a_viewpoint(tmp_path, capsys):
+    import gxprob as gx
+    from gxprob.geometry.pointcloud import PointCloud
+    from gxprob.geometry.synthetic import Primitive, primitive_view
+
+    seen = primitive_view(Primitive("cylinder", (0.07, 0.15)))
+    path = PointCloud(seen.points).to_file(tmp_path / "bare.ply")  # points only
+    kb = str(tmp_path / "kb.sqlite")
+    assert main(["observe", str(path), "can", "--kb", kb]) == 2
+    said = capsys.readouterr().out
+    assert "--viewpoint" in said and "viewpoint=" not in said  # phrased for the CLI
+    with gx.KnowledgeBase.open(kb) as base:
+        assert base.objects() == []
+    vp = ",".join(f"{v:.4f}" for v in seen.viewpoint)
+    assert main(["observe", str(path), "can", "--viewpoint", vp, "--kb", kb]) == 0
+    assert "can" in capsys.readouterr().out
+    for bad in ("1,2", "a,b,c", "0,0,inf"):
+        assert main(["observe", str(path), "can", "--viewpoint", bad, "--kb", kb]) == 2
+        assert "X,Y,Z" in capsys.readouterr().out
+
+
+def test_observe_warns_when_the_view_holds_its_table(tmp_path, capsys):
+    from gxprob.geometry.pointcloud import PointCloud
+    from gxprob.geometry.synthetic import Primitive, primitive_view
+
+    box = primitive_view(Primitive("box", (0.06, 0.06, 0.12)))
+    g = np.arange(-0.3, 0.3, 0.004)
+    X, Y = np.meshgrid(g, g)
+    table = np.stack([X.ravel(), Y.ravel(), np.zeros(X.size)], axis=1)
+    table = table[(np.abs(table[:, 0]) > 0.04) | (np.abs(table[:, 1]) > 0.04)]  # under the box
+    both = PointCloud(np.vstack([table, box.points]), viewpoint=box.viewpoint)
+    path = both.to_file(tmp_path / "scene.ply")
+    kb = str(tmp_path / "kb.sqlite")
+    assert main(["observe", str(path), "scene", "--kb", kb]) == 0
+    said = capsys.readouterr().out
+    assert "looks like the table" in said and "--segment" in said
+    assert main(["observe", str(path), "box", "--segment", "--kb", kb]) == 0
+    assert "looks like the table" not in capsys.readouterr().out
+    assert main(["observe", str(box.to_file(tmp_path / "box.ply")), "box2", "--kb", kb]) == 0
+    assert "warning" not in capsys.readouterr().out
+
+
 def test_errors_are_reported_with_exit_code_2(tmp_path, capsys):
     kb = str(tmp_path / "kb.sqlite")
     assert main(["affords", "ghost", "pour", "--kb", kb]) == 2

@@ -22,7 +22,13 @@ from gxprob._validate import positive_number
 from gxprob.errors import CloudError, ValidationError
 from gxprob.geometry.pointcloud import PointCloud
 
-__all__ = ["cluster", "remove_plane", "segment_objects"]
+__all__ = ["SUPPORT_EXTENT", "SUPPORT_SHARE", "cluster", "remove_plane", "segment_objects",
+           "support_warning"]  # fmt: skip
+
+SUPPORT_EXTENT = 0.3
+"""A plane holding most of a cloud is a support (a table top) when it is wider than this (m)."""
+SUPPORT_SHARE = 0.5
+"""... and holds at least this share of the cloud's points."""
 
 FloatArray = NDArray[np.float64]
 Seed = int | np.random.Generator | None
@@ -262,3 +268,28 @@ def segment_objects(
     if len(objects) == 0:
         return []
     return cluster(objects, eps=eps, min_points=min_points, voxel=voxel)
+
+
+def support_warning(cloud: PointCloud, seed: Seed = 0) -> str | None:
+    """A sentence when ``cloud`` looks like it holds its support: a plane (1 cm) with at least
+    :data:`SUPPORT_SHARE` of the points that is wider than :data:`SUPPORT_EXTENT`; None
+    otherwise (and for clouds too small to tell). The measured object would then be the table
+    with the object on it."""
+    if len(cloud) < 100:
+        return None
+    fit = _voxel_index(cloud.points, 0.005)[0]
+    if len(fit) < 3:
+        return None
+    o3d = _lazy.open3d()
+    _o3d_seed(seed)
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.array(fit)))
+    _, inliers = pcd.segment_plane(0.01, 3, 200)
+    on = fit[np.asarray(inliers, dtype=np.int64)]
+    share = len(on) / len(fit)
+    extent = float(np.max(on.max(axis=0) - on.min(axis=0))) if len(on) else 0.0
+    if share < SUPPORT_SHARE or extent < SUPPORT_EXTENT:
+        return None
+    return (
+        f"{100 * share:.0f} % of the view lies on one plane {100 * extent:.0f} cm wide: it looks "
+        "like the table the object stands on, which would be measured as the object"
+    )
