@@ -1,6 +1,6 @@
 """Knowledge packs: folders of objects (views as arrays), tasks and demonstrations to import.
 
-A pack is a folder with ``pack.yaml`` (read with ``yaml.safe_load``) and the ``.npz`` views it names
+A pack is a folder with ``pack.yaml`` (read with a safe YAML loader that refuses aliases) and the ``.npz`` views it names
 (read with ``allow_pickle=False``); no file in a pack can run code, and no path in it may leave the
 pack's folder. Packs shipped with gxprob live in ``kb/`` and are installed as ``gxprob._kb``.
 
@@ -228,6 +228,40 @@ def read_part(path: Path) -> Any:
         ) from exc
 
 
+class _NoAliasSafeLoader(yaml.SafeLoader):
+    """yaml's safe loader without anchors and aliases: a pack has no use for them, and ~1 KB of
+    nested aliases expands to gigabytes ("billion laughs")."""
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if self.check_event(yaml.AliasEvent):
+            mark = self.peek_event().start_mark
+            raise yaml.YAMLError(f"an alias at line {mark.line + 1}: packs may not use aliases")
+        return super().compose_node(parent, index)
+
+
+def _read_pack_yaml(root: Path) -> Any:
+    """``root/pack.yaml`` parsed: a regular file inside the pack (no symlink out of it), its size
+    checked before it is read, no aliases; an error names the file, never its content."""
+    path = root / "pack.yaml"
+    where = str(path)
+    if not path.resolve().is_relative_to(root) or not path.resolve().is_file():
+        raise PackError(f"{where} is a link out of the pack's folder (or not a file); refused")
+    size = path.stat().st_size
+    if size > MAX_PACK_YAML:
+        raise PackError(f"{where} is {size} bytes, larger than {MAX_PACK_YAML}; is it a pack?")
+    with path.open("rb") as f:
+        raw = f.read(MAX_PACK_YAML + 1)
+    if len(raw) > MAX_PACK_YAML:  # it grew since the stat
+        raise PackError(f"{where} is larger than {MAX_PACK_YAML} bytes; is it a pack?")
+    try:
+        return yaml.load(raw, Loader=_NoAliasSafeLoader)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).split("\n")[0]
+        raise PackError(f"{where} is not valid YAML{at}: {problem}") from None
+
+
 def read_pack(name: str | Path) -> Pack:
     """Parse and validate a pack without importing it.
 
@@ -238,13 +272,7 @@ def read_pack(name: str | Path) -> Pack:
         scenario, or bad demonstration fields.
     """
     root = _resolve_root(name)
-    raw = (root / "pack.yaml").read_bytes()
-    if len(raw) > MAX_PACK_YAML:
-        raise PackError(f"{root / 'pack.yaml'} is larger than {MAX_PACK_YAML} bytes; is it a pack?")
-    try:
-        doc = yaml.safe_load(raw)
-    except yaml.YAMLError as exc:
-        raise PackError(f"{root / 'pack.yaml'} is not valid YAML: {exc}") from exc
+    doc = _read_pack_yaml(root)
     doc = _mapping(doc, "pack.yaml")
     if doc.get("format") != PACK_FORMAT:
         raise PackError(f"pack.yaml must declare format: {PACK_FORMAT}, got {doc.get('format')!r}")

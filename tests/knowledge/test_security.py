@@ -12,6 +12,7 @@ import io
 import os
 import shutil
 import sqlite3
+import time
 from pathlib import Path
 
 import numpy as np
@@ -98,7 +99,8 @@ def unsafe_constructs(source: str, filename: str) -> list[str]:
                 found.append(f"{where}: np.load without allow_pickle=False")
         if name in {"yaml.load", "yaml.load_all"}:
             loader = _dotted(_keyword(node, "Loader") or ast.Name(""))
-            if loader.split(".")[-1] not in {"SafeLoader", "CSafeLoader"}:
+            # yaml's safe loaders, or a subclass named for one (packs' _NoAliasSafeLoader)
+            if not loader.split(".")[-1].endswith("SafeLoader"):
                 found.append(f"{where}: {name} without a SafeLoader (use yaml.safe_load)")
         if name in {"torch.load"}:
             flag = _keyword(node, "weights_only")
@@ -203,7 +205,11 @@ def test_a_pickled_view_inside_a_knowledge_base_file_never_runs(tmp_path, can):
     with gx.KnowledgeBase.open(path) as kb:
         with pytest.raises(FileFormatError, match="npz"):
             kb.view("can")
-        assert kb.verify() == []  # the models never read the stored clouds
+        # the models never read the stored clouds; verify() finds the bytes changed, unread
+        assert kb.verify() == [
+            "view 1: its cloud differs from the digest its observe event recorded (the stored "
+            "bytes changed)"
+        ]
     assert not marker.exists()
 
 
@@ -250,6 +256,49 @@ def test_a_view_symlinked_out_of_the_pack_is_refused(pack, tmp_path):
     first.symlink_to(outside)
     with pytest.raises(PackError, match="leaves the pack"):
         read_pack(pack)
+
+
+SECRET = "the-secret-token-7f3a"
+
+
+def _refused_fast(pack, match: str) -> str:
+    """read_pack's PackError message, checked to come within 1 s."""
+    start = time.perf_counter()
+    with pytest.raises(PackError, match=match) as caught:
+        read_pack(pack)
+    assert time.perf_counter() - start < 1.0
+    return str(caught.value)
+
+
+def test_a_pack_yaml_symlinked_to_a_secret_is_refused_without_its_content(pack, tmp_path):
+    secret = tmp_path / "secret.txt"
+    secret.write_text(f"password: {SECRET}\n: : not yaml [\n")
+    (pack / "pack.yaml").unlink()
+    (pack / "pack.yaml").symlink_to(secret)
+    said = _refused_fast(pack, "link out of the pack")
+    assert "pack.yaml" in said and SECRET not in said
+
+
+def test_a_malformed_pack_yaml_is_named_without_its_content(pack):
+    (pack / "pack.yaml").write_text(f"format: gxprob-pack/1\nname: [{SECRET}\n  : x: y\n")
+    said = _refused_fast(pack, "not valid YAML")
+    assert "pack.yaml" in said and SECRET not in said and "line" in said
+
+
+def test_a_huge_sparse_pack_yaml_is_refused_before_it_is_read(pack):
+    with (pack / "pack.yaml").open("r+b") as f:
+        f.truncate(3 << 30)  # 3 GiB, sparse: a read would take it whole
+    said = _refused_fast(pack, "larger than")
+    assert str(3 << 30) in said
+
+
+def test_yaml_aliases_are_refused(pack):
+    laughs = ["format: gxprob-pack/1", 'a: &a ["lol","lol","lol","lol","lol","lol","lol","lol"]']
+    for k in range(1, 9):  # each level nine times the last: 9^8 strings if expanded
+        laughs.append(f"{chr(97 + k)}: &{chr(97 + k)} [{', '.join(['*' + chr(96 + k)] * 9)}]")
+    (pack / "pack.yaml").write_text("\n".join(laughs) + "\n")
+    said = _refused_fast(pack, "may not use aliases")
+    assert "line 3" in said
 
 
 def test_a_pickled_view_in_a_pack_never_runs_and_imports_nothing(pack, tmp_path):
