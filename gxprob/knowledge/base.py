@@ -30,7 +30,7 @@ import sqlalchemy as sa
 
 from gxprob import attributes as attribute_registry
 from gxprob._validate import optional_count, optional_name
-from gxprob.errors import KnowledgeBaseError, ValidationError
+from gxprob.errors import GxprobError, KnowledgeBaseError, ValidationError
 from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 from gxprob.knowledge import integrity, loading, schema
 from gxprob.knowledge.explain import ExplainMixin
@@ -159,6 +159,16 @@ class KnowledgeBase(
         try:
             gripper, names, start = cls._settings(store, gripper, attributes, prototypes)
             return cls(store, gripper, names, replay=replay, prototypes=start)
+        except GxprobError:
+            store.dispose()
+            raise
+        except (ValueError, TypeError, KeyError, IndexError, AttributeError, RecursionError) as exc:
+            store.dispose()  # what the file holds does not read: damage, not a bug of the call
+            raise KnowledgeBaseError(
+                f"{store.url} is damaged: its settings, events or snapshots do not read "
+                f"({type(exc).__name__}: {str(exc)[:120]}); restore it from a backup (kb.verify() "
+                "on a copy that opens names what is wrong)"
+            ) from exc
         except BaseException:
             store.dispose()
             raise
@@ -376,15 +386,15 @@ class KnowledgeBase(
         with self._store.read() as conn:
             events, problems = integrity.event_payloads(conn)
             problems += integrity.row_problems(conn, events)
-        if problems:  # a replay of a damaged log would fail or mislead: report what was found
-            return problems
+            stored, unread = integrity.snapshot_states(conn)
+        if problems or unread:  # a replay of a damaged log would fail or mislead: report it
+            return problems + unread
         try:
             fresh = self._new_state()
             fresh.replay(events)
             rebuilt = fresh.snapshot(fresh.all_snapshot_keys())
         except Exception as exc:
             return [f"the event log does not replay: {type(exc).__name__}: {exc}"]
-        stored = self.stored_snapshots()
         keys = set(rebuilt) | set(stored)
         return sorted(k for k in keys if not snapshot_close(rebuilt.get(k), stored.get(k)))
 

@@ -16,7 +16,7 @@ import sqlalchemy as sa
 
 from gxprob.knowledge import schema
 
-__all__ = ["ROW_EVENTS", "cloud_digest", "event_payloads", "row_problems"]
+__all__ = ["ROW_EVENTS", "cloud_digest", "event_payloads", "row_problems", "snapshot_states"]
 
 ROW_EVENTS = {
     "observe": ("view_id", schema.views, "view"),
@@ -50,6 +50,19 @@ def event_payloads(conn: sa.Connection) -> tuple[list[tuple[int, str, Any]], lis
             continue
         good.append((int(event_id), str(kind), payload))
     return good, bad
+
+
+def snapshot_states(conn: sa.Connection) -> tuple[dict[str, Any], list[str]]:
+    """The stored snapshot states ``{key: state}``, read as text and parsed here, and the keys
+    whose state does not parse."""
+    t = schema.snapshots
+    states, bad = {}, []
+    for key, text in conn.execute(sa.select(t.c.key, sa.cast(t.c.state, sa.Text))).all():
+        try:
+            states[str(key)] = json.loads(text)
+        except (TypeError, ValueError, RecursionError) as exc:
+            bad.append(f"snapshot {key}: its state is not JSON ({type(exc).__name__})")
+    return states, bad
 
 
 def row_problems(conn: sa.Connection, events: list[tuple[int, str, Any]]) -> list[str]:

@@ -4,9 +4,11 @@ reports each as a sentence and never raises. On SQLite and PostgreSQL."""
 
 from __future__ import annotations
 
+import pytest
 import sqlalchemy as sa
 
 import gxprob as gx
+from gxprob.errors import KnowledgeBaseError
 from gxprob.knowledge import schema
 
 
@@ -90,3 +92,50 @@ def test_a_knowledge_base_of_old_observe_events_checks_presence_only(tmp_path, c
         _execute(kb, e.update().where(e.c.id == event_id).values(payload=old))
     assert kb.verify() == []
     kb.close()
+
+
+DAMAGE = {
+    "a gripper that is not JSON": "UPDATE gx_meta SET value = '{{not json' WHERE key = 'gripper'",
+    "a list as an event payload": "UPDATE gx_events SET payload = '[1, 2]' WHERE id = {last}",
+    "an event 100k deep": "UPDATE gx_events SET payload = '{deep}' WHERE id = {last}",
+    "an event naming an unknown object": (
+        "UPDATE gx_events SET payload = json_set(payload, '$.object_id', 9999) WHERE id = {last}"
+    ),
+}
+
+
+@pytest.mark.parametrize("what", sorted(DAMAGE))
+def test_a_damaged_file_is_a_typed_error_at_open(tmp_path, can, what):
+    """Issue 18's open-time cases: each was a JSONDecodeError, TypeError, RecursionError or
+    KeyError; now a KnowledgeBaseError that names the file and what to do."""
+    import sqlite3
+
+    path = tmp_path / "kb.sqlite"
+    _filled(str(path), can).close()
+    con = sqlite3.connect(path)
+    last = con.execute("SELECT max(id) FROM gx_events").fetchone()[0]
+    deep = "[" * 100_000 + "]" * 100_000
+    con.execute(DAMAGE[what].format(last=last, deep=deep))
+    con.commit()
+    con.close()
+    for replay in (False, True):
+        with pytest.raises(KnowledgeBaseError, match=r"is damaged.*restore it from a backup"):
+            gx.KnowledgeBase.open(path, replay=replay)
+
+
+def test_a_snapshot_100k_deep_is_reported_by_verify(tmp_path, can):
+    import sqlite3
+
+    path = tmp_path / "kb.sqlite"
+    _filled(str(path), can).close()
+    con = sqlite3.connect(path)
+    key = con.execute("SELECT min(key) FROM gx_snapshots").fetchone()[0]
+    con.execute(
+        "UPDATE gx_snapshots SET state = ? WHERE key = ?", ("[" * 100_000 + "]" * 100_000, key)
+    )
+    con.commit()
+    con.close()
+    with pytest.raises(KnowledgeBaseError, match="is damaged"):
+        gx.KnowledgeBase.open(path)  # from the snapshots: one does not read
+    with gx.KnowledgeBase.open(path, replay=True) as kb:  # from the log alone: it opens
+        assert kb.verify() == [f"snapshot {key}: its state is not JSON (RecursionError)"]
