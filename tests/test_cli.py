@@ -149,7 +149,16 @@ def test_demo_writes_the_report(tmp_path, capsys):
         assert image.shape[1] >= min_width and image.shape[0] >= 300, (name, image.shape)
         colours = np.unique((image[::4, ::4] * 255).astype(np.uint8).reshape(-1, 3), axis=0)
         assert image.std() > 0.05 and len(colours) > 50, name  # drawn, not a blank canvas
-    assert all(abs(r["gxprob"] - r["paper"]) < 0.4 for r in report["fig6"])
+    # the report's Fig. 6 is the knowledge base's own inference (to the bit), not a loose match
+    # to the paper's executed fractions (0.4 of [0, 1] could not fail: issue 16; FIG6_NOTES
+    # says why the two differ)
+    import gxprob as gx
+
+    with gx.KnowledgeBase.open(":memory:") as fresh:
+        fresh.load_pack("paper2014", scenario="fig6")
+        for r in report["fig6"]:
+            assert r["gxprob"] == fresh.infer_fraction(r["object"], r["task"]), r
+            assert r["why_different"], r
     # every inferred entry of Fig. 6 was planned and executed in PyBullet; the plans sit where the
     # task constraint wants them (issue 4: within 0.05 of the clipped mode)
     assert len(report["executed"]) == len(report["fig6"])

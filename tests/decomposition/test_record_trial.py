@@ -58,13 +58,10 @@ def test_recorded_trials_update_the_posterior_of_their_cell(kb, tmp_path):
         combined.successes - model.robustness.successes, evidence.successes
     )
     np.testing.assert_array_equal(combined.failures - model.robustness.failures, evidence.failures)
-    # the knowledge base's own Beta(1, 1) posterior mean lies in the 95 % interval of the rate
-    # (normal approximation, 1.96 standard errors of the empirical rate)
-    rate = y.mean()
-    half = 1.96 * math.sqrt(rate * (1.0 - rate) / N_TRIALS)
+    # the evidence's own Beta(1, 1) posterior mean is the conjugate update by hand,
+    # (successes + 1) / (trials + 2) (an interval check here could not fail: issue 16)
     z = DIRECTIONS.index("+z")
-    mean = evidence.mean[c, z]
-    assert abs(mean - rate) <= half, (mean, rate, half)
+    assert evidence.mean[c, z] == pytest.approx((y.sum() + 1) / (N_TRIALS + 2), rel=1e-12)
     # and the combined posterior is the exact conjugate update of the shipped one
     a = model.robustness.alpha[c, z] + y.sum()
     b = model.robustness.beta[c, z] + (~y).sum()

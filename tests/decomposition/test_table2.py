@@ -60,6 +60,10 @@ def test_table2_ycb(result, record_property):
     record_property("table2_ycb", rates)
     logger.info("Table 2, YCB: %s\n%s", rates, result.table())
     assert rates["planned"] >= rates["ellipse"] >= rates["overall"]
+    # a regression floor, not a measure of generality: these objects chose the four-camera rig
+    # (the generality claim is tests/evaluation/test_headline.py, on objects that chose nothing).
+    # Measured 10 of 11 lifted and held (the gelatin box fails at the close); floor 8 of 11.
+    assert rates["overall"] >= 8 / 11 - 1e-9, f"{rates}\n{result.table()}"
 
 
 def test_table2_overall(result, record_property):
