@@ -140,12 +140,17 @@ def test_fig6_inferred_fractions_are_the_clipped_task_modes():
     with kb_with("fig6") as kb:
         assert not kb.affords(POTATO, "pour").rule_decision  # the X of Fig. 6
         for (obj, task), paper in FIG6_INFERRED.items():
-            (demo,) = [v for (o, t), v in FIG6_OBSERVED.items() if t == task]
-            a = kb.object(obj).frame.extents[0]
-            half = kb.gripper.palm_height / (2.0 * a)
-            expected = float(np.clip(demo, half, 1.0 - half))
+            record = kb.object(obj)
+            # the admissible range by hand: the palm (l_g) stays on the main axis (length a)
+            half = kb.gripper.palm_height / (2.0 * record.frame.extents[0])
+            lo, hi = record.admissible_fractions(kb.gripper)
+            assert (lo, hi) == pytest.approx((half, 1.0 - half), abs=1e-12)
+            # the mode by brute force: t(y) on a dense grid of the admissible range (not the
+            # implementation's clipped closed form)
+            y = np.linspace(lo, hi, 200_001)
+            expected = float(y[np.argmax(kb.task_constraint(task).log_prob(y))])
             ours = kb.infer_fraction(obj, task)
-            assert ours == pytest.approx(expected, abs=0.02), (obj, task, ours, expected, paper)
+            assert ours == pytest.approx(expected, abs=1e-4), (obj, task, ours, expected, paper)
         assert kb.verify() == []
 
 
