@@ -134,11 +134,15 @@ FIG6_INFERRED = {
     (SALT_CYL, "pour"): 0.50,
 }
 FIG6_OBSERVED = {(POTATO, "store"): 0.21, (SPRAY, "pour"): 0.64, (SALT_CYL, "shake"): 0.46}
+"""The demonstrated (observed) fractions of Fig. 6 that the inferred ones come from."""
 
 
 def test_fig6_inferred_fractions_are_the_clipped_task_modes():
     with kb_with("fig6") as kb:
         assert not kb.affords(POTATO, "pour").rule_decision  # the X of Fig. 6
+        for (obj, task), fraction in FIG6_OBSERVED.items():  # the demonstrations, as taught
+            (demo,) = [d for d in kb.demonstrations(task) if d["object"] == obj]
+            assert demo["fraction"] == pytest.approx(fraction, abs=1e-9)
         for (obj, task), paper in FIG6_INFERRED.items():
             record = kb.object(obj)
             # the admissible range by hand: the palm (l_g) stays on the main axis (length a)
