@@ -51,6 +51,14 @@ class Region:
     grasp: Grasp
     middle: int
 
+    def __repr__(self) -> str:
+        x, y, z = (float(v) for v in self.grasp.position)
+        return (
+            f"Region(cluster={self.cluster}, p(g|c)={self.probability:.3f}, "
+            f"{len(self.ellipses)} ellipses, {len(self.points)} points, "
+            f"grasp at ({x:+.3f}, {y:+.3f}, {z:+.3f}) m)"
+        )
+
 
 @dataclass(frozen=True, eq=False)
 class Decomposition:
@@ -107,6 +115,21 @@ class Decomposition:
     def grasp(self) -> Grasp | None:
         """The grasp of the most probable region (None when empty)."""
         return self.regions[0].grasp if self.regions else None
+
+    def __repr__(self) -> str:
+        """A few lines: the counts, then one line a region (at most five), or why it is empty."""
+        m = len(self.features)
+        head = (
+            f"Decomposition({len(self.regions)} regions of {len(self.cloud)} points; {m} "
+            f"candidate ellipses, {int(self.reachable.sum())} reachable, "
+            f"{int(self.graspable.sum())} graspable)"
+        )
+        if not self.regions:
+            return f"{head[:-1]}: empty, {self.reason})"
+        lines = [head, *(f"  {r!r}" for r in self.regions[:5])]
+        if len(self.regions) > 5:
+            lines.append(f"  ... {len(self.regions) - 5} more")
+        return "\n".join(lines)
 
 
 def empty_decomposition(

@@ -144,6 +144,13 @@ def test_decompose_a_two_view_cylinder(cylinder_pair_view, model):
     assert g.width <= 0.08 + 1e-9 and g.info["planner"] == "decomposition"
     assert d.features.shape == (len(d.candidates.ellipses), 9)
     assert np.all(d.cluster[~d.graspable] == -1)
+    # a compact repr (issue 19): the counts, then a line a region (at most five)
+    lines = repr(d).splitlines()
+    assert lines[0].startswith(f"Decomposition({len(d)} regions of {len(d.cloud)} points")
+    assert len(lines) == 1 + min(len(d), 5) + (len(d) > 5)
+    assert f"p(g|c)={best.probability:.3f}" in lines[1] and "grasp at (" in lines[1]
+    empty = decompose(cylinder_pair_view.select(np.arange(5)), model, gripper=DEFAULT_GRIPPER)
+    assert "empty" in repr(empty) and "\n" not in repr(empty)
 
 
 def test_decompose_views_equals_decompose_of_the_merged_cloud(model):
