@@ -32,6 +32,19 @@ app.add_typer(kb_app, name="kb")
 app.callback()(root_options)
 
 
+def _disagreement(belief) -> str:
+    """Why the Bayesian verdict and the paper's rule differ, in one sentence."""
+    kept = [n for n, ev in belief.evidence.items() if not ev.irrelevant_by_rule]
+    top = max(belief.evidence.items(), key=lambda item: item[1].relevance)
+    rule = "yes" if belief.rule_decision else "no"
+    return (
+        f"The verdict is the Bayesian model's; the paper's rule (TRANSFER BY ATTRIBUTE) says {rule}"
+        f" because it compares the nearest examples on {', '.join(kept) or 'no attribute'} alone, "
+        f"while the model weighs every attribute by its relevance ({top[0]} most, "
+        f"{top[1].relevance:.2f})."
+    )
+
+
 @kb_app.command("info")
 @guarded
 def info(kb: KbOption = "gxprob.sqlite") -> None:
@@ -120,6 +133,8 @@ def affords(
         console.print(
             f"{obj} {verdict} {task}: P = {belief.probability:.3f}, rule: {'yes' if belief.rule_decision else 'no'}"
         )
+        if belief.decision != belief.rule_decision:
+            console.print(_disagreement(belief), soft_wrap=True)
         table = Table()
         for col in ("attribute", "nearest +", "nearest -", "relevance", "irrelevant by rule"):
             table.add_column(col)

@@ -57,6 +57,21 @@ def test_plan_json_gives_poses_as_position_and_xyzw_quaternion(tmp_path, capsys)
         assert abs(np.linalg.norm(q) - 1.0) < 1e-9
 
 
+def test_a_verdict_the_rule_disagrees_with_is_explained():
+    import gxprob as gx
+    from gxprob.cli import _disagreement
+
+    with gx.KnowledgeBase.open(":memory:") as kb:
+        kb.load_pack("paper2014", scenario="fig4")
+        x = {"elongation": [0.637, 0.27], "roundness": [0.041], "size": [0.558]}
+        belief = kb.predict_affordance(x, "pour")
+    assert belief.rule_decision and not belief.decision  # the rule says yes, the model no
+    said = _disagreement(belief)
+    kept = [n for n, ev in belief.evidence.items() if not ev.irrelevant_by_rule]
+    assert said.startswith("The verdict is the Bayesian model's") and "says yes" in said
+    assert all(n in said for n in kept) and said.count(". ") == 0  # one sentence
+
+
 def test_observe_a_cloud_file(tmp_path, capsys):
     from gxprob.geometry.synthetic import Primitive, primitive_view
 
