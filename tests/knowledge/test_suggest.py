@@ -362,7 +362,7 @@ def test_suggest_needs_thirty_percent_fewer_answers_than_random_orders(clouds):
 
     Measured (session 7, this split): baseline 0.50, final 0.71; suggest stays from answer 29,
     the random orderings from [36, 36, 34, 32, 7, 18, 29, 32, 32, 28] (mean 28.4). Over 8 splits
-    (seeds 0-7) suggest needs 125 answers in all against 143.9 for the random orders' means (13 %
+    (seeds 0-7) suggest needs 125 answers in all against 144.3 for the random orders' means (13 %
     fewer); the other gains tried (predictive entropy alone, uncertainty sampling, expected error
     reduction) needed 142, 132 and 131. With 12 objects in the pool every order learns what the
     attributes can express within about 10 answers; what is left is the labels no attribute
