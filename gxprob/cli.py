@@ -1,7 +1,8 @@
 """The ``gxprob`` command (typer + rich): teach and query a knowledge base from the shell.
 
 ``main(argv)`` runs it in-process (the tests call it so); every command takes the knowledge base
-as ``--kb PATH`` (a SQLite file, created when missing, or a SQLAlchemy URL). A gxprob error ends a
+as ``--kb PATH`` (a SQLite file, or a SQLAlchemy URL; a missing file is created only by the commands
+that teach: :func:`gxprob.cli_common.open_kb`). A gxprob error ends a
 command with one red line and exit code 2 (:func:`gxprob.cli_common.guarded`). The planning
 commands (``plan``, ``decompose``, ``trials``) live in :mod:`gxprob.cli_planning`.
 """
@@ -89,7 +90,7 @@ def import_(
     kb: KbOption = "gxprob.sqlite",
 ) -> None:
     """Import a pack folder into the knowledge base (idempotent)."""
-    with _open(kb) as base:
+    with _open(kb, create=True) as base:
         counts = base.load_pack(folder)
         console.print(f"imported {folder}: {counts}")
 
@@ -110,7 +111,7 @@ def teach(
     """Teach a demonstration (a positive example, optionally with its grasp fraction, or a negative)."""
     from gxprob.knowledge.records import Demonstration
 
-    with _open(kb) as base:
+    with _open(kb, create=True) as base:
         demo_id = base.teach(
             Demonstration(task=task, object=obj, grasp=fraction, afforded=not negative)
         )
@@ -170,7 +171,7 @@ def load_pack(
     scenario: Annotated[str | None, typer.Option(help="which demonstrations to teach")] = None,
 ) -> None:
     """Import a knowledge pack (idempotent)."""
-    with _open(kb) as base:
+    with _open(kb, create=True) as base:
         counts = base.load_pack(name, scenario=scenario)
         console.print(f"loaded {name}: {counts}")
 
@@ -309,7 +310,7 @@ def session(
     """
     from gxprob.knowledge.session import Session
 
-    with _open(kb) as base:
+    with _open(kb, create=True) as base:
         if script is not None:
             if not script.is_file():
                 raise ValidationError(

@@ -31,10 +31,24 @@ KbOption = Annotated[
 F = TypeVar("F", bound=Callable[..., Any])
 
 
-def open_kb(kb: str) -> Any:  # -> KnowledgeBase, imported lazily to keep --help fast
-    """Open the knowledge base of a ``--kb`` value."""
+def open_kb(kb: str, *, create: bool = False) -> Any:  # -> KnowledgeBase (imported lazily)
+    """Open the knowledge base of a ``--kb`` value.
+
+    A SQLite file that does not exist is created only by the commands that teach (``create``:
+    ``load-pack``, ``observe``, ``teach``, ``kb import``, ``session``); the others refuse it, so
+    that a mistyped ``--kb`` does not answer from a new, empty knowledge base.
+    """
+    from pathlib import Path
+
+    from gxprob.errors import KnowledgeBaseError
     from gxprob.knowledge.base import KnowledgeBase
 
+    local = kb != ":memory:" and "://" not in kb
+    if local and not create and not Path(kb).expanduser().exists():
+        raise KnowledgeBaseError(
+            f"--kb {kb}: no knowledge base there; check the path, or create one with a command "
+            "that teaches it (gxprob load-pack, observe or teach)"
+        )
     return KnowledgeBase.open(kb)
 
 

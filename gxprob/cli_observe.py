@@ -107,7 +107,7 @@ def observe(
             else "observe CLOUD NAME"
         )
         raise ValidationError(f"expected {wanted} argument(s), got {len(source)}; usage: {usage}")
-    with _open(kb) as base:
+    with _open(kb, create=True) as base:
         if simulated:
             from gxprob import cli_sim
 

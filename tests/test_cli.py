@@ -125,6 +125,13 @@ def test_observe_warns_when_the_view_holds_its_table(tmp_path, capsys):
 
 def test_errors_are_reported_with_exit_code_2(tmp_path, capsys):
     kb = str(tmp_path / "kb.sqlite")
+    # a query on a path where no knowledge base is creates none (a mistyped --kb)
+    for query in (["affords", "ghost", "pour"], ["kb", "info"], ["trials"], ["suggest"]):
+        assert main([*query, "--kb", kb]) == 2
+        assert "no knowledge base there" in capsys.readouterr().out
+    assert not (tmp_path / "kb.sqlite").exists()
+    assert main(["load-pack", "paper2014", "--kb", kb]) == 0  # a teaching command creates it
+    capsys.readouterr()
     assert main(["affords", "ghost", "pour", "--kb", kb]) == 2
     assert "observe it first" in capsys.readouterr().out
     assert main(["teach", "pour", "x", "--fraction", "2", "--kb", kb]) == 2
