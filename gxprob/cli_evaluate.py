@@ -88,11 +88,7 @@ def evaluate(
     table = Table(title=f"{escape(kind)}: {len(rows)} rows in {escape(str(out))}")
     for column in ("rate", "k / n", "Wilson 95 %"):
         table.add_column(column, justify="right")
-    named = [("overall", summary.overall), ("planned", summary.planned)]
-    if summary.ellipse is not None:
-        named.insert(1, ("grasp ellipse", summary.ellipse))
-    named += [(f"task {t}", r) for t, r in summary.by_task.items()]
-    for name, r in named:
+    for name, r in summary.named_rates(sets=False):
         lo, hi = r.interval
         table.add_row(
             name, f"{r.k} / {r.n}", f"{100 * r.value:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]"

@@ -35,6 +35,7 @@ __all__ = [
     "DecompositionJob",
     "PlannerJob",
     "category_of",
+    "skipped_row",
 ]
 
 CATEGORIES = (
@@ -86,11 +87,14 @@ def _row(kind: str, obj: Any, seed: int, **values: Any) -> dict[str, Any]:
     return row
 
 
+def skipped_row(kind: str, obj: Any, reason: str, seed: int = 0, **values: Any) -> dict[str, Any]:
+    """The row of an object that is not evaluated (it does not load, or its set is bad)."""
+    return _row(kind, obj, seed, success=False, category="skipped", stage="load", reason=reason,
+                **values)  # fmt: skip
+
+
 def _skipped(kind: str, obj: Any, seed: int, exc: Exception, **values: Any) -> dict[str, Any]:
-    return _row(
-        kind, obj, seed, success=False, category="skipped", stage="load",
-        reason=f"{type(exc).__name__}: {exc}", **values,
-    )  # fmt: skip
+    return skipped_row(kind, obj, f"{type(exc).__name__}: {exc}", seed, **values)
 
 
 @dataclass(frozen=True)

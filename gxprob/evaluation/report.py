@@ -71,7 +71,19 @@ class Summary:
     categories: dict[str, int]
     skipped: dict[str, str]
 
+    def named_rates(self, sets: bool = True) -> list[tuple[str, Rate]]:
+        """``(name, rate)`` of the table: overall, grasp ellipse (the decomposition's), planned,
+        each task, and (with ``sets``) each object set when there are several."""
+        named = [("overall", self.overall), ("planned", self.planned)]
+        if self.ellipse is not None:
+            named.insert(1, ("grasp ellipse", self.ellipse))
+        named += [(f"task {t}", r) for t, r in self.by_task.items()]
+        if sets and len(self.by_source) > 1:
+            named += [(f"set {s}", r) for s, r in self.by_source.items()]
+        return named
+
     def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable form (rates as :meth:`Rate.to_dict`)."""
         return {
             "overall": self.overall.to_dict(),
             "planned": self.planned.to_dict(),
@@ -131,13 +143,7 @@ def _markdown(summary: Summary, manifest: dict[str, Any]) -> str:
         "| rate | k / n | % | Wilson 95 % |",
         "|---|---|---|---|",
     ]
-    named = [("overall", summary.overall), ("planned", summary.planned)]
-    if summary.ellipse is not None:
-        named.insert(1, ("grasp ellipse", summary.ellipse))
-    named += [(f"task {t}", r) for t, r in summary.by_task.items()]
-    if len(summary.by_source) > 1:
-        named += [(f"set {s}", r) for s, r in summary.by_source.items()]
-    for name, r in named:
+    for name, r in summary.named_rates():
         lo, hi = r.interval
         lines.append(
             f"| {name} | {r.k} / {r.n} | {100 * r.value:.1f} | [{100 * lo:.1f}, {100 * hi:.1f}] |"

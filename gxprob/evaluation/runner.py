@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from gxprob.errors import ValidationError
-from gxprob.evaluation.jobs import Conditions, DecompositionJob, PlannerJob
+from gxprob.evaluation.jobs import Conditions, DecompositionJob, PlannerJob, skipped_row
 from gxprob.evaluation.objects import EvalObject, resolve
 from gxprob.evaluation.report import Summary, write_report
 
@@ -241,12 +241,7 @@ def evaluate(
 
         run_jobs(todo, done, backend=backend, workers=min(workers, max(1, len(todo))),
                  timeout=timeout)  # fmt: skip
-    skipped = [
-        {"kind": kind, "object": o.name, "source": o.source, "seed": 0, "task": None,
-         "pairs": None, "success": False, "category": "skipped", "stage": "load",
-         "reason": o.skip}
-        for o in listed if o.skip
-    ]  # fmt: skip
+    skipped = [skipped_row(kind, o, o.skip) for o in listed if o.skip]
     order = {job_key(j): i for i, j in enumerate(jobs)}
     rows.sort(key=lambda r: order.get(job_key(r), len(order)))
     summary = write_report(rows + skipped, {**manifest, "date": _date(folder)}, folder,

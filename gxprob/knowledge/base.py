@@ -355,14 +355,18 @@ class KnowledgeBase(
     def rebuild(self) -> dict[str, Any]:
         """Replay the whole event log into fresh models; return their snapshot states."""
         self._check_open()
-        fresh = self._new_state()
         with self._store.read() as conn:
             rows = conn.execute(
                 sa.select(
                     schema.events.c.id, schema.events.c.kind, schema.events.c.payload
                 ).order_by(schema.events.c.id)
             ).all()
-        fresh.replay((int(r[0]), r[1], r[2]) for r in rows)
+        return self._replayed((int(r[0]), r[1], r[2]) for r in rows)
+
+    def _replayed(self, events: Any) -> dict[str, Any]:
+        """The snapshot states of a fresh state that applied ``events`` ``(id, kind, payload)``."""
+        fresh = self._new_state()
+        fresh.replay(events)
         return fresh.snapshot(fresh.all_snapshot_keys())
 
     def stored_snapshots(self) -> dict[str, Any]:
@@ -390,9 +394,7 @@ class KnowledgeBase(
         if problems or unread:  # a replay of a damaged log would fail or mislead: report it
             return problems + unread
         try:
-            fresh = self._new_state()
-            fresh.replay(events)
-            rebuilt = fresh.snapshot(fresh.all_snapshot_keys())
+            rebuilt = self._replayed(events)
         except Exception as exc:
             return [f"the event log does not replay: {type(exc).__name__}: {exc}"]
         keys = set(rebuilt) | set(stored)

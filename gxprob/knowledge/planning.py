@@ -39,6 +39,7 @@ from gxprob.models.grasp_success import (
 from gxprob.models.prototypes import PrototypeDictionary
 from gxprob.planning.config import PlannerConfig
 from gxprob.planning.planner import MAX_PROPOSALS, Planner, budget_seconds
+from gxprob.planning.samplers import Sampler
 
 if TYPE_CHECKING:
     from gxprob.knowledge.base import KnowledgeBase
@@ -47,6 +48,28 @@ if TYPE_CHECKING:
 __all__ = ["builtin_dictionary", "plan"]
 
 logger = logging.getLogger(__name__)
+
+
+def _checked(
+    seed: object, proposals: object, explore: object, budget_ms: object, sampler: object
+) -> int:
+    """The seed, once the arguments of :func:`plan` are known good (ValidationErrors first: no
+    work is done on bad ones)."""
+    if not isinstance(explore, bool):
+        raise ValidationError(f"explore must be True or False, got {explore!r}")
+    if budget_ms is not None:
+        budget_seconds(budget_ms)
+    if sampler is not None and not callable(getattr(sampler, "sample", None)):
+        raise ValidationError(
+            f"sampler must have sample(target, budget, rng), got {type(sampler).__name__}; use "
+            "gxprob.planning.samplers.ImportanceSampler() or MonteCarloSampler()"
+        )
+    checked = seed_value(seed)
+    if isinstance(proposals, bool) or not isinstance(proposals, int | np.integer):
+        raise ValidationError(f"proposals must be an integer, got {proposals!r}")
+    if not 1 <= int(proposals) <= MAX_PROPOSALS:
+        raise ValidationError(f"proposals must lie in [1, {MAX_PROPOSALS}], got {proposals}")
+    return checked
 
 
 def plan(
@@ -62,6 +85,7 @@ def plan(
     plane_z: float | None = None,
     explore: bool = False,
     budget_ms: float | None = None,
+    sampler: Sampler | None = None,
 ) -> GraspSet:
     """Grasps on ``obj`` for ``task`` (eq. 8-11), best first; by f2 alone without a task.
 
@@ -90,6 +114,9 @@ def plan(
         whether the plan kept to it; :meth:`Planner.plan`). A robot asks for a plan within its
         cycle time. The view's set-up (its density and completion) counts; a budget shorter
         than the set-up and the first round returns what they give, late.
+    sampler : Sampler, optional
+        The search (:mod:`gxprob.planning.samplers`); the importance sampler by default,
+        ``MonteCarloSampler()`` for the paper's plain Monte Carlo.
 
     Raises
     ------
@@ -106,15 +133,7 @@ def plan(
     record = kb.object(obj)
     cloud = kb.view(record)
     constraint = None if task is None else kb.task_constraint(task)  # UnknownTaskError: teach
-    if not isinstance(explore, bool):
-        raise ValidationError(f"explore must be True or False, got {explore!r}")
-    if budget_ms is not None:
-        budget_seconds(budget_ms)  # a ValidationError before any work
-    seed = seed_value(seed)
-    if isinstance(proposals, bool) or not isinstance(proposals, int | np.integer):
-        raise ValidationError(f"proposals must be an integer, got {proposals!r}")
-    if not 1 <= int(proposals) <= MAX_PROPOSALS:
-        raise ValidationError(f"proposals must lie in [1, {MAX_PROPOSALS}], got {proposals}")
+    seed = _checked(seed, proposals, explore, budget_ms, sampler)
     own = dictionary is None  # another dictionary's prototype ids are not the KB's: no evidence
     if dictionary is None:
         dictionary = kb.prototype_dictionary()
@@ -138,6 +157,7 @@ def plan(
         if evidence
         else None,
         candidates=_worked_before(success, record, task) if evidence else None,
+        sampler=sampler,
     )
     out = planner.plan(k=k, proposals=proposals, seed=seed, budget_ms=budget_ms, start=start)
     out.info.update({"object": record.name, "task": task or ""})

@@ -23,7 +23,7 @@ from gxprob.models.task_constraint import TaskConstraint
 
 __all__ = ["PLAN_OPTIONS", "TeachingMixin"]
 
-PLAN_OPTIONS = frozenset({"budget_ms", "config", "dictionary", "explore", "plane_z"})
+PLAN_OPTIONS = frozenset({"budget_ms", "config", "dictionary", "explore", "plane_z", "sampler"})
 """The keyword options ``kb.plan`` passes to :func:`gxprob.knowledge.planning.plan`."""
 
 
@@ -227,7 +227,8 @@ class TeachingMixin(KnowledgeBaseAccess):
 
         Returns a :class:`~gxprob.grasp.GraspSet` (best first); without a task the
         grasps are ranked by the gripper constraint f2 alone. See :func:`gxprob.knowledge.planning.plan`
-        for the options (``dictionary``, ``config``, ``plane_z``, ``explore``, ``budget_ms``).
+        for the options (``dictionary``, ``config``, ``plane_z``, ``explore``, ``budget_ms``,
+        ``sampler``).
         """
         from gxprob.knowledge.planning import plan
 

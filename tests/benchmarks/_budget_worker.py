@@ -20,7 +20,6 @@ def run_share(share: list[tuple[int, str, Any, str, float]]) -> list[dict[str, A
     import gxprob as gx
     from gxprob import sim
     from gxprob.errors import ValidationError
-    from gxprob.planning.planner import Planner
     from gxprob.planning.samplers import ImportanceSampler, MonteCarloSampler
     from tests.benchmarks._plan_real_worker import SCENE_SEED, _spec
 
@@ -36,18 +35,10 @@ def run_share(share: list[tuple[int, str, Any, str, float]]) -> list[dict[str, A
             rec = kb.observe(cloud, name=f"q{index}")
             for sampler in SAMPLERS:
                 for budget in BUDGETS_MS:
-                    start = time.perf_counter()  # set-up counts, as in kb.plan
-                    planner = Planner(
-                        kb.view(rec),
-                        rec.frame,
-                        kb.prototype_dictionary(),
-                        kb.task_constraint(task),
-                        gripper=kb.gripper,
-                        admissible=rec.admissible_fractions(kb.gripper),
-                        sampler=make[sampler](),
-                    )
+                    start = time.perf_counter()  # kb.plan counts its set-up in the budget
                     try:
-                        plans = planner.plan(k=1, seed=0, budget_ms=budget, start=start)
+                        plans = kb.plan(rec, task, k=1, seed=0, budget_ms=budget,
+                                        sampler=make[sampler]())  # fmt: skip
                     except ValidationError:
                         plans = None
                     elapsed = time.perf_counter() - start

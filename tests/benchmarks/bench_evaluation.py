@@ -19,44 +19,33 @@ from gxprob.decomposition.campaign.evaluation import PAPER_TABLE2
 QUICK = os.environ.get("GXPROB_BENCH_QUICK") == "1"
 
 
-def _row(name: str, rate, baseline_name: str, baseline_value, target: str) -> dict:
+def _at_scale(kind: str, objects: str, label: str, baseline: tuple, **options) -> dict:
+    """One row: the harness's overall rate of ``kind`` on ``objects`` with its interval."""
+    from gxprob.evaluation import evaluate
+
+    with tempfile.TemporaryDirectory() as out:
+        summary, _ = evaluate(kind, [objects], out, workers=2, figures=False, **options)
+    rate = summary.overall
     lo, hi = rate.interval
     return {
-        "name": f"{name}: {rate.k}/{rate.n}, Wilson 95 % [{100 * lo:.1f}, {100 * hi:.1f}] %",
+        "name": f"{label}: {rate.k}/{rate.n}, Wilson 95 % [{100 * lo:.1f}, {100 * hi:.1f}] %",
         "value": 100 * rate.value,
         "unit": "%",
-        "baseline_name": baseline_name,
-        "baseline_value": baseline_value,
-        "target": target,
+        "baseline_name": baseline[0],
+        "baseline_value": baseline[1],
+        "target": "a rate with its interval (no target)",
         "higher_is_better": True,
     }
 
 
 def bench_table2_at_scale() -> dict:
-    from gxprob.evaluation import evaluate
-
     objects = "procedural:0-19" if QUICK else "procedural:0-199"
-    with tempfile.TemporaryDirectory() as out:
-        summary, _ = evaluate("decomposition", [objects], out, pairs=2, workers=2, figures=False)
-    return _row(
-        f"Table 2 overall, {objects}, four cameras",
-        summary.overall,
-        "the paper's real robot (19 objects)",
-        100 * PAPER_TABLE2["overall"],
-        "a rate with its interval (no target)",
-    )
+    paper = ("the paper's real robot (19 objects)", 100 * PAPER_TABLE2["overall"])
+    return _at_scale("decomposition", objects, f"Table 2 overall, {objects}, four cameras",
+                     paper, pairs=2)  # fmt: skip
 
 
 def bench_planner_at_scale() -> dict:
-    from gxprob.evaluation import evaluate
-
     objects = "procedural:200-204" if QUICK else "procedural:200-239"
-    with tempfile.TemporaryDirectory() as out:
-        summary, _ = evaluate("planner", [objects], out, seeds=3, workers=2, figures=False)
-    return _row(
-        f"task planner, {objects}, store / pour / shake x 3 seeds",
-        summary.overall,
-        None,
-        None,
-        "a rate with its interval (no target)",
-    )
+    label = f"task planner, {objects}, store / pour / shake x 3 seeds"
+    return _at_scale("planner", objects, label, (None, None), seeds=3)

@@ -4,9 +4,8 @@ on the same simulated views.
 
 The views are those of ``bench_plan_real`` (the 4 pack objects and the 8 YCB evaluation objects at
 3 yaws, for store, pour and shake: 108 queries; ``GXPROB_BENCH_QUICK=1``: 12). For each view and
-each sampler, a planner wired as ``kb.plan`` wires it (the knowledge base's dictionary, the task's
-constraint, the admissible fractions) plans with ``budget_ms`` of 50, 100, 200 and 400 ms counted
-from before its set-up (``Planner.plan(..., budget_ms=, start=)``: the anytime interface), and the
+each sampler, ``kb.plan(..., sampler=, budget_ms=)`` plans with a budget of 50, 100, 200 and
+400 ms counted from the call, set-up included (the anytime interface), and the
 top grasp is tried in the view's own scene (success as the simulator judges it; no plan: a
 failure). Two worker processes share the queries (one thread each).
 
@@ -26,19 +25,12 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-__all__ = ["bench_sampler_budget", "wilson"]
+from gxprob.evaluation.report import wilson
+
+__all__ = ["bench_sampler_budget"]
 
 ROOT = Path(__file__).resolve().parents[2]
 REPORT = ROOT / "reports" / "sampler_budget.json"
-
-
-def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """The Wilson 95 % interval of ``k`` successes in ``n`` trials."""
-    if n == 0:
-        return 0.0, 1.0
-    centre = (k + z * z / 2) / (n + z * z)
-    half = z * math.sqrt(k * (n - k) / n + z * z / 4) / (n + z * z)
-    return centre - half, centre + half
 
 
 def _rows(runs: list[dict[str, Any]]) -> dict[tuple[str, int], dict[str, Any]]:
@@ -51,7 +43,7 @@ def _rows(runs: list[dict[str, Any]]) -> dict[tuple[str, int], dict[str, Any]]:
         for b in BUDGETS_MS:
             sel = [r for r in runs if r["sampler"] == s and r["budget_ms"] == b]
             k = sum(r["success"] for r in sel)
-            lo, hi = wilson(k, len(sel))
+            lo, hi = wilson(k, len(sel)) if sel else (0.0, 1.0)
             out[(s, b)] = {
                 "successes": k,
                 "n": len(sel),

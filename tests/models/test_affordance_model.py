@@ -268,20 +268,9 @@ def test_one_sided_relevance_matches_pyro_model(make_attribute, importance):
     """The Pyro program draws the negatives with ``negative_scale`` too (the same check as
     :func:`test_relevance_matches_pyro_model`, 5 standard errors)."""
     attr = make_attribute("elongation", 2, scale=0.15, negative_scale=0.25)
-    m = RelevanceModel([attr])
-    X = np.array([SPRAY, CUBOID, POTATO, BOX])
-    y = np.array([1.0, 1.0, 0.0, 0.0])
-    for xi, yi in zip(X, y, strict=True):
-        m.update(elo(xi), bool(yi))
-    P = 1 << 17
-    w, trace, _ = importance(
-        m.model, {"elongation": torch.tensor(X)}, torch.tensor(y), num_samples=P, seed=2
+    _check_relevance_against_pyro(
+        attr, [SPRAY, CUBOID, POTATO, BOX], [1.0, 1.0, 0.0, 0.0], importance, seed=2
     )
-    ess = float(1 / (w**2).sum())
-    assert ess > 1000
-    r = trace.nodes["relevant_elongation"]["value"].reshape(P)
-    p = m.get()["elongation"]
-    assert float((w * r).sum()) == pytest.approx(p, abs=5 * math.sqrt(p * (1 - p) / ess))
 
 
 @pytest.mark.parametrize("scale", [0.05, 0.07, 0.09])
@@ -307,18 +296,16 @@ def test_positive_non_elongated_object_lowers_relevance(elongation):
     assert m.get()["elongation"] < before
 
 
-def test_relevance_matches_pyro_model(make_attribute, importance):
-    # A broader class spread than the paper's, so that prior proposals reach the narrow classes:
-    # ESS ~ 3000 of 2^17 particles.
-    attr = make_attribute("elongation", 2, scale=0.15)
+def _check_relevance_against_pyro(attr, X, y, importance, seed: int) -> None:
+    """P(r = 1 | D) of the closed form against the self-normalised importance estimate of the
+    Pyro model (prior proposals, 2^17 particles), within 5 of its standard errors."""
     m = RelevanceModel([attr])
-    X = np.array([SPRAY, CUBOID, POTATO])
-    y = np.array([1.0, 1.0, 0.0])
+    X, y = np.array(X), np.array(y)
     for xi, yi in zip(X, y, strict=True):
         m.update(elo(xi), bool(yi))
     P = 1 << 17
     w, trace, _ = importance(
-        m.model, {"elongation": torch.tensor(X)}, torch.tensor(y), num_samples=P, seed=0
+        m.model, {"elongation": torch.tensor(X)}, torch.tensor(y), num_samples=P, seed=seed
     )
     ess = float(1 / (w**2).sum())
     assert ess > 1000
@@ -327,6 +314,13 @@ def test_relevance_matches_pyro_model(make_attribute, importance):
     p = m.get()["elongation"]
     # Tolerance: 5 standard errors of a self-normalised estimate of a probability.
     assert est == pytest.approx(p, abs=5 * math.sqrt(p * (1 - p) / ess))
+
+
+def test_relevance_matches_pyro_model(make_attribute, importance):
+    # A broader class spread than the paper's, so that prior proposals reach the narrow classes:
+    # ESS ~ 3000 of 2^17 particles.
+    attr = make_attribute("elongation", 2, scale=0.15)
+    _check_relevance_against_pyro(attr, [SPRAY, CUBOID, POTATO], [1.0, 1.0, 0.0], importance, 0)
 
 
 def test_predictive_matches_pyro_model(make_attribute, importance):

@@ -56,6 +56,16 @@ def test_a_bad_budget_is_a_typed_error(kb, bad) -> None:
         kb.plan(OBJECT, "pour", budget_ms=bad)
 
 
+def test_kb_plan_takes_a_sampler(kb) -> None:
+    plans = kb.plan(OBJECT, "pour", k=1, sampler=MonteCarloSampler(), budget_ms=2000.0)
+    assert plans.info["planner"] == "monte-carlo" and len(plans) == 1
+    assert kb.plan(OBJECT, "pour", k=1).info["planner"] == "importance"  # the default
+    head = len(kb.history())
+    with pytest.raises(ValidationError, match="sample"):
+        kb.plan(OBJECT, "pour", sampler="monte-carlo")
+    assert len(kb.history()) == head
+
+
 def test_monte_carlo_stops_at_its_deadline_in_batches(kb) -> None:
     from gxprob.planning.planner import Planner
 
