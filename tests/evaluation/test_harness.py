@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from gxprob.errors import ValidationError
@@ -153,3 +154,28 @@ def test_a_killed_run_resumes_to_the_rows_of_an_uninterrupted_one(tmp_path):
     other = _cli(["decomposition", *objects[:-1], "3", *out], stdout=subprocess.PIPE)
     said = other.communicate(timeout=120)[0].decode()
     assert other.returncode == 2 and "other settings" in said and "--restart" in said
+
+
+def test_sensing_conditions_move_the_cameras_by_hand():
+    """Conditions.aim puts the planner's camera at the elevation asked (same distance to its
+    target), rig_height the decomposition's cameras at ``0.65 tan(e)``; the depth noise scales
+    the Kinect model's standard deviations."""
+    from gxprob import sim
+    from gxprob.geometry.camera import DepthNoise
+
+    c = Conditions(depth_noise=2.0, elevation=50.0)
+    assert c.rig_height() == pytest.approx(0.65 * math.tan(math.radians(50.0)), abs=1e-12)
+    assert Conditions().rig_height() == 0.45
+    base = DepthNoise()
+    noise = c.camera_noise()
+    assert (noise.sigma_a, noise.sigma_b, noise.sigma_c) == pytest.approx(
+        (2 * base.sigma_a, 2 * base.sigma_b, 2 * base.sigma_c)
+    )
+    with sim.Scene(seed=0) as scene:
+        before = scene.camera.position
+        c.aim(scene)
+        eye = scene.camera.position
+        target = np.array([0.0, 0.0, scene.support_height + 0.06])
+    d = eye - target
+    assert math.degrees(math.atan2(d[2], math.hypot(d[0], d[1]))) == pytest.approx(50.0, abs=1e-9)
+    assert np.linalg.norm(d) == pytest.approx(np.linalg.norm(before - target), abs=1e-9)
