@@ -320,6 +320,29 @@ class GraspSet:
         out[:, 16] = int(object_id)
         return out
 
+    def to_acronym(self, path: Any, gripper: GripperSpec | None = None, **kwargs: Any) -> Any:
+        """Write the grasps in ACRONYM's HDF5 layout (h5py): ``grasps/transforms`` (k, 4, 4) at the
+        hand's base (``gripper``'s palm back face; gxprob's reference hand by default),
+        ``grasps/qualities/gxprob/*`` (scores, f1, f2, fractions, prototypes),
+        ``grasps/qualities/flex/object_in_gripper`` only from trial outcomes (``success=`` or
+        ``info["success"]``), ``gripper/*``, ``object/file`` with ``object_file=``. See
+        :func:`gxprob.grasp_io.to_acronym`; returns the path."""
+        from gxprob.grasp_io import to_acronym
+
+        return to_acronym(self, path, gripper, **kwargs)
+
+    def to_rosbag(
+        self, path: Any, topic: str = "/gxprob/grasps", *, frame_id: str = "world",
+        version: int = 2, stamp: float = 0.0,
+    ) -> Any:  # fmt: skip
+        """Write the grasp frames as one ``geometry_msgs/PoseArray`` to a new ROS 2 bag folder
+        (``version=2``) or ROS 1 ``.bag`` (``version=1``); see
+        :func:`gxprob.grasp_io.write_pose_array`. Returns the path."""
+        from gxprob.grasp_io import write_pose_array
+
+        return write_pose_array(path, topic, self.poses, frame_id=frame_id, version=version,
+                                stamp=stamp)  # fmt: skip
+
     def __repr__(self) -> str:
         best = (
             f", best={self.scores[0]:.3g} at fraction {self.fractions[0]:.2f}" if len(self) else ""

@@ -20,7 +20,7 @@ PACKAGE = ROOT / "gxprob"
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("errors", "_lazy", "_validate", "_compat", "_threads", "constants"),
     ("geometry",),
-    ("hand", "grasp"),
+    ("hand", "grasp", "grasp_io"),
     ("attributes",),
     ("inference",),
     ("distributions",),

@@ -428,6 +428,27 @@ class PointCloud:
 
         return read_cloud(path, viewpoint)
 
+    @classmethod
+    def from_rosbag(cls, path: str | os.PathLike[str], topic: str, **kwargs: object) -> PointCloud:
+        """One ``sensor_msgs/PointCloud2`` of a ROS 1 (.bag) or ROS 2 (folder, .mcap, .db3) bag:
+        ``index=`` (default 0) or ``time=`` (s from the bag's start, nearest message),
+        ``target_frame=`` (through the bag's ``/tf_static``) and ``viewpoint=`` (default: the
+        origin of the cloud's frame); see :func:`gxprob.geometry.ros.read_rosbag_cloud`."""
+        from gxprob.geometry.ros import read_rosbag_cloud
+
+        return read_rosbag_cloud(path, topic, **kwargs)  # type: ignore[arg-type]
+
+    @classmethod
+    def from_depth_file(
+        cls, depth: str | os.PathLike[str], intrinsics: str | os.PathLike[str], **kwargs: object
+    ) -> PointCloud:
+        """A 16-bit PNG depth image with a RealSense / Azure Kinect / open3d / ROS intrinsics file
+        (JSON or YAML), through :meth:`from_depth`; ``depth_scale=``, ``extrinsics=``,
+        ``max_depth=``; see :func:`gxprob.geometry.depth_io.read_depth_cloud`."""
+        from gxprob.geometry.depth_io import read_depth_cloud
+
+        return read_depth_cloud(depth, intrinsics, **kwargs)  # type: ignore[arg-type]
+
     def to_file(self, path: str | os.PathLike[str], *, ascii: bool = False) -> Path:
         """Write ``.ply`` / ``.pcd`` (points, normals, viewpoint), ``.xyz`` (points) or ``.npz``.
 
