@@ -19,6 +19,14 @@ from gxprob.errors import ValidationError
 __all__ = ["decompose", "plan", "plans_json", "trials"]
 
 ObjectArg = Annotated[str, typer.Argument(metavar="OBJECT", help="object name")]
+AcronymOption = Annotated[
+    Path | None, typer.Option(help="also write the grasps to this ACRONYM HDF5 file (.h5)")
+]
+RosbagOutOption = Annotated[
+    Path | None,
+    typer.Option(help="also write the grasps as a PoseArray on /gxprob/grasps to this new ROS 2 "
+                 "bag folder (a .bag name: ROS 1)"),
+]  # fmt: skip
 
 
 def _xyz(p: Any) -> str:
@@ -89,6 +97,8 @@ def plan(
         bool,
         typer.Option("--json", help="print the plans as JSON (poses: position, xyzw quaternion)"),
     ] = False,
+    acronym: AcronymOption = None,
+    rosbag: RosbagOutOption = None,
 ) -> None:
     """Plan grasps on OBJECT (for --task) by importance sampling of f1 * f2; --execute runs them."""
     if k < 1 or proposals < 1:
@@ -101,6 +111,7 @@ def plan(
             executable(base, record, task)
         plans = base.plan(record, task, k=k, seed=seed, proposals=proposals, budget_ms=budget_ms)
         n = plans.info.get("proposals", proposals)
+        _write_plans(plans, base.gripper, acronym, rosbag, quiet=as_json)
         if as_json:
             results = []
             if execute:
@@ -110,6 +121,20 @@ def plan(
             typer.echo(json.dumps(plans_json(record.name, task, plans, results, base.url)))
             return
         _print_plans(base, record, task, plans, n, budget_ms, execute, seed)
+
+
+def _write_plans(
+    plans: Any, gripper: Any, acronym: Path | None, rosbag: Path | None, quiet: bool
+) -> None:
+    """``--acronym`` and ``--rosbag``: the plans in the knowledge base's world frame."""
+    written = []
+    if acronym is not None:
+        written.append(str(plans.to_acronym(acronym, gripper)))
+    if rosbag is not None:
+        version = 1 if rosbag.suffix == ".bag" else 2
+        written.append(str(plans.to_rosbag(rosbag, frame_id="world", version=version)))
+    if written and not quiet:
+        console.print(f"wrote {len(plans)} grasps to {escape(', '.join(written))}", soft_wrap=True)
 
 
 def _print_plans(

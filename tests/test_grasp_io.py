@@ -110,3 +110,28 @@ def test_pose_array_bags_are_never_overwritten(tmp_path):
         g.to_rosbag(tmp_path / "g3", version=3)
     with pytest.raises(ValidationError, match="topic"):
         g.to_rosbag(tmp_path / "g4", "grasps")
+
+
+def test_gxprob_plan_writes_acronym_and_pose_array_files(tmp_path, capsys):
+    import gxprob as gx
+    from gxprob.cli import main
+
+    kb = str(tmp_path / "kb.sqlite")
+    assert main(["load-pack", "paper2014", "--kb", kb]) == 0
+    h5, bag = tmp_path / "plans.h5", tmp_path / "plans.bag"
+    argv = ["plan", "salt cuboid", "--task", "pour", "-k", "3", "--proposals", "256", "--kb", kb]
+    assert main([*argv, "--acronym", str(h5), "--rosbag", str(bag)]) == 0
+    assert "wrote 3 grasps to" in capsys.readouterr().out
+    with gx.KnowledgeBase.open(kb) as base:
+        want = base.plan("salt cuboid", "pour", k=3, seed=0, proposals=256)
+        offset = (0.5 * base.gripper.pad_depth - base.gripper.finger_length
+                  - base.gripper.palm_depth)  # fmt: skip
+    with h5py.File(h5, "r") as f:
+        T = f["grasps/transforms"][()]
+    np.testing.assert_allclose(T[:, :3, 3], want.positions + offset * want.approaches, atol=1e-12)
+    ((_, _, _, msg),) = _read_pose_arrays(bag)
+    assert msg.header.frame_id == "world" and len(msg.poses) == 3
+    got = np.array([[p.position.x, p.position.y, p.position.z] for p in msg.poses])
+    np.testing.assert_allclose(got, want.positions, atol=1e-12)
+    assert main([*argv, "--rosbag", str(bag)]) == 2  # never overwritten
+    assert "never overwritten" in capsys.readouterr().out

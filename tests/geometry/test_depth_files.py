@@ -135,3 +135,20 @@ def test_depth_scales_and_bad_files_get_typed_errors(tmp_path, depth_mm):
                                        "distortion_model": "equidistant"}))  # fmt: skip
     with pytest.raises(ValidationError, match="equidistant"):
         gx.PointCloud.from_depth_file(png, fisheye)
+
+
+def test_gxprob_observe_back_projects_a_depth_file(tmp_path, depth_mm, capsys):
+    from gxprob.cli import main
+
+    png = _png(tmp_path, depth_mm)
+    files = _files(tmp_path)
+    kb = str(tmp_path / "kb.sqlite")
+    argv = ["observe", "scene", "--depth", str(png), "--intrinsics", str(files["kinect"])]
+    assert main([*argv, "--segment", "--kb", kb]) == 0  # the table is in view: segment it
+    assert "normals face the sensor at (0.000, 0.000, 0.000) m" in capsys.readouterr().out
+    with gx.KnowledgeBase.open(kb) as base:
+        rec = base.object("scene")
+    assert rec.frame.extents[0] == pytest.approx(0.12, abs=0.01)  # the box's height
+    assert main(["observe", "x", "--depth", str(png), "--kb", kb]) == 2
+    assert "--depth takes --intrinsics" in capsys.readouterr().out
+    assert main([*argv[:2], "--depth-scale", "1000", "--sim", "box:0.1x0.1x0.1", "--kb", kb]) == 2

@@ -230,3 +230,26 @@ def test_pointcloud2_decoding_of_colours_normals_big_endian_and_cdr_bytes(view):
         pointcloud2_to_arrays({**as_dict, "fields": fields[1:]})
     with pytest.raises(ValidationError, match="not a CDR"):
         pointcloud2_from_cdr(b"\x00\x01\x00\x00garbage")
+
+
+def test_gxprob_observe_reads_the_bag_and_says_where_the_sensor_is(tmp_path, view, capsys):
+    from gxprob.cli import main
+
+    world, pose = view
+    path = tmp_path / "scene"
+    _write_bag(path, 2, view)
+    kb = str(tmp_path / "kb.sqlite")
+    argv = ["observe", "box", "--rosbag", str(path), "--topic", "/camera/points", "--kb", kb]
+    assert main([*argv, "--frame", "world"]) == 0
+    out = capsys.readouterr().out
+    vp = ", ".join(f"{v:.3f}" for v in pose[:3, 3])
+    assert f"normals face the sensor at ({vp}) m" in out and "in world" in out
+    with gx.KnowledgeBase.open(kb) as base:
+        got = base.object("box")
+        want = base.observe(world, "direct")
+    np.testing.assert_allclose(got.frame.extents, want.frame.extents, atol=1e-3)  # noise-free
+    assert main([*argv[:-4], "--kb", kb]) == 2  # --rosbag without --topic
+    assert "--rosbag takes --topic" in capsys.readouterr().out
+    assert main([*argv, "--index", "5"]) == 2
+    assert "out of range" in capsys.readouterr().out
+    assert main(["observe", "box", "--index", "0", "--sim", "box:0.1x0.1x0.1", "--kb", kb]) == 2
