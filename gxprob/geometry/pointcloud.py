@@ -429,25 +429,33 @@ class PointCloud:
         return read_cloud(path, viewpoint)
 
     @classmethod
-    def from_rosbag(cls, path: str | os.PathLike[str], topic: str, **kwargs: object) -> PointCloud:
-        """One ``sensor_msgs/PointCloud2`` of a ROS 1 (.bag) or ROS 2 (folder, .mcap, .db3) bag:
-        ``index=`` (default 0) or ``time=`` (s from the bag's start, nearest message),
-        ``target_frame=`` (through the bag's ``/tf_static``) and ``viewpoint=`` (default: the
-        origin of the cloud's frame); see :func:`gxprob.geometry.ros.read_rosbag_cloud`."""
+    def from_rosbag(
+        cls, path: str | os.PathLike[str], topic: str, *, index: int | None = None,
+        time: float | None = None, target_frame: str | None = None,
+        viewpoint: ArrayLike | str | None = "frame_origin",
+    ) -> PointCloud:  # fmt: skip
+        """One ``sensor_msgs/PointCloud2`` of a ROS 1 (.bag) or ROS 2 (folder, .mcap, .db3) bag: by
+        ``index`` (default 0) or ``time`` (s from the bag's start, nearest), moved into
+        ``target_frame`` by the bag's ``/tf_static``; ``viewpoint`` the origin of the cloud's frame
+        by default. See :func:`gxprob.geometry.ros.read_rosbag_cloud`."""
         from gxprob.geometry.ros import read_rosbag_cloud
 
-        return read_rosbag_cloud(path, topic, **kwargs)  # type: ignore[arg-type]
+        return read_rosbag_cloud(path, topic, index=index, time=time, target_frame=target_frame,
+                                 viewpoint=viewpoint)  # fmt: skip
 
     @classmethod
     def from_depth_file(
-        cls, depth: str | os.PathLike[str], intrinsics: str | os.PathLike[str], **kwargs: object
-    ) -> PointCloud:
+        cls, depth: str | os.PathLike[str], intrinsics: str | os.PathLike[str], *,
+        depth_scale: float | None = None, extrinsics: ArrayLike | None = None,
+        max_depth: float | None = None,
+    ) -> PointCloud:  # fmt: skip
         """A 16-bit PNG depth image with a RealSense / Azure Kinect / open3d / ROS intrinsics file
-        (JSON or YAML), through :meth:`from_depth`; ``depth_scale=``, ``extrinsics=``,
-        ``max_depth=``; see :func:`gxprob.geometry.depth_io.read_depth_cloud`."""
+        (JSON or YAML), through :meth:`from_depth`; see
+        :func:`gxprob.geometry.depth_io.read_depth_cloud`."""
         from gxprob.geometry.depth_io import read_depth_cloud
 
-        return read_depth_cloud(depth, intrinsics, **kwargs)  # type: ignore[arg-type]
+        return read_depth_cloud(depth, intrinsics, depth_scale=depth_scale, extrinsics=extrinsics,
+                                max_depth=max_depth)  # fmt: skip
 
     def to_file(self, path: str | os.PathLike[str], *, ascii: bool = False) -> Path:
         """Write ``.ply`` / ``.pcd`` (points, normals, viewpoint), ``.xyz`` (points) or ``.npz``.

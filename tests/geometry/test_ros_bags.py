@@ -115,7 +115,10 @@ def _write_bag(path, version, view, seed=0):
         from rosbags.rosbag2 import Writer
 
         store, ser = get_typestore(Stores.ROS2_HUMBLE), "serialize_cdr"
-        writer, kw = Writer(path, version=9), {}
+        from rosbags.rosbag2 import StoragePlugin
+
+        storage = StoragePlugin.MCAP if version == "mcap" else StoragePlugin.SQLITE3
+        writer, kw = Writer(path, version=9, storage_plugin=storage), {}
     msg, _ = _message(store, version, cam, rgb)
     shifted, _ = _message(store, version, cam + np.float32(0.5), rgb)
     tf = _tf_message(store, version, [("world", "base", T_wb), ("base", "camera_link", T_bl),
@@ -132,13 +135,15 @@ def _write_bag(path, version, view, seed=0):
     return cam, rgb
 
 
-@pytest.mark.parametrize("version", [1, 2])
+@pytest.mark.parametrize("version", [1, 2, "mcap"])
 def test_a_bag_cloud_in_the_world_frame_measures_as_the_cloud_given_directly(
     tmp_path, view, version
 ):
     world, pose = view
     path = tmp_path / ("scene.bag" if version == 1 else "scene")
     cam, _ = _write_bag(path, version, view)
+    if version == "mcap":  # the storage file alone, without the folder's metadata.yaml
+        (path,) = path.glob("*.mcap")
     got = gx.PointCloud.from_rosbag(path, "/camera/points", target_frame="world")
     direct = gx.PointCloud(se3.apply(pose, cam.astype(np.float64)), viewpoint=pose[:3, 3])
     assert len(got) == len(direct) == len(world)
