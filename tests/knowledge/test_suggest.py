@@ -364,7 +364,12 @@ def test_suggest_needs_thirty_percent_fewer_answers_than_random_orders(clouds):
     the random orderings from [36, 36, 34, 32, 7, 18, 29, 32, 32, 28] (mean 28.4). Over 8 splits
     (seeds 0-7) suggest needs 125 answers in all against 144.3 for the random orders' means (13 %
     fewer); the other gains tried (predictive entropy alone, uncertainty sampling, expected error
-    reduction) needed 142, 132 and 131. With 12 objects in the pool every order learns what the
+    reduction) needed 142, 132 and 131. Session 8: weighting the gain by each question's novelty
+    (``gain * (1 + lambda * d)``, d the distance in population standard deviations to the nearest
+    object already labelled for the task, an "information density" rule) needed 95 against 144.3
+    on these splits (0.66, lambda 1-4 alike) but 188 against 197.5 on eight fresh splits (seeds
+    8-15: 0.95): the gain on splits 0-7 was the splits' noise, so it was not adopted; the relevance
+    posterior's entropy alone needed 118 (0.82). With 12 objects in the pool every order learns what the
     attributes can express within about 10 answers; what is left is the labels no attribute
     separates (shake; the foam brick and the potted meat can among the boxes and cans), which
     no order of questions fixes. (Before the surface attribute, session 5: nothing was learned,
