@@ -32,7 +32,9 @@ _EXPORTS: dict[str, str] = {
     "errors": "gxprob.errors",
     "se3": "gxprob.geometry.se3",
     "set_threads": "gxprob._threads",
+    "show": "gxprob.viz",
     "tol": "gxprob.constants",
+    "viz": "gxprob.viz",
 }
 
 __all__ = sorted([*_EXPORTS, "__version__"])

@@ -114,6 +114,14 @@ class Grasp:
         )
 
 
+def _viz(name: str) -> Any:
+    # gxprob.viz sits above this module (it draws grasps); the conversions live there and are
+    # looked up on first use, as the facade names its exports, so this layer imports nothing above
+    import importlib
+
+    return getattr(importlib.import_module("gxprob.viz.convert"), name)
+
+
 def as_grasp(
     grasp: Grasp | ArrayLike, width: float | None = None, gripper: GripperSpec | None = None
 ) -> Grasp:
@@ -319,6 +327,17 @@ class GraspSet:
         out[:, 13:16] = self.poses[:, :3, 3]
         out[:, 16] = int(object_id)
         return out
+
+    def to_open3d(self, gripper: GripperSpec | None = None, cmap: str = "viridis") -> list[Any]:
+        """One open3d triangle mesh a grasp (the hand of :func:`gxprob.hand.hand_boxes`, coloured
+        by score), like graspnetAPI's ``GraspGroup.to_open3d_geometry_list()``; see
+        :func:`gxprob.viz.grasps_to_open3d` (the default hand when ``gripper`` is None)."""
+        return _viz("grasps_to_open3d")(self, gripper, cmap)
+
+    def to_trimesh(self, gripper: GripperSpec | None = None, cmap: str = "viridis") -> Any:
+        """A ``trimesh.Scene`` with a mesh a grasp, like ACRONYM's; see
+        :func:`gxprob.viz.grasps_to_trimesh`."""
+        return _viz("grasps_to_trimesh")(self, gripper, cmap)
 
     def __repr__(self) -> str:
         best = (

@@ -30,6 +30,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("sim",),
     ("knowledge",),
     ("evaluation",),
+    ("viz",),
     (
         "cli",
         "cli_common",

@@ -23,7 +23,7 @@ from gxprob.errors import ValidationError
 from gxprob.grasp import Grasp
 from gxprob.hand import GripperSpec
 
-__all__ = ["plot_decomposition", "plot_stages", "save"]
+__all__ = ["ellipse_curves", "plot_decomposition", "plot_stages", "save"]
 
 FloatArray = NDArray[np.float64]
 _MAX_POINTS = 6000  # points drawn per panel (a seeded subset beyond)
@@ -59,8 +59,8 @@ def _equal_axes(ax: Any, pts: FloatArray) -> None:
     ax.set_zlabel("z (m)")
 
 
-def _ellipse_curves(el: Ellipses) -> FloatArray:
-    """(M, K, 3) points on each ellipse's outline."""
+def ellipse_curves(el: Ellipses) -> FloatArray:
+    """``(M, K, 3)`` points on each ellipse's outline (``K`` = 49, closed)."""
     t = 2.0 * math.pi * np.arange(_ELLIPSE_SAMPLES + 1) / _ELLIPSE_SAMPLES
     u, v = el.axes[:, 0], el.axes[:, 1]
     return (
@@ -71,7 +71,7 @@ def _ellipse_curves(el: Ellipses) -> FloatArray:
 
 
 def _draw_ellipses(ax: Any, el: Ellipses, colours: Any, width: float = 1.5) -> None:
-    for curve, colour in zip(_ellipse_curves(el), colours, strict=True):  # a few dozen curves
+    for curve, colour in zip(ellipse_curves(el), colours, strict=True):  # a few dozen curves
         ax.plot(curve[:, 0], curve[:, 1], curve[:, 2], color=colour, lw=width)
 
 
