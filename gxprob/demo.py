@@ -53,6 +53,19 @@ PAPER: dict[str, Any] = {
     },
 }
 
+#: The units of report.json's numbers (its "meta" carries them).
+UNITS = {
+    "length, position, width, lift": "m",
+    "fraction, planned, inferred, gxprob, paper (Fig. 5-6)": "fraction of the main axis, 0 = bottom, 1 = top",
+    "elongation": "[b/a, c/a]: ratios of the robust extents a >= b >= c (dimensionless)",
+    "size": "l_o / l_g: main-axis length over the palm height (dimensionless)",
+    "roundness": "dimensionless, in [0, 1]",
+    "probability, relevance": "probability in [0, 1]",
+    "components": "[weight, mean] of t(y)'s truncated normals, means as fractions",
+    "pose": "4x4 homogeneous grasp frame in the world frame, metres (z up)",
+    "ess": "effective sample size (proposals)",
+}
+
 #: Why Fig. 6 differs: the paper reports executed grasps (planner and arm in the loop).
 FIG6_NOTES = {
     (
@@ -181,6 +194,24 @@ def _executed(report: DemoReport, seed: int = 0) -> None:
             report.grasps.append({**row, "points": points, "image": image})
 
 
+def _meta(execute: bool, seed: int) -> dict[str, Any]:
+    """How the report was made: version, seeds, date (UTC, ISO 8601) and units."""
+    import datetime
+    import platform
+
+    from gxprob import __version__
+
+    return {
+        "gxprob_version": __version__,
+        "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "seeds": {"views": seed, "planner": seed, "trials": seed} if execute else {},
+        "execute": bool(execute),
+        "pack": "paper2014",
+        "python": platform.python_version(),
+        "units": UNITS,
+    }
+
+
 def run_demo(
     out: str | Path = "gxprob-report", *, execute: bool = True, seed: int = 0
 ) -> tuple[DemoReport, Path]:
@@ -202,7 +233,7 @@ def run_demo(
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    report = DemoReport()
+    report = DemoReport(meta=_meta(execute, seed))
     for step in (_fig3, _fig4, _fig5, _fig6):
         log.info("demo: %s", step.__name__)
         step(report)

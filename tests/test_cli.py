@@ -155,12 +155,17 @@ def test_console_script_is_installed():
 def test_demo_writes_the_report(tmp_path, capsys):
     import json
 
+    from gxprob import __version__ as gxprob_version
+
     out = tmp_path / "report"
     assert main(["demo", "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "Fig. 6" in text and "salt cylinder" in text
     report = json.loads((out / "report.json").read_text())
-    assert set(report) == {"fig3", "fig4", "fig5", "fig6", "fig6_observed", "executed"}
+    assert set(report) == {"meta", "fig3", "fig4", "fig5", "fig6", "fig6_observed", "executed"}
+    meta = report["meta"]  # how the numbers were made: version, seeds, date and units
+    assert meta["gxprob_version"] == gxprob_version and meta["seeds"]["trials"] == 0
+    assert meta["date"].endswith("+00:00") and meta["units"]["length, position, width, lift"] == "m"
     assert report["fig4"]["elongation_relevance_after_relabel"] < 0.5
     assert (out / "fig5_task_constraints.png").stat().st_size > 1000
     # Fig. 6 as a matrix (3 objects x 3 tasks: 4 taught cells, 5 inferred) and Fig. 7's pictures

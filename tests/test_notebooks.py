@@ -1,7 +1,15 @@
-"""The notebooks execute (nbclient, real kernel) with the small-size flag, each within 60 s."""
+"""The notebooks execute (nbclient, real kernel) with the small-size flag, each within 60 s, and show
+their figures inline.
+
+A *figure cell* is a code cell tagged ``figure`` in its metadata (``cell.metadata.tags``): a cell
+that draws. Each must hold, once executed, at least one inline picture: an ``image/png`` output
+(matplotlib) or an ``application/vnd.plotly.v1+json`` output (``gx.show``), so that a reader of the
+executed notebook (and of the docs site, which renders them) sees every figure.
+"""
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 
@@ -9,7 +17,33 @@ import nbformat
 import pytest
 from nbclient import NotebookClient
 
-NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("*.ipynb"))
+ROOT = Path(__file__).resolve().parent.parent
+NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
+PICTURES = ("image/png", "application/vnd.plotly.v1+json")
+
+
+def figure_cells(nb: nbformat.NotebookNode) -> list[int]:
+    """Indices of the code cells tagged ``figure``."""
+    return [
+        i
+        for i, c in enumerate(nb.cells)
+        if c.cell_type == "code" and "figure" in c.get("metadata", {}).get("tags", [])
+    ]
+
+
+def pictures(cell: nbformat.NotebookNode) -> int:
+    """How many inline pictures (PNG or plotly) an executed cell holds."""
+    return sum(any(kind in o.get("data", {}) for kind in PICTURES) for o in cell.get("outputs", []))
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_every_notebook_draws_inline(path):
+    # the source, unexecuted: figure cells are tagged, no figure goes to a file only
+    nb = nbformat.read(path, as_version=4)
+    assert figure_cells(nb), f"{path.name} has no cell tagged 'figure'"
+    text = "\n".join(c.source for c in nb.cells if c.cell_type == "code")
+    assert "os.devnull" not in text and 'matplotlib.use("Agg")' not in text
+    assert "%matplotlib inline" in text
 
 
 @pytest.mark.slow
@@ -17,6 +51,8 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("
 def test_notebook_executes(path, tmp_path, monkeypatch):
     monkeypatch.setenv("GXPROB_SMALL", "1")
     monkeypatch.setenv("PYDEVD_DISABLE_FILE_VALIDATION", "1")
+    # the kernel imports this checkout's gxprob, whatever else is installed
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     nb = nbformat.read(path, as_version=4)
     start = time.perf_counter()
     NotebookClient(
@@ -32,3 +68,5 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
         if o.output_type == "error"
     ]
     assert not errors
+    blank = [i for i in figure_cells(nb) if pictures(nb.cells[i]) == 0]
+    assert not blank, f"{path.name}: figure cells {blank} hold no image/png or plotly output"

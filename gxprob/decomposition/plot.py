@@ -1,9 +1,10 @@
 """Figures of a decomposition, like the paper's Fig. 2 and Fig. 8 (matplotlib, Agg canvas).
 
-:func:`plot_decomposition` draws the cloud coloured by region, each region's ellipses shaded by its
-``p(g | c)`` (darker is more robust, as in Fig. 2) and the gripper pose of the best region.
+:func:`plot_decomposition` draws the cloud with each region (its points and ellipses) in a colour
+of its own, a legend naming each region's ``p(g | c)``, and the gripper pose of the best region.
 :func:`plot_stages` draws the stages of Fig. 8 side by side: the input cloud, the supervoxel
-normals, the candidate contact lines, every fitted ellipse, and the regions after overlap removal.
+normals, the candidate contact lines (colour bar: their score), every fitted ellipse (colour bar:
+``p(g | c)`` of its cluster) and the regions after overlap removal (legend).
 Figures are built on their own Agg canvas (``matplotlib.figure.Figure``), so no global backend is
 switched and no window opens; :func:`save` writes one to a file.
 """
@@ -100,14 +101,57 @@ def _check(decomposition: object) -> Decomposition:
     return decomposition
 
 
+def _region_colours(n: int, cmap: str = "tab10") -> list[Any]:
+    """``n`` distinct colours of a qualitative colormap (cycled past its size)."""
+    from matplotlib import colormaps
+
+    m = colormaps[cmap]
+    size = getattr(m, "N", 10)
+    return [m(i % size) for i in range(n)]
+
+
+def _legend_handle(colour: Any, kind: str = "o") -> Any:
+    from matplotlib.lines import Line2D
+
+    if kind == "-":
+        return Line2D([], [], color=colour, lw=3)
+    return Line2D([], [], marker=kind, ls="", color=colour, markersize=6)
+
+
+def _draw_regions(
+    ax: Any, d: Decomposition, colours: list[Any], size: float
+) -> tuple[list[Any], list[str]]:
+    """Each region's points and ellipses in its colour; returns the legend handles and labels."""
+    handles, labels = [], []
+    for i, (region, c) in enumerate(zip(d.regions, colours, strict=True)):
+        sub = region.points[_subset(len(region.points))]
+        ax.scatter(*sub.T, s=size, color=c, depthshade=False)
+        _draw_ellipses(ax, region.ellipses, [c] * len(region.ellipses))
+        handles.append(_legend_handle(c))
+        labels.append(f"region {i + 1}: p(g|c) = {region.probability:.2f}")
+    return handles, labels
+
+
+def _colourbar(fig: Any, ax: Any, cmap: str, label: str, lim: tuple[float, float]) -> None:
+    """A horizontal colour bar under a 3D panel, inside its axes (the figure keeps its panels)."""
+    from matplotlib import colormaps
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+
+    cax = ax.inset_axes((0.15, -0.2, 0.7, 0.035))
+    sm = ScalarMappable(Normalize(*lim), colormaps[cmap])
+    fig.colorbar(sm, cax=cax, orientation="horizontal", label=label)
+
+
 def plot_decomposition(
     decomposition: Decomposition,
     *,
     gripper: GripperSpec | None = None,
     title: str | None = None,
-    cmap: str = "Blues",
+    cmap: str = "tab10",
 ) -> Any:
-    """Fig. 2: the cloud coloured by region, ellipses shaded by ``p(g | c)``, the best grasp.
+    """Fig. 2: the cloud, each region in a colour of its own (``cmap``, a qualitative colormap)
+    with its ellipses, a legend of the regions' ``p(g | c)``, and the best grasp.
 
     ``gripper`` is the hand drawn at the grasp: the one the decomposition was made for
     (``decomposition.gripper``) when None.
@@ -116,32 +160,31 @@ def plot_decomposition(
     -------
     matplotlib.figure.Figure
     """
-    from matplotlib import colormaps
-
     d = _check(decomposition)
     fig = _figure(1, 6.0)
     ax = fig.add_subplot(projection="3d")
     pts = d.cloud.points
     idx = _subset(len(pts))
     ax.scatter(*pts[idx].T, s=1, color="0.75", depthshade=False)
-    colours = colormaps[cmap]
-    for region in d.regions:
-        c = colours(0.3 + 0.7 * region.probability)  # darker: more robust
-        sub = region.points[_subset(len(region.points))]
-        ax.scatter(*sub.T, s=3, color=c, depthshade=False)
-        _draw_ellipses(ax, region.ellipses, [c] * len(region.ellipses))
+    handles, labels = _draw_regions(ax, d, _region_colours(len(d.regions), cmap), 3)
     hand = gripper if gripper is not None else d.gripper
     if d.grasp is not None and hand is not None:
         _draw_gripper(ax, d.grasp, hand)
+        handles.append(_legend_handle("black", "-"))
+        labels.append("gripper at region 1 (frame: x red, y green, z blue)")
+    handles.insert(0, _legend_handle("0.75"))
+    labels.insert(0, f"cloud ({len(pts)} points)")
     _equal_axes(ax, pts)
+    ax.legend(handles, labels, loc="upper left", fontsize=7, framealpha=0.8)
     label = f"{len(d)} regions" if d.regions else f"no region: {d.reason[:60]}"
     ax.set_title(title or label)
     return fig
 
 
 def plot_stages(decomposition: Decomposition, *, cmap: str = "viridis") -> Any:
-    """Fig. 8: input cloud, supervoxel normals, candidate contact lines, fitted ellipses by
-    ``p(g | c)`` of their cluster (grey: not graspable), regions after overlap removal.
+    """Fig. 8: input cloud, supervoxel normals, candidate contact lines by their score, fitted
+    ellipses by ``p(g | c)`` of their cluster (grey: not graspable; ``cmap`` with a colour bar
+    each), regions after overlap removal (a colour and a legend entry each).
 
     Returns
     -------
@@ -169,6 +212,7 @@ def plot_stages(decomposition: Decomposition, *, cmap: str = "viridis") -> Any:
         segs = cand.pairs.points
         for seg, s in zip(segs, cand.pairs.score, strict=True):  # one line per contact pair
             axes[2].plot(*seg.T, color=colours(float(s)), lw=1.0)
+        _colourbar(fig, axes[2], cmap, "contact-pair score", (0.0, 1.0))
     if cand is not None and not cand.ellipses.is_empty:
         p = np.full(len(cand.ellipses), np.nan)
         probs = {r.cluster: r.probability for r in d.regions}
@@ -176,13 +220,14 @@ def plot_stages(decomposition: Decomposition, *, cmap: str = "viridis") -> Any:
         p[ok] = [probs.get(int(c), np.nan) for c in d.cluster[ok]]
         cols = [colours(float(v)) if np.isfinite(v) else "0.4" for v in p]
         _draw_ellipses(axes[3], cand.ellipses, cols, width=1.0)
-    for region in d.regions:
-        c = colours(region.probability)
-        sub = region.points[_subset(len(region.points))]
-        axes[4].scatter(*sub.T, s=2, color=c, depthshade=False)
-        _draw_ellipses(axes[4], region.ellipses, [c] * len(region.ellipses))
+        _colourbar(fig, axes[3], cmap, "p(g|c) of the cluster (grey: not graspable)", (0.0, 1.0))
+    handles, labels = _draw_regions(axes[4], d, _region_colours(len(d.regions)), 2)
     if d.grasp is not None and d.gripper is not None:
         _draw_gripper(axes[4], d.grasp, d.gripper)
+        handles.append(_legend_handle("black", "-"))
+        labels.append("gripper at region 1")
+    if handles:
+        axes[4].legend(handles, labels, loc="upper left", fontsize=6, framealpha=0.8)
     return fig
 
 
