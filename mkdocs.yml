@@ -20,6 +20,15 @@ nav:
       - Decomposition by graspability: concepts/decomposition.md
       - The learning loop: concepts/learning.md
       - Evaluation at scale: concepts/evaluation.md
+      - Seeing what it computes: concepts/visualisation.md
+  - Notebooks:
+      - 01 Attributes and induction: notebooks/01_attributes_and_induction.ipynb
+      - 02 Task constraints: notebooks/02_task_constraints.ipynb
+      - 03 Prototypes and planning: notebooks/03_prototypes_and_planning.ipynb
+      - 04 Decomposition: notebooks/04_decomposition.ipynb
+      - 05 Trials and robustness: notebooks/05_trials_and_robustness.ipynb
+      - 06 Practice: notebooks/06_practice.ipynb
+      - 07 Active learning: notebooks/07_active_learning.ipynb
   - Results at scale: results.md
   - Architecture: architecture.md
   - References: references.md
@@ -33,6 +42,7 @@ nav:
       - Planning: api/planning.md
       - Decomposition: api/decomposition.md
       - Evaluation: api/evaluation.md
+      - Visualisation: api/viz.md
   - Contributing: contributing.md
 markdown_extensions:
   - admonition
@@ -44,8 +54,13 @@ markdown_extensions:
   - pymdownx.superfences
 extra_javascript:
   - https://unpkg.com/mathjax@3/es5/tex-mml-chtml.js
+hooks:
+  - scripts/mkdocs_plotly_hook.py  # plotly.js for the notebooks' figures, from the site itself
 plugins:
   - search
+  - mkdocs-jupyter:
+      execute: false  # docs/notebooks/ holds executed copies (scripts/render_notebooks.py)
+      include_source: true
   - mkdocstrings:
       handlers:
         python:

@@ -70,3 +70,37 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
     assert not errors
     blank = [i for i in figure_cells(nb) if pictures(nb.cells[i]) == 0]
     assert not blank, f"{path.name}: figure cells {blank} hold no image/png or plotly output"
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_the_docs_show_the_notebooks_executed(path):
+    # docs/notebooks/ holds executed copies (scripts/render_notebooks.py) for the docs site: the
+    # same code as the notebook, and a picture in each figure cell
+    copy = ROOT / "docs" / "notebooks" / path.name
+    assert copy.is_file(), f"run scripts/render_notebooks.py: {copy} is missing"
+    source, executed = (nbformat.read(p, as_version=4) for p in (path, copy))
+    code = [[c.source for c in nb.cells if c.cell_type == "code"] for nb in (source, executed)]
+    assert code[0] == code[1], f"{copy} is stale: run scripts/render_notebooks.py {path.name[:2]}"
+    blank = [i for i in figure_cells(executed) if pictures(executed.cells[i]) == 0]
+    assert not blank, f"{copy}: figure cells {blank} hold no picture"
+    for cell in executed.cells:  # plotly.js comes from the site, once (mkdocs_plotly_hook.py)
+        for o in cell.get("outputs", []):
+            assert "plotly.js v" not in o.get("data", {}).get("text/html", "")
+
+
+def test_the_docs_hook_loads_plotly_from_the_site(tmp_path):
+    import importlib.util
+    from types import SimpleNamespace
+
+    spec = importlib.util.spec_from_file_location(
+        "hook", ROOT / "scripts" / "mkdocs_plotly_hook.py"
+    )
+    hook = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hook)
+    page = SimpleNamespace(url="notebooks/03_prototypes_and_planning/")
+    html = "<html><head></head><body><script>Plotly.newPlot('x', [])</script></body></html>"
+    out = hook.on_post_page(html, page, {})
+    assert '<script src="../../javascripts/plotly.min.js"></script>\n</head>' in out
+    assert hook.on_post_page("<head></head>no figure", page, {}) == "<head></head>no figure"
+    hook.on_post_build({"site_dir": str(tmp_path)})
+    assert (tmp_path / "javascripts" / "plotly.min.js").stat().st_size > 1_000_000
