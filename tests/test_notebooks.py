@@ -59,7 +59,6 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
         nb, timeout=120, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
     ).execute()
     elapsed = time.perf_counter() - start
-    assert elapsed < 60, f"{path.name} took {elapsed:.0f} s"
     errors = [
         o
         for c in nb.cells
@@ -70,6 +69,7 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
     assert not errors
     blank = [i for i in figure_cells(nb) if pictures(nb.cells[i]) == 0]
     assert not blank, f"{path.name}: figure cells {blank} hold no image/png or plotly output"
+    assert elapsed < 60, f"{path.name} took {elapsed:.0f} s"
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])

@@ -15,7 +15,7 @@ from gxprob.viz.layers import Layer, colorscale, colour_of
 
 __all__ = ["to_matplotlib", "to_open3d", "to_plotly"]
 
-_BAR_X0, _BAR_STEP = 1.0, 0.14
+_BAR_X0, _BAR_STEP = 1.0, 0.12
 """Where the first colour bar stands (paper x) and how far each next one moves right."""
 
 
@@ -33,9 +33,10 @@ def _colour_args(layer: Layer, bar: int | None) -> dict[str, Any]:
     }
     if bar is not None:
         out["colorbar"] = {
-            "title": {"text": layer.colorbar, "side": "right"},
+            "title": {"text": layer.colorbar, "side": "top"},
             "x": _BAR_X0 + _BAR_STEP * bar,
-            "len": 0.8,
+            "xanchor": "left",
+            "len": 0.75,
             "thickness": 14,
         }
     return out
@@ -70,6 +71,18 @@ def _trace(layer: Layer, bar: int | None) -> Any:
     return go.Scatter3d(x=x, y=y, z=z, mode="markers", marker=marker, **common)
 
 
+def _cube(pts: np.ndarray) -> dict[str, Any]:
+    """A 3D scene of equal scale on the three axes: one cube around every finite point (so that
+    plotly's default camera shows all of it, whatever the object's proportions)."""
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    lo, hi = (pts.min(0), pts.max(0)) if len(pts) else (np.zeros(3), np.ones(3))
+    c, r = (lo + hi) / 2.0, max(float((hi - lo).max()) / 2.0, 1e-3) * 1.05
+    scene: dict[str, Any] = {"aspectmode": "cube"}
+    for k, axis in enumerate("xyz"):
+        scene[f"{axis}axis"] = {"range": [c[k] - r, c[k] + r], "title": {"text": f"{axis} (m)"}}
+    return scene
+
+
 def to_plotly(layers: Sequence[Layer], title: str | None = None) -> Any:
     """A ``plotly.graph_objects.Figure`` of the layers: equal axes in metres, a legend, and one
     colour bar for each layer that names one (side by side on the right)."""
@@ -84,15 +97,9 @@ def to_plotly(layers: Sequence[Layer], title: str | None = None) -> Any:
     fig = go.Figure(traces)
     fig.update_layout(
         title={"text": title} if title else None,
-        scene={
-            "aspectmode": "data",
-            "xaxis_title": "x (m)",
-            "yaxis_title": "y (m)",
-            "zaxis_title": "z (m)",
-        },
-        legend={"x": 0.0, "y": 1.0, "bgcolor": "rgba(255,255,255,0.7)"},
-        margin={"l": 0, "r": 0, "t": 40 if title else 10, "b": 0},
-        width=900,
+        scene=_cube(np.concatenate([layer.xyz for layer in layers])),
+        legend={"x": 0.0, "y": 1.0, "bgcolor": "rgba(255,255,255,0.7)", "itemsizing": "constant"},
+        margin={"l": 0, "r": 40 + 70 * bars, "t": 40 if title else 10, "b": 0},
         height=650,
     )
     return fig

@@ -96,7 +96,7 @@ def grasp_set_layers(
             clim=clim if clim[1] > clim[0] else None,
             colorbar="score f1·f2",
             hover=tuple(t for t in text for _ in range(24)),
-            opacity=0.85,
+            opacity=0.6,
             group=name,
         ),
         Layer(

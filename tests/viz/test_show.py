@@ -59,7 +59,12 @@ def test_a_cloud_is_coloured_by_height_with_a_colour_bar(cloud):
     assert trace.type == "scatter3d" and len(trace.x) == 500
     np.testing.assert_allclose(trace.marker.color, cloud.points[:, 2])
     assert trace.marker.showscale and trace.marker.colorbar.title.text == "height z (m)"
-    assert fig.layout.scene.aspectmode == "data"
+    scene = fig.layout.scene  # one scale on the three axes, every point inside
+    spans = [np.diff(getattr(scene, f"{a}axis").range)[0] for a in "xyz"]
+    assert scene.aspectmode == "cube" and np.allclose(spans, spans[0])
+    for k, a in enumerate("xyz"):
+        lo, hi = getattr(scene, f"{a}axis").range
+        assert lo <= cloud.points[:, k].min() and cloud.points[:, k].max() <= hi
 
 
 def test_a_big_cloud_is_drawn_as_a_seeded_subset():
@@ -236,3 +241,24 @@ def test_show_refuses_what_it_cannot_draw(cloud):
         gx.show(cloud, max_points=0)
     with pytest.raises(ValidationError, match="backend"):
         gx.show(cloud, backend="vtk")
+
+
+def test_the_html_draws_in_a_browser_without_network(tmp_path, cloud):
+    # a real headless Chromium, every host name unresolvable: plotly.js runs from the file and
+    # draws the scene (its SVG layers and the WebGL container exist only once it has run)
+    import shutil
+    import subprocess
+
+    browser = shutil.which("chromium") or shutil.which("chromium-browser")
+    if browser is None:
+        pytest.skip("no Chromium (Debian: apt-get install chromium) to open the page with")
+    page = gx.show(cloud, _grasps(2)).save(tmp_path / "x.html")
+    out = subprocess.run(
+        [browser, "--headless=new", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
+         "--enable-unsafe-swiftshader", "--host-resolver-rules=MAP * ~NOTFOUND",
+         f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=10000", "--dump-dom",
+         page.as_uri()],
+        capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert 'class="main-svg"' in out.stdout and "gl-container" in out.stdout
