@@ -243,6 +243,7 @@ def test_show_refuses_what_it_cannot_draw(cloud):
         gx.show(cloud, backend="vtk")
 
 
+@pytest.mark.slow
 def test_the_html_draws_in_a_browser_without_network(tmp_path, cloud):
     # a real headless Chromium, every host name unresolvable: plotly.js runs from the file and
     # draws the scene (its SVG layers and the WebGL container exist only once it has run)
