@@ -19,7 +19,7 @@ PACKAGE = ROOT / "gxprob"
 
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("errors", "_lazy", "_validate", "_compat", "_threads", "constants"),
-    ("geometry",),
+    ("geometry", "urdf"),
     ("hand", "grasp"),
     ("attributes",),
     ("inference",),
