@@ -16,6 +16,7 @@ nav:
       - Task constraints: concepts/task-constraints.md
       - The knowledge base: concepts/knowledge-base.md
       - Grasp trials in simulation: concepts/simulation.md
+      - Your own gripper: concepts/gripper.md
       - Gripper constraints and the planner: concepts/planning.md
       - Decomposition by graspability: concepts/decomposition.md
       - The learning loop: concepts/learning.md

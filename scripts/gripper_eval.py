@@ -8,7 +8,8 @@ view from the simulated camera, ``kb.plan`` and a trial of the top plan in a sce
 built from the same spec (scene seed 1): 24 trials per hand. Prints one line per trial and the
 success rate with its Wilson 95 % interval (no plan counts as a failure).
 
-The Panda is ``franka_panda/panda.urdf`` of pybullet_data with ``palm_link="panda_hand"``; the
+The Panda is ``franka_panda/panda.urdf`` of pybullet_data with ``palm_link="panda_hand"`` (its
+URDF's effort limit, 20 N per finger; ``panda70``: the real hand's 70 N continuous force); the
 WSG 50 is ``gripper/wsg50_one_motor_gripper_new_free_base.sdf`` with ``max_force=80.0`` (the
 real hand's grip force; the SDF's effort limit is 1 N).
 """
@@ -34,6 +35,9 @@ def hands() -> dict:
         "default": lambda: DEFAULT_GRIPPER,
         "panda": lambda: GripperSpec.from_urdf(
             data / "franka_panda" / "panda.urdf", palm_link="panda_hand"
+        ),
+        "panda70": lambda: GripperSpec.from_urdf(
+            data / "franka_panda" / "panda.urdf", palm_link="panda_hand", max_force=70.0
         ),
         "wsg50": lambda: GripperSpec.from_urdf(
             data / "gripper" / "wsg50_one_motor_gripper_new_free_base.sdf", max_force=80.0

@@ -212,7 +212,14 @@ def test_bad_descriptions_are_refused_saying_what_to_do(tmp_path):
 
 
 def test_the_simulated_hand_is_built_from_the_spec(panda):
+    import dataclasses
+    import xml.etree.ElementTree as ET
+
+    from gxprob.sim.gripper import gripper_urdf
     from gxprob.sim.scene import Scene
+
+    odd = dataclasses.replace(panda, name='arm "A" & <hand>--1')  # names come from files
+    assert ET.fromstring(gripper_urdf(odd)).get("name") == odd.name
 
     with Scene(seed=0, gripper=panda) as scene:
         grip, c = scene.gripper, scene.client
