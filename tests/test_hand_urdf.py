@@ -190,6 +190,11 @@ def test_bad_descriptions_are_refused_saying_what_to_do(tmp_path):
         GripperSpec.from_urdf(PANDA, palm_link="panda_palm")
     with pytest.raises(ValidationError, match="finger_joints"):
         GripperSpec.from_urdf(PANDA, finger_joints=("panda_joint1", "panda_finger_joint2"))
+    for bad in ((0.0, 1.0, 0.0), "up", (1.0, 0.0)):  # along the closing axis; not a direction
+        with pytest.raises(ValidationError, match="approach"):
+            GripperSpec.from_urdf(PANDA, approach=bad)
+    turned = GripperSpec.from_urdf(PANDA, approach=(1.0, 0.0, 0.0))  # asked: the hand's x
+    np.testing.assert_allclose(_grasp_in_palm(turned)[:3, 2], [1, 0, 0], atol=1e-12)
     copy = tmp_path / "panda.urdf"
     shutil.copy(PANDA, copy)  # without its meshes
     with pytest.raises(

@@ -98,14 +98,14 @@ def _finger_joints(
                 f"{palm or 'its root'}: gxprob models a parallel-jaw hand with two prismatic "
                 "fingers; give a hand whose fingers slide on prismatic joints"
             )
-        poses = _link_poses(model, palm or prismatic[0].parent, {})
-        pairs = [
-            (a, b)
-            for k, a in enumerate(prismatic)
-            for b in prismatic[k + 1 :]
-            if a.parent == b.parent or palm is not None
-            if abs(_axis(poses, a) @ _axis(poses, b)) > 0.99
-        ]
+        pairs = []
+        for k, a in enumerate(prismatic):
+            for b in prismatic[k + 1 :]:
+                if palm is None and a.parent != b.parent:
+                    continue  # without a palm, the fingers share their parent link
+                poses = _link_poses(model, palm or a.parent, {})
+                if abs(_axis(poses, a) @ _axis(poses, b)) > 0.99:
+                    pairs.append((a, b))
         if len(pairs) != 1:
             raise ValidationError(
                 f"{model.name!r} has {len(pairs)} pairs of collinear prismatic joints below "
@@ -209,12 +209,16 @@ def _frame(parts: _Parts, a: Joint, approach: Any) -> NDArray[np.float64]:
         if abs(z[k]) > math.cos(math.radians(10.0)) and abs(x[k]) < 1e-6:
             z = np.eye(3)[k] * np.sign(z[k])
     else:
-        z = np.asarray(approach, dtype=np.float64).reshape(3)
+        try:
+            z = np.asarray(approach, dtype=np.float64).reshape(3)
+        except (TypeError, ValueError):
+            z = np.full(3, np.nan)
         z = z - (z @ x) * x
         if not np.all(np.isfinite(z)) or np.linalg.norm(z) < 1e-6:
             raise ValidationError(
                 f"approach {approach!r} must be a direction (3,) not along the closing axis {x}"
             )
+    z = z - (z @ x) * x
     z = z / np.linalg.norm(z)
     return np.stack([x, np.cross(z, x), z], axis=1)
 

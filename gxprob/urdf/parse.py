@@ -117,9 +117,9 @@ def _urdf_origin(el: ET.Element | None) -> NDArray[np.float64]:
 def _sdf_pose(el: ET.Element | None, where: str) -> NDArray[np.float64]:
     if el is None:
         return np.eye(4)
-    if el.get("relative_to"):
+    if el.get("relative_to") or el.get("frame"):
         raise FileFormatError(
-            f"{where}: <pose relative_to=...> (SDF 1.7+) is not supported; give the pose in the "
+            f"{where}: <pose relative_to=...> (SDF 1.7+; frame= of 1.5) is not supported; give the pose in the "
             "SDF 1.6 convention (a link's in the model frame) or convert the file with gz sdf -p"
         )
     v = _floats(el.text, 6, f"{where} <pose>", (0.0,) * 6)
@@ -216,7 +216,9 @@ def _parse_sdf(root: ET.Element, base: Path) -> Model:
     for el in model.findall("link"):
         name = el.get("name", "")
         frames[name] = _sdf_pose(el.find("pose"), f"link {name!r}")
-        link = Link(name, float(el.findtext("inertial/mass") or 0.0))
+        link = Link(
+            name, _floats(el.findtext("inertial/mass"), 1, f"link {name!r} mass", (0.0,))[0]
+        )
         for part in ("collision", "visual"):
             for sub in el.findall(part):
                 where = f"link {name!r} {part}"
@@ -228,6 +230,8 @@ def _parse_sdf(root: ET.Element, base: Path) -> Model:
     for el in model.findall("joint"):
         name, parent, child = el.get("name", ""), el.findtext("parent"), el.findtext("child")
         parent, child = (parent or "").strip(), (child or "").strip()
+        if parent == "world" and "world" not in frames:
+            continue  # fixed to the world: the hand is below it
         if child not in frames or parent not in frames:
             raise FileFormatError(f"SDF joint {name!r} joins links that are not in the model")
         if el.find("axis/xyz") is not None and el.find("axis/xyz").get("expressed_in"):
