@@ -108,6 +108,11 @@ class GripperSpec:
                 )
             object.__setattr__(self, key, values)  # a tuple: hashable, equal after JSON
         self._check_palm_box()
+        if not isinstance(self.name, str) or not isinstance(self.palm_link, str | None):
+            raise ValidationError(
+                f"GripperSpec.name and palm_link must be strings, got {self.name!r}, "
+                f"{self.palm_link!r}"
+            )
         if self.grasp_in_palm is not None:
             norm = math.sqrt(sum(v * v for v in self.grasp_in_palm[3:]))
             if abs(norm - 1.0) > 1e-6:
@@ -172,8 +177,18 @@ class GripperSpec:
         ...     f"{pybullet_data.getDataPath()}/franka_panda/panda.urdf", palm_link="panda_hand"
         ... )
         """
+        import inspect
+
         from gxprob.urdf import hand_fields
 
+        known = [
+            k for k in inspect.signature(hand_fields).parameters if k not in ("path", "palm_link")
+        ]
+        unknown = sorted(set(options) - set(known))
+        if unknown:
+            raise ValidationError(
+                f"GripperSpec.from_urdf got unknown options {unknown}; known: {known}"
+            )
         return cls(**hand_fields(path, palm_link, **options))
 
     def palm_pose(self, grasp_pose: ArrayLike) -> NDArray[np.float64]:

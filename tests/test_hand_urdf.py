@@ -182,6 +182,8 @@ def test_the_palm_box_places_the_palm_and_sweeps_back(panda):
 def test_bad_descriptions_are_refused_saying_what_to_do(tmp_path):
     with pytest.raises(FileFormatError, match="no robot description"):
         GripperSpec.from_urdf(tmp_path / "absent.urdf")
+    with pytest.raises(ValidationError, match=r"unknown options.*'palm_lnk'"):
+        GripperSpec.from_urdf(PANDA, palm_lnk="panda_hand")
     with pytest.raises(ValidationError, match="0 prismatic joint"):  # a finger alone
         GripperSpec.from_urdf(DATA / "gripper" / "wsg50_one_motor_gripper_left_finger.urdf")
     with pytest.raises(ValidationError, match="prismatic"):  # fingers on revolute hinges

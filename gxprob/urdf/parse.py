@@ -12,6 +12,7 @@ refused with a typed error.
 from __future__ import annotations
 
 import math
+import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,7 +20,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from gxprob.errors import FileFormatError
+from gxprob.errors import FileFormatError, ValidationError
 
 __all__ = ["Geom", "Joint", "Link", "Model", "extent", "load_description"]
 
@@ -261,6 +262,8 @@ def _parse_sdf(root: ET.Element, base: Path) -> Model:
 def load_description(path: str | Path) -> Model:
     """Read the URDF or SDF file at ``path`` (refused with a :class:`FileFormatError` naming what
     is wrong: a missing file, foreign XML, a joint between links that are not in the model)."""
+    if not isinstance(path, str | os.PathLike):
+        raise ValidationError(f"give the robot description's path, got {type(path).__name__}")
     path = Path(path)
     if not path.is_file():
         raise FileFormatError(
