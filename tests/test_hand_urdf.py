@@ -179,6 +179,22 @@ def test_the_palm_box_places_the_palm_and_sweeps_back(panda):
     np.testing.assert_allclose(panda.palm_pose(T) @ _grasp_in_palm(panda), T, atol=1e-12)
 
 
+def test_the_planners_collision_test_reads_the_palm_box(panda):
+    """The Panda's palm reaches 7.5 mm past its fingers' root (the finger guides): a point there,
+    between the open fingers, collides with the hand as read, not with a palm centred behind the
+    fingers."""
+    import dataclasses
+
+    from gxprob.planning.collision import collision_free
+
+    root = 0.5 * panda.pad_depth - panda.finger_length  # the fingers' root, z
+    point = np.array([[0.0, 0.0, root + 0.004]])
+    kw = dict(margin=0.0, finger_clearance=0.0, min_hits=1)
+    assert not collision_free(np.eye(4)[None], point, None, panda, **kw)[0]
+    centred = dataclasses.replace(panda, palm_box=None)
+    assert collision_free(np.eye(4)[None], point, None, centred, **kw)[0]
+
+
 def test_bad_descriptions_are_refused_saying_what_to_do(tmp_path):
     with pytest.raises(FileFormatError, match="no robot description"):
         GripperSpec.from_urdf(tmp_path / "absent.urdf")

@@ -171,6 +171,9 @@ def _geoms(model: Model, links: list[str], geometry: str, what: str) -> list[tup
 
 @dataclass
 class _Parts:
+    """The hand's three parts (palm, finger a, finger b) as their links' geometry, and the mesh
+    vertices read so far."""
+
     model: Model
     palm: str
     geoms: list[list[tuple[str, Geom]]]  # palm, finger a, finger b
