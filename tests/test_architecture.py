@@ -40,6 +40,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
         "cli_sim",
         "demo",
         "demo_figures",
+        "cli_serve",
+        "service",
     ),
 )
 """The layers, bottom first: a unit (a top-level module or subpackage of gxprob) imports units of
