@@ -125,6 +125,19 @@ def _install_handlers(app: FastAPI) -> None:
         return JSONResponse({"error": "InternalError", "message": message}, 500)
 
 
+_BEARER = HTTPBearer(auto_error=False, description="the token of the server's --token-file")
+
+
+def _authorised(
+    request: Request, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_BEARER)]
+) -> None:
+    """The token again (the gate refused a wrong one before the body was read); this names the
+    bearer scheme in the OpenAPI description, for the Swagger UI's 'Authorize'."""
+    given = b"" if credentials is None else f"Bearer {credentials.credentials}".encode()
+    if not token_matches(given, request.app.state.token):
+        raise HTTPException(401, "missing or wrong bearer token", {"WWW-Authenticate": "Bearer"})
+
+
 def create_app(kb: Any, token: str, *, max_body: int = DEFAULT_MAX_BODY) -> FastAPI:
     """The service's application on an open knowledge base (the caller closes it).
 
@@ -166,24 +179,13 @@ def create_app(kb: Any, token: str, *, max_body: int = DEFAULT_MAX_BODY) -> Fast
         lifespan=lifespan,
     )
     _install_handlers(app)
-    bearer = HTTPBearer(auto_error=False, description="the token of the server's --token-file")
-
-    def authorised(
-        credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)],
-    ) -> None:
-        # the gate refused a wrong token before the body was read; this names the scheme in the
-        # OpenAPI description and checks again
-        given = b"" if credentials is None else f"Bearer {credentials.credentials}".encode()
-        if not token_matches(given, token):
-            raise HTTPException(
-                401, "missing or wrong bearer token", {"WWW-Authenticate": "Bearer"}
-            )
+    app.state.token = token
 
     @app.get("/health", tags=["service"])
     async def health() -> dict[str, str]:
         """Whether the server is up (no token needed)."""
         return {"status": "ok", "version": __version__}
 
-    app.include_router(routes.router(kb, worker), dependencies=[Depends(authorised)])
+    app.include_router(routes.router(kb, worker), dependencies=[Depends(_authorised)])
     app.add_middleware(RequestGate, token=token, max_body=max_body)
     return app
