@@ -246,7 +246,46 @@ def test_pointcloud2_bytes_need_the_ros_reader(server):
         assert r.status_code == 501 and r.json()["error"] == "DependencyError", r.text
         assert "send the cloud as npz" in r.json()["message"]
         return
-    pytest.skip("gxprob.geometry.ros is present: test_pointcloud2_observation covers it")
+    pytest.skip("gxprob.geometry.ros is present: test_a_pointcloud2_observes_as_its_npz covers it")
+
+
+def _pointcloud2(points: np.ndarray, frame_id: str) -> bytes:
+    """A CDR-serialised ROS 2 sensor_msgs/msg/PointCloud2 of float32 xyz (rosbags' serialiser)."""
+    typesys = pytest.importorskip("rosbags.typesys")
+    store = typesys.get_typestore(typesys.Stores.ROS2_HUMBLE)
+    t = store.types
+    xyz = np.ascontiguousarray(points, dtype=np.float32)
+    fields = [t["sensor_msgs/msg/PointField"](name=n, offset=4 * i, datatype=7, count=1)
+              for i, n in enumerate("xyz")]  # fmt: skip
+    header = t["std_msgs/msg/Header"](
+        stamp=t["builtin_interfaces/msg/Time"](sec=0, nanosec=0), frame_id=frame_id
+    )
+    msg = t["sensor_msgs/msg/PointCloud2"](
+        header=header, height=1, width=len(xyz), fields=fields, is_bigendian=False,
+        point_step=12, row_step=12 * len(xyz), data=np.frombuffer(xyz.tobytes(), np.uint8),
+        is_dense=True,
+    )  # fmt: skip
+    return bytes(store.serialize_cdr(msg, "sensor_msgs/msg/PointCloud2"))
+
+
+def test_a_pointcloud2_observes_as_its_npz(server):
+    pytest.importorskip("gxprob.geometry.ros", reason="the ROS reader is another branch's")
+    cloud = cloud_of(view(size=(0.05, 0.1)))
+    camera = cloud.points - cloud.viewpoint  # in the sensor's frame: the sensor at the origin
+    as_npz = io.BytesIO()
+    np.savez(as_npz, points=camera.astype(np.float32))
+    with server.client() as c:
+        r = c.post("/observe", params={"name": "ros can", "format": "pointcloud2"},
+                   content=_pointcloud2(camera, "camera_depth_optical_frame"))  # fmt: skip
+        assert r.status_code == 200, r.text
+        ros = r.json()
+        r = c.post("/observe", params={"name": "npz can", "viewpoint": "0,0,0"},
+                   content=as_npz.getvalue())  # fmt: skip
+        assert r.status_code == 200, r.text
+        npz = r.json()
+    assert ros["viewpoint"] == [0.0, 0.0, 0.0]  # the origin of the message's frame
+    for name, values in npz["object"]["attributes"].items():
+        assert ros["object"]["attributes"][name] == pytest.approx(values, abs=1e-6), name
 
 
 def test_the_cli_refuses_a_non_loopback_host_and_a_weak_token(tmp_path):
@@ -272,3 +311,15 @@ def test_importing_gxprob_and_its_cli_does_not_import_fastapi():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0 and out.stdout.strip() == "[]", out.stderr
+
+
+def test_the_ros2_example_client_parses_and_calls_endpoints_that_exist(server):
+    import ast
+    import re
+
+    source = (ROOT / "docs" / "examples" / "ros2_client.py").read_text()
+    ast.parse(source)  # not run: there is no ROS here
+    called = set(re.findall(r'"(/[a-z_]+)', source))
+    with server.client(None) as c:
+        paths = set(c.get("/openapi.json").json()["paths"])
+    assert {"/observe", "/plan", "/record_trial"} <= called <= paths, called - paths
