@@ -17,6 +17,7 @@ from __future__ import annotations
 import asyncio
 import functools
 import logging
+import re
 from collections.abc import AsyncIterator, Callable
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import asynccontextmanager
@@ -39,7 +40,7 @@ from gxprob.errors import (
 )
 from gxprob.service.gate import RequestGate, token_matches
 
-__all__ = ["DEFAULT_MAX_BODY", "KbWorker", "create_app"]
+__all__ = ["DEFAULT_MAX_BODY", "KbWorker", "create_app", "for_http"]
 
 log = logging.getLogger(__name__)
 
@@ -91,6 +92,23 @@ def _status(exc: GxprobError) -> int:
     return 400
 
 
+_PHRASES = (
+    (re.compile(r"observe it first with kb\.observe\(cloud, name\)"), "observe it first (POST /observe)"),
+    (re.compile(r"teach a gxprob\.Demonstration\(task=('[^']*'), \.\.\.\) first"),
+     r"teach it first (POST /teach with task \1)"),
+    (re.compile(r"teach a Demonstration with a grasp"), "teach one with a grasp (POST /teach)"),
+)  # fmt: skip
+"""The knowledge base's advice phrased for its Python API, rephrased for this one."""
+
+
+def for_http(message: str) -> str:
+    """``message`` with the advice the knowledge base gives Python callers phrased for HTTP."""
+    text = " ".join(message.split())
+    for pattern, replacement in _PHRASES:
+        text = pattern.sub(replacement, text)
+    return text
+
+
 def _field(loc: Any) -> str:
     return ".".join(str(p) for p in loc) or "body"
 
@@ -98,8 +116,8 @@ def _field(loc: Any) -> str:
 def _install_handlers(app: FastAPI) -> None:
     @app.exception_handler(GxprobError)
     async def typed(_: Request, exc: GxprobError) -> JSONResponse:
-        text = " ".join(str(exc).split())
-        return JSONResponse({"error": type(exc).__name__, "message": text}, _status(exc))
+        body = {"error": type(exc).__name__, "message": for_http(str(exc))}
+        return JSONResponse(body, _status(exc))
 
     @app.exception_handler(RequestValidationError)
     async def malformed(_: Request, exc: RequestValidationError) -> JSONResponse:

@@ -117,7 +117,9 @@ def test_typed_errors_are_4xx_json_with_the_message_and_no_traceback(server):
             (c.post("/teach", json={"task": "pour", "object": "cup", "fraction": 0.5}), 404,
              "UnknownObjectError", "unknown object 'cup'"),
             (c.get("/affords", params={"object": "can", "task": "juggle"}), 404,
-             "UnknownTaskError", "'juggle' has not been taught"),
+             "UnknownTaskError", "'juggle' has not been taught; teach it first (POST /teach"),
+            (c.post("/plan", json={"object": "cup"}), 404,
+             "UnknownObjectError", "observe it first (POST /observe)"),
             (c.post("/teach", json={"task": "pour", "object": "can", "pose": {
                 "position": [0, 0, 0.06], "quaternion_xyzw": [0, 0, 0, 2]}}), 400,
              "PoseError", "unit norm"),
@@ -131,6 +133,7 @@ def test_typed_errors_are_4xx_json_with_the_message_and_no_traceback(server):
         assert r.status_code == status, r.text
         assert r.json()["error"] == error and words in r.json()["message"], r.text
         assert "Traceback" not in r.text and 'File "' not in r.text
+        assert "kb." not in r.text and "gxprob.Demonstration" not in r.text  # phrased for HTTP
     with gx.KnowledgeBase.open(server.kb) as kb:
         assert not {"cup", "junk"} & {o.name for o in kb.objects()}
         assert len(kb.trials()) == n_trials
@@ -164,12 +167,18 @@ def test_observe_teach_affords_plan_and_record_a_trial(server):
         trials = c.get("/trials", params={"task": "pour"}).json()
         assert [t["id"] for t in trials] == [trial_id] and trials[0]["stage"] == "done"
         assert trials[0]["grasp"][0][3] == pytest.approx(best["position"][0])
+        # teaching the grasp as a pose: its fraction is the plan's
+        r = c.post("/teach", json={"task": "pour", "object": "can", "pose": pose})
+        assert r.status_code == 200, r.text
+        pose_demo = r.json()["id"]
         names = [o["name"] for o in c.get("/objects").json()]
         assert names[:2] == ["can", "tall can"] and "pour" in c.get("/tasks").json()
-        kinds = [e["kind"] for e in c.get("/history", params={"limit": 2}).json()]
-        assert kinds == ["teach", "trial"]
+        kinds = [e["kind"] for e in c.get("/history", params={"limit": 3}).json()]
+        assert kinds == ["teach", "trial", "teach"]
     with gx.KnowledgeBase.open(server.kb) as kb:
         assert kb.trials()[-1]["id"] == trial_id and kb.verify() == []
+        taught = {d["id"]: d for d in kb.demonstrations("pour")}[pose_demo]
+        assert taught["fraction"] == pytest.approx(best["fraction"], abs=1e-6)
         last = kb.history(kind="trial", limit=1)[0].payload
         assert last["grasp"]["prototype"] == best["prototype"]  # counted as the plan's evidence
 
