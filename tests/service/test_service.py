@@ -6,6 +6,7 @@ SQLite file serves the module; real httpx clients talk to it.
 from __future__ import annotations
 
 import io
+import shutil
 import socket
 import subprocess
 import sys
@@ -332,3 +333,33 @@ def test_the_ros2_example_client_parses_and_calls_endpoints_that_exist(server):
     with server.client(None) as c:
         paths = set(c.get("/openapi.json").json()["paths"])
     assert {"/observe", "/plan", "/record_trial"} <= called <= paths, called - paths
+
+
+def test_the_swagger_ui_renders_in_a_browser_cut_off_from_the_network(server):
+    sync_api = pytest.importorskip("playwright.sync_api")
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None:
+        pytest.skip("no Chromium here (Debian's chromium package)")
+    refused: list[str] = []
+
+    def only_loopback(route):
+        if route.request.url.startswith(server.url):
+            route.continue_()
+        else:  # the page must need nothing from outside (no CDN)
+            refused.append(route.request.url)
+            route.abort()
+
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=chromium, args=["--no-sandbox"])
+        try:
+            page = browser.new_page()
+            page.route("**/*", only_loopback)
+            page.goto(server.url + "/docs")
+            page.wait_for_selector(".opblock-summary-path", timeout=60_000)
+            shown = page.locator(".opblock-summary-path").all_inner_texts()
+            authorize = page.locator(".btn.authorize").count()
+        finally:
+            browser.close()
+    assert refused == []
+    assert {"/observe", "/teach", "/plan", "/record_trial"} <= {s.strip() for s in shown}
+    assert authorize == 1  # the bearer scheme's "Authorize" button
