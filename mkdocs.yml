@@ -34,6 +34,7 @@ nav:
       - Planning: api/planning.md
       - Decomposition: api/decomposition.md
       - Evaluation: api/evaluation.md
+      - Service: api/service.md
   - Contributing: contributing.md
 markdown_extensions:
   - admonition

@@ -12,6 +12,8 @@ from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from gxprob.planning.planner import MAX_PROPOSALS
+
 __all__ = ["WORLD_FRAME", "PlanIn", "PoseIn", "TeachIn", "TrialIn"]
 
 WORLD_FRAME = "world"
@@ -79,7 +81,7 @@ class PlanIn(_Body):
     task: Name | None = None
     k: Annotated[int, Field(ge=1, le=100)] = 5
     seed: Annotated[int, Field(ge=0, le=2**63 - 1)] = 0
-    proposals: Annotated[int, Field(ge=1, le=100_000)] = 1024
+    proposals: Annotated[int, Field(ge=1, le=MAX_PROPOSALS)] = 1024
     budget_ms: Annotated[Finite, Field(gt=0.0)] | None = Field(
         None, description="a time budget (ms): the best grasps found within it"
     )

@@ -95,6 +95,8 @@ def test_malformed_plans_and_observations_name_the_field(server):
     with server.client() as c:
         r = c.post("/plan", json={"object": "can", "k": 0})
         assert r.status_code == 422 and r.json()["fields"][0]["field"] == "body.k"
+        r = c.post("/plan", json={"object": "can", "proposals": 16385})  # the planner's most
+        assert r.status_code == 422 and r.json()["fields"][0]["field"] == "body.proposals"
         r = c.post("/plan", content=b"{not json", headers={"content-type": "application/json"})
         assert r.status_code == 422 and r.json()["fields"][0]["field"].startswith("body")
         r = c.post("/observe", params={"name": "can", "viewpoint": "1,2"}, content=view())
@@ -363,3 +365,29 @@ def test_the_swagger_ui_renders_in_a_browser_cut_off_from_the_network(server):
     assert refused == []
     assert {"/observe", "/teach", "/plan", "/record_trial"} <= {s.strip() for s in shown}
     assert authorize == 1  # the bearer scheme's "Authorize" button
+
+
+def test_the_server_answers_others_while_a_plan_runs(server):
+    done: dict[str, float] = {}
+
+    def long_plan() -> None:
+        with server.client() as c:
+            r = c.post("/plan", json={"object": "can", "task": "pour", "k": 1, "proposals": 4096})
+        done["plan"] = time.perf_counter()
+        done["status"] = r.status_code
+        done["text"] = r.text
+
+    import threading
+
+    worker = threading.Thread(target=long_plan)
+    worker.start()
+    time.sleep(0.5)  # the plan has reached the knowledge base's thread
+    with server.client(None) as c:
+        t0 = time.perf_counter()
+        assert c.get("/health").status_code == 200
+        assert c.get("/objects").status_code == 401
+        done["others"] = time.perf_counter()
+    worker.join(300)
+    assert done["status"] == 200, done["text"]
+    assert done["others"] < done["plan"], "the plan ended first: make it longer"
+    assert done["others"] - t0 < 1.0
