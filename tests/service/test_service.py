@@ -97,6 +97,9 @@ def test_malformed_plans_and_observations_name_the_field(server):
         assert r.status_code == 422 and r.json()["fields"][0]["field"] == "body.k"
         r = c.post("/plan", json={"object": "can", "proposals": 16385})  # the planner's most
         assert r.status_code == 422 and r.json()["fields"][0]["field"] == "body.proposals"
+        nan = b'{"task": "pour", "object": "can", "fraction": NaN}'  # Python's json reads NaN
+        r = c.post("/teach", content=nan, headers={"content-type": "application/json"})
+        assert r.status_code == 422 and r.json()["fields"][0]["field"] == "body.fraction"
         r = c.post("/plan", content=b"{not json", headers={"content-type": "application/json"})
         assert r.status_code == 422 and r.json()["fields"][0]["field"].startswith("body")
         r = c.post("/observe", params={"name": "can", "viewpoint": "1,2"}, content=view())
