@@ -23,6 +23,7 @@ nav:
       - Evaluation at scale: concepts/evaluation.md
       - Real sensors and robots: concepts/real-sensors.md
       - Seeing what it computes: concepts/visualisation.md
+      - The service (gxprob serve): concepts/service.md
   - Notebooks:
       - 01 Attributes and induction: notebooks/01_attributes_and_induction.ipynb
       - 02 Task constraints: notebooks/02_task_constraints.ipynb
@@ -45,6 +46,7 @@ nav:
       - Decomposition: api/decomposition.md
       - Evaluation: api/evaluation.md
       - Visualisation: api/viz.md
+      - Service: api/service.md
   - Contributing: contributing.md
 markdown_extensions:
   - admonition
