@@ -14,10 +14,16 @@ $(STAMP): pyproject.toml
 		(apt-get update -qq && apt-get install -y -qq libusb-1.0-0) || \
 		(sudo apt-get update -qq && sudo apt-get install -y -qq libusb-1.0-0); \
 	fi
+	@if ! command -v chromium >/dev/null 2>&1 || ! command -v chromedriver >/dev/null 2>&1; then \
+		echo "installing chromium and chromium-driver (the studio's browser test needs them)"; \
+		(apt-get update -qq && apt-get install -y -qq chromium chromium-driver) || \
+		(sudo apt-get update -qq && sudo apt-get install -y -qq chromium chromium-driver) || \
+		echo "no chromium: the studio's browser test will skip"; \
+	fi
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q torch==2.13.0
-	$(BIN)/python -m pip install -q -e '.[dev,docs,ray,postgres]'
+	$(BIN)/python -m pip install -q -e '.[dev,docs,ray,postgres,studio]'
 	@touch $(STAMP)
 
 lint: $(STAMP)

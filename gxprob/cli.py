@@ -16,7 +16,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from gxprob import cli_evaluate, cli_learning, cli_observe, cli_planning
+from gxprob import cli_evaluate, cli_learning, cli_observe, cli_planning, cli_studio
 from gxprob.cli_common import EXIT_ERROR, KbOption, console, guarded, print_error, root_options
 from gxprob.cli_common import open_kb as _open
 from gxprob.errors import GxprobError, ValidationError
@@ -422,6 +422,7 @@ app.command("trials")(guarded(cli_planning.trials))
 app.command("practice")(guarded(cli_learning.practice))
 app.command("prototypes")(guarded(cli_learning.prototypes))
 app.command("evaluate")(guarded(cli_evaluate.evaluate))
+app.command("studio")(guarded(cli_studio.studio))
 
 
 def main(argv: list[str] | None = None) -> int:

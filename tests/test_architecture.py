@@ -38,8 +38,10 @@ LAYERS: tuple[tuple[str, ...], ...] = (
         "cli_observe",
         "cli_planning",
         "cli_sim",
+        "cli_studio",
         "demo",
         "demo_figures",
+        "studio",
     ),
 )
 """The layers, bottom first: a unit (a top-level module or subpackage of gxprob) imports units of
@@ -51,10 +53,11 @@ SIM_IMPORTERS = (
     "gxprob.evaluation",
     "gxprob.cli",
     "gxprob.demo",
+    "gxprob.studio",
 )
 """Module prefixes allowed to import gxprob.sim, besides sim itself: the campaigns (the
 decomposition's training and Table 2, the knowledge base's practice, the evaluation harness), the
-CLI and the demo."""
+CLI, the demo and the studio (its trials)."""
 
 MAX_MODULE_LINES = 500
 MAX_FUNCTION_LINES = 80
