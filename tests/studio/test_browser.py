@@ -1,0 +1,180 @@
+"""The studio in a real headless Chromium (Debian's ``chromium``, driven by Playwright): start
+``gxprob studio`` on a free loopback port with a temporary knowledge base, pick an object, plan,
+put the hand on a planned grasp, teach it, run a trial, label an object, load a bad file, and see
+a second tab pick up the teaching on refresh; then the knowledge base holds what was taught and
+verifies, and the screenshot's 3D canvas is not blank."""
+
+from __future__ import annotations
+
+import io
+import os
+import re
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import gxprob as gx
+from gxprob.geometry.synthetic import Primitive, primitive_view
+
+ROOT = Path(__file__).resolve().parents[2]
+CHROMIUM = Path("/usr/bin/chromium")
+#: Without the background-networking flags Chromium's own connections are refused by a closed
+#: network, and it stalls; a fresh --user-data-dir is Playwright's persistent context's folder.
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+SPRAY = "cleaning spray cylinder"
+WAIT_MS = 90_000  # a busy 2-core machine renders WebGL in software
+
+pytestmark = pytest.mark.slow
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture
+def studio(tmp_path: Path) -> Iterator[tuple[str, Path]]:
+    """A running ``gxprob studio`` on a knowledge base with the paper2014 pack and a test mug."""
+    pytest.importorskip("viser", reason="the studio needs viser (pip install 'gxprob[studio]')")
+    path = tmp_path / "kb.sqlite"
+    with gx.KnowledgeBase.open(path) as kb:
+        kb.load_pack("paper2014")
+        kb.observe(primitive_view(Primitive("cylinder", (0.07, 0.12)), seed=0), "test mug")
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1", "COLUMNS": "300"}
+    cmd = [sys.executable, "-m", "gxprob.cli", "studio", "--kb", str(path)]
+    proc = subprocess.Popen(
+        [*cmd, "--host", "127.0.0.1", "--port", str(_free_port())],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
+    reader.start()
+    try:
+        url = None
+        deadline = time.monotonic() + 120.0
+        while url is None and time.monotonic() < deadline and proc.poll() is None:
+            found = [re.search(r"studio on (http://\S+)", line) for line in list(lines)]
+            url = next((m.group(1) for m in found if m), None)
+            time.sleep(0.2)
+        assert url, "gxprob studio did not start:\n" + "".join(lines)
+        yield url, path
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        reader.join(timeout=10)
+        proc.stdout.close()
+    output = "".join(lines)
+    assert "Traceback" not in output, output  # no action of the page crashed
+
+
+def _browser(playwright, folder: Path):
+    if not CHROMIUM.exists():
+        pytest.skip("no /usr/bin/chromium (apt-get install chromium chromium-driver)")
+    return playwright.chromium.launch_persistent_context(
+        str(folder),
+        executable_path=str(CHROMIUM),
+        args=FLAGS,
+        headless=True,
+        viewport={"width": 860, "height": 600},
+    )
+
+
+def _text(page, text: str):
+    page.get_by_text(text).first.wait_for(timeout=WAIT_MS)
+
+
+def _pick(page, name: str) -> None:
+    page.get_by_label("object", exact=True).click()
+    page.get_by_role("option", name=name, exact=True).click()
+    _text(page, f"showing {name}")
+
+
+def _canvas_not_blank(page, out: Path) -> None:
+    from PIL import Image
+
+    page.screenshot(path=str(out))
+    box = page.locator("canvas").first.bounding_box()
+    assert box and box["width"] > 100 and box["height"] > 100
+    shot = np.asarray(Image.open(io.BytesIO(out.read_bytes())).convert("RGB"), dtype=np.float64)
+    x0, y0 = int(box["x"]), int(box["y"])
+    region = shot[y0 : y0 + int(box["height"]), x0 : x0 + int(box["width"]) - 420]  # not the panel
+    assert region.std() > 10.0, f"the 3D canvas looks blank: {out}"
+    coloured = (region.max(axis=2) - region.min(axis=2)) > 80  # the points and hands, not the grid
+    assert coloured.sum() > 500, f"the 3D canvas shows no object or hand: {out}"
+
+
+def _teach_through_the_page(page, other) -> None:
+    _pick(page, SPRAY)
+    page.get_by_role("button", name="plan", exact=True).click()
+    _text(page, f"grasps on {SPRAY} for pour")
+    page.get_by_role("button", name="hand to grasp").click()
+    _text(page, "the hand is at grasp #1")
+    page.get_by_role("button", name="teach for pour").click()
+    _text(page, "grasped for pour at fraction")
+    page.get_by_role("button", name="run trial").click()
+    _text(page, "stage reached")
+    _pick(page, "test mug")
+    page.get_by_role("button", name="label not afforded").click()
+    _text(page, "test mug does not afford pour")
+    # the other tab sees this tab's teaching on its next refresh
+    other.get_by_role("button", name="refresh").click()
+    _text(other, "taught test mug: pour not afforded")
+
+
+def test_teach_a_grasp_and_a_label_through_the_page(studio, tmp_path: Path) -> None:
+    sync_api = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
+    url, path = studio
+    with sync_api.sync_playwright() as pw:
+        browser = _browser(pw, tmp_path / "chromium")
+        try:
+            page, other = browser.new_page(), browser.new_page()
+            for tab in (page, other):  # both load at once
+                tab.goto(url, wait_until="commit")
+            for tab in (page, other):
+                _text(tab, "showing test mug")
+            _teach_through_the_page(page, other)
+            with page.expect_file_chooser() as chooser:
+                page.get_by_role("button", name="load cloud file").click()
+            chooser.value.set_files(
+                files=[{"name": "broken.ply", "mimeType": "text/plain", "buffer": b"not a cloud"}]
+            )
+            _text(page, "error: broken.ply")
+            assert "Traceback" not in page.content()
+            _canvas_not_blank(page, tmp_path / "studio.png")
+        finally:
+            browser.close()
+    with gx.KnowledgeBase.open(path) as kb:
+        taught = [d for d in kb.demonstrations("pour") if d["source"] is None]
+        grasp = next(d for d in taught if d["object"] == SPRAY)
+        assert grasp["afforded"] and grasp["fraction"] is not None
+        label = next(d for d in taught if d["object"] == "test mug")
+        assert not label["afforded"] and label["fraction"] is None
+        kinds = [e.kind for e in kb.history()[-3:]]
+        assert kinds == ["teach", "trial", "teach"]
+        assert "loaded object" not in [o.name for o in kb.objects()]  # the bad file wrote nothing
+        assert kb.verify() == []
