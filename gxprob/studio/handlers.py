@@ -247,13 +247,14 @@ def plan(kb: KnowledgeBase, name: str, task: str | None, k: int = 5, seed: int =
     Reply
         ``data``: ``grasps`` (the GraspSet), ``poses`` (k, 4, 4), ``scores`` (k,), ``fractions``
         (k,), ``boxes`` (3, 2, 3) the hand's boxes in the grasp frame
-        (:func:`gxprob.hand.hand_boxes`), ``planner_ms`` (the planner's own time) and
-        ``handler_ms`` (this call's).
+        (:func:`gxprob.hand.hand_boxes`), ``planner_ms`` (the time of ``kb.plan`` within this
+        call) and ``handler_ms`` (this call's).
     """
     start = time.perf_counter()
     plans = kb.plan(name, task or None, k=int(k), seed=int(seed))
+    planned = time.perf_counter()
     data = _plan_data(kb, plans)
-    data["planner_ms"] = 1e3 * float(plans.info.get("plan_time", math.nan))
+    data["planner_ms"] = 1e3 * (planned - start)
     data["handler_ms"] = 1e3 * (time.perf_counter() - start)
     if len(plans) == 0:
         return Reply(True, f"no grasp found on {name}; observe another view", data)

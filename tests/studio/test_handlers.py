@@ -180,3 +180,11 @@ def test_another_writer_is_seen_on_the_next_read(kb) -> None:
     rows = dict((t, d) for t, _, d, _ in h.beliefs(kb, "test mug", "shake").data["rows"])
     assert rows["shake"] is False
     assert h.history(kb)[0].endswith("taught test mug: shake not afforded")
+
+
+def test_a_plan_costs_the_planner_and_little_more(kb) -> None:
+    # the handler's own share of a plan request (the benchmark times the drawing too)
+    reply = h.plan(kb, SPRAY, "pour", k=5, seed=1)
+    assert reply.ok
+    overhead = reply.data["handler_ms"] - reply.data["planner_ms"]
+    assert 0.0 <= overhead < 200.0, reply.data
