@@ -20,6 +20,7 @@ nav:
       - Decomposition by graspability: concepts/decomposition.md
       - The learning loop: concepts/learning.md
       - Evaluation at scale: concepts/evaluation.md
+      - The teaching studio: concepts/studio.md
   - Results at scale: results.md
   - Architecture: architecture.md
   - References: references.md
