@@ -351,7 +351,11 @@ def start(kb: KnowledgeBase, host: str = "127.0.0.1", port: int = 8080) -> Any:
 
     @server.on_client_connect
     def _connect(client: Any) -> None:
-        sessions[client.client_id] = Session(kb, client)
+        try:
+            sessions[client.client_id] = Session(kb, client)
+        except Exception as exc:  # e.g. the database went away: say so on the page
+            log.exception("studio: could not open a session for a new tab")
+            client.gui.add_markdown(f"**the studio could not start this page: {exc}**")
 
     @server.on_client_disconnect
     def _disconnect(client: Any) -> None:

@@ -129,6 +129,8 @@ def _canvas_not_blank(page, out: Path) -> None:
 
 
 def _teach_through_the_page(page, other) -> None:
+    page.get_by_role("button", name="label not afforded").click()  # the latest object, shown
+    _text(page, "test mug does not afford pour")
     _pick(page, SPRAY)
     page.get_by_role("button", name="plan", exact=True).click()
     _text(page, f"grasps on {SPRAY} for pour")
@@ -138,11 +140,9 @@ def _teach_through_the_page(page, other) -> None:
     _text(page, "grasped for pour at fraction")
     page.get_by_role("button", name="run trial").click()
     _text(page, "stage reached")
-    _pick(page, "test mug")
-    page.get_by_role("button", name="label not afforded").click()
-    _text(page, "test mug does not afford pour")
     # the other tab sees this tab's teaching on its next refresh
     other.get_by_role("button", name="refresh").click()
+    _text(other, f"taught {SPRAY}: pour afforded at")
     _text(other, "taught test mug: pour not afforded")
 
 
@@ -175,6 +175,6 @@ def test_teach_a_grasp_and_a_label_through_the_page(studio, tmp_path: Path) -> N
         label = next(d for d in taught if d["object"] == "test mug")
         assert not label["afforded"] and label["fraction"] is None
         kinds = [e.kind for e in kb.history()[-3:]]
-        assert kinds == ["teach", "trial", "teach"]
+        assert kinds == ["teach", "teach", "trial"]
         assert "loaded object" not in [o.name for o in kb.objects()]  # the bad file wrote nothing
         assert kb.verify() == []
