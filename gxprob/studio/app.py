@@ -69,7 +69,8 @@ class Session:
         self._centre = np.zeros(3)
         self.drawn: list[Any] = []
         self._build_panel()
-        self.gizmo = draw_hand(client.scene, self.boxes, np.eye(4))
+        self.gizmo: Any = None
+        self._place_hand(np.eye(4))
         t0 = time.perf_counter()
         self.refresh(select_latest=True)
         log.info("studio: session in %.0f ms", 1e3 * (time.perf_counter() - t0))
@@ -102,6 +103,7 @@ class Session:
             self.image = gui.add_image(np.full((120, 160, 3), 235, np.uint8), label="trial")
         with gui.add_folder("Teach"):
             self.teach_button = gui.add_button("teach for (no task)")
+            self.hand_at = gui.add_vector3("hand position (m)", (0.0, 0.0, 0.0), step=0.001)
             self.to_centre = gui.add_button("hand to the object")
         with gui.add_folder("History"):
             self.history = gui.add_markdown("")
@@ -128,6 +130,7 @@ class Session:
             (self.task, self._task_changed),
             (self.new_task, self._task_changed),
             (self.choice, self._redraw_plans),
+            (self.hand_at, self._hand_typed),
         ):
             handle.on_update(
                 lambda event, action=action: None if event.client is None else self._run(action)
@@ -298,7 +301,7 @@ class Session:
             self.say(h.Reply(False, "error: plan first, then move the hand to a planned grasp"))
             return
         i = self._selected()
-        self.gizmo = draw_hand(self.client.scene, self.boxes, self.plans["poses"][i])
+        self._place_hand(self.plans["poses"][i])
         self.say(h.Reply(True, f"the hand is at grasp #{i + 1}: move it, then teach"))
 
     def _hand_to_object(self) -> None:
@@ -306,9 +309,22 @@ class Session:
         if name is None:
             return
         viewpoint = self.kb.view(name).viewpoint
-        self.gizmo = draw_hand(
-            self.client.scene, self.boxes, _approach_pose(self._centre, viewpoint)
-        )
+        self._place_hand(_approach_pose(self._centre, viewpoint))
+
+    def _place_hand(self, pose: NDArray[np.float64]) -> None:
+        """The teaching hand under a new gizmo at ``pose``; the position fields follow it."""
+        self.gizmo = draw_hand(self.client.scene, self.boxes, pose)
+        self.gizmo.on_update(lambda _event: self._show_hand_at())
+        self._show_hand_at()
+
+    def _show_hand_at(self) -> None:
+        self.hand_at.value = tuple(round(float(v), 4) for v in self.gizmo.position)
+
+    def _hand_typed(self) -> None:
+        """Typed position fields move the hand (its orientation stays)."""
+        self.gizmo.position = np.asarray(self.hand_at.value, dtype=np.float64)
+        xyz = ", ".join(f"{v:.3f}" for v in self.hand_at.value)
+        self.say(h.Reply(True, f"the hand moved to ({xyz}) m: teach when it holds the object"))
 
     def _trial(self) -> None:
         from gxprob.studio.trial import run_trial

@@ -53,6 +53,11 @@ def _free_port() -> int:
 def studio(tmp_path: Path) -> Iterator[tuple[str, Path]]:
     """A running ``gxprob studio`` on a knowledge base with the paper2014 pack and a test mug."""
     pytest.importorskip("viser", reason="the studio needs viser (pip install 'gxprob[studio]')")
+    pytest.importorskip(
+        "playwright.sync_api", reason="the browser test needs pip install playwright"
+    )
+    if not CHROMIUM.exists():
+        pytest.skip("no /usr/bin/chromium: apt-get install chromium chromium-driver (Debian)")
     path = tmp_path / "kb.sqlite"
     with gx.KnowledgeBase.open(path) as kb:
         kb.load_pack("paper2014")
@@ -93,8 +98,6 @@ def studio(tmp_path: Path) -> Iterator[tuple[str, Path]]:
 
 
 def _browser(playwright, folder: Path):
-    if not CHROMIUM.exists():
-        pytest.skip("no /usr/bin/chromium (apt-get install chromium chromium-driver)")
     return playwright.chromium.launch_persistent_context(
         str(folder),
         executable_path=str(CHROMIUM),
@@ -128,7 +131,19 @@ def _canvas_not_blank(page, out: Path) -> None:
     assert coloured.sum() > 500, f"the 3D canvas shows no object or hand: {out}"
 
 
-def _teach_through_the_page(page, other) -> None:
+def _raise_hand(page, dz: float) -> float:
+    """Type the hand's height ``dz`` (m) higher into its position fields; returns the new z."""
+    x_field = page.get_by_label("hand position (m)")  # viser's label names the first field
+    row = x_field.locator("xpath=ancestor::div[contains(@class, 'mantine-Flex-root')][1]")
+    z_field = row.locator("input").nth(2)
+    z = round(float(z_field.input_value()) + dz, 4)
+    z_field.fill(f"{z}")
+    z_field.press("Tab")
+    _text(page, "the hand moved to")
+    return z
+
+
+def _teach_through_the_page(page, other) -> float:
     page.get_by_role("button", name="label not afforded").click()  # the latest object, shown
     _text(page, "test mug does not afford pour")
     _pick(page, SPRAY)
@@ -136,6 +151,7 @@ def _teach_through_the_page(page, other) -> None:
     _text(page, f"grasps on {SPRAY} for pour")
     page.get_by_role("button", name="hand to grasp").click()
     _text(page, "the hand is at grasp #1")
+    raised = _raise_hand(page, 0.01)
     page.get_by_role("button", name="teach for pour").click()
     _text(page, "grasped for pour at fraction")
     page.get_by_role("button", name="run trial").click()
@@ -144,10 +160,12 @@ def _teach_through_the_page(page, other) -> None:
     other.get_by_role("button", name="refresh").click()
     _text(other, f"taught {SPRAY}: pour afforded at")
     _text(other, "taught test mug: pour not afforded")
+    return raised
 
 
 def test_teach_a_grasp_and_a_label_through_the_page(studio, tmp_path: Path) -> None:
-    sync_api = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
+    from playwright import sync_api
+
     url, path = studio
     with sync_api.sync_playwright() as pw:
         browser = _browser(pw, tmp_path / "chromium")
@@ -157,7 +175,7 @@ def test_teach_a_grasp_and_a_label_through_the_page(studio, tmp_path: Path) -> N
                 tab.goto(url, wait_until="commit")
             for tab in (page, other):
                 _text(tab, "showing test mug")
-            _teach_through_the_page(page, other)
+            raised = _teach_through_the_page(page, other)
             with page.expect_file_chooser() as chooser:
                 page.get_by_role("button", name="load cloud file").click()
             chooser.value.set_files(
@@ -174,6 +192,8 @@ def test_teach_a_grasp_and_a_label_through_the_page(studio, tmp_path: Path) -> N
         assert grasp["afforded"] and grasp["fraction"] is not None
         label = next(d for d in taught if d["object"] == "test mug")
         assert not label["afforded"] and label["fraction"] is None
+        taught_pose = np.asarray(kb.history(kind="teach")[-1].payload["pose"])
+        assert taught_pose[2, 3] == pytest.approx(raised, abs=1e-3)  # the typed height
         kinds = [e.kind for e in kb.history()[-3:]]
         assert kinds == ["teach", "teach", "trial"]
         assert "loaded object" not in [o.name for o in kb.objects()]  # the bad file wrote nothing
