@@ -188,3 +188,12 @@ def test_a_plan_costs_the_planner_and_little_more(kb) -> None:
     assert reply.ok
     overhead = reply.data["handler_ms"] - reply.data["planner_ms"]
     assert 0.0 <= overhead < 200.0, reply.data
+
+
+def test_an_unexpected_failure_is_one_line_not_a_traceback(caplog) -> None:
+    # not a knowledge base: a bug of the caller, logged with its traceback, one line on the page
+    with caplog.at_level("ERROR", logger="gxprob.studio.handlers"):
+        reply = h.show_object(object(), "anything")  # type: ignore[arg-type]
+    assert not reply.ok and reply.message.startswith("internal error in show_object")
+    assert "\n" not in reply.message and "Traceback" not in reply.message
+    assert caplog.records and caplog.records[0].exc_info is not None
