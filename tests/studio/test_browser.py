@@ -117,6 +117,22 @@ def _pick(page, name: str) -> None:
     _text(page, f"showing {name}")
 
 
+def _upload(page, name: str, content: bytes) -> None:
+    with page.expect_file_chooser() as chooser:
+        page.get_by_role("button", name="load cloud file").click()
+    mime = "application/octet-stream"
+    chooser.value.set_files(files=[{"name": name, "mimeType": mime, "buffer": content}])
+
+
+def _scene_ply(folder: Path) -> bytes:
+    """A 6 x 6 x 12 cm box on a table, as a PLY file (points and the viewpoint)."""
+    obj = primitive_view(Primitive("box", (0.06, 0.06, 0.12)), seed=1)
+    rng = np.random.default_rng(0)
+    table = np.c_[rng.uniform(-0.3, 0.3, (6000, 2)), np.zeros(6000)]
+    cloud = gx.PointCloud(np.r_[obj.points, table], viewpoint=obj.viewpoint)
+    return cloud.to_file(folder / "scene.ply").read_bytes()
+
+
 def _canvas_not_blank(page, out: Path) -> None:
     from PIL import Image
 
@@ -131,11 +147,15 @@ def _canvas_not_blank(page, out: Path) -> None:
     assert coloured.sum() > 500, f"the 3D canvas shows no object or hand: {out}"
 
 
+def _fields(page, label: str):
+    """The inputs of the panel row labelled ``label`` (viser's text fields' labels name no input)."""
+    row = page.locator("label", has_text=label).first
+    return row.locator("xpath=ancestor::div[contains(@class, 'mantine-Flex-root')][1]//input")
+
+
 def _raise_hand(page, dz: float) -> float:
     """Type the hand's height ``dz`` (m) higher into its position fields; returns the new z."""
-    x_field = page.get_by_label("hand position (m)")  # viser's label names the first field
-    row = x_field.locator("xpath=ancestor::div[contains(@class, 'mantine-Flex-root')][1]")
-    z_field = row.locator("input").nth(2)
+    z_field = _fields(page, "hand position (m)").nth(2)
     z = round(float(z_field.input_value()) + dz, 4)
     z_field.fill(f"{z}")
     z_field.press("Tab")
@@ -176,13 +196,15 @@ def test_teach_a_grasp_and_a_label_through_the_page(studio, tmp_path: Path) -> N
             for tab in (page, other):
                 _text(tab, "showing test mug")
             raised = _teach_through_the_page(page, other)
-            with page.expect_file_chooser() as chooser:
-                page.get_by_role("button", name="load cloud file").click()
-            chooser.value.set_files(
-                files=[{"name": "broken.ply", "mimeType": "text/plain", "buffer": b"not a cloud"}]
-            )
+            _upload(page, "broken.ply", b"not a cloud")
             _text(page, "error: broken.ply")
             assert "Traceback" not in page.content()
+            name = _fields(page, "name of a loaded cloud").first
+            name.fill("juice box")
+            name.press("Tab")
+            _upload(page, "scene.ply", _scene_ply(tmp_path))
+            _text(page, "observed juice box from scene.ply")
+            _text(page, "juice box: 1 view(s)")  # its attributes are shown
             _canvas_not_blank(page, tmp_path / "studio.png")
         finally:
             browser.close()
@@ -194,7 +216,10 @@ def test_teach_a_grasp_and_a_label_through_the_page(studio, tmp_path: Path) -> N
         assert not label["afforded"] and label["fraction"] is None
         taught_pose = np.asarray(kb.history(kind="teach")[-1].payload["pose"])
         assert taught_pose[2, 3] == pytest.approx(raised, abs=1e-3)  # the typed height
-        kinds = [e.kind for e in kb.history()[-3:]]
-        assert kinds == ["teach", "teach", "trial"]
-        assert "loaded object" not in [o.name for o in kb.objects()]  # the bad file wrote nothing
+        kinds = [e.kind for e in kb.history()[-4:]]
+        assert kinds == ["teach", "teach", "trial", "observe"]
+        names = [o.name for o in kb.objects()]
+        assert "loaded object" not in names  # the bad file wrote nothing
+        assert names[-1] == "juice box"  # the scene file, segmented: the table is gone
+        assert kb.object("juice box").frame.length == pytest.approx(0.12, abs=0.02)
         assert kb.verify() == []
