@@ -191,6 +191,8 @@ def test_teach_a_grasp_and_a_label_through_the_page(studio, tmp_path: Path) -> N
         browser = _browser(pw, tmp_path / "chromium")
         try:
             page, other = browser.new_page(), browser.new_page()
+            requested: list[str] = []
+            page.on("request", lambda request: requested.append(request.url))
             for tab in (page, other):  # both load at once
                 tab.goto(url, wait_until="commit")
             for tab in (page, other):
@@ -206,6 +208,9 @@ def test_teach_a_grasp_and_a_label_through_the_page(studio, tmp_path: Path) -> N
             _text(page, "observed juice box from scene.ply")
             _text(page, "juice box: 1 view(s)")  # its attributes are shown
             _canvas_not_blank(page, tmp_path / "studio.png")
+            # the page needs nothing but the studio: viser's client ships in its wheel
+            local = (url.rstrip("/"), url.replace("http", "ws", 1).rstrip("/"), "data:", "blob:")
+            assert requested and all(u.startswith(local) for u in requested), requested
         finally:
             browser.close()
     with gx.KnowledgeBase.open(path) as kb:
