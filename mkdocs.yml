@@ -24,6 +24,7 @@ nav:
       - Real sensors and robots: concepts/real-sensors.md
       - Seeing what it computes: concepts/visualisation.md
       - The service (gxprob serve): concepts/service.md
+      - The teaching studio: concepts/studio.md
   - Notebooks:
       - 01 Attributes and induction: notebooks/01_attributes_and_induction.ipynb
       - 02 Task constraints: notebooks/02_task_constraints.ipynb
