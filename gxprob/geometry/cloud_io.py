@@ -20,7 +20,15 @@ from gxprob import _lazy
 from gxprob.errors import CloudError, FileFormatError, GxprobError
 from gxprob.geometry.pointcloud import PointCloud
 
-__all__ = ["cloud_from_npz", "read_cloud", "write_cloud"]
+__all__ = [
+    "CLOUD_ARRAYS",
+    "MAX_CLOUD_FILE",
+    "MAX_CLOUD_POINTS",
+    "cloud_from_npz",
+    "read_cloud",
+    "read_npz_arrays",
+    "write_cloud",
+]
 
 FloatArray = NDArray[np.float64]
 logger = logging.getLogger(__name__)
@@ -32,13 +40,26 @@ def read_cloud(path: str | os.PathLike[str], viewpoint: ArrayLike | None = None)
     ext = _check_extension(p)
     if not p.is_file():
         raise FileFormatError(f"{p}: no such file; check the path")
-    data = p.read_bytes()
+    size = p.stat().st_size
+    if size > MAX_CLOUD_FILE:
+        raise FileFormatError(
+            f"{p} is {size} bytes, more than the {MAX_CLOUD_FILE} of a cloud file; refused "
+            "before reading (downsample the cloud first)"
+        )
+    with p.open("rb") as f:
+        data = f.read(size + 1)  # a file that grew meanwhile reads one byte more
+    if len(data) > size:
+        raise FileFormatError(f"{p} grew while it was read; write it whole, then read it")
     if not data:
         raise FileFormatError(f"{p}: the file is empty; write the cloud again")
     if ext == ".npz":
         cloud = _from_npz(data, str(p))
         return cloud if viewpoint is None else PointCloud(cloud.points, cloud.normals, viewpoint)
     expected, stored_vp = _HEADER_CHECKS[ext](data, p)
+    if expected > MAX_CLOUD_POINTS:
+        raise FileFormatError(
+            f"{p} declares {expected} points, more than {MAX_CLOUD_POINTS}; downsample it first"
+        )
     o3d = _lazy.open3d()
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
         pcd = o3d.io.read_point_cloud(str(p), format=ext[1:])
@@ -119,43 +140,140 @@ def _check_extension(p: Path) -> str:
     return ext
 
 
-def _check_npz_sizes(data: bytes, source: str) -> None:
-    """Refuse members whose header declares more data than the member holds (a size bomb)."""
-    with zipfile.ZipFile(io.BytesIO(data)) as zf:
-        for info in zf.infolist():
-            with zf.open(info) as member:
-                major, _ = np.lib.format.read_magic(member)
-                read_header = (
-                    np.lib.format.read_array_header_1_0
-                    if major == 1
-                    else np.lib.format.read_array_header_2_0
+#: Most points a cloud file or a stored view may hold (a 4-megapixel depth frame): the point count
+#: of an npz is read from its array headers and refused before any array is decompressed.
+MAX_CLOUD_POINTS = 4_000_000
+#: Largest cloud file read (bytes), checked before it is read: an ASCII PLY of
+#: :data:`MAX_CLOUD_POINTS` points with normals fits.
+MAX_CLOUD_FILE = 512 << 20
+#: Largest ``.npy`` header read (numpy's own default ceiling).
+_NPY_HEADER_MAX = 10_000
+#: The arrays of a cloud's npz: name -> shape, ``None`` standing for the row count.
+CLOUD_ARRAYS: dict[str, tuple[int | None, ...]] = {
+    "points": (None, 3),
+    "normals": (None, 3),
+    "viewpoint": (3,),
+}
+
+
+def read_npz_arrays(
+    data: bytes,
+    source: str,
+    shapes: dict[str, tuple[int | None, ...]],
+    *,
+    required: tuple[str, ...],
+    max_rows: int,
+) -> dict[str, np.ndarray]:
+    """The arrays of npz bytes, every bound checked before anything is decompressed.
+
+    From the zip directory and each member's ``.npy`` header (a few hundred bytes inflated): at most
+    the members of ``shapes`` and each once, each member's declared uncompressed size at most what
+    its largest allowed shape needs, a numeric dtype (no objects: ``allow_pickle=False`` too), the
+    shape of ``shapes`` with at most ``max_rows`` rows, and a declared size that the member holds.
+    Only then are the arrays read. Errors name ``source``, never the file's content.
+
+    Parameters
+    ----------
+    data : bytes
+        The npz file's bytes.
+    source : str
+        What to call the file in a message (its path, or "the stored cloud").
+    shapes : dict
+        Allowed array names -> shape, ``None`` for the row count (the same for every array).
+    required : tuple of str
+        Names that must be present.
+    max_rows : int
+        The most rows an array may declare.
+
+    Returns
+    -------
+    dict
+        Name -> array.
+
+    Raises
+    ------
+    FileFormatError
+        Not an npz, an unexpected member, a bound exceeded, a corrupt member.
+    """
+    if not isinstance(data, bytes | bytearray | memoryview):
+        raise FileFormatError(f"{source}: expected bytes, got {type(data).__name__}")
+    allowed = ", ".join(repr(k) for k in shapes)
+    try:
+        with zipfile.ZipFile(io.BytesIO(bytes(data))) as zf:
+            infos = zf.infolist()
+            names = [i.filename.removesuffix(".npy") for i in infos]
+            if len(infos) > len(shapes) or len(set(names)) != len(names):
+                raise FileFormatError(
+                    f"{source}: an npz of {len(infos)} members; it may hold only the arrays "
+                    f"{allowed}, each once: it was not written by gxprob"
                 )
-                shape, _, dtype = read_header(member)
-                declared = int(np.prod(shape, dtype=np.float64)) * dtype.itemsize
-                if declared > info.file_size:
-                    raise FileFormatError(
-                        f"{source}: the array {info.filename!r} declares shape {shape} "
-                        f"({declared} bytes) but holds {info.file_size} bytes; the file is corrupt"
-                    )
+            if set(names) - set(shapes) or set(required) - set(names):
+                raise FileFormatError(
+                    f"{source}: expected arrays {allowed} (of which {list(required)} are needed), "
+                    "got others: it was not written by gxprob"
+                )
+            for info, name in zip(infos, names, strict=True):
+                _check_npz_member(zf, info, shapes[name], max_rows, f"{source}: array {name!r}")
+        with np.load(io.BytesIO(bytes(data)), allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except FileFormatError:
+        raise
+    except (OSError, ValueError, EOFError, KeyError, MemoryError, zipfile.BadZipFile) as exc:
+        raise FileFormatError(
+            f"{source} is not a valid npz ({type(exc).__name__}); it is corrupt or was not "
+            "written by gxprob"
+        ) from exc
+
+
+def _check_npz_member(
+    zf: zipfile.ZipFile,
+    info: zipfile.ZipInfo,
+    shape: tuple[int | None, ...],
+    max_rows: int,
+    what: str,
+) -> None:
+    """One member's declared size, dtype and shape, from the zip directory and its .npy header."""
+    most = _NPY_HEADER_MAX + 64 + 8 * int(np.prod([max_rows if d is None else d for d in shape]))
+    if info.file_size > most:
+        raise FileFormatError(
+            f"{what} declares {info.file_size} bytes uncompressed, more than the {most} bytes "
+            f"of {max_rows} rows; refused before decompressing"
+        )
+    with zf.open(info) as member:
+        major, _ = np.lib.format.read_magic(member)
+        if major not in (1, 2):
+            raise FileFormatError(f"{what}: unknown .npy format version {major}")
+        read_header = (
+            np.lib.format.read_array_header_1_0
+            if major == 1
+            else np.lib.format.read_array_header_2_0
+        )
+        declared_shape, _, dtype = read_header(member, max_header_size=_NPY_HEADER_MAX)
+    if dtype.hasobject or dtype.kind not in "fiu" or dtype.itemsize > 8:
+        raise FileFormatError(f"{what} has the dtype {dtype}; a gxprob npz holds numbers only")
+    fits = len(declared_shape) == len(shape) and all(
+        (d is None and 0 <= n <= max_rows) or n == d
+        for n, d in zip(declared_shape, shape, strict=False)
+    )
+    if not fits:
+        dims = ["n" if d is None else str(d) for d in shape]
+        wanted = f"({', '.join(dims)}{',' if len(dims) == 1 else ''})"
+        raise FileFormatError(
+            f"{what} declares the shape {declared_shape}; expected {wanted} with n at most "
+            f"{max_rows}; refused before decompressing"
+        )
+    declared = int(np.prod(declared_shape, dtype=np.float64)) * dtype.itemsize
+    if declared > info.file_size:
+        raise FileFormatError(
+            f"{what} declares shape {declared_shape} ({declared} bytes) but holds "
+            f"{info.file_size} bytes; the file is corrupt"
+        )
 
 
 def _from_npz(data: bytes, source: str) -> PointCloud:
-    if not isinstance(data, bytes | bytearray | memoryview):
-        raise FileFormatError(f"{source}: expected bytes, got {type(data).__name__}")
-    try:
-        _check_npz_sizes(bytes(data), source)
-        with np.load(io.BytesIO(bytes(data)), allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError, KeyError, MemoryError, zipfile.BadZipFile) as exc:
-        raise FileFormatError(
-            f"{source} is not a valid point-cloud npz ({exc}); it is corrupt or not written by "
-            "PointCloud.to_bytes / to_file"
-        ) from exc
-    if "points" not in arrays or set(arrays) - {"points", "normals", "viewpoint"}:
-        raise FileFormatError(
-            f"{source}: expected arrays 'points' (and optionally 'normals', 'viewpoint'), got "
-            f"{sorted(arrays)}; it was not written by PointCloud.to_bytes / to_file"
-        )
+    arrays = read_npz_arrays(
+        data, source, CLOUD_ARRAYS, required=("points",), max_rows=MAX_CLOUD_POINTS
+    )
     try:
         return PointCloud(arrays["points"], arrays.get("normals"), arrays.get("viewpoint"))
     except GxprobError as exc:

@@ -38,6 +38,7 @@ import numpy as np
 import yaml
 
 from gxprob.errors import FileFormatError, GxprobError, PackError
+from gxprob.geometry.cloud_io import read_npz_arrays
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.knowledge.records import Demonstration, validate_name, validate_simulated
 
@@ -198,6 +199,14 @@ def _scenarios(
 
 MAX_PART_FILE = 4 << 20
 """Largest part file of a pack (bytes): a part holds a few hundred kernels."""
+#: Most kernels a part file may declare (checked in its array headers before decompressing).
+MAX_PART_KERNELS = 100_000
+_PART_ARRAYS: dict[str, tuple[int | None, ...]] = {
+    "points": (None, 3),
+    "normals": (None, 3),
+    "weights": (None,),
+    "bandwidths": (2,),
+}
 
 
 def write_part(part: Any, path: Path) -> None:
@@ -214,14 +223,22 @@ def write_part(part: Any, path: Path) -> None:
 
 def read_part(path: Path) -> Any:
     """The part of :func:`write_part` (``np.load(allow_pickle=False)``, size-checked)."""
-    from gxprob.distributions.surface_density import SurfaceDensity
-
     if path.stat().st_size > MAX_PART_FILE:
         raise PackError(f"{path} is larger than {MAX_PART_FILE} bytes; is it a part file?")
     try:
-        with np.load(path, allow_pickle=False) as z:
-            h, o = (float(v) for v in z["bandwidths"])
-            return SurfaceDensity(z["points"], z["normals"], h, o, z["weights"])
+        with path.open("rb") as f:
+            data = f.read(MAX_PART_FILE + 1)
+        if len(data) > MAX_PART_FILE:
+            raise PackError(f"{path} grew past {MAX_PART_FILE} bytes while read; refused")
+        z = read_npz_arrays(
+            data, str(path), _PART_ARRAYS, required=tuple(_PART_ARRAYS), max_rows=MAX_PART_KERNELS
+        )
+        from gxprob.distributions.surface_density import SurfaceDensity
+
+        h, o = (float(v) for v in z["bandwidths"])
+        return SurfaceDensity(z["points"], z["normals"], h, o, z["weights"])
+    except PackError:
+        raise
     except (OSError, KeyError, ValueError, GxprobError) as exc:
         raise PackError(
             f"{path} is not a part file of a pack ({exc}); export the pack again"
