@@ -401,8 +401,17 @@ class KnowledgeBase(
         return sorted(k for k in keys if not snapshot_close(rebuilt.get(k), stored.get(k)))
 
     # -- packs ------------------------------------------------------------------------------------
-    def load_pack(self, name: str | Path, scenario: str | None = None) -> dict[str, int]:
+    def load_pack(
+        self,
+        name: str | Path,
+        scenario: str | None = None,
+        *,
+        asset_roots: Sequence[str | Path] | None = None,
+    ) -> dict[str, int]:
         """Import a knowledge pack (``kb/<name>`` shipped with gxprob, or a folder); idempotent.
+
+        ``asset_roots``: folders besides the pack's whose meshes and URDFs its simulated
+        counterparts may name (also ``GXPROB_ASSET_ROOTS``; :mod:`gxprob.knowledge.assets`).
 
         Returns
         -------
@@ -411,7 +420,7 @@ class KnowledgeBase(
         """
         from gxprob.knowledge.packs import load_pack
 
-        return load_pack(self, name, scenario=scenario)
+        return load_pack(self, name, scenario=scenario, asset_roots=asset_roots)
 
 
 class _Unmarked(Exception):  # noqa: N818 (not an error: a reason to roll back)

@@ -22,14 +22,17 @@ pack's folder. Packs shipped with gxprob live in ``kb/`` and are installed as ``
 
 ``simulated`` is the object's simulated counterpart as :meth:`KnowledgeBase.simulated
 <gxprob.knowledge.base.KnowledgeBase.simulated>` returns it (``kb export`` writes it); importing sets
-it. It is data for the simulator, not a file of the pack: a ``path`` in it (a mesh or URDF) names a
-file on the machine that exported the pack.
+it. A ``path`` in it (a mesh or URDF) is relative to the pack's folder and stays in it, or absolute
+inside a declared asset root (:mod:`gxprob.knowledge.assets`); ``kb export`` writes the absolute
+path of the exporting machine, so declare that folder on import.
 """
 
 from __future__ import annotations
 
 import importlib.resources
 import logging
+import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -40,6 +43,8 @@ import yaml
 from gxprob.errors import FileFormatError, GxprobError, PackError
 from gxprob.geometry.cloud_io import read_npz_arrays
 from gxprob.geometry.pointcloud import PointCloud
+from gxprob.knowledge.assets import asset_roots as asset_roots_of
+from gxprob.knowledge.assets import confined_asset
 from gxprob.knowledge.records import Demonstration, validate_name, validate_simulated
 
 if TYPE_CHECKING:
@@ -130,8 +135,9 @@ def _mapping(value: object, what: str) -> dict[str, Any]:
     return value
 
 
-def _pack_object(root: Path, i: int, entry: object) -> PackObject:
-    """The ``i``-th entry of a pack's ``objects`` list, checked."""
+def _pack_object(root: Path, i: int, entry: object, roots: list[Path]) -> PackObject:
+    """The ``i``-th entry of a pack's ``objects`` list, checked; a simulated counterpart's asset
+    path confined to the pack or the asset ``roots`` (:mod:`~gxprob.knowledge.assets`)."""
     entry = _mapping(entry, f"objects[{i}]")
     try:
         obj_name = validate_name(entry.get("name"), "object")
@@ -147,6 +153,9 @@ def _pack_object(root: Path, i: int, entry: object) -> PackObject:
             simulated = validate_simulated(_mapping(simulated, f"simulated of {obj_name!r}"))
         except GxprobError as exc:
             raise PackError(f"object {obj_name!r}: {exc}") from exc
+        if isinstance(simulated.get("path"), str):
+            where = f"the simulated counterpart of {obj_name!r}"
+            simulated["path"] = confined_asset(simulated["path"], root, roots, where)
     return PackObject(
         name=obj_name,
         views=paths,
@@ -279,8 +288,14 @@ def _read_pack_yaml(root: Path) -> Any:
         raise PackError(f"{where} is not valid YAML{at}: {problem}") from None
 
 
-def read_pack(name: str | Path) -> Pack:
+def read_pack(
+    name: str | Path, asset_roots: Sequence[str | os.PathLike[str]] | None = None
+) -> Pack:
     """Parse and validate a pack without importing it.
+
+    ``asset_roots``: folders besides the pack's own whose meshes and URDFs its simulated
+    counterparts may name (with those of the ``GXPROB_ASSET_ROOTS`` environment variable; see
+    :mod:`gxprob.knowledge.assets`).
 
     Raises
     ------
@@ -297,7 +312,8 @@ def read_pack(name: str | Path) -> Pack:
     raw_objects = doc.get("objects", [])
     if not isinstance(raw_objects, list):
         raise PackError("objects must be a list")
-    objects = [_pack_object(root, i, entry) for i, entry in enumerate(raw_objects)]
+    roots = asset_roots_of(asset_roots)
+    objects = [_pack_object(root, i, entry, roots) for i, entry in enumerate(raw_objects)]
     names = {o.name for o in objects}
     if len(names) != len(objects):
         raise PackError("object names in a pack must be unique")
@@ -315,7 +331,12 @@ def read_pack(name: str | Path) -> Pack:
     )
 
 
-def load_pack(kb: KnowledgeBase, name: str | Path, scenario: str | None = None) -> dict[str, int]:
+def load_pack(
+    kb: KnowledgeBase,
+    name: str | Path,
+    scenario: str | None = None,
+    asset_roots: Sequence[str | os.PathLike[str]] | None = None,
+) -> dict[str, int]:
     """Import a pack into ``kb``: its objects' views, then one scenario's demonstrations.
 
     Idempotent: an object already in the knowledge base gets only the pack's views beyond those it
@@ -331,13 +352,15 @@ def load_pack(kb: KnowledgeBase, name: str | Path, scenario: str | None = None) 
     scenario : str, optional
         Which demonstrations to teach (the pack's ``default_scenario`` when None; ``"none"`` for
         objects only).
+    asset_roots : sequence of paths, optional
+        See :func:`read_pack`.
 
     Returns
     -------
     dict
         ``{"objects": new objects, "views": new views, "demonstrations": new demonstrations}``.
     """
-    pack = read_pack(name)
+    pack = read_pack(name, asset_roots)
     if scenario is None:
         scenario = pack.default_scenario
     if scenario not in (None, "none") and scenario not in pack.scenarios:

@@ -18,6 +18,7 @@ from gxprob.geometry import se3
 from gxprob.geometry.frame import ObjectFrame
 from gxprob.grasp import Grasp
 from gxprob.hand import GripperSpec
+from gxprob.knowledge.assets import check_spec_fields
 
 __all__ = ["Demonstration", "Event", "ObjectRecord", "validate_name", "validate_simulated"]
 
@@ -81,6 +82,7 @@ def validate_simulated(spec: object) -> dict[str, Any]:
             "a simulated counterpart needs a 'kind' naming what the simulator builds (e.g. 'box'), "
             f"got {kind!r}"
         )
+    check_spec_fields(data)
     return data
 
 
