@@ -110,7 +110,7 @@ class KnowledgeBase(
         self._closed = False
         with self._store.read() as conn:
             loaded = self._sync(conn)
-        if not loaded and not replay and self._state.head > 0:
+        if not loaded and not replay and self._state.head > 0 and store.read_only is None:
             self._mark_snapshots()
 
     # -- opening and closing ----------------------------------------------------------------------
@@ -123,6 +123,10 @@ class KnowledgeBase(
         attributes: Sequence[str] | None = None,
         replay: bool = False,
         prototypes: str | None = None,
+        create: bool | None = None,
+        read_only: bool = False,
+        synchronous: str = "normal",
+        check: bool = True,
     ) -> KnowledgeBase:
         """Open (or create) a knowledge base.
 
@@ -148,15 +152,44 @@ class KnowledgeBase(
             (the default) or none, so that only the grasps taught here shape ``f2``. Stored
             likewise; a knowledge base made before this setting existed starts from the
             built-in one.
+        create : bool, optional
+            None (the default): a SQLite file that does not exist is created, an existing empty
+            one (0 bytes, or an SQLite database without tables) refused. True: such an empty file
+            is made a knowledge base too. False: a missing file is refused.
+        read_only : bool
+            Open for reading only; every write raises :class:`KnowledgeBaseError`. A SQLite file
+            (or folder) this process may not write is opened read-only anyway
+            (:mod:`gxprob.knowledge.files`); :attr:`read_only` says why.
+        synchronous : {"normal", "full"}
+            SQLite's durability: ``"normal"`` survives a crash of the process, ``"full"`` also a
+            power loss, at the cost of an fsync per write (measured in
+            ``tests/benchmarks/bench_kb.py``). Ignored for PostgreSQL.
+        check : bool
+            Run the cheap integrity check (:func:`gxprob.knowledge.integrity.open_problems`: row
+            counts against the log, the snapshot head against its event); False opens a damaged
+            knowledge base anyway, e.g. to run :meth:`verify` on it.
 
         Raises
         ------
         KnowledgeBaseError
-            A corrupt or foreign file, or a gripper / attribute set that differs from the stored one.
+            A corrupt or foreign file, an empty file without ``create=True``, a failed integrity
+            check, or a gripper / attribute set that differs from the stored one.
         """
         _check_settings(gripper, attributes)  # before the store: a refused open creates nothing
-        store = Store(path_or_url)
+        if not all(isinstance(flag, bool) for flag in (replay, read_only, check)) or (
+            create is not None and not isinstance(create, bool)
+        ):
+            raise ValidationError("replay, read_only, check and create take True or False")
+        store = Store(path_or_url, create=create, read_only=read_only, synchronous=synchronous)
         try:
+            if check:
+                with store.read() as conn:
+                    problems = integrity.open_problems(conn)
+                if problems:
+                    raise KnowledgeBaseError(
+                        f"{store.url} is damaged: {'; '.join(problems[:3])}; restore it from a "
+                        "backup, or open it with check=False and run kb.verify() to see more"
+                    )
             gripper, names, start = cls._settings(store, gripper, attributes, prototypes)
             return cls(store, gripper, names, replay=replay, prototypes=start)
         except GxprobError:
@@ -269,6 +302,11 @@ class KnowledgeBase(
     def url(self) -> str:
         """The SQLAlchemy URL of the store."""
         return self._store.url
+
+    @property
+    def read_only(self) -> str | None:
+        """Why this knowledge base is read-only (a sentence), or None when it may be written."""
+        return self._store.read_only
 
     @property
     def gripper(self) -> GripperSpec:

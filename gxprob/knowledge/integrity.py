@@ -16,7 +16,14 @@ import sqlalchemy as sa
 
 from gxprob.knowledge import schema
 
-__all__ = ["ROW_EVENTS", "cloud_digest", "event_payloads", "row_problems", "snapshot_states"]
+__all__ = [
+    "ROW_EVENTS",
+    "cloud_digest",
+    "event_payloads",
+    "open_problems",
+    "row_problems",
+    "snapshot_states",
+]
 
 ROW_EVENTS = {
     "observe": ("view_id", schema.views, "view"),
@@ -84,4 +91,28 @@ def row_problems(conn: sa.Connection, events: list[tuple[int, str, Any]]) -> lis
                         f"view {view_id}: its cloud differs from the digest its observe event "
                         "recorded (the stored bytes changed)"
                     )
+    return problems
+
+
+def open_problems(conn: sa.Connection) -> list[str]:
+    """The cheap check at open, in a few aggregate queries: as many view, demonstration and trial
+    rows as ``observe``, ``teach`` and ``trial`` events (nothing deletes them), and a snapshot head
+    that names an event of the log with the digest it recorded. Empty when all agree."""
+    from gxprob.knowledge import loading  # loading imports the models: only when opening
+
+    e = schema.events
+    kinds = dict(conn.execute(sa.select(e.c.kind, sa.func.count()).group_by(e.c.kind)).all())
+    problems = []
+    for kind, (_, table, what) in ROW_EVENTS.items():
+        rows = int(conn.execute(sa.select(sa.func.count()).select_from(table)).scalar() or 0)
+        if rows != int(kinds.get(kind, 0)):
+            problems.append(f"{rows} {what} rows but {int(kinds.get(kind, 0))} {kind} events")
+    head = loading.read_head(conn)
+    if head is not None:
+        at, digest = head
+        row = conn.execute(sa.select(e.c.kind, e.c.payload).where(e.c.id == at)).first()
+        if row is None:
+            problems.append(f"the snapshots were taken after event {at}, which the log lacks")
+        elif loading.event_digest(at, row.kind, row.payload) != digest:
+            problems.append(f"event {at} differs from the one the snapshots were taken after")
     return problems

@@ -22,7 +22,7 @@ import hashlib
 import json
 import logging
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -31,9 +31,9 @@ from sqlalchemy.engine import Connection, Engine
 from sqlalchemy.pool import StaticPool
 
 from gxprob.errors import KnowledgeBaseError, ValidationError
-from gxprob.knowledge import migrations, schema
+from gxprob.knowledge import files, migrations, schema
 
-__all__ = ["BUSY_TIMEOUT_S", "Store", "url_from"]
+__all__ = ["BUSY_TIMEOUT_S", "SYNCHRONOUS", "Store", "url_from"]
 
 log = logging.getLogger(__name__)
 
@@ -43,14 +43,15 @@ BUSY_TIMEOUT_S = 60.0
 _SQLITE_PRAGMAS = (
     f"PRAGMA busy_timeout = {int(BUSY_TIMEOUT_S * 1000)}",
     "PRAGMA foreign_keys = ON",
-    # NORMAL is durable against a crash of the process (the WAL is fsynced at checkpoints); only a
-    # power loss may drop the newest transactions. FULL costs an fsync per commit.
-    "PRAGMA synchronous = NORMAL",
     # SQL functions named inside a file's schema (views, triggers, defaults) may not have effects
     "PRAGMA trusted_schema = OFF",
 )
+#: ``synchronous`` of :class:`Store`: NORMAL is durable against a crash of the process (the WAL is
+#: fsynced at checkpoints), only a power loss may drop the newest transactions; FULL fsyncs the WAL
+#: at every commit (durable against power loss, slower: see tests/benchmarks/bench_kb.py).
+SYNCHRONOUS = {"normal": "PRAGMA synchronous = NORMAL", "full": "PRAGMA synchronous = FULL"}
+_SQLITE_QUERY_ONLY = "PRAGMA query_only = ON"
 _SQLITE_BEGIN = {True: "BEGIN IMMEDIATE", False: "BEGIN DEFERRED"}
-_SQLITE_WAL = "PRAGMA journal_mode = WAL"
 _SQLITE_CODE_OBJECTS = sa.text(
     "SELECT type, name FROM sqlite_master WHERE type IN ('trigger', 'view') ORDER BY name"
 )
@@ -110,12 +111,15 @@ def _bad_values() -> Iterator[None]:
         ) from exc
 
 
-def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
-    dbapi_connection.isolation_level = None  # we issue BEGIN ourselves
-    cur = dbapi_connection.cursor()
-    for pragma in _SQLITE_PRAGMAS:
-        cur.execute(pragma)
-    cur.close()
+def _sqlite_pragmas(extra: tuple[str, ...]) -> Callable[[Any, Any], None]:
+    def on_connect(dbapi_connection: Any, _record: Any) -> None:
+        dbapi_connection.isolation_level = None  # we issue BEGIN ourselves
+        cur = dbapi_connection.cursor()
+        for pragma in (*_SQLITE_PRAGMAS, *extra):
+            cur.execute(pragma)
+        cur.close()
+
+    return on_connect
 
 
 def _sqlite_begin(conn: Connection) -> None:
@@ -131,6 +135,15 @@ class Store:
         A SQLite file path (created when missing), ``":memory:"`` or a SQLAlchemy URL
         (``postgresql://user:password@host/db``; a ``?options=-csearch_path%3D<schema>`` query keeps
         several knowledge bases in one database).
+    create : bool, optional
+        None: a missing SQLite file is created, an existing empty one (0 bytes, or an SQLite
+        database without tables) refused. True: an empty file is made a knowledge base too.
+        False: a missing file is refused. (``":memory:"`` and PostgreSQL always create.)
+    read_only : bool
+        Open for reading only: every write raises :class:`KnowledgeBaseError`. A SQLite file this
+        process may not write is opened so anyway (:mod:`gxprob.knowledge.files`).
+    synchronous : {"normal", "full"}
+        SQLite's ``synchronous`` (:data:`SYNCHRONOUS`).
 
     Attributes
     ----------
@@ -138,6 +151,8 @@ class Store:
         The URL with any password masked (safe to log and print).
     path : Path or None
         The SQLite file, None for ``":memory:"`` and PostgreSQL.
+    read_only : str or None
+        Why the store is read-only (a sentence), None when it is writable.
 
     Raises
     ------
@@ -146,20 +161,37 @@ class Store:
         schema this version of gxprob cannot read or upgrade, or the server cannot be reached.
     """
 
-    def __init__(self, path_or_url: str | Path) -> None:
+    def __init__(
+        self,
+        path_or_url: str | Path,
+        *,
+        create: bool | None = None,
+        read_only: bool = False,
+        synchronous: str = "normal",
+    ) -> None:
+        if synchronous not in SYNCHRONOUS:
+            raise ValidationError(
+                f"synchronous must be one of {sorted(SYNCHRONOUS)}, got {synchronous!r}"
+            )
+        self._synchronous = synchronous
         self._url = url_from(path_or_url)
         self.url = _redacted(self._url)
         self.is_sqlite = self._url.startswith("sqlite")
         self.path: Path | None = None
         if self.is_sqlite and self._url != "sqlite://":
             self.path = Path(self._url.removeprefix("sqlite:///"))
+        self.read_only: str | None = "it was opened with read_only=True" if read_only else None
+        self._create = create
+        self._in_place = False  # a new file made in place (no hard links): its tables are made here
         self._lock_key = 0
+        if self.path is not None:
+            self._prepare_file()
         self.engine = self._make_engine()
         try:
             if not self.is_sqlite:
                 self._lock_key = self._pg_lock_key()
             self._check_or_create_schema()
-            if self.path is not None:
+            if self.path is not None and self.read_only is None:
                 # WAL is a property of the file: set only once the file is known to be ours, so
                 # that a foreign database handed to open() is not rewritten.
                 self._enable_wal()
@@ -171,7 +203,7 @@ class Store:
             if self.is_sqlite:
                 raise KnowledgeBaseError(
                     f"{self.url} cannot be opened ({exc.orig}); check that the file is a gxprob "
-                    "knowledge base and that you may read and write it and its folder"
+                    "knowledge base and that you may read it and its folder"
                 ) from exc
             raise KnowledgeBaseError(
                 f"cannot reach the database {self.url} ({exc.orig}); check that the server runs "
@@ -185,52 +217,34 @@ class Store:
                 "from a backup"
             ) from exc
 
+    def _prepare_file(self) -> None:
+        """Before the engine (:func:`files.prepare`): refuse a folder or a missing file not to be
+        created, make a new file atomically, and find whether the file is read-only."""
+        assert self.path is not None
+        refuse = self._create is False or self.read_only is not None
+        self._in_place, reason = files.prepare(self.path, self._build, refuse_missing=refuse)
+        self.read_only = self.read_only or reason
+
     def __repr__(self) -> str:
         return f"Store({self.url!r})"
 
     # -- engine -----------------------------------------------------------------------------------
     def _enable_wal(self) -> None:
-        """Switch the file to WAL once. Changing the journal mode needs the file to itself, which
-        the busy timeout does not wait for: while another handle opens, upgrades or writes it,
-        retry until :data:`BUSY_TIMEOUT_S`."""
-        import sqlite3
-
-        deadline = time.monotonic() + BUSY_TIMEOUT_S
-        raw = self.engine.raw_connection()
-        try:
-            con = raw.driver_connection
-            while True:
-                try:
-                    mode = con.execute("PRAGMA journal_mode").fetchone()[0]
-                    if str(mode).lower() != "wal":
-                        con.execute(_SQLITE_WAL)
-                    return
-                except sqlite3.OperationalError as exc:
-                    if "locked" not in str(exc) or time.monotonic() > deadline:
-                        raise KnowledgeBaseError(
-                            f"{self.url} could not be switched to WAL mode ({exc}); another "
-                            "process holds it: retry, or check for a hung process"
-                        ) from exc
-                    time.sleep(0.05)
-        finally:
-            raw.close()
+        files.enable_wal(self.engine, self.url, BUSY_TIMEOUT_S)
 
     def _make_engine(self) -> Engine:
         if self.is_sqlite:
             kwargs: dict[str, Any] = {"connect_args": {"check_same_thread": False}}
+            url = self._url
             if self.path is None:
                 kwargs["poolclass"] = StaticPool
             else:
-                if self.path.is_dir():
-                    raise KnowledgeBaseError(
-                        f"{self.path} is a folder; give the path of a knowledge-base file"
-                    )
-                if not self.path.parent.exists():
-                    raise KnowledgeBaseError(
-                        f"the folder {self.path.parent} does not exist; create it first"
-                    )
-            engine = sa.create_engine(self._url, **kwargs)
-            sa.event.listen(engine, "connect", _sqlite_pragmas)
+                url = files.sqlite_url(self.path, read_only=self.read_only is not None)
+            extra = (SYNCHRONOUS[self._synchronous],)
+            if self.read_only is not None:
+                extra += (_SQLITE_QUERY_ONLY,)
+            engine = sa.create_engine(url, **kwargs)
+            sa.event.listen(engine, "connect", _sqlite_pragmas(extra))
             sa.event.listen(engine, "begin", _sqlite_begin)
             return engine
         try:
@@ -259,11 +273,22 @@ class Store:
 
     def _check_or_create_schema(self) -> None:
         present = self._table_names()
+        if not present and self.read_only is not None:
+            raise KnowledgeBaseError(
+                f"{self.url} holds no knowledge base (no tables), and it is read-only "
+                f"({self.read_only}): nothing to read"
+            )
+        if not present and self.path is not None and not (self._create or self._in_place):
+            raise KnowledgeBaseError(
+                f"{self.path} is an empty file or an SQLite database without tables, not a "
+                "knowledge base; check the path, or make one in it with "
+                "KnowledgeBase.open(path, create=True) (in the CLI --create)"
+            )
         if not present:
             with self.write() as conn:
                 # another process may have created it while this one waited for the lock
                 if not self._table_names(conn):
-                    self._create(conn)
+                    self._build(conn)
                     return
             present = self._table_names()
         if schema.meta.name not in present:
@@ -292,10 +317,16 @@ class Store:
                 f"{schema.SCHEMA_VERSION}); upgrade gxprob"
             )
         if version < schema.SCHEMA_VERSION:
+            if self.read_only is not None:
+                raise KnowledgeBaseError(
+                    f"{self.url} has the schema {version} of an older gxprob and is read-only "
+                    f"({self.read_only}); open it once writable to upgrade it to schema "
+                    f"{schema.SCHEMA_VERSION}"
+                )
             migrations.upgrade(self, version)
         self._check_columns()
 
-    def _create(self, conn: Connection) -> None:
+    def _build(self, conn: Connection) -> None:
         schema.metadata.create_all(conn)
         conn.execute(
             schema.meta.insert(),
@@ -364,6 +395,8 @@ class Store:
         Values the database cannot hold (text that is not valid Unicode; on PostgreSQL also NUL
         characters and over-long strings) raise :class:`ValidationError` after the rollback.
         """
+        if self.read_only is not None:
+            raise self._read_only_error()
         with self._connect() as conn:
             conn = conn.execution_options(gx_write=True)
             try:
@@ -372,12 +405,25 @@ class Store:
                     conn.exec_driver_sql(_PG_LOCK_TIMEOUT)
                     conn.execute(sa.select(sa.func.pg_advisory_xact_lock(self._lock_key)))
             except sa.exc.OperationalError as exc:
+                if "readonly" in str(exc.orig):
+                    raise self._read_only_error(str(exc.orig)) from exc
                 raise KnowledgeBaseError(
                     f"could not take the write lock of {self.url} within {BUSY_TIMEOUT_S:.0f} s "
                     f"({exc.orig}); another process holds it: retry later"
                 ) from exc
-            with _bad_values(), tx:
-                yield conn
+            try:
+                with _bad_values(), tx:
+                    yield conn
+            except sa.exc.OperationalError as exc:
+                if "readonly" in str(exc.orig):  # e.g. a read-only mount that root may not write
+                    raise self._read_only_error(str(exc.orig)) from exc
+                raise
+
+    def _read_only_error(self, why: str | None = None) -> KnowledgeBaseError:
+        return KnowledgeBaseError(
+            f"{self.url} is read-only ({why or self.read_only}): nothing was written. Open a "
+            "writable copy, or make the file and its folder writable and open it again"
+        )
 
     @contextlib.contextmanager
     def _connect(self) -> Iterator[Connection]:
@@ -389,7 +435,10 @@ class Store:
             yield conn
 
     def dispose(self) -> None:
-        """Close every pooled connection."""
+        """Checkpoint the WAL of a writable SQLite file (as much as readers allow, without
+        waiting), then close every pooled connection."""
+        if self.path is not None and self.read_only is None:
+            files.checkpoint(self.engine, self.url)
         self.engine.dispose()
 
     # -- small helpers used by the facade -----------------------------------------------------------

@@ -17,6 +17,7 @@ import pytest
 import sqlalchemy as sa
 
 import gxprob as gx
+from gxprob.errors import KnowledgeBaseError
 from gxprob.knowledge import loading, schema
 from gxprob.knowledge.state import KnowledgeState
 from tests.knowledge._support import (
@@ -111,11 +112,11 @@ def replayed(kb: gx.KnowledgeBase) -> KnowledgeState:
     return state
 
 
-def open_logged(url: str, caplog) -> tuple[gx.KnowledgeBase, str]:
+def open_logged(url: str, caplog, check: bool = True) -> tuple[gx.KnowledgeBase, str]:
     """Open ``url``; return the knowledge base and how it was loaded (its log line)."""
     caplog.clear()
     with caplog.at_level(logging.INFO, logger=LOGGER):
-        kb = gx.KnowledgeBase.open(url)
+        kb = gx.KnowledgeBase.open(url, check=check)
     lines = [r.getMessage() for r in caplog.records if r.name == LOGGER]
     return kb, " | ".join(lines)
 
@@ -208,7 +209,11 @@ def test_snapshots_that_do_not_describe_the_log_fall_back_to_a_replay(
     with gx.KnowledgeBase.open(url) as kb:
         every_event_kind(kb, views)
     _sql(url, damage)
-    kb, how = open_logged(url, caplog)
+    rewritten = "UPDATE gx_events" in damage  # the check at open refuses it: open it unchecked
+    if rewritten:
+        with pytest.raises(KnowledgeBaseError, match="differs from the one the snapshots"):
+            gx.KnowledgeBase.open(url)
+    kb, how = open_logged(url, caplog, check=not rewritten)
     with kb:
         assert LOADED not in how
         assert re.search(reason, how), how
@@ -220,7 +225,7 @@ def test_snapshots_that_do_not_describe_the_log_fall_back_to_a_replay(
     # snapshots that agree with the replay (and would load) are marked current at that open, so
     # the next open loads them; others are left alone (verify() reports disagreeing ones), and
     # every open replays the log
-    kb, how = open_logged(url, caplog)
+    kb, how = open_logged(url, caplog, check=not rewritten)
     with kb:
         assert (LOADED in how) == heals, how
         assert describe(kb._state) == describe(replayed(kb))
