@@ -17,7 +17,15 @@ from rich.markup import escape
 from rich.table import Table
 
 from gxprob import cli_evaluate, cli_learning, cli_observe, cli_planning
-from gxprob.cli_common import EXIT_ERROR, KbOption, console, guarded, print_error, root_options
+from gxprob.cli_common import (
+    EXIT_ERROR,
+    CreateOption,
+    KbOption,
+    console,
+    guarded,
+    print_error,
+    root_options,
+)
 from gxprob.cli_common import open_kb as _open
 from gxprob.errors import GxprobError, ValidationError
 
@@ -48,9 +56,9 @@ def _disagreement(belief) -> str:
 
 @kb_app.command("info")
 @guarded
-def info(kb: KbOption = "gxprob.sqlite") -> None:
+def info(kb: KbOption = "gxprob.sqlite", create: CreateOption = False) -> None:
     """Objects, tasks and demonstrations held by a knowledge base."""
-    with _open(kb) as base:
+    with _open(kb, create=create) as base:
         table = Table(title=f"objects in {base.url}")
         for col in ("id", "name", "views", *base.attribute_names):
             table.add_column(col)
@@ -74,11 +82,12 @@ def info(kb: KbOption = "gxprob.sqlite") -> None:
 def export(
     folder: Annotated[Path, typer.Argument(help="a new folder for the pack")],
     kb: KbOption = "gxprob.sqlite",
+    create: CreateOption = False,
 ) -> None:
     """Export the knowledge base as a pack (views as .npz, current demonstrations as YAML)."""
     from gxprob.knowledge.export import export_pack
 
-    with _open(kb) as base:
+    with _open(kb, create=create) as base:
         root = export_pack(base, folder)
         console.print(f"exported {len(base.objects())} objects to {root}")
 
@@ -88,9 +97,10 @@ def export(
 def import_(
     folder: Annotated[Path, typer.Argument(help="a pack folder (from kb export, or any pack)")],
     kb: KbOption = "gxprob.sqlite",
+    create: CreateOption = False,
 ) -> None:
     """Import a pack folder into the knowledge base (idempotent)."""
-    with _open(kb, create=True) as base:
+    with _open(kb, create=create, teaches=True) as base:
         counts = base.load_pack(folder)
         console.print(f"imported {folder}: {counts}")
 
@@ -101,6 +111,7 @@ def teach(
     task: Annotated[str, typer.Argument(help="task name")],
     obj: Annotated[str, typer.Argument(metavar="OBJECT", help="object name")],
     kb: KbOption = "gxprob.sqlite",
+    create: CreateOption = False,
     fraction: Annotated[
         float | None, typer.Option(help="grasp fraction of the main axis, 0 = bottom")
     ] = None,
@@ -111,7 +122,7 @@ def teach(
     """Teach a demonstration (a positive example, optionally with its grasp fraction, or a negative)."""
     from gxprob.knowledge.records import Demonstration
 
-    with _open(kb, create=True) as base:
+    with _open(kb, create=create, teaches=True) as base:
         demo_id = base.teach(
             Demonstration(task=task, object=obj, grasp=fraction, afforded=not negative)
         )
@@ -126,9 +137,10 @@ def affords(
     obj: Annotated[str, typer.Argument(metavar="OBJECT")],
     task: Annotated[str, typer.Argument()],
     kb: KbOption = "gxprob.sqlite",
+    create: CreateOption = False,
 ) -> None:
     """Does OBJECT afford TASK? The rule's decision, the probability and the evidence."""
-    with _open(kb) as base:
+    with _open(kb, create=create) as base:
         belief = base.affords(obj, task)
         verdict = "[green]affords[/]" if belief.decision else "[red]does not afford[/]"
         console.print(
@@ -156,9 +168,10 @@ def fraction(
     obj: Annotated[str, typer.Argument(metavar="OBJECT")],
     task: Annotated[str, typer.Argument()],
     kb: KbOption = "gxprob.sqlite",
+    create: CreateOption = False,
 ) -> None:
     """Where along its main axis to grasp OBJECT for TASK (the task constraint's admissible mode)."""
-    with _open(kb) as base:
+    with _open(kb, create=create) as base:
         value = base.infer_fraction(obj, task)
         console.print(f"grasp {obj} at {value:.3f} of its main axis for {task}")
 
@@ -168,10 +181,11 @@ def fraction(
 def load_pack(
     name: Annotated[str, typer.Argument(help="a shipped pack (paper2014) or a pack folder")],
     kb: KbOption = "gxprob.sqlite",
+    create: CreateOption = False,
     scenario: Annotated[str | None, typer.Option(help="which demonstrations to teach")] = None,
 ) -> None:
     """Import a knowledge pack (idempotent)."""
-    with _open(kb, create=True) as base:
+    with _open(kb, create=create, teaches=True) as base:
         counts = base.load_pack(name, scenario=scenario)
         console.print(f"loaded {name}: {counts}")
 
@@ -180,6 +194,7 @@ def load_pack(
 @guarded
 def suggest(
     kb: KbOption = "gxprob.sqlite",
+    create: CreateOption = False,
     k: Annotated[int, typer.Option("-k", "--k", help="how many suggestions")] = 3,
     task: Annotated[str | None, typer.Option(help="only questions about this task")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print JSON instead of a table")] = False,
@@ -187,7 +202,7 @@ def suggest(
     """What to teach next: the questions whose answers would reduce the uncertainty most, and why."""
     import json
 
-    with _open(kb) as base:
+    with _open(kb, create=create) as base:
         found = base.suggest(k=k, task=task)
     if as_json:
         console.print_json(json.dumps([s.to_dict() for s in found]))
@@ -214,6 +229,7 @@ def why(
     obj: Annotated[str, typer.Argument(metavar="OBJECT")],
     task: Annotated[str, typer.Argument()],
     kb: KbOption = "gxprob.sqlite",
+    create: CreateOption = False,
     plan: Annotated[bool, typer.Option(help="plan grasps and explain their prototypes")] = True,
     k: Annotated[int, typer.Option("-k", "--k", help="grasps to plan")] = 3,
     seed: Annotated[int, typer.Option(help="planner seed")] = 0,
@@ -222,7 +238,7 @@ def why(
     """What the answer for OBJECT and TASK rests on: examples, relevances, demonstrations, prototypes, trials."""
     import json
 
-    with _open(kb) as base:
+    with _open(kb, create=create) as base:
         e = base.explain(obj, task, plan=plan, k=k, seed=seed)
     if as_json:
         console.print_json(json.dumps(e.to_dict()))
@@ -296,6 +312,7 @@ def _print_step(step) -> None:
 @guarded
 def session(
     kb: KbOption = "gxprob.sqlite",
+    create: CreateOption = False,
     script: Annotated[
         Path | None, typer.Option(help="run the commands of this file instead of prompting")
     ] = None,
@@ -310,7 +327,7 @@ def session(
     """
     from gxprob.knowledge.session import Session
 
-    with _open(kb, create=True) as base:
+    with _open(kb, create=create, teaches=True) as base:
         if script is not None:
             if not script.is_file():
                 raise ValidationError(

@@ -17,7 +17,16 @@ from rich.markup import escape
 
 from gxprob.errors import GxprobError
 
-__all__ = ["EXIT_ERROR", "KbOption", "console", "guarded", "open_kb", "print_error", "root_options"]
+__all__ = [
+    "EXIT_ERROR",
+    "CreateOption",
+    "KbOption",
+    "console",
+    "guarded",
+    "open_kb",
+    "print_error",
+    "root_options",
+]
 
 #: Exit code of a command that stopped on a gxprob error.
 EXIT_ERROR = 2
@@ -28,15 +37,25 @@ KbOption = Annotated[
     str, typer.Option("--kb", help="knowledge base: a SQLite file or a SQLAlchemy URL")
 ]
 
+CreateOption = Annotated[
+    bool,
+    typer.Option(
+        "--create",
+        help="make a new knowledge base at --kb: a missing file, or an existing empty one",
+    ),
+]
+
 F = TypeVar("F", bound=Callable[..., Any])
 
 
-def open_kb(kb: str, *, create: bool = False) -> Any:  # -> KnowledgeBase (imported lazily)
+def open_kb(kb: str, *, create: bool = False, teaches: bool = False) -> Any:  # -> KnowledgeBase
     """Open the knowledge base of a ``--kb`` value.
 
-    A SQLite file that does not exist is created only by the commands that teach (``create``:
-    ``load-pack``, ``observe``, ``teach``, ``kb import``, ``session``); the others refuse it, so
-    that a mistyped ``--kb`` does not answer from a new, empty knowledge base.
+    ``create`` (``--create``) makes a new knowledge base there: at a path where no file is, or in
+    an existing empty file (0 bytes, or an SQLite database without tables), which is otherwise
+    refused. Without it a missing file is created only by the commands that teach (``teaches``:
+    ``load-pack``, ``observe``, ``teach``, ``kb import``, ``session``, which exist to fill one); the
+    others refuse it, so that a mistyped ``--kb`` does not answer from a new, empty knowledge base.
     """
     from pathlib import Path
 
@@ -44,12 +63,20 @@ def open_kb(kb: str, *, create: bool = False) -> Any:  # -> KnowledgeBase (impor
     from gxprob.knowledge.base import KnowledgeBase
 
     local = kb != ":memory:" and "://" not in kb
-    if local and not create and not Path(kb).expanduser().exists():
+    if local and not (create or teaches) and not Path(kb).expanduser().exists():
         raise KnowledgeBaseError(
-            f"--kb {kb}: no knowledge base there; check the path, or create one with a command "
-            "that teaches it (gxprob load-pack, observe or teach)"
+            f"--kb {kb}: no knowledge base there; check the path, or pass --create to make a new "
+            "one (the commands that teach, load-pack, observe and teach, make it without)"
         )
-    return KnowledgeBase.open(kb)
+    try:
+        return KnowledgeBase.open(kb, create=True if create else None)
+    except KnowledgeBaseError as exc:
+        if "create=True" not in str(exc):
+            raise
+        raise KnowledgeBaseError(
+            f"--kb {kb} is an empty file or an SQLite database without tables, not a knowledge "
+            "base; check the path, or pass --create to make one in it"
+        ) from None
 
 
 def print_error(exc: BaseException) -> None:

@@ -12,7 +12,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
 from rich.table import Table
 
-from gxprob.cli_common import KbOption, console, open_kb
+from gxprob.cli_common import CreateOption, KbOption, console, open_kb
 
 __all__ = ["practice", "prototypes"]
 
@@ -23,6 +23,7 @@ def practice(
     ],
     task: Annotated[str, typer.Argument(metavar="TASK", help="a task with a demonstrated grasp")],
     kb: KbOption = "gxprob.sqlite",
+    create: CreateOption = False,
     trials: Annotated[int, typer.Option(help="practice trials")] = 20,
     workers: Annotated[int, typer.Option(help="trials at once (batched Thompson sampling)")] = 1,
     seed: Annotated[int, typer.Option(help="seed of placements, views, plans and noise")] = 0,
@@ -33,7 +34,7 @@ def practice(
 ) -> None:
     """Practise OBJECT for TASK in PyBullet: plan with exploration, try, record; print the curve."""
     with (
-        open_kb(kb) as base,
+        open_kb(kb, create=create) as base,
         Progress(
             "[progress.description]{task.description}",
             BarColumn(),
@@ -69,9 +70,9 @@ def _stem(name: str) -> str:
     return "".join(c if c.isalnum() else "_" for c in name).strip("_") or "object"
 
 
-def prototypes(kb: KbOption = "gxprob.sqlite") -> None:
+def prototypes(kb: KbOption = "gxprob.sqlite", create: CreateOption = False) -> None:
     """The knowledge base's prototype dictionary: provenance, usage and trial record of each."""
-    with open_kb(kb) as base:
+    with open_kb(kb, create=create) as base:
         rows = base.prototypes()
     table = Table(title=f"{len(rows)} prototypes")
     for column in ("id", "origin", "demonstrations", "parts", "usage", "trials (success / all)"):

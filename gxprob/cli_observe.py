@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 from rich.markup import escape
 
-from gxprob.cli_common import KbOption, console
+from gxprob.cli_common import CreateOption, KbOption, console
 from gxprob.cli_common import open_kb as _open
 from gxprob.errors import ValidationError
 
@@ -61,6 +61,7 @@ def observe(
         ),
     ],
     kb: KbOption = "gxprob.sqlite",
+    create: CreateOption = False,
     segment: Annotated[
         bool, typer.Option(help="remove the table plane, keep the largest cluster")
     ] = False,
@@ -107,7 +108,7 @@ def observe(
             else "observe CLOUD NAME"
         )
         raise ValidationError(f"expected {wanted} argument(s), got {len(source)}; usage: {usage}")
-    with _open(kb, create=True) as base:
+    with _open(kb, create=create, teaches=True) as base:
         if simulated:
             from gxprob import cli_sim
 

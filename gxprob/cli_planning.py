@@ -13,7 +13,7 @@ from rich import box
 from rich.markup import escape
 from rich.table import Table
 
-from gxprob.cli_common import KbOption, console, open_kb
+from gxprob.cli_common import CreateOption, KbOption, console, open_kb
 from gxprob.errors import ValidationError
 
 __all__ = ["decompose", "plan", "plans_json", "trials"]
@@ -69,6 +69,7 @@ def plans_json(
 def plan(
     obj: ObjectArg,
     kb: KbOption = "gxprob.sqlite",
+    create: CreateOption = False,
     task: Annotated[
         str | None, typer.Option(help="a task with a demonstrated grasp; none: f2 alone")
     ] = None,
@@ -93,7 +94,7 @@ def plan(
     """Plan grasps on OBJECT (for --task) by importance sampling of f1 * f2; --execute runs them."""
     if k < 1 or proposals < 1:
         raise ValidationError(f"-k and --proposals must be positive, got k={k}, {proposals=}")
-    with open_kb(kb) as base:
+    with open_kb(kb, create=create) as base:
         record = base.object(obj)
         if execute:  # fail before planning when there is nothing to execute the plans on
             from gxprob.cli_sim import executable
@@ -171,12 +172,13 @@ def _print_plans(
 def decompose(
     obj: ObjectArg,
     kb: KbOption = "gxprob.sqlite",
+    create: CreateOption = False,
     plot: Annotated[
         Path | None, typer.Option(help="write a Fig. 2-style picture of the regions (PNG)")
     ] = None,
 ) -> None:
     """Graspable regions of OBJECT from all its views (the decomposition paper), most probable first."""
-    with open_kb(kb) as base:
+    with open_kb(kb, create=create) as base:
         record = base.object(obj)
         d = base.decompose(record)
         if d.is_empty:
@@ -209,13 +211,14 @@ def decompose(
 
 def trials(
     kb: KbOption = "gxprob.sqlite",
+    create: CreateOption = False,
     obj: Annotated[
         str | None, typer.Option("--object", metavar="OBJECT", help="only this object's trials")
     ] = None,
     task: Annotated[str | None, typer.Option(help="only this task's trials")] = None,
 ) -> None:
     """Grasp trials recorded in the knowledge base (by plan --execute or kb.record_trial)."""
-    with open_kb(kb) as base:
+    with open_kb(kb, create=create) as base:
         name = None if obj is None else base.object(obj).name
         rows = base.trials(task=task, object=name)
         if not rows:
