@@ -13,9 +13,12 @@ A session reads one command a line; ``#`` starts a comment. Commands::
     suggest [k]                               what to teach next, and why (default 3)
     pack <name> [scenario]                    load a knowledge pack
     expect <object> <task> affords|not        fail the session unless the answer is so
+    help [command]                            the commands, or one command's usage
 
 Object and task names with spaces are quoted (``"salt cylinder"``). After every command the
-session reports a :class:`Step`: what changed, and the posteriors it touched.
+session reports a :class:`Step`: what changed, and the posteriors it touched. Lines are numbered
+across the whole session: in a script by their line in the file, interactively by the count of
+lines typed, so that an error names the line it came from.
 """
 
 from __future__ import annotations
@@ -32,7 +35,30 @@ from gxprob.errors import GxprobError, ValidationError
 if TYPE_CHECKING:
     from gxprob.knowledge.base import KnowledgeBase
 
-__all__ = ["Session", "SessionError", "Step"]
+__all__ = ["COMMANDS", "Session", "SessionError", "Step"]
+
+#: Each command's usage and what it does (``help``).
+COMMANDS = {
+    "observe": (
+        "observe <name> <file> | observe <name> box <x> <y> <z> | "
+        "observe <name> cylinder <diameter> <height>",
+        "a cloud file (.ply .pcd .xyz .npz), or a simulated Kinect view of a primitive (m)",
+    ),
+    "label": ("label <object> <task> yes|no", "a positive or negative example (no grasp)"),
+    "demonstrate": (
+        "demonstrate <object> <task> <fraction>",
+        "a positive example grasped at that fraction of the main axis",
+    ),
+    "ask": ("ask <object> <task>", "does it afford the task? (probability, rule)"),
+    "where": ("where <object> <task>", "where to grasp it for the task (fraction)"),
+    "suggest": ("suggest [k]", "what to teach next, and why (default 3)"),
+    "pack": ("pack <name> [scenario]", "load a knowledge pack"),
+    "expect": (
+        "expect <object> <task> affords|not",
+        "fail the session unless the answer is so",
+    ),
+    "help": ("help [command]", "the commands, or one command's usage"),
+}
 
 
 class SessionError(ValidationError):
@@ -78,10 +104,14 @@ class Session:
         self.base_dir = Path(base_dir) if base_dir is not None else Path.cwd()
         self.seed = int(seed)
         self._views = 0
+        self._line = 0  # lines read so far, over every call of run()
 
     # -- running ----------------------------------------------------------------------------------
     def run(self, lines: Iterable[str]) -> Iterator[Step]:
         """Execute commands one by one, yielding a :class:`Step` after each (comments skipped).
+
+        Lines are numbered on from the lines of earlier calls (an interactive session calls it
+        once a line), so a step and an error name the line of the session they came from.
 
         Raises
         ------
@@ -89,7 +119,9 @@ class Session:
             On the first malformed command or failed ``expect``, naming its line; the steps
             before it have taken effect, the failing one has not.
         """
-        for number, raw in enumerate(lines, start=1):
+        for raw in lines:
+            self._line += 1
+            number = self._line
             text = raw.split("#", 1)[0].strip()
             if not text:
                 continue
@@ -112,7 +144,8 @@ class Session:
         handler = getattr(self, f"_cmd_{verb}", None)
         if handler is None:
             raise SessionError(
-                f"unknown command {verb!r}; commands: observe, label, demonstrate, ask, where, suggest, pack, expect"
+                f"unknown command {verb!r}; commands: {', '.join(COMMANDS)} (help [command] "
+                "says more)"
             )
         message, values = handler(args)
         return Step(line=line, command=text, message=message, values=values)
@@ -213,6 +246,17 @@ class Session:
         self._arity(args, (1, 2), "pack <name> [scenario]")
         counts = self.kb.load_pack(args[0], scenario=args[1] if len(args) == 2 else None)
         return f"loaded pack {args[0]}", dict(counts)
+
+    def _cmd_help(self, args: list[str]) -> tuple[str, dict[str, Any]]:
+        self._arity(args, (0, 1), "help [command]")
+        if args:
+            verb = args[0].lower()
+            if verb not in COMMANDS:
+                raise SessionError(f"no command {verb!r}; commands: {', '.join(COMMANDS)}")
+            usage, what = COMMANDS[verb]
+            return f"{usage}: {what}", {}
+        lines = [f"{usage}  -  {what}" for usage, what in COMMANDS.values()]
+        return "commands:\n  " + "\n  ".join(lines) + "\nnames with spaces are quoted", {}
 
     def _cmd_expect(self, args: list[str]) -> tuple[str, dict[str, Any]]:
         self._arity(args, 3, "expect <object> <task> affords|not")

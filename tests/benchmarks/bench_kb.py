@@ -171,3 +171,76 @@ def bench_open() -> list[dict[str, object]]:
                 }
             )
     return rows
+
+
+def bench_synchronous() -> list[dict[str, object]]:
+    """``teach`` throughput on a SQLite file with ``synchronous="full"`` (an fsync of the WAL per
+    commit: durable against power loss) against the default ``"normal"``, in the same run."""
+    rates = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for mode in ("normal", "full"):
+            path = Path(tmp) / f"sync_{mode}.sqlite"
+            with _populated(path, 10, n_objects=10):
+                pass
+            with gx.KnowledgeBase.open(path, synchronous=mode) as kb:
+                rng = np.random.default_rng(2)
+                n = 100
+                t0 = time.perf_counter()
+                for i in range(n):
+                    grasp = float(rng.uniform(0.1, 0.9))
+                    kb.teach(
+                        gx.Demonstration(task="task 0", object=f"object {i % 10}", grasp=grasp)
+                    )
+                rates[mode] = n / (time.perf_counter() - t0)
+    return [
+        {
+            "name": 'teach on a SQLite file, synchronous="full"',
+            "value": rates["full"],
+            "unit": "ops/s",
+            "higher_is_better": True,
+            "baseline_name": 'synchronous="normal" (the default)',
+            "baseline_value": rates["normal"],
+            "target": "measured (issue 18: offer FULL with its cost)",
+        }
+    ]
+
+
+def bench_open_scale() -> list[dict[str, object]]:
+    """100k events (issue 18's scale target): ``open(replay=True)`` and ``verify()`` at most 10 s
+    each; ``open`` from the snapshots in a fresh process (imports included) under 1 s. Building
+    the file takes a few minutes."""
+    import subprocess
+    import sys
+
+    n = 100_000
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "scale.sqlite"
+        with _populated(path, n - 200, 200) as kb:
+            assert kb.history(limit=1)[0].id == n
+        t0 = time.perf_counter()
+        with gx.KnowledgeBase.open(path, replay=True) as kb:
+            replay = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            assert kb.verify() == []
+            verify = time.perf_counter() - t0
+        code = (
+            "import time; t0 = time.perf_counter(); import gxprob as gx; "
+            f"gx.KnowledgeBase.open({str(path)!r}).close(); print(time.perf_counter() - t0)"
+        )
+        fresh = min(
+            float(
+                subprocess.run(
+                    [sys.executable, "-c", code], check=True, capture_output=True, text=True
+                ).stdout
+            )
+            for _ in range(3)
+        )
+    return [
+        {"name": f"open(replay=True), {n} events", "value": replay, "unit": "s",
+         "baseline_name": None, "baseline_value": None, "target": "10 s", "target_value": 10.0},
+        {"name": f"verify(), {n} events", "value": verify, "unit": "s", "baseline_name": None,
+         "baseline_value": None, "target": "10 s", "target_value": 10.0},
+        {"name": f"open from the snapshots in a fresh process, {n} events", "value": fresh,
+         "unit": "s", "baseline_name": None, "baseline_value": None, "target": "1 s",
+         "target_value": 1.0},
+    ]  # fmt: skip
