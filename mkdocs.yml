@@ -15,6 +15,7 @@ nav:
       - Affordance induction: concepts/induction.md
       - Task constraints: concepts/task-constraints.md
       - The knowledge base: concepts/knowledge-base.md
+      - Files, opening and durability: concepts/files.md
       - Grasp trials in simulation: concepts/simulation.md
       - Gripper constraints and the planner: concepts/planning.md
       - Decomposition by graspability: concepts/decomposition.md
