@@ -6,12 +6,15 @@ Exported: objects with all their (voxelised) views and their simulated counterpa
 demonstration in teaching order, superseded ones included (importing them in that order gives the
 same current labels, the same "ever shown as negative" memory of the rule, and the same
 dictionary), each with its grasp fraction and, for a grasp taught as a pose, the pose and the part
-under the hand (``parts/*.npz``). Not exported: trial results. A pose's fraction is recomputed on import from the
-object's latest view, as a pose taught to that knowledge base would be.
+under the hand (``parts/*.npz``), and every trial result in recording order (``trials.json``; on import
+they are recorded after the demonstrations, a planned grasp's provenance moved to the importing
+knowledge base). A pose's fraction is recomputed on import from the object's latest view, as a pose
+taught to that knowledge base would be.
 """
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -97,7 +100,12 @@ def export_pack(kb: KnowledgeBase, folder: str | Path, name: str = "exported") -
         "objects": objects,
         "scenarios": {EXPORT_SCENARIO: {"demonstrations": demos}},
         "default_scenario": EXPORT_SCENARIO,
+        "trials": [{"result": {k: v for k, v in t.items() if k != "id"}} for t in kb.trials()],
         "prototypes": kb._prototypes,  # what its dictionary started from (informative)
     }
+    trials = [{"result": {k: v for k, v in t.items() if k != "id"}} for t in kb.trials()]
+    if trials:
+        (root / "trials.json").write_text(json.dumps(trials, allow_nan=False))
+        doc["trials"] = "trials.json"
     (root / "pack.yaml").write_text(yaml.safe_dump(doc, sort_keys=False, allow_unicode=True))
     return root

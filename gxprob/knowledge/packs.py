@@ -29,7 +29,9 @@ path of the exporting machine, so declare that folder on import.
 
 from __future__ import annotations
 
+import copy
 import importlib.resources
+import json
 import logging
 import os
 from collections.abc import Sequence
@@ -80,6 +82,7 @@ class Pack:
     scenarios: dict[str, tuple[dict[str, Any], ...]]
     default_scenario: str | None
     description: str = ""
+    trials: tuple[dict[str, Any], ...] = ()
 
     def object(self, name: str) -> PackObject:
         for obj in self.objects:
@@ -112,7 +115,7 @@ def _resolve_root(name: str | Path) -> Path:
     return root.resolve()
 
 
-def _inside(root: Path, relative: object, what: str) -> Path:
+def _inside(root: Path, relative: object, what: str, suffix: str = ".npz") -> Path:
     if not isinstance(relative, str) or not relative or "\x00" in relative:
         raise PackError(
             f"{what} must be a relative path string without NUL bytes, got {relative!r}"
@@ -122,8 +125,8 @@ def _inside(root: Path, relative: object, what: str) -> Path:
         raise PackError(
             f"{what} {relative!r} leaves the pack's folder; packs may only name their own files"
         )
-    if path.suffix != ".npz":
-        raise PackError(f"{what} {relative!r} must be an .npz array file")
+    if path.suffix != suffix:
+        raise PackError(f"{what} {relative!r} must be a {suffix} file")
     if not path.is_file():
         raise PackError(f"{what} {relative!r} does not exist in the pack")
     return path
@@ -254,6 +257,77 @@ def read_part(path: Path) -> Any:
         ) from exc
 
 
+#: Largest trials file of a pack (bytes).
+MAX_TRIALS_FILE = 64 << 20
+
+
+def _trials(doc: dict[str, Any], root: Path) -> tuple[dict[str, Any], ...]:
+    """The pack's ``trials``: a list, or the name of a ``.json`` file of the pack holding one
+    (``kb export`` writes ``trials.json``); each ``{"result": <a trial's to_dict()>}`` with a
+    boolean ``success``. The rest is checked by ``kb.record_trial`` on import."""
+    raw = doc.get("trials", [])
+    if isinstance(raw, str):
+        path = _inside(root, raw, "the trials file", suffix=".json")
+        if path.stat().st_size > MAX_TRIALS_FILE:
+            raise PackError(f"{path} is larger than {MAX_TRIALS_FILE} bytes; refused")
+        try:
+            raw = json.loads(path.read_bytes())
+        except (ValueError, RecursionError) as exc:
+            raise PackError(f"{path} is not JSON ({type(exc).__name__})") from None
+    if not isinstance(raw, list):
+        raise PackError("trials must be a list, or the name of a .json file of the pack")
+    out = []
+    for j, entry in enumerate(raw):
+        result = _mapping(_mapping(entry, f"trial {j}").get("result"), f"trial {j}'s result")
+        if not isinstance(result.get("success"), bool):
+            raise PackError(f"trial {j}: its result needs success: true or false")
+        out.append(result)
+    return tuple(out)
+
+
+class _ImportedTrial:
+    """A stored trial result as ``kb.record_trial`` takes it (``to_dict``, ``success``, ...)."""
+
+    def __init__(self, data: dict[str, Any]) -> None:
+        self._data = data
+        self.success = data["success"]
+        self.task = data.get("task")
+        self.object_name = data.get("object_name")
+
+    def to_dict(self) -> dict[str, Any]:
+        return copy.deepcopy(self._data)
+
+
+def _import_trials(kb: KnowledgeBase, pack: Pack) -> int:
+    """Record the pack's trials once each (``info["pack_source"]`` names them), after its
+    demonstrations: a planned grasp's provenance is moved to this knowledge base (its id and the
+    object's id here), since the prototypes it names were taught by the same demonstrations."""
+    from gxprob.grasp import PROVENANCE
+
+    seen = {(t.get("info") or {}).get("pack_source") for t in kb.trials()}
+    added = 0
+    for j, result in enumerate(pack.trials):
+        source = f"pack:{pack.name}/trials/{j}"
+        if source in seen:
+            continue
+        data = copy.deepcopy(result)
+        info = data.get("info")
+        info = dict(info) if isinstance(info, dict) else {}
+        provenance = info.get(PROVENANCE)
+        if isinstance(provenance, dict):
+            name = provenance.get("object")
+            known = {o.name: o.id for o in kb.objects()}
+            info[PROVENANCE] = {**provenance, "kb": kb.id, "object_id": known.get(name)}
+        info["pack_source"] = source
+        data["info"] = info
+        try:
+            kb.record_trial(_ImportedTrial(data))
+        except GxprobError as exc:
+            raise PackError(f"pack {pack.name!r}, trial {j}: {exc}") from exc
+        added += 1
+    return added
+
+
 class _NoAliasSafeLoader(yaml.SafeLoader):
     """yaml's safe loader without anchors and aliases: a pack has no use for them, and ~1 KB of
     nested aliases expands to gigabytes ("billion laughs")."""
@@ -318,6 +392,7 @@ def read_pack(
     if len(names) != len(objects):
         raise PackError("object names in a pack must be unique")
     scenarios = _scenarios(doc, names, root)
+    trials = _trials(doc, root)
     default = doc.get("default_scenario")
     if default is not None and default not in scenarios:
         raise PackError(f"default_scenario {default!r} is not one of {sorted(scenarios)}")
@@ -328,6 +403,7 @@ def read_pack(
         scenarios=scenarios,
         default_scenario=default,
         description=str(doc.get("description", "")),
+        trials=trials,
     )
 
 
@@ -410,5 +486,7 @@ def load_pack(
             )
         )
     counts["demonstrations"] = len(kb.demonstrations(current=False)) - before
+    if pack.trials:
+        counts["trials"] = _import_trials(kb, pack)
     log.info("loaded pack %s (scenario %s): %s", pack.name, scenario, counts)
     return counts
