@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import io
 import shutil
-import sqlite3
 import time
 import tracemalloc
 import zipfile
@@ -20,6 +19,7 @@ import pytest
 import gxprob as gx
 from gxprob.errors import FileFormatError, PackError
 from gxprob.geometry.cloud_io import MAX_CLOUD_POINTS
+from gxprob.knowledge import schema
 from gxprob.knowledge.packs import read_part
 
 ROOT = Path(gx.__file__).resolve().parent.parent
@@ -100,15 +100,13 @@ def test_an_npz_bomb_in_stored_bytes_is_refused(case):
     assert "the stored cloud" in said
 
 
-def test_a_bomb_stored_in_a_knowledge_base_is_refused_on_read(tmp_path, can):
-    path = tmp_path / "kb.sqlite"
-    with gx.KnowledgeBase.open(path) as kb:
+def test_a_bomb_stored_in_a_knowledge_base_is_refused_on_read(location, can):
+    _, url = location
+    with gx.KnowledgeBase.open(url) as kb:
         kb.observe(can, "can")
-    con = sqlite3.connect(path)
-    con.execute("UPDATE gx_views SET cloud = ?", (BOMBS["too many points"][0],))
-    con.commit()
-    con.close()
-    with gx.KnowledgeBase.open(path) as kb:
+        with kb._store.engine.begin() as conn:  # behind gxprob's back
+            conn.execute(schema.views.update().values(cloud=BOMBS["too many points"][0]))
+    with gx.KnowledgeBase.open(url) as kb:
         _refused(lambda: kb.view("can"), match="n at most")
         assert any("differs from the digest" in p for p in kb.verify())
 
