@@ -208,11 +208,14 @@ def bench_synchronous() -> list[dict[str, object]]:
 def bench_open_scale() -> list[dict[str, object]]:
     """100k events (issue 18's scale target): ``open(replay=True)`` and ``verify()`` at most 10 s
     each; ``open`` from the snapshots in a fresh process (imports included) under 1 s. Building
-    the file takes a few minutes."""
+    the file through the API takes about 9 minutes on a busy 2-core box;
+    ``GXPROB_BENCH_SCALE_EVENTS`` sets another size (session 8 at 100k: replay 42.9 s, verify
+    47.7 s, fresh open 4.6-7.2 s at a load average of 8-15)."""
+    import os
     import subprocess
     import sys
 
-    n = 100_000
+    n = int(os.environ.get("GXPROB_BENCH_SCALE_EVENTS", "100000"))
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "scale.sqlite"
         with _populated(path, n - 200, 200) as kb:
