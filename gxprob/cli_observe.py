@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 from rich.markup import escape
 
-from gxprob.cli_common import KbOption, console
+from gxprob.cli_common import CreateOption, KbOption, console
 from gxprob.cli_common import open_kb as _open
 from gxprob.errors import ValidationError
 
@@ -143,6 +143,7 @@ def observe(
         ),
     ],
     kb: KbOption = "gxprob.sqlite",
+    create: CreateOption = False,
     segment: Annotated[
         bool, typer.Option(help="remove the table plane, keep the largest cluster")
     ] = False,
@@ -190,7 +191,7 @@ def observe(
     sensor = _sensor_cloud(
         rosbag, topic, index, time, frame, depth, intrinsics, depth_scale, viewpoint is None
     )
-    with _open(kb, create=True) as base:
+    with _open(kb, create=create, teaches=True) as base:
         if simulated:
             from gxprob import cli_sim
 

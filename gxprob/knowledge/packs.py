@@ -22,14 +22,19 @@ pack's folder. Packs shipped with gxprob live in ``kb/`` and are installed as ``
 
 ``simulated`` is the object's simulated counterpart as :meth:`KnowledgeBase.simulated
 <gxprob.knowledge.base.KnowledgeBase.simulated>` returns it (``kb export`` writes it); importing sets
-it. It is data for the simulator, not a file of the pack: a ``path`` in it (a mesh or URDF) names a
-file on the machine that exported the pack.
+it. A ``path`` in it (a mesh or URDF) is relative to the pack's folder and stays in it, or absolute
+inside a declared asset root (:mod:`gxprob.knowledge.assets`); ``kb export`` writes the absolute
+path of the exporting machine, so declare that folder on import.
 """
 
 from __future__ import annotations
 
+import copy
 import importlib.resources
+import json
 import logging
+import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -38,7 +43,10 @@ import numpy as np
 import yaml
 
 from gxprob.errors import FileFormatError, GxprobError, PackError
+from gxprob.geometry.cloud_io import read_npz_arrays
 from gxprob.geometry.pointcloud import PointCloud
+from gxprob.knowledge.assets import asset_roots as asset_roots_of
+from gxprob.knowledge.assets import confined_asset
 from gxprob.knowledge.records import Demonstration, validate_name, validate_simulated
 
 if TYPE_CHECKING:
@@ -74,6 +82,7 @@ class Pack:
     scenarios: dict[str, tuple[dict[str, Any], ...]]
     default_scenario: str | None
     description: str = ""
+    trials: tuple[dict[str, Any], ...] = ()
 
     def object(self, name: str) -> PackObject:
         for obj in self.objects:
@@ -106,7 +115,7 @@ def _resolve_root(name: str | Path) -> Path:
     return root.resolve()
 
 
-def _inside(root: Path, relative: object, what: str) -> Path:
+def _inside(root: Path, relative: object, what: str, suffix: str = ".npz") -> Path:
     if not isinstance(relative, str) or not relative or "\x00" in relative:
         raise PackError(
             f"{what} must be a relative path string without NUL bytes, got {relative!r}"
@@ -116,8 +125,8 @@ def _inside(root: Path, relative: object, what: str) -> Path:
         raise PackError(
             f"{what} {relative!r} leaves the pack's folder; packs may only name their own files"
         )
-    if path.suffix != ".npz":
-        raise PackError(f"{what} {relative!r} must be an .npz array file")
+    if path.suffix != suffix:
+        raise PackError(f"{what} {relative!r} must be a {suffix} file")
     if not path.is_file():
         raise PackError(f"{what} {relative!r} does not exist in the pack")
     return path
@@ -129,8 +138,9 @@ def _mapping(value: object, what: str) -> dict[str, Any]:
     return value
 
 
-def _pack_object(root: Path, i: int, entry: object) -> PackObject:
-    """The ``i``-th entry of a pack's ``objects`` list, checked."""
+def _pack_object(root: Path, i: int, entry: object, roots: list[Path]) -> PackObject:
+    """The ``i``-th entry of a pack's ``objects`` list, checked; a simulated counterpart's asset
+    path confined to the pack or the asset ``roots`` (:mod:`~gxprob.knowledge.assets`)."""
     entry = _mapping(entry, f"objects[{i}]")
     try:
         obj_name = validate_name(entry.get("name"), "object")
@@ -146,6 +156,9 @@ def _pack_object(root: Path, i: int, entry: object) -> PackObject:
             simulated = validate_simulated(_mapping(simulated, f"simulated of {obj_name!r}"))
         except GxprobError as exc:
             raise PackError(f"object {obj_name!r}: {exc}") from exc
+        if isinstance(simulated.get("path"), str):
+            where = f"the simulated counterpart of {obj_name!r}"
+            simulated["path"] = confined_asset(simulated["path"], root, roots, where)
     return PackObject(
         name=obj_name,
         views=paths,
@@ -198,6 +211,14 @@ def _scenarios(
 
 MAX_PART_FILE = 4 << 20
 """Largest part file of a pack (bytes): a part holds a few hundred kernels."""
+#: Most kernels a part file may declare (checked in its array headers before decompressing).
+MAX_PART_KERNELS = 100_000
+_PART_ARRAYS: dict[str, tuple[int | None, ...]] = {
+    "points": (None, 3),
+    "normals": (None, 3),
+    "weights": (None,),
+    "bandwidths": (2,),
+}
 
 
 def write_part(part: Any, path: Path) -> None:
@@ -214,18 +235,97 @@ def write_part(part: Any, path: Path) -> None:
 
 def read_part(path: Path) -> Any:
     """The part of :func:`write_part` (``np.load(allow_pickle=False)``, size-checked)."""
-    from gxprob.distributions.surface_density import SurfaceDensity
-
     if path.stat().st_size > MAX_PART_FILE:
         raise PackError(f"{path} is larger than {MAX_PART_FILE} bytes; is it a part file?")
     try:
-        with np.load(path, allow_pickle=False) as z:
-            h, o = (float(v) for v in z["bandwidths"])
-            return SurfaceDensity(z["points"], z["normals"], h, o, z["weights"])
+        with path.open("rb") as f:
+            data = f.read(MAX_PART_FILE + 1)
+        if len(data) > MAX_PART_FILE:
+            raise PackError(f"{path} grew past {MAX_PART_FILE} bytes while read; refused")
+        z = read_npz_arrays(
+            data, str(path), _PART_ARRAYS, required=tuple(_PART_ARRAYS), max_rows=MAX_PART_KERNELS
+        )
+        from gxprob.distributions.surface_density import SurfaceDensity
+
+        h, o = (float(v) for v in z["bandwidths"])
+        return SurfaceDensity(z["points"], z["normals"], h, o, z["weights"])
+    except PackError:
+        raise
     except (OSError, KeyError, ValueError, GxprobError) as exc:
         raise PackError(
             f"{path} is not a part file of a pack ({exc}); export the pack again"
         ) from exc
+
+
+#: Largest trials file of a pack (bytes).
+MAX_TRIALS_FILE = 64 << 20
+
+
+def _trials(doc: dict[str, Any], root: Path) -> tuple[dict[str, Any], ...]:
+    """The pack's ``trials``: a list, or the name of a ``.json`` file of the pack holding one
+    (``kb export`` writes ``trials.json``); each ``{"result": <a trial's to_dict()>}`` with a
+    boolean ``success``. The rest is checked by ``kb.record_trial`` on import."""
+    raw = doc.get("trials", [])
+    if isinstance(raw, str):
+        path = _inside(root, raw, "the trials file", suffix=".json")
+        if path.stat().st_size > MAX_TRIALS_FILE:
+            raise PackError(f"{path} is larger than {MAX_TRIALS_FILE} bytes; refused")
+        try:
+            raw = json.loads(path.read_bytes())
+        except (ValueError, RecursionError) as exc:
+            raise PackError(f"{path} is not JSON ({type(exc).__name__})") from None
+    if not isinstance(raw, list):
+        raise PackError("trials must be a list, or the name of a .json file of the pack")
+    out = []
+    for j, entry in enumerate(raw):
+        result = _mapping(_mapping(entry, f"trial {j}").get("result"), f"trial {j}'s result")
+        if not isinstance(result.get("success"), bool):
+            raise PackError(f"trial {j}: its result needs success: true or false")
+        out.append(result)
+    return tuple(out)
+
+
+class _ImportedTrial:
+    """A stored trial result as ``kb.record_trial`` takes it (``to_dict``, ``success``, ...)."""
+
+    def __init__(self, data: dict[str, Any]) -> None:
+        self._data = data
+        self.success = data["success"]
+        self.task = data.get("task")
+        self.object_name = data.get("object_name")
+
+    def to_dict(self) -> dict[str, Any]:
+        return copy.deepcopy(self._data)
+
+
+def _import_trials(kb: KnowledgeBase, pack: Pack) -> int:
+    """Record the pack's trials once each (``info["pack_source"]`` names them), after its
+    demonstrations: a planned grasp's provenance is moved to this knowledge base (its id and the
+    object's id here), since the prototypes it names were taught by the same demonstrations."""
+    from gxprob.grasp import PROVENANCE
+
+    seen = {(t.get("info") or {}).get("pack_source") for t in kb.trials()}
+    added = 0
+    for j, result in enumerate(pack.trials):
+        source = f"pack:{pack.name}/trials/{j}"
+        if source in seen:
+            continue
+        data = copy.deepcopy(result)
+        info = data.get("info")
+        info = dict(info) if isinstance(info, dict) else {}
+        provenance = info.get(PROVENANCE)
+        if isinstance(provenance, dict):
+            name = provenance.get("object")
+            known = {o.name: o.id for o in kb.objects()}
+            info[PROVENANCE] = {**provenance, "kb": kb.id, "object_id": known.get(name)}
+        info["pack_source"] = source
+        data["info"] = info
+        try:
+            kb.record_trial(_ImportedTrial(data))
+        except GxprobError as exc:
+            raise PackError(f"pack {pack.name!r}, trial {j}: {exc}") from exc
+        added += 1
+    return added
 
 
 class _NoAliasSafeLoader(yaml.SafeLoader):
@@ -262,8 +362,14 @@ def _read_pack_yaml(root: Path) -> Any:
         raise PackError(f"{where} is not valid YAML{at}: {problem}") from None
 
 
-def read_pack(name: str | Path) -> Pack:
+def read_pack(
+    name: str | Path, asset_roots: Sequence[str | os.PathLike[str]] | None = None
+) -> Pack:
     """Parse and validate a pack without importing it.
+
+    ``asset_roots``: folders besides the pack's own whose meshes and URDFs its simulated
+    counterparts may name (with those of the ``GXPROB_ASSET_ROOTS`` environment variable; see
+    :mod:`gxprob.knowledge.assets`).
 
     Raises
     ------
@@ -280,11 +386,13 @@ def read_pack(name: str | Path) -> Pack:
     raw_objects = doc.get("objects", [])
     if not isinstance(raw_objects, list):
         raise PackError("objects must be a list")
-    objects = [_pack_object(root, i, entry) for i, entry in enumerate(raw_objects)]
+    roots = asset_roots_of(asset_roots)
+    objects = [_pack_object(root, i, entry, roots) for i, entry in enumerate(raw_objects)]
     names = {o.name for o in objects}
     if len(names) != len(objects):
         raise PackError("object names in a pack must be unique")
     scenarios = _scenarios(doc, names, root)
+    trials = _trials(doc, root)
     default = doc.get("default_scenario")
     if default is not None and default not in scenarios:
         raise PackError(f"default_scenario {default!r} is not one of {sorted(scenarios)}")
@@ -295,10 +403,16 @@ def read_pack(name: str | Path) -> Pack:
         scenarios=scenarios,
         default_scenario=default,
         description=str(doc.get("description", "")),
+        trials=trials,
     )
 
 
-def load_pack(kb: KnowledgeBase, name: str | Path, scenario: str | None = None) -> dict[str, int]:
+def load_pack(
+    kb: KnowledgeBase,
+    name: str | Path,
+    scenario: str | None = None,
+    asset_roots: Sequence[str | os.PathLike[str]] | None = None,
+) -> dict[str, int]:
     """Import a pack into ``kb``: its objects' views, then one scenario's demonstrations.
 
     Idempotent: an object already in the knowledge base gets only the pack's views beyond those it
@@ -314,13 +428,15 @@ def load_pack(kb: KnowledgeBase, name: str | Path, scenario: str | None = None) 
     scenario : str, optional
         Which demonstrations to teach (the pack's ``default_scenario`` when None; ``"none"`` for
         objects only).
+    asset_roots : sequence of paths, optional
+        See :func:`read_pack`.
 
     Returns
     -------
     dict
         ``{"objects": new objects, "views": new views, "demonstrations": new demonstrations}``.
     """
-    pack = read_pack(name)
+    pack = read_pack(name, asset_roots)
     if scenario is None:
         scenario = pack.default_scenario
     if scenario not in (None, "none") and scenario not in pack.scenarios:
@@ -370,5 +486,7 @@ def load_pack(kb: KnowledgeBase, name: str | Path, scenario: str | None = None) 
             )
         )
     counts["demonstrations"] = len(kb.demonstrations(current=False)) - before
+    if pack.trials:
+        counts["trials"] = _import_trials(kb, pack)
     log.info("loaded pack %s (scenario %s): %s", pack.name, scenario, counts)
     return counts
