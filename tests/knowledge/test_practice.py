@@ -54,11 +54,11 @@ def test_a_knowledge_base_from_before_the_learning_loop_opens_and_plans_as_befor
         for key, want in expected["plans"].items():
             name, task, seed = key.split("/")
             gs = kb.plan(name, task, k=3, seed=int(seed))
-            got = {
-                "poses": hashlib.sha256(np.ascontiguousarray(gs.poses).tobytes()).hexdigest(),
-                "scores": hashlib.sha256(np.ascontiguousarray(gs.scores).tobytes()).hexdigest(),
-            }
-            assert got == want, key  # to the bit
+            poses = hashlib.sha256(np.ascontiguousarray(gs.poses).tobytes()).hexdigest()
+            assert poses == want["poses"], key  # the grasps to the bit
+            # the scores to 1e-12: their last bits follow the installed numpy / BLAS build (the old
+            # code itself, c4bae09, no longer reproduces the first run's digest in a fresh venv)
+            np.testing.assert_allclose(gs.scores, want["scores_values"], rtol=1e-12, err_msg=key)
         # and it learns from now on
         salt = kb.object("salt cylinder")
         pose = np.eye(4)
