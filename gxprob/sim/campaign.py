@@ -31,6 +31,7 @@ from typing import Any, Protocol
 from gxprob.errors import DependencyError, SimulationError, ValidationError
 from gxprob.sim.jobs import SceneCache, TrialJob
 from gxprob.sim.result import TrialResult
+from gxprob.sim.schedule import JobQueue
 
 __all__ = [
     "BACKENDS",
@@ -98,6 +99,7 @@ class _Process:
         self.proc.start()
         child.close()
         self.index: int | None = None
+        self.key: Any = None  # the scene key of the job it ran last (gxprob.sim.schedule)
         self.started = 0.0
         self.ready = False  # set once the worker has imported everything and said so
 
@@ -205,14 +207,21 @@ def _process_backend(
             "each. Put the call under that guard, or use backend='local'"
         )
     ctx = mp.get_context("spawn")
-    pending = list(range(len(jobs)))[::-1]
+    pending = JobQueue(jobs)
     startup_failures = 0
     pool = [_Process(ctx) for _ in range(min(workers, len(jobs)))]
+
+    def submit(
+        w: _Process,
+    ) -> None:  # the next job of the scene it holds, else a scene nobody holds
+        i = pending.take(w.key, {o.key for o in pool if o is not w})
+        w.key = pending.keys[i]
+        w.submit(i, jobs[i])
+
     try:
         for w in pool:
             if pending:
-                i = pending.pop()
-                w.submit(i, jobs[i])
+                submit(w)
         while any(w.index is not None for w in pool):
             busy = [w for w in pool if w.index is not None]
             wait_for: float | None = None
@@ -253,14 +262,13 @@ def _process_backend(
                                 "`if __name__ == '__main__':` (workers are spawned interpreters that "
                                 "import it), or use backend='local'"
                             )
-                        pending.append(index)
+                        pending.put_back(index)
                     else:
                         log.warning("job %d: %s", index, failure)
                         done(index, jobs[index].error_result(failure))
                     pool[k] = w = _Process(ctx)
                 if w.index is None and pending:
-                    i = pending.pop()
-                    w.submit(i, jobs[i])
+                    submit(w)
     finally:
         for w in pool:
             w.stop(kill=w.index is not None)
@@ -283,9 +291,10 @@ def _ray_backend(
         else:
             ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
     actor_cls = ray.remote(num_cpus=1)(_RayWorker)
-    pending = list(range(len(jobs)))[::-1]
+    pending = JobQueue(jobs)
     running: dict[Any, tuple[int, Any, float]] = {}  # future -> (index, actor, started)
     actors: list[Any] = []
+    held: dict[int, Any] = {}  # id(actor) -> the scene key of its last job (gxprob.sim.schedule)
 
     def new_actor() -> Any:
         actors.append(actor_cls.remote())
@@ -293,7 +302,8 @@ def _ray_backend(
 
     def submit(actor: Any) -> None:
         if pending:
-            i = pending.pop()
+            i = pending.take(held.get(id(actor)), {k for a, k in held.items() if a != id(actor)})
+            held[id(actor)] = pending.keys[i]
             running[actor.run.remote(jobs[i])] = (i, actor, time.monotonic())
 
     try:
@@ -309,6 +319,7 @@ def _ray_backend(
                 future = min(running, key=lambda f: running[f][2])
                 index, actor, _ = running.pop(future)
                 ray.kill(actor)
+                held.pop(id(actor), None)
                 message = f"trial exceeded the {timeout} s timeout; its worker was killed"
                 done(index, jobs[index].error_result(message))
                 submit(new_actor())
@@ -320,6 +331,7 @@ def _ray_backend(
             except ray.exceptions.RayActorError as exc:
                 log.warning("job %d: ray worker died: %s", index, exc)
                 done(index, jobs[index].error_result(f"ray worker died: {type(exc).__name__}"))
+                held.pop(id(actor), None)
                 actor = new_actor()
             except ray.exceptions.RayError as exc:
                 message = f"ray task failed: {type(exc).__name__}: {exc}"

@@ -77,10 +77,18 @@ class Client:
         PyBullet's own conversion: a scipy Rotation costs about 0.1 ms a call, and a trial reads
         poses a few dozen times.
         """
-        T = np.eye(4)
-        T[:3, :3] = np.reshape(self.p.getMatrixFromQuaternion(quaternion), (3, 3))
-        T[:3, 3] = position
-        return T
+        m = self.p.getMatrixFromQuaternion(quaternion)
+        x, y, z = position
+        # one array from the nine floats: a third of np.eye + reshape + two slice assignments
+        return np.array(
+            (
+                (m[0], m[1], m[2], x),
+                (m[3], m[4], m[5], y),
+                (m[6], m[7], m[8], z),
+                (0.0, 0.0, 0.0, 1.0),
+            ),
+            dtype=np.float64,
+        )
 
     def disconnect(self) -> None:
         """Disconnect from the server (idempotent)."""

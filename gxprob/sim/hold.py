@@ -11,15 +11,16 @@ steady rate, 0.2 - 1.5 mm/s and 5 - 45 mrad/s for the boxes and YCB objects of t
 2. over the last two :data:`HOLD_WINDOW` intervals the object's motion in the hand did not speed
    up (by more than :data:`SPEED_UP` plus a jitter floor): it creeps steadily, it is not sliding
    out, which in PyBullet's single-coefficient Coulomb friction starts at once and accelerates;
-3. at the larger of the two rates, the rest of the hold moves the object's contact points by at
-   most ``delta = (v + r * w) * t_rest <= hold_tolerance`` (``v`` the speed of its centre of mass
-   in the hand, ``w`` its turning rate, ``r`` the farthest contact point from the centre of mass);
-4. each finger keeps touching: it has a contact point more than ``delta`` inside its pad face (the
-   material point there stays in front of the pad, which the force-controlled finger keeps
-   pressed on it), or its contact patch (the hull of its contact points, a face lying on the pad)
-   holds a disc of radius ``delta`` (whose centre then stays on the object's face); and no static
-   body lies within the object's largest possible motion (its bounding half-diagonal instead of
-   ``r``, its world motion instead of its motion in the hand).
+3. at the larger of its two displacements, the rest of the hold moves each contact's material
+   point of the object by at most ``delta_i = s_i * t_rest`` (``s_i`` the point's speed in the
+   hand: a steady creep is a screw motion, every point of the object keeps its speed), and the
+   largest of them, ``delta``, is at most ``hold_tolerance``;
+4. each finger keeps touching: it has a contact point more than its ``delta_i`` inside its pad
+   face (the material point there stays in front of the pad, which the force-controlled finger
+   keeps pressed on it), or its contact patch (the hull of its contact points, a face lying on
+   the pad) holds a disc of radius its largest ``delta_i`` (whose centre then stays on the
+   object's face); and no static body lies within the object's largest possible motion (its
+   bounding half-diagonal times its turning rate plus its speed, in the world).
 
 Then both parts of ``held`` are the same at the end of the full hold as now, and the trial ends with
 ``sim_time`` short of the full hold and ``info["hold_predicted"]`` (s) the part not simulated. The
@@ -27,6 +28,13 @@ prediction extrapolates a steady creep, it does not prove rest: a sudden change 
 set after the early end would not be seen. It is checked against the full hold in
 ``tests/sim/test_hold.py``. Trials with a task always simulate the whole hold, since the task
 starts from the state it leaves. ``TrialConfig(hold_tolerance=0)`` always simulates it.
+
+Until session 8 the bound of condition 3 was ``(v + r * w) * t_rest`` for every contact (``v``
+the speed of the centre of mass in the hand, ``w`` the turning rate, ``r`` the farthest contact
+from the centre of mass): true, but for an object turning about the axis through its two contacts
+(a blob pinched at two points, the common case of a mesh) many times the contacts' real motion.
+The per-contact bound is checked against the full hold on the mesh objects of the evaluation
+(docs/architecture.md, "Faster trials on meshes").
 """
 
 from __future__ import annotations
@@ -82,12 +90,28 @@ def _inradius(points: NDArray[np.float64]) -> float:
     return float(max(0.0, np.min(-(hull.equations[:, :2] @ centre + hull.equations[:, 2]))))
 
 
+def _point_speeds(
+    samples: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
+    points: NDArray[np.float64],
+    dt: float,
+) -> NDArray[np.float64]:
+    """Speed (m/s) in the hand of each material point of the object now at ``points`` (n, 3)
+    (grasp frame): the larger of its displacements over the last two intervals of ``samples``
+    (in-hand poses (4, 4), ``dt`` s apart), over ``dt``."""
+    h0, h1, h2 = (h for h, _ in samples[-3:])
+    local = (points - h2[:3, 3]) @ h2[:3, :3]  # (n, 3) in the object's frame
+    at = [local @ h[:3, :3].T + h[:3, 3] for h in (h0, h1, h2)]  # (3, n, 3) in the grasp frame
+    moved = np.maximum(np.linalg.norm(at[1] - at[0], axis=1), np.linalg.norm(at[2] - at[1], axis=1))
+    return moved / dt
+
+
 def remaining_motion(
     scene: Scene,
     obj: int,
     samples: list[tuple[NDArray[np.float64], NDArray[np.float64]]],
     dt: float,
     rest: float,
+    limit: float | None = None,
 ) -> float | None:
     """Bound (m) on the contact points' motion in the hand over the ``rest`` (s) of the hold.
 
@@ -100,6 +124,8 @@ def remaining_motion(
         The last three (pose in the hand, world pose) of the object, ``dt`` (s) apart.
     dt, rest : float
         Sampling interval and remaining hold (s).
+    limit : float, optional
+        Give up (None) as soon as the bound exceeds this (m): the checks that follow are skipped.
 
     Returns
     -------
@@ -110,22 +136,24 @@ def remaining_motion(
     (v1, a1), (v2, a2) = _rates(h0, h1, dt), _rates(h1, h2, dt)
     if v2 > SPEED_UP * v1 + _JITTER_V or a2 > SPEED_UP * a1 + _JITTER_W:
         return None  # speeding up: possibly sliding out
-    v, w = max(v1, v2), max(a1, a2)
     c, grip, spec = scene.client, scene.gripper, scene.spec
     frame = se3.invert(grip.pose(), check=False)
-    com = w2[:3, 3]
-    pads, reach = [], 0.0
+    pads, objs = [], []
     for finger in grip.fingers:
         points = c.call("getContactPoints", grip.body, obj, finger)
         if not points:
             return None
         on_pad = np.array([pt[5] for pt in points])  # (n, 3) on the finger (body A), world
         on_obj = np.array([pt[6] for pt in points])  # (n, 3) on the object
-        reach = max(reach, float(np.max(np.linalg.norm(on_obj - com, axis=1))))
         pads.append(on_pad @ frame[:3, :3].T + frame[:3, 3])  # in the grasp frame
-    delta = (v + reach * w) * rest
+        objs.append(on_obj @ frame[:3, :3].T + frame[:3, 3])
+    # each contact's material point moves at its own speed in the steady creep (a screw motion)
+    deltas = [_point_speeds(samples, q, dt) * rest for q in objs]  # (n_f,) per finger
+    delta = float(max(float(np.max(d)) for d in deltas))
+    if limit is not None and delta > limit:
+        return None
     tip = spec.pad_depth / 2.0
-    for local in pads:
+    for local, moves in zip(pads, deltas, strict=True):
         # inner face of a finger in the grasp frame: |y| <= finger_width / 2, z from the tip back
         inside = np.minimum.reduce(
             [
@@ -134,10 +162,10 @@ def remaining_motion(
                 local[:, 2] - (tip - spec.finger_length),
             ]
         )
-        if float(np.max(inside)) <= delta and _inradius(local[:, 1:]) <= delta:
+        if not np.any(inside > moves) and _inradius(local[:, 1:]) <= float(np.max(moves)):
             return None
     lo, hi = scene.aabb(obj)
-    vw, aw = max(_rates(w0, w1, dt)[0], _rates(w1, w2, dt)[0]), w
+    vw, aw = max(_rates(w0, w1, dt)[0], _rates(w1, w2, dt)[0]), max(a1, a2)
     reach_all = float(np.linalg.norm(hi - lo)) / 2.0
     clearance = (vw + reach_all * aw) * rest + 1e-4
     for body in scene.static_bodies:
@@ -192,7 +220,7 @@ def hold(
         if done < first or done >= total or k < window:
             continue
         rest = (total - done) * TIME_STEP
-        delta = remaining_motion(scene, obj, samples, window * TIME_STEP, rest)
+        delta = remaining_motion(scene, obj, samples, window * TIME_STEP, rest, tolerance)
         if delta is not None and delta <= tolerance:
             return rest
     return 0.0

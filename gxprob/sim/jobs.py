@@ -200,6 +200,12 @@ class TrialJob:
                 SceneSpec(self.scene.table, True, self.scene.gripper, self.scene.config),
             )
 
+    @property
+    def cache_key(self) -> tuple[SceneSpec, ObjectSpec]:
+        """The key of this job's scene in a worker's :class:`SceneCache`: a campaign gives the
+        jobs of one scene to the worker that holds it (:mod:`gxprob.sim.schedule`)."""
+        return (self.scene, self.object)
+
     def run(self, cache: SceneCache) -> TrialResult:
         """Run the trial in the cached scene of this job's description."""
         scene, body = cache.get(self.scene, self.object)

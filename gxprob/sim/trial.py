@@ -81,14 +81,20 @@ class _Run:
     def follow(self, poses: ArrayLike) -> None:
         """Step once per pose (n, 4, 4) with the hand's target moved there (grasp frame, world)."""
         T = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
-        pos, quat = se3.pos_quat_from_matrix(T, check=False)  # batched: no scipy call per step
+        R = T[:, :3, :3]
+        if np.array_equal(R, np.broadcast_to(R[:1], R.shape)):  # a translation: one rotation
+            pos = T[:, :3, 3]
+            quat = np.broadcast_to(se3.quat_from_rotation(R[:1]), (len(T), 4))
+        else:
+            pos, quat = se3.pos_quat_from_matrix(T, check=False)  # batched: no scipy call per step
         p, cid, constraint = self.c.p, self.c.id, self.grip.constraint
         force = HOLD_FORCE
+        pivots, frames = pos.tolist(), quat.tolist()
         for k in range(len(T)):
             p.changeConstraint(
                 constraint,
-                jointChildPivot=pos[k].tolist(),
-                jointChildFrameOrientation=quat[k].tolist(),
+                jointChildPivot=pivots[k],
+                jointChildFrameOrientation=frames[k],
                 maxForce=force,
                 physicsClientId=cid,
             )
