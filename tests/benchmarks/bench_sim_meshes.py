@@ -36,8 +36,9 @@ CONFIGS = (("local", 1), ("process", 1), ("process", 2), ("ray", 1), ("ray", 2))
 TARGET = 1.5
 
 
-def _grasps() -> list[dict[str, Any]]:
-    """Each object's decomposition top grasp (the paper's two cameras, seed 0)."""
+def grasps(sets: tuple[str, ...] = (YCB_OBJECTS, PROCEDURAL)) -> list[dict[str, Any]]:
+    """Each object's decomposition top grasp (the paper's two cameras, seed 0) for the object
+    sets ``sets`` (``gxprob.evaluation.objects.resolve``); objects without a plan are left out."""
     from dataclasses import asdict
 
     from gxprob.decomposition.campaign.objects import capture_views
@@ -48,7 +49,7 @@ def _grasps() -> list[dict[str, Any]]:
 
     model = DecompositionModel.default()
     out = []
-    for obj in resolve([YCB_OBJECTS, PROCEDURAL]):
+    for obj in resolve(list(sets)):
         if obj.skip:
             continue
         spec = SceneSpec()
@@ -71,7 +72,7 @@ def _grasps() -> list[dict[str, Any]]:
     return out
 
 
-def _baseline(tmp: Path) -> Path | None:
+def baseline(tmp: Path) -> Path | None:
     """A folder holding the baseline's gxprob package (None when git cannot give it)."""
     ref = os.environ.get("GXPROB_BENCH_BASELINE", BASELINE_COMMIT)
     if Path(ref).is_dir():
@@ -87,7 +88,7 @@ def _baseline(tmp: Path) -> Path | None:
     return out
 
 
-def _campaign(code: Path, jobs: Path, backend: str, workers: int) -> dict[str, Any]:
+def campaign(code: Path, jobs: Path, backend: str, workers: int) -> dict[str, Any]:
     env = {**os.environ, "PYTHONPATH": str(code), "OMP_NUM_THREADS": "1"}
     run = subprocess.run(
         [sys.executable, str(WORKER), str(jobs), backend, str(workers)],
@@ -113,7 +114,7 @@ def _configs() -> list[tuple[str, int]]:
     return [(b, w) for b, w in configs if b != "ray" or find_spec("ray") is not None]
 
 
-def _differences(old: list[dict[str, Any]], new: list[dict[str, Any]]) -> tuple[int, int]:
+def differences(old: list[dict[str, Any]], new: list[dict[str, Any]]) -> tuple[int, int]:
     """(trials whose outcome (success, stage) differs, trials differing in any field)."""
     outcome = sum(
         (a["success"], a["stage"]) != (b["success"], b["stage"])
@@ -122,38 +123,62 @@ def _differences(old: list[dict[str, Any]], new: list[dict[str, Any]]) -> tuple[
     return outcome, sum(a != b for a, b in zip(old, new, strict=True))
 
 
+def _best(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The fastest of ``runs`` by wall time, with the least CPU time of them (s)."""
+    best = dict(max(runs, key=lambda r: r["rate"]))
+    best["cpu_seconds"] = min(r["cpu_seconds"] for r in runs)
+    return best
+
+
+def _rows(backend: str, workers: int, n: int, objects: int, new: Any, old: Any) -> list[Any]:
+    outcome, fields = (0, 0) if old is None else differences(old["outcomes"], new["outcomes"])
+    ratio = None if old is None else new["rate"] / old["rate"]
+    label = (
+        f"{backend}, {workers} worker{'s' if workers > 1 else ''}, {n} trials, {objects} objects"
+    )
+    base = f"baseline {BASELINE_COMMIT[:7]}"
+    rows = [
+        {
+            "name": f"mesh trials per second ({label})",
+            "value": new["rate"],
+            "unit": "trials/s",
+            "baseline_name": f"{base}; outcomes differing: {outcome}, any field: {fields}",
+            "baseline_value": None if old is None else old["rate"],
+            "target": f">= {TARGET}x the baseline, same outcomes",
+            "met": None if ratio is None else bool(ratio >= TARGET and outcome == 0),
+            "higher_is_better": True,
+        }
+    ]
+    if backend != "ray":  # Ray's workers are not this process's children: their CPU is not seen
+        rows.append(
+            {
+                "name": f"mesh trial CPU time, start-up included ({label})",
+                "value": 1e3 * new["cpu_seconds"] / n,
+                "unit": "ms/trial",
+                "baseline_name": base,
+                "baseline_value": None if old is None else 1e3 * old["cpu_seconds"] / n,
+                "target": f"<= 1/{TARGET} of the baseline (less disturbed by the load than wall time)",
+                "met": None if old is None else new["cpu_seconds"] * TARGET <= old["cpu_seconds"],
+            }
+        )
+    return rows
+
+
 def bench_mesh_trial_rate() -> list[dict[str, Any]]:
     """Trials/s on YCB and procedural meshes, current code against the baseline, per backend."""
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         jobs = Path(tmp) / "jobs.json"
-        objects = _grasps()
+        objects = grasps()
         jobs.write_text(json.dumps({"objects": objects, "seeds": list(SEEDS)}))
-        base = _baseline(Path(tmp))
+        base = baseline(Path(tmp))
         n = len(objects) * len(SEEDS)
         for backend, workers in _configs():
-            new = _campaign(ROOT, jobs, backend, workers)
-            old = _campaign(base, jobs, backend, workers) if base is not None else None
-            if old is not None:  # a second pair, the other way round: best of two each
-                again = _campaign(base, jobs, backend, workers)
-                old = max(old, again, key=lambda r: r["rate"])
-            new = max(new, _campaign(ROOT, jobs, backend, workers), key=lambda r: r["rate"])
-            outcome, fields = (
-                (0, 0) if old is None else _differences(old["outcomes"], new["outcomes"])
-            )
-            ratio = None if old is None else new["rate"] / old["rate"]
-            rows.append(
-                {
-                    "name": f"mesh trials per second ({backend}, {workers} worker"
-                    f"{'s' if workers > 1 else ''}, {n} trials, {len(objects)} objects)",
-                    "value": new["rate"],
-                    "unit": "trials/s",
-                    "baseline_name": f"baseline {str(BASELINE_COMMIT)[:7]}; outcomes differing: "
-                    f"{outcome}, any field: {fields}",
-                    "baseline_value": None if old is None else old["rate"],
-                    "target": f">= {TARGET}x the baseline, same outcomes",
-                    "met": None if ratio is None else bool(ratio >= TARGET and outcome == 0),
-                    "higher_is_better": True,
-                }
-            )
+            # new, old, old, new: both meet the load of the same minutes; best of two each
+            new = [campaign(ROOT, jobs, backend, workers)]
+            old = None
+            if base is not None:
+                old = _best([campaign(base, jobs, backend, workers) for _ in range(2)])
+            new = _best([*new, campaign(ROOT, jobs, backend, workers)])
+            rows += _rows(backend, workers, n, len(objects), new, old)
     return rows
