@@ -211,9 +211,8 @@ def _process_backend(
     startup_failures = 0
     pool = [_Process(ctx) for _ in range(min(workers, len(jobs)))]
 
-    def submit(
-        w: _Process,
-    ) -> None:  # the next job of the scene it holds, else a scene nobody holds
+    def submit(w: _Process) -> None:
+        """Give ``w`` the next job of the scene it holds, else of a scene no other worker holds."""
         i = pending.take(w.key, {o.key for o in pool if o is not w})
         w.key = pending.keys[i]
         w.submit(i, jobs[i])
