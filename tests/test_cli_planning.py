@@ -236,6 +236,10 @@ def test_unknown_names_and_bad_options_exit_2(kb):
     assert out.exit_code == 2 and "has not been taught" in out.output
 
 
+SERVERS = ("studio", "serve")
+"""Commands that serve until stopped: documented, not run here (tests/studio, tests/service)."""
+
+
 @pytest.mark.parametrize("doc", ["README.md", "docs/tutorial.md"])
 def test_the_documented_commands_run(doc, tmp_path, monkeypatch):
     """Every `gxprob` line of the docs' shell blocks that plan, execute or decompose runs as shown
@@ -250,6 +254,8 @@ def test_the_documented_commands_run(doc, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     for line in lines:
         args = shlex.split(line, comments=True)[1:]
+        if args[0] in SERVERS:
+            continue
         if "--ycb-dir" in args:
             if not YCB.is_dir():
                 continue
