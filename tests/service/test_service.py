@@ -130,7 +130,7 @@ def test_typed_errors_are_4xx_json_with_the_message_and_no_traceback(server):
                 "position": [0, 0, 0.06], "quaternion_xyzw": [0, 0, 0, 2]}}), 400,
              "PoseError", "unit norm"),
             (c.post("/observe", params={"name": "junk"}, content=b"not an npz at all"), 400,
-             "FileFormatError", "not a valid point-cloud npz"),
+             "FileFormatError", "not a valid npz"),
             (c.post("/record_trial", json={"object": "can", "task": "pour", "success": True,
                                            "provenance": {"kb": "another"}}), 400,
              "ValidationError", "planned by another knowledge base"),
