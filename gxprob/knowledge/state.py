@@ -83,7 +83,7 @@ class TaskState:
                 raise RuntimeError(f"task {self.name!r} has neither a model nor a snapshot")
             stats, examples, attributes = self._pending
             self._affordance = AffordanceModel.from_stats(
-                stats, examples, attributes, task=self.name
+                stats, examples, attributes, task=self.name, deferred_counts=True
             )
             self._pending = None
         return self._affordance
@@ -196,7 +196,7 @@ class KnowledgeState:
             task = TaskState(
                 name=name,
                 constraint=TaskConstraintModel(),
-                _affordance=AffordanceModel(self.attributes, task=name),
+                _affordance=AffordanceModel(self.attributes, task=name, deferred_counts=True),
             )
             self.tasks[name] = task
         oid = int(p["object_id"])

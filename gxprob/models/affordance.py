@@ -118,13 +118,21 @@ class AffordanceModel(StreamingPosterior):
         Name of the task (reported in the beliefs).
     prior_relevance : float
         Prior probability ``rho0`` that the task depends on an attribute.
+    deferred_counts : bool
+        The rule counts its epsilon pairs when first asked rather than at every update
+        (:class:`~gxprob.models.induction.TransferByAttribute`; the same answers).
     """
 
     def __init__(
-        self, attributes: Sequence[Attribute], task: str = "", *, prior_relevance: float = 0.5
+        self,
+        attributes: Sequence[Attribute],
+        task: str = "",
+        *,
+        prior_relevance: float = 0.5,
+        deferred_counts: bool = False,
     ) -> None:
         self.task = str(task)
-        self.rule = TransferByAttribute(attributes)
+        self.rule = TransferByAttribute(attributes, deferred_counts=deferred_counts)
         self.relevance = RelevanceModel(attributes, prior_relevance=prior_relevance)
 
     def __len__(self) -> int:
@@ -164,10 +172,10 @@ class AffordanceModel(StreamingPosterior):
         values = as_values(x, self.rule._specs, "attribute values")
         afforded = check_label(afforded)
         old = self.rule.example(key) if key in self.rule else None
-        self.rule.update(key, values, afforded, was_negative=was_negative)
+        self.rule._store(key, values, afforded, bool(was_negative))
         if old is not None:
-            self.relevance.remove(old.x, old.afforded)
-        self.relevance.update(values, afforded)
+            self.relevance._sub(old.x, old.afforded)
+        self.relevance._add(values, afforded)
 
     def relabel(self, key: Key, afforded: bool) -> None:
         """Change the label of a stored example (remove + update, keeping its values)."""
@@ -258,17 +266,18 @@ class AffordanceModel(StreamingPosterior):
         task: str = "",
         *,
         verify: bool = False,
+        deferred_counts: bool = False,
     ) -> AffordanceModel:
         """Rebuild from statistics and the example set ``(key, x, afforded, ever_negative)``.
 
         The statistics are taken as given (no O(N) refit); ``verify=True`` refits them from the
         examples and raises :class:`~gxprob.errors.ValidationError` when they disagree (beyond
-        1e-9 relative), i.e. when the snapshot is stale.
+        1e-9 relative), i.e. when the snapshot is stale; ``deferred_counts`` as in the class.
         """
         out = cls.__new__(cls)
         out.task = str(task)
         out.relevance = RelevanceModel.from_dict(stats, attributes)
-        out.rule = TransferByAttribute(attributes)
+        out.rule = TransferByAttribute(attributes, deferred_counts=deferred_counts)
         for key, x, afforded, ever_negative in examples:
             out.rule.update(key, x, afforded, was_negative=ever_negative)
         if verify:

@@ -62,6 +62,9 @@ class AttributeBelief(StreamingPosterior):
         self._specs = specs_from_attributes(self._attributes)
         self._stats = {s.name: NormalStats(s.dim) for s in self._specs}
         self._n_views = 0
+        #: the posterior of :meth:`get`, computed once per change of the statistics
+        self._cached: dict[str, tuple[FloatArray, FloatArray]] | None = None
+        self._cached_stats = self._stats  # a merge or a restore replaces the statistics
 
     # ------------------------------------------------------------------ contract
     @property
@@ -80,6 +83,7 @@ class AttributeBelief(StreamingPosterior):
         for name, v in values.items():
             self._stats[name].add(v)
         self._n_views += 1
+        self._cached = None
 
     def remove(self, measurement: Mapping[str, ArrayLike]) -> None:
         """Exactly undo :meth:`update` with the same measurement (a view withdrawn)."""
@@ -89,6 +93,7 @@ class AttributeBelief(StreamingPosterior):
         for name, v in values.items():
             self._stats[name].sub(v)
         self._n_views -= 1
+        self._cached = None
 
     def merge(self, other: AttributeBelief) -> AttributeBelief:
         """A new belief conditioned on the views of both beliefs (same attributes)."""
@@ -102,17 +107,24 @@ class AttributeBelief(StreamingPosterior):
 
     def get(self) -> dict[str, tuple[FloatArray, FloatArray]]:
         """Posterior ``{name: (mean (dim,), std (dim,))}`` of each latent attribute vector."""
-        return {s.name: self._posterior(s) for s in self._specs}
+        return {name: (m.copy(), sd.copy()) for name, (m, sd) in self._posteriors().items()}
 
     @property
     def mean(self) -> Values:
         """Posterior means ``{name: (dim,) float64}``: the object's attribute values."""
-        return {name: ms[0] for name, ms in self.get().items()}
+        return {name: ms[0].copy() for name, ms in self._posteriors().items()}
 
     @property
     def std(self) -> Values:
         """Posterior standard deviations ``{name: (dim,) float64}``."""
-        return {name: ms[1] for name, ms in self.get().items()}
+        return {name: ms[1].copy() for name, ms in self._posteriors().items()}
+
+    def _posteriors(self) -> dict[str, tuple[FloatArray, FloatArray]]:
+        """The cached posterior (recomputed after an update or a removal; callers copy it)."""
+        if self._cached is None or self._cached_stats is not self._stats:
+            self._cached = {s.name: self._posterior(s) for s in self._specs}
+            self._cached_stats = self._stats
+        return self._cached
 
     def _posterior(self, s: AttributeSpec) -> tuple[FloatArray, FloatArray]:
         return normal_posterior(self._stats[s.name], s.midpoint, s.width, np.asarray(s.noise))

@@ -74,9 +74,12 @@ class TransferByAttribute(StreamingPosterior):
     """The TRANSFER BY ATTRIBUTE rule over a keyed set of labelled examples.
 
     Examples are stored in growing arrays (one row per key, removal swaps in the last row), so an
-    update is O(1) amortised plus one vectorised distance pass that keeps, per attribute, the count
-    of (current positive, ever-negative) pairs within epsilon; the attribute is irrelevant while
-    that count is positive. A query is one vectorised nearest-neighbour pass per attribute.
+    update is O(1) amortised. Per attribute the rule keeps the count of (current positive,
+    ever-negative) pairs within epsilon; the attribute is irrelevant while that count is positive.
+    Each update counts the pairs its row forms in one vectorised distance pass, or, with
+    ``deferred_counts``, the rows added since the irrelevance was last read are counted together
+    when it is next read: the count is a function of the current example set only, so both give
+    the same integers. A query is one vectorised nearest-neighbour pass per attribute.
 
     The rule remembers which keys were ever shown as negatives, across :meth:`remove`: a relabel
     done as ``remove(key)`` then ``update(key, x, True)`` still knows the object was a negative
@@ -86,16 +89,22 @@ class TransferByAttribute(StreamingPosterior):
     ----------
     attributes : sequence of Attribute
         Their ``distance`` and ``epsilon`` define the rule.
+    deferred_counts : bool
+        Count the pairs of new rows when the irrelevance is next read rather than at each update
+        (the same counts; a knowledge base replaying its log computes no distance until asked).
     """
 
-    def __init__(self, attributes: Sequence[Attribute]) -> None:
+    def __init__(self, attributes: Sequence[Attribute], *, deferred_counts: bool = False) -> None:
         self._attributes = list(attributes)
         self._specs = specs_from_attributes(self._attributes)
+        self._deferred = bool(deferred_counts)
         self._cap = 8
         self._n = 0
         self._X = {s.name: np.zeros((self._cap, s.dim)) for s in self._specs}
         self._pos = np.zeros(self._cap, dtype=bool)
         self._neg_ever = np.zeros(self._cap, dtype=bool)
+        #: rows whose pairs are in ``_pairs`` (the others were added since the last count)
+        self._counted = np.zeros(self._cap, dtype=bool)
         self._keys: list[Key] = []
         self._row: dict[Key, int] = {}
         self._pairs = {s.name: 0 for s in self._specs}
@@ -148,13 +157,16 @@ class TransferByAttribute(StreamingPosterior):
             self._X[name] = np.concatenate([X, np.zeros_like(X)])
         self._pos = np.concatenate([self._pos, np.zeros_like(self._pos)])
         self._neg_ever = np.concatenate([self._neg_ever, np.zeros_like(self._neg_ever)])
+        self._counted = np.concatenate([self._counted, np.zeros_like(self._counted)])
 
     def _pair_delta(
         self, x: Values, pos: bool, neg_ever: bool, exclude: int | None
     ) -> dict[str, int]:
-        """Coinciding (positive, ever-negative) pairs that one example forms with the others."""
-        mask_pos = self._pos[: self._n].copy()
-        mask_neg = self._neg_ever[: self._n].copy()
+        """Coinciding (positive, ever-negative) pairs that one example forms with the counted
+        rows."""
+        counted = self._counted[: self._n]
+        mask_pos = self._pos[: self._n] & counted
+        mask_neg = self._neg_ever[: self._n] & counted
         if exclude is not None:
             mask_pos[exclude] = mask_neg[exclude] = False
         out = {}
@@ -187,14 +199,15 @@ class TransferByAttribute(StreamingPosterior):
         """
         key = check_key(key)
         values = as_values(x, self._specs, "attribute values")
-        afforded = check_label(afforded)
-        neg_ever = (not afforded) or bool(was_negative) or key in self._shown_negative
+        self._store(key, values, check_label(afforded), bool(was_negative))
+
+    def _store(self, key: Key, values: Values, afforded: bool, was_negative: bool) -> None:
+        """:meth:`update` with a checked key, values and label."""
+        neg_ever = (not afforded) or was_negative or key in self._shown_negative
         if key in self._row:
             self.remove(key)
         if neg_ever:
             self._shown_negative[key] = None
-        for name, d in self._pair_delta(values, afforded, neg_ever, None).items():
-            self._pairs[name] += d
         if self._n == self._cap:
             self._grow()
         r = self._n
@@ -202,6 +215,11 @@ class TransferByAttribute(StreamingPosterior):
             self._X[name][r] = v
         self._pos[r] = afforded
         self._neg_ever[r] = neg_ever
+        self._counted[r] = False
+        if not self._deferred:  # count its pairs now (else when the irrelevance is next read)
+            for name, d in self._pair_delta(values, afforded, neg_ever, None).items():
+                self._pairs[name] += d
+            self._counted[r] = True
         self._keys.append(key)
         self._row[key] = r
         self._n += 1
@@ -214,20 +232,22 @@ class TransferByAttribute(StreamingPosterior):
         """
         r = self._row_of(key)
         ex = self.example(key)
-        for name, d in self._pair_delta(ex.x, ex.afforded, ex.ever_negative, r).items():
-            self._pairs[name] -= d
+        if self._counted[r]:
+            for name, d in self._pair_delta(ex.x, ex.afforded, ex.ever_negative, r).items():
+                self._pairs[name] -= d
         last = self._n - 1
         if r != last:
             for X in self._X.values():
                 X[r] = X[last]
             self._pos[r] = self._pos[last]
             self._neg_ever[r] = self._neg_ever[last]
+            self._counted[r] = self._counted[last]
             moved = self._keys[last]
             self._keys[r] = moved
             self._row[moved] = r
         for X in self._X.values():
             X[last] = 0.0
-        self._pos[last] = self._neg_ever[last] = False
+        self._pos[last] = self._neg_ever[last] = self._counted[last] = False
         self._keys.pop()
         del self._row[key]
         self._n = last
@@ -266,7 +286,42 @@ class TransferByAttribute(StreamingPosterior):
     @property
     def irrelevant(self) -> dict[str, bool]:
         """``{name: True}`` for attributes skipped by the forall (epsilon-irrelevance)."""
+        self._count_pending()
         return {name: c > 0 for name, c in self._pairs.items()}
+
+    def _count_pending(self) -> None:
+        """Add the pairs of the rows not yet counted, in vectorised passes per attribute.
+
+        The count is a function of the current example set only (ordered pairs ``(i, j)``,
+        ``i != j``, of a current positive ``i`` and an ever-negative ``j`` within epsilon, plus
+        the rows that are both), so counting the pending rows ``A`` at once against the counted
+        rows ``C`` gives the integer that counting one row at a time does: the pairs of a pending
+        positive with every ever-negative, those of a counted positive with a pending
+        ever-negative, and the pending rows that are both. ``distance`` is symmetric (as every
+        attribute's is: ``euclidean`` of ``a - b`` and ``b - a`` agree to the bit)."""
+        n = self._n
+        pending = ~self._counted[:n]
+        if not pending.any():
+            return
+        pos, neg = self._pos[:n], self._neg_ever[:n]
+        blocks = (
+            (np.flatnonzero(pending & pos), np.flatnonzero(neg)),
+            (np.flatnonzero(~pending & pos), np.flatnonzero(pending & neg)),
+        )
+        for a, s in zip(self._attributes, self._specs, strict=True):
+            X = self._X[s.name]
+            count = int(np.count_nonzero(pending & pos & neg))
+            for rows, cols in blocks:
+                if rows.size == 0 or cols.size == 0:
+                    continue
+                chunk = max(1, 2**20 // cols.size)
+                for start in range(0, rows.size, chunk):
+                    r = rows[start : start + chunk]
+                    d = np.asarray(a.distance(X[cols][None, :, :], X[r][:, None, :]))
+                    close = (d <= s.epsilon) & (r[:, None] != cols[None, :])
+                    count += int(np.count_nonzero(close))
+            self._pairs[s.name] += count
+        self._counted[:n] = True
 
     def decide(self, x: Mapping[str, ArrayLike]) -> RuleDecision:
         """Apply the rule to the query ``x`` (one vectorised distance pass per attribute)."""

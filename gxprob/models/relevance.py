@@ -121,15 +121,21 @@ class RelevanceModel(StreamingPosterior):
 
     def update(self, x: Mapping[str, ArrayLike], afforded: bool) -> None:
         """Condition on one labelled example (O(1) per attribute)."""
-        values = as_values(x, self._specs, "attribute values")
-        side = self._pos if check_label(afforded) else self._neg
+        self._add(as_values(x, self._specs, "attribute values"), check_label(afforded))
+
+    def _add(self, values: Mapping[str, FloatArray], afforded: bool) -> None:
+        """:meth:`update` with checked values ``{name: (dim,) float64}`` and label."""
+        side = self._pos if afforded else self._neg
         for name, v in values.items():
             side[name].add(v)
 
     def remove(self, x: Mapping[str, ArrayLike], afforded: bool) -> None:
         """Exactly undo :meth:`update` with the same example."""
-        values = as_values(x, self._specs, "attribute values")
-        side = self._pos if check_label(afforded) else self._neg
+        self._sub(as_values(x, self._specs, "attribute values"), check_label(afforded))
+
+    def _sub(self, values: Mapping[str, FloatArray], afforded: bool) -> None:
+        """:meth:`remove` with checked values ``{name: (dim,) float64}`` and label."""
+        side = self._pos if afforded else self._neg
         if side[self._specs[0].name].n == 0:
             raise ValidationError(
                 f"no {'afforded' if afforded else 'not-afforded'} example to remove; add it first"
