@@ -181,7 +181,7 @@ class KnowledgeState:
         if p.get("simulated") is not None:
             obj.simulated = copy.deepcopy(dict(p["simulated"]))
             changed.add(f"simulated/{oid}")
-        mean = obj.belief.mean
+        mean = obj.belief.frozen_mean
         for task_name, demo_id in obj.labels.items():
             task = self.tasks[task_name]
             afforded = task.demos[demo_id][1]
@@ -215,7 +215,7 @@ class KnowledgeState:
         task.demos[demo_id] = (oid, afforded, fraction, ratio)
         obj.labels[name] = demo_id
         # update() supersedes an earlier label of the key and remembers it was ever a negative
-        task.affordance.update(key, obj.belief.mean, afforded)
+        task.affordance.update(key, obj.belief.frozen_mean, afforded)
         if fraction is not None:
             task.constraint.update(key, fraction, ratio)
             self._count(task, fraction, ratio, +1)

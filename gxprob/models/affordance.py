@@ -28,7 +28,9 @@ from numpy.typing import ArrayLike
 from gxprob.attributes.registry import Attribute
 from gxprob.errors import ValidationError
 from gxprob.models.base import (
+    AttributeSpec,
     StreamingPosterior,
+    Values,
     as_values,
     check_key,
     check_label,
@@ -101,6 +103,26 @@ class AffordanceBelief:
         }
 
 
+def _checked_values(x: Mapping[str, ArrayLike], specs: Sequence[AttributeSpec]) -> Values:
+    """:func:`~gxprob.models.base.as_values` of ``x``, with a fast path for what a knowledge base
+    passes at every teach: finite ``(dim,)`` float64 arrays (an attribute belief's mean), taken
+    as they are; anything else goes through ``as_values`` (its conversion and its errors)."""
+    if isinstance(x, Mapping):
+        out: Values = {}
+        for s in specs:
+            v = x.get(s.name)
+            if (
+                type(v) is not np.ndarray
+                or v.dtype != np.float64
+                or v.shape != (s.dim,)
+                or not np.isfinite(v).all()
+            ):
+                return as_values(x, specs, "attribute values")
+            out[s.name] = v
+        return out
+    return as_values(x, specs, "attribute values")
+
+
 # ------------------------------------------------------------------------------------------------
 # Both together
 # ------------------------------------------------------------------------------------------------
@@ -169,7 +191,7 @@ class AffordanceModel(StreamingPosterior):
             It was shown as a negative for the task before (when rebuilding from a history).
         """
         key = check_key(key)
-        values = as_values(x, self.rule._specs, "attribute values")
+        values = _checked_values(x, self.rule._specs)
         afforded = check_label(afforded)
         old = self.rule.example(key) if key in self.rule else None
         self.rule._store(key, values, afforded, bool(was_negative))

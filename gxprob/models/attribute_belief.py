@@ -119,11 +119,19 @@ class AttributeBelief(StreamingPosterior):
         """Posterior standard deviations ``{name: (dim,) float64}``."""
         return {name: ms[1].copy() for name, ms in self._posteriors().items()}
 
+    @property
+    def frozen_mean(self) -> Values:
+        """:attr:`mean` as read-only arrays shared with the belief's cache (no copy; what the
+        knowledge base passes to the affordance models at every teach)."""
+        return {name: ms[0] for name, ms in self._posteriors().items()}
+
     def _posteriors(self) -> dict[str, tuple[FloatArray, FloatArray]]:
-        """The cached posterior (recomputed after an update or a removal; callers copy it)."""
+        """The cached posterior, read-only (recomputed after an update or a removal)."""
         if self._cached is None or self._cached_stats is not self._stats:
-            self._cached = {s.name: self._posterior(s) for s in self._specs}
-            self._cached_stats = self._stats
+            cached = {s.name: self._posterior(s) for s in self._specs}
+            for mean, std in cached.values():
+                mean.flags.writeable = std.flags.writeable = False
+            self._cached, self._cached_stats = cached, self._stats
         return self._cached
 
     def _posterior(self, s: AttributeSpec) -> tuple[FloatArray, FloatArray]:
