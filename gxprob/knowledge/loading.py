@@ -32,6 +32,7 @@ from collections import defaultdict
 from collections.abc import Mapping
 from typing import Any
 
+import numpy as np
 import sqlalchemy as sa
 
 from gxprob.errors import GxprobError
@@ -41,7 +42,6 @@ from gxprob.knowledge.state import KnowledgeState, ObjectState, PendingExample, 
 from gxprob.models.attribute_belief import AttributeBelief
 from gxprob.models.ellipse_robustness import EllipseRobustness
 from gxprob.models.relevance import RelevanceModel
-from gxprob.models.task_constraint import TaskConstraintModel
 
 __all__ = ["HEAD_KEY", "event_digest", "load_state", "read_head", "write_head"]
 
@@ -225,11 +225,12 @@ def _assemble_tasks(
     snaps: dict[str, dict[str, Any]],
     means: dict[int, Mapping[str, Any]],
 ) -> None:
-    """Put the taught tasks (current labels, mixtures, pending relevance) into ``state``."""
+    """Put the taught tasks (current labels, pending mixtures and relevance) into ``state``; no
+    model is built (:class:`~gxprob.knowledge.state.TaskState` builds them on first use)."""
     t, d = schema.tasks, schema.demonstrations
-    task_names = dict(conn.execute(sa.select(t.c.id, t.c.name)).all())
+    task_names = {i: str(n) for i, n in conn.execute(sa.select(t.c.id, t.c.name)).all()}
     negatives = {
-        (task_id, oid)
+        (task_id, oid)  # plain tuples: Row objects hash and compare slowly
         for task_id, oid in conn.execute(
             sa.select(d.c.task_id, d.c.object_id).where(sa.not_(d.c.afforded)).distinct()
         ).all()
@@ -242,30 +243,34 @@ def _assemble_tasks(
     by_task: dict[int, list[Any]] = defaultdict(list)
     for r in current:
         by_task[r[1]].append(r)
-    taught = {str(task_names[i]) for i in by_task}
+    taught = {task_names[i] for i in by_task}
     relevance, summaries = snaps.get("relevance", {}), snaps.get("task", {})
     if not taught == set(relevance) == set(summaries):
         raise _StaleError("the task snapshots and the taught tasks differ")
+    objects, checked = state.objects, []
     for task_id in sorted(by_task):
-        name = str(task_names[task_id])
-        task = TaskState(name=name, constraint=TaskConstraintModel())
+        name = task_names[task_id]
+        task = TaskState(name=name, _components=[])
         examples: list[PendingExample] = []
+        components = task._components
+        demos = task.demos
         for demo_id, _, oid, afforded, fraction, ratio in by_task[task_id]:
-            obj = state.objects.get(oid)
+            obj = objects.get(oid)
             if obj is None or name in obj.labels:
                 raise _StaleError(
                     f"task {name!r}: demonstration {demo_id} does not fit the objects"
                 )
             afforded = bool(afforded)
             obj.labels[name] = demo_id
-            task.demos[demo_id] = (oid, afforded, fraction, ratio)
+            demos[demo_id] = (oid, afforded, fraction, ratio)
             key = str(oid)
             if fraction is not None:
-                task.constraint.update(key, fraction, ratio)
+                components.append((key, fraction, ratio))
+                checked.append((fraction, ratio))
             examples.append((key, means[oid], afforded, (task_id, oid) in negatives))
         summary = summaries[name]
-        if int(summary["n_current"]) != len(task.demos) or int(summary["n_components"]) != len(
-            task.constraint
+        if int(summary["n_current"]) != len(demos) or int(summary["n_components"]) != len(
+            {c[0] for c in components}
         ):
             raise _StaleError(f"task {name!r}: its snapshot does not match its demonstrations")
         task.n_components = int(summary["n_components"])
@@ -274,3 +279,17 @@ def _assemble_tasks(
         RelevanceModel.from_dict(relevance[name], state.attributes)  # refuse a malformed one now
         task._pending = (relevance[name], examples, state.attributes)
         state.tasks[name] = task
+    _check_components(checked)
+
+
+def _check_components(rows: list[tuple[Any, Any]]) -> None:
+    """Refuse (as stale) grasp components the constraint model would refuse when it is built:
+    a fraction outside [0, 1] or a length ratio that is not positive (one vectorised check)."""
+    try:
+        values = np.asarray(rows, dtype=np.float64).reshape(-1, 2)
+    except (TypeError, ValueError) as exc:
+        raise _StaleError(f"a grasp component is not numeric: {exc}") from exc
+    fraction, ratio = values[:, 0], values[:, 1]
+    ok = np.isfinite(values).all(axis=1) & (fraction >= 0.0) & (fraction <= 1.0) & (ratio > 0.0)
+    if not ok.all():
+        raise _StaleError(f"a grasp component is out of range: {values[~ok][0].tolist()}")

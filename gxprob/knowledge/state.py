@@ -56,14 +56,18 @@ class TaskState:
     """The models of one task and its current demonstrations.
 
     The affordance model is either built (``_affordance``) or pending: the relevance statistics of
-    a snapshot and the rule's examples, built into a model on first access of :attr:`affordance`.
+    a snapshot and the rule's examples, built into a model on first access of :attr:`affordance`;
+    so is the constraint model (its components, checked at load, added on first access of
+    :attr:`constraint`), so that opening a large knowledge base builds no model.
     A pending example's values are the object's belief mean when the state was loaded; that stays
     right until the task is built, because every event that moves the mean of a labelled object
     (an observe) or relabels one (a teach) uses the task's model first.
     """
 
     name: str
-    constraint: TaskConstraintModel
+    _constraint: TaskConstraintModel | None = field(default=None, repr=False)
+    #: the constraint's components ``(object key, fraction, length ratio)`` not yet added
+    _components: list[tuple[str, Any, Any]] | None = field(default=None, repr=False)
     #: demonstration id -> (object id, afforded, fraction or None, length ratio or None)
     demos: dict[int, tuple[int, bool, float | None, float | None]] = field(default_factory=dict)
     #: running sums over the current grasp components (O(1) snapshot of the mixture)
@@ -74,6 +78,16 @@ class TaskState:
     _pending: tuple[Mapping[str, Any], list[PendingExample], list[Attribute]] | None = field(
         default=None, repr=False
     )
+
+    @property
+    def constraint(self) -> TaskConstraintModel:
+        """The task's constraint model (built from the loaded components on first access)."""
+        if self._constraint is None:
+            self._constraint = TaskConstraintModel()
+            for key, fraction, ratio in self._components or ():
+                self._constraint.update(key, fraction, ratio)
+            self._components = None
+        return self._constraint
 
     @property
     def affordance(self) -> AffordanceModel:
@@ -195,7 +209,7 @@ class KnowledgeState:
         if task is None:
             task = TaskState(
                 name=name,
-                constraint=TaskConstraintModel(),
+                _constraint=TaskConstraintModel(),
                 _affordance=AffordanceModel(self.attributes, task=name, deferred_counts=True),
             )
             self.tasks[name] = task

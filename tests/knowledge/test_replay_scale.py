@@ -142,3 +142,30 @@ def test_a_replayed_state_is_the_incremental_one_to_the_bit(tmp_path, views):
         assert kb.verify() == []
     with gx.KnowledgeBase.open(path) as fast, gx.KnowledgeBase.open(path, replay=True) as full:
         assert describe(fast._state) == describe(full._state) == incremental
+
+
+@pytest.mark.parametrize(
+    "damage", ["fraction = 1.5", "length_ratio = -1.0", "length_ratio = NULL"], ids=str
+)
+def test_a_grasp_component_out_of_range_is_refused_at_open(tmp_path, views, caplog, damage):
+    """The constraint models are built on first use, but their components are checked at open:
+    a damaged row makes the open fall back to the replay instead of failing later."""
+    import logging
+
+    import sqlalchemy as sa
+
+    path = tmp_path / "kb.sqlite"
+    with gx.KnowledgeBase.open(path) as kb:
+        kb.observe(views("cylinder", (0.066, 0.12), 10.0), "can")
+        kb.teach(gx.Demonstration(task="pour", object="can", grasp=0.7))
+    engine = sa.create_engine(f"sqlite:///{path}")
+    with engine.begin() as conn:
+        conn.exec_driver_sql(f"UPDATE gx_demonstrations SET {damage}")
+    engine.dispose()
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger="gxprob.knowledge.base"):
+        kb = gx.KnowledgeBase.open(path, check=False)
+    with kb:
+        lines = " ".join(r.getMessage() for r in caplog.records)
+        assert "grasp component" in lines and "loaded from the snapshots" not in lines
+        assert len(kb._state.tasks["pour"].constraint) == 1  # the replay's, from the log
