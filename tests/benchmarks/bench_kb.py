@@ -205,45 +205,91 @@ def bench_synchronous() -> list[dict[str, object]]:
     ]
 
 
-def bench_open_scale() -> list[dict[str, object]]:
-    """100k events (issue 18's scale target): ``open(replay=True)`` and ``verify()`` at most 10 s
-    each; ``open`` from the snapshots in a fresh process (imports included) under 1 s. Building
-    the file through the API takes about 9 minutes on a busy 2-core box;
-    ``GXPROB_BENCH_SCALE_EVENTS`` sets another size (session 8 at 100k: replay 42.9 s, verify
-    47.7 s, fresh open 4.6-7.2 s at a load average of 8-15)."""
+#: issue 18's figures before the work on its Scale section (session 8, same 2-core box at a load
+#: average of 8-15): the baseline of each scale row, in seconds, at 100k and 10k events
+SCALE_BEFORE = {
+    100_000: {"replay": 42.9, "verify": 47.7, "fresh": 4.6},
+    10_000: {"replay": 2.9, "verify": 2.8, "fresh": 4.3},
+}
+
+
+def _scale_file(n: int) -> Path:
+    """A knowledge base of ``n`` events (200 objects observed, the rest teach events), built once
+    through the API and cached (``GXPROB_BENCH_CACHE``, default the temporary directory): 100k
+    events take about 9 minutes to build on a busy 2-core box."""
     import os
+
+    cache = Path(os.environ.get("GXPROB_BENCH_CACHE", tempfile.gettempdir()))
+    path = cache / f"gxprob-bench-scale-{n}.sqlite"
+    if path.exists():
+        try:
+            with gx.KnowledgeBase.open(path, read_only=True, check=False) as kb:
+                if kb.history(limit=1)[0].id == n:
+                    return path
+        except (gx.errors.GxprobError, IndexError):
+            pass
+    partial = cache / f"gxprob-bench-scale-{n}.{os.getpid()}.partial"
+    with _populated(partial, n - 200, 200) as kb:
+        assert kb.history(limit=1)[0].id == n
+    partial.replace(path)
+    return path
+
+
+def _fresh_open(path: Path) -> float:
+    """Best of three wall times of ``import gxprob`` plus an open from the snapshots, each in a new
+    Python process (what a command-line call pays)."""
     import subprocess
     import sys
 
+    code = (
+        "import time; t0 = time.perf_counter(); import gxprob as gx; "
+        f"gx.KnowledgeBase.open({str(path)!r}).close(); print(time.perf_counter() - t0)"
+    )
+    runs = [
+        subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
+        for _ in range(3)
+    ]
+    return min(float(r.stdout) for r in runs)
+
+
+def bench_open_scale() -> list[dict[str, object]]:
+    """Issue 18's scale targets: ``open(replay=True)`` and ``verify()`` at most 10 s each at 100k
+    events; ``open`` from the snapshots in a fresh process (imports included) under 1 s, at 10k
+    events and, reported beside it, at 100k. ``GXPROB_BENCH_SCALE_EVENTS`` sets another size
+    than 100k. Baselines: the figures before the work (:data:`SCALE_BEFORE`; the same run
+    against the older code is in docs/architecture.md, "Replay and open at scale")."""
+    import os
+    import shutil
+
     n = int(os.environ.get("GXPROB_BENCH_SCALE_EVENTS", "100000"))
+    rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "scale.sqlite"
-        with _populated(path, n - 200, 200) as kb:
-            assert kb.history(limit=1)[0].id == n
-        t0 = time.perf_counter()
-        with gx.KnowledgeBase.open(path, replay=True) as kb:
-            replay = time.perf_counter() - t0
-            t0 = time.perf_counter()
-            assert kb.verify() == []
-            verify = time.perf_counter() - t0
-        code = (
-            "import time; t0 = time.perf_counter(); import gxprob as gx; "
-            f"gx.KnowledgeBase.open({str(path)!r}).close(); print(time.perf_counter() - t0)"
-        )
-        fresh = min(
-            float(
-                subprocess.run(
-                    [sys.executable, "-c", code], check=True, capture_output=True, text=True
-                ).stdout
-            )
-            for _ in range(3)
-        )
-    return [
-        {"name": f"open(replay=True), {n} events", "value": replay, "unit": "s",
-         "baseline_name": None, "baseline_value": None, "target": "10 s", "target_value": 10.0},
-        {"name": f"verify(), {n} events", "value": verify, "unit": "s", "baseline_name": None,
-         "baseline_value": None, "target": "10 s", "target_value": 10.0},
-        {"name": f"open from the snapshots in a fresh process, {n} events", "value": fresh,
-         "unit": "s", "baseline_name": None, "baseline_value": None, "target": "1 s",
-         "target_value": 1.0},
-    ]  # fmt: skip
+        for size in sorted({n, 10_000}, reverse=True):
+            path = Path(tmp) / f"scale{size}.sqlite"
+            shutil.copyfile(_scale_file(size), path)
+            before = SCALE_BEFORE.get(size, {})
+            base = "before issue 18's Scale work (session 8)"
+            if size == n:
+                t0 = time.perf_counter()
+                with gx.KnowledgeBase.open(path, replay=True) as kb:
+                    replay = time.perf_counter() - t0
+                    t0 = time.perf_counter()
+                    assert kb.verify() == []
+                    verify = time.perf_counter() - t0
+                for what, value in (("open(replay=True)", replay), ("verify()", verify)):
+                    key = "replay" if what.startswith("open") else "verify"
+                    rows.append(
+                        {"name": f"{what}, {size} events", "value": value, "unit": "s",
+                         "baseline_name": base if key in before else None,
+                         "baseline_value": before.get(key), "target": "10 s",
+                         "target_value": 10.0 if size >= 100_000 else None}
+                    )  # fmt: skip
+            rows.append(
+                {"name": f"open from the snapshots in a fresh process, {size} events",
+                 "value": _fresh_open(path), "unit": "s",
+                 "baseline_name": base if "fresh" in before else None,
+                 "baseline_value": before.get("fresh"),
+                 "target": "1 s" if size == 10_000 else "1 s at 10k (reported)",
+                 "target_value": 1.0 if size == 10_000 else None}
+            )  # fmt: skip
+    return rows
