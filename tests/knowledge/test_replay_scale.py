@@ -169,3 +169,25 @@ def test_a_grasp_component_out_of_range_is_refused_at_open(tmp_path, views, capl
         lines = " ".join(r.getMessage() for r in caplog.records)
         assert "grasp component" in lines and "loaded from the snapshots" not in lines
         assert len(kb._state.tasks["pour"].constraint) == 1  # the replay's, from the log
+
+
+def test_opening_a_file_from_its_snapshots_imports_no_heavy_library(tmp_path, views):
+    """A fresh process that opens a taught file from its snapshots (the fast open) imports
+    neither torch, pyro, open3d, scipy nor pybullet."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "kb.sqlite"
+    with gx.KnowledgeBase.open(path) as kb:
+        kb.observe(views("cylinder", (0.066, 0.12), 10.0), "can")
+        kb.teach(gx.Demonstration(task="pour", object="can", grasp=0.7))
+    code = (
+        "import logging, sys, gxprob as gx\n"
+        "logging.basicConfig(level=logging.INFO, format='%(message)s')\n"
+        f"gx.KnowledgeBase.open({str(path)!r}).close()\n"
+        "heavy = ('torch', 'pyro', 'open3d', 'scipy', 'pybullet')\n"
+        "print(sorted(m for m in heavy if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert "loaded from the snapshots" in out.stderr
+    assert out.stdout.strip() == "[]"
