@@ -293,3 +293,67 @@ def bench_open_scale() -> list[dict[str, object]]:
                  "target_value": 1.0 if size == 10_000 else None}
             )  # fmt: skip
     return rows
+
+
+_WRITER = """
+import sys
+import gxprob as gx
+w, n, path = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
+with gx.KnowledgeBase.open(path) as kb:
+    print("ready", flush=True)
+    sys.stdin.readline()
+    for i in range(n):
+        grasp = 0.1 + 0.08 * ((7 * i + w) % 10)
+        kb.teach(gx.Demonstration(task=f"task {w}", object=f"object {i % 8}", grasp=grasp))
+"""
+
+
+def _writers(path: Path, n_writers: int, n_teach: int) -> float:
+    """Teach/s of ``n_writers`` processes teaching ``n_teach`` each into ``path`` at once (timed
+    from the moment all have opened the file)."""
+    import subprocess
+    import sys
+
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", _WRITER, str(w), str(n_teach), str(path)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        for w in range(n_writers)
+    ]
+    for p in procs:
+        assert p.stdout is not None and p.stdout.readline().strip() == "ready"
+    t0 = time.perf_counter()
+    for p in procs:
+        assert p.stdin is not None
+        p.stdin.write("\n")
+        p.stdin.flush()
+    assert all(p.wait() == 0 for p in procs)
+    return n_writers * n_teach / (time.perf_counter() - t0)
+
+
+def bench_concurrent_writers() -> list[dict[str, object]]:
+    """Issue 18: 4 processes teaching one SQLite file at once reach at least half the throughput
+    of one process teaching alone (session 8 before the work: 10 against 63 teach/s, at a load
+    average of 8-15)."""
+    rates = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "writers.sqlite"
+        with _populated(path, 10, n_objects=8):
+            pass
+        rates[1] = _writers(path, 1, 80)
+        rates[4] = _writers(path, 4, 40)
+    return [
+        {
+            "name": "teach, 4 processes writing one SQLite file at once (total)",
+            "value": rates[4],
+            "unit": "ops/s",
+            "higher_is_better": True,
+            "baseline_name": "one process alone",
+            "baseline_value": rates[1],
+            "target": "at least half the serial throughput",
+            "met": rates[4] >= 0.5 * rates[1],
+        }
+    ]
