@@ -28,7 +28,9 @@ from numpy.typing import ArrayLike
 from gxprob.attributes.registry import Attribute
 from gxprob.errors import ValidationError
 from gxprob.models.base import (
+    AttributeSpec,
     StreamingPosterior,
+    Values,
     as_values,
     check_key,
     check_label,
@@ -101,6 +103,26 @@ class AffordanceBelief:
         }
 
 
+def _checked_values(x: Mapping[str, ArrayLike], specs: Sequence[AttributeSpec]) -> Values:
+    """:func:`~gxprob.models.base.as_values` of ``x``, with a fast path for what a knowledge base
+    passes at every teach: finite ``(dim,)`` float64 arrays (an attribute belief's mean), taken
+    as they are; anything else goes through ``as_values`` (its conversion and its errors)."""
+    if isinstance(x, Mapping):
+        out: Values = {}
+        for s in specs:
+            v = x.get(s.name)
+            if (
+                type(v) is not np.ndarray
+                or v.dtype != np.float64
+                or v.shape != (s.dim,)
+                or not np.isfinite(v).all()
+            ):
+                return as_values(x, specs, "attribute values")
+            out[s.name] = v
+        return out
+    return as_values(x, specs, "attribute values")
+
+
 # ------------------------------------------------------------------------------------------------
 # Both together
 # ------------------------------------------------------------------------------------------------
@@ -118,13 +140,21 @@ class AffordanceModel(StreamingPosterior):
         Name of the task (reported in the beliefs).
     prior_relevance : float
         Prior probability ``rho0`` that the task depends on an attribute.
+    deferred_counts : bool
+        The rule counts its epsilon pairs when first asked rather than at every update
+        (:class:`~gxprob.models.induction.TransferByAttribute`; the same answers).
     """
 
     def __init__(
-        self, attributes: Sequence[Attribute], task: str = "", *, prior_relevance: float = 0.5
+        self,
+        attributes: Sequence[Attribute],
+        task: str = "",
+        *,
+        prior_relevance: float = 0.5,
+        deferred_counts: bool = False,
     ) -> None:
         self.task = str(task)
-        self.rule = TransferByAttribute(attributes)
+        self.rule = TransferByAttribute(attributes, deferred_counts=deferred_counts)
         self.relevance = RelevanceModel(attributes, prior_relevance=prior_relevance)
 
     def __len__(self) -> int:
@@ -161,13 +191,13 @@ class AffordanceModel(StreamingPosterior):
             It was shown as a negative for the task before (when rebuilding from a history).
         """
         key = check_key(key)
-        values = as_values(x, self.rule._specs, "attribute values")
+        values = _checked_values(x, self.rule._specs)
         afforded = check_label(afforded)
         old = self.rule.example(key) if key in self.rule else None
-        self.rule.update(key, values, afforded, was_negative=was_negative)
+        self.rule._store(key, values, afforded, bool(was_negative))
         if old is not None:
-            self.relevance.remove(old.x, old.afforded)
-        self.relevance.update(values, afforded)
+            self.relevance._sub(old.x, old.afforded)
+        self.relevance._add(values, afforded)
 
     def relabel(self, key: Key, afforded: bool) -> None:
         """Change the label of a stored example (remove + update, keeping its values)."""
@@ -258,17 +288,18 @@ class AffordanceModel(StreamingPosterior):
         task: str = "",
         *,
         verify: bool = False,
+        deferred_counts: bool = False,
     ) -> AffordanceModel:
         """Rebuild from statistics and the example set ``(key, x, afforded, ever_negative)``.
 
         The statistics are taken as given (no O(N) refit); ``verify=True`` refits them from the
         examples and raises :class:`~gxprob.errors.ValidationError` when they disagree (beyond
-        1e-9 relative), i.e. when the snapshot is stale.
+        1e-9 relative), i.e. when the snapshot is stale; ``deferred_counts`` as in the class.
         """
         out = cls.__new__(cls)
         out.task = str(task)
         out.relevance = RelevanceModel.from_dict(stats, attributes)
-        out.rule = TransferByAttribute(attributes)
+        out.rule = TransferByAttribute(attributes, deferred_counts=deferred_counts)
         for key, x, afforded, ever_negative in examples:
             out.rule.update(key, x, afforded, was_negative=ever_negative)
         if verify:
