@@ -34,6 +34,7 @@ nav:
       - 05 Trials and robustness: notebooks/05_trials_and_robustness.ipynb
       - 06 Practice: notebooks/06_practice.ipynb
       - 07 Active learning: notebooks/07_active_learning.ipynb
+  - Command-line reference: cli.md
   - Results at scale: results.md
   - Architecture: architecture.md
   - References: references.md
@@ -49,6 +50,10 @@ nav:
       - Evaluation: api/evaluation.md
       - Visualisation: api/viz.md
       - Service: api/service.md
+      - Teaching studio: api/studio.md
+      - Grippers: api/hand.md
+      - Errors and constants: api/errors.md
+      - Command line: api/cli.md
   - Contributing: contributing.md
 markdown_extensions:
   - admonition

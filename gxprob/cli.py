@@ -9,11 +9,11 @@ commands (``plan``, ``decompose``, ``trials``) live in :mod:`gxprob.cli_planning
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.markup import escape
 from rich.table import Table
 
 from gxprob import (
@@ -21,10 +21,12 @@ from gxprob import (
     cli_learning,
     cli_observe,
     cli_planning,
+    cli_queries,
     cli_serve,
     cli_studio,
 )
 from gxprob.cli_common import (
+    COMPLETE_VAR,
     EXIT_ERROR,
     CreateOption,
     KbOption,
@@ -34,6 +36,7 @@ from gxprob.cli_common import (
     root_options,
 )
 from gxprob.cli_common import open_kb as _open
+from gxprob.cli_queries import _disagreement  # noqa: F401  (the tests' entry)
 from gxprob.errors import GxprobError, ValidationError
 
 __all__ = ["app", "main"]
@@ -46,42 +49,6 @@ app.add_typer(kb_app, name="kb")
 
 
 app.callback()(root_options)
-
-
-def _disagreement(belief) -> str:
-    """Why the Bayesian verdict and the paper's rule differ, in one sentence."""
-    kept = [n for n, ev in belief.evidence.items() if not ev.irrelevant_by_rule]
-    top = max(belief.evidence.items(), key=lambda item: item[1].relevance)
-    rule = "yes" if belief.rule_decision else "no"
-    return (
-        f"The verdict is the Bayesian model's; the paper's rule (TRANSFER BY ATTRIBUTE) says {rule}"
-        f" because it compares the nearest examples on {', '.join(kept) or 'no attribute'} alone, "
-        f"while the model weighs every attribute by its relevance ({top[0]} most, "
-        f"{top[1].relevance:.2f})."
-    )
-
-
-@kb_app.command("info")
-@guarded
-def info(kb: KbOption = "gxprob.sqlite", create: CreateOption = False) -> None:
-    """Objects, tasks and demonstrations held by a knowledge base."""
-    with _open(kb, create=create) as base:
-        table = Table(title=f"objects in {base.url}")
-        for col in ("id", "name", "views", *base.attribute_names):
-            table.add_column(col)
-        for o in base.objects():
-            values = [", ".join(f"{v:.3f}" for v in o.attributes[n]) for n in base.attribute_names]
-            table.add_row(str(o.id), o.name, str(o.n_views), *values)
-        console.print(table)
-        tasks = Table(title="tasks")
-        for col in ("task", "positive", "negative", "grasps"):
-            tasks.add_column(col)
-        for task in base.tasks():
-            demos = base.demonstrations(task)
-            pos = sum(d["afforded"] for d in demos)
-            grasps = sum(d["fraction"] is not None for d in demos)
-            tasks.add_row(task, str(pos), str(len(demos) - pos), str(grasps))
-        console.print(tasks)
 
 
 @kb_app.command("export")
@@ -138,51 +105,6 @@ def teach(
         )
 
 
-@app.command()
-@guarded
-def affords(
-    obj: Annotated[str, typer.Argument(metavar="OBJECT")],
-    task: Annotated[str, typer.Argument()],
-    kb: KbOption = "gxprob.sqlite",
-    create: CreateOption = False,
-) -> None:
-    """Does OBJECT afford TASK? The rule's decision, the probability and the evidence."""
-    with _open(kb, create=create) as base:
-        belief = base.affords(obj, task)
-        verdict = "[green]affords[/]" if belief.decision else "[red]does not afford[/]"
-        console.print(
-            f"{obj} {verdict} {task}: P = {belief.probability:.3f}, rule: {'yes' if belief.rule_decision else 'no'}"
-        )
-        if belief.decision != belief.rule_decision:
-            console.print(_disagreement(belief), soft_wrap=True)
-        table = Table()
-        for col in ("attribute", "nearest +", "nearest -", "relevance", "irrelevant by rule"):
-            table.add_column(col)
-        for name, ev in belief.evidence.items():
-            table.add_row(
-                name,
-                f"{ev.nearest_positive:.3f}",
-                f"{ev.nearest_negative:.3f}",
-                f"{ev.relevance:.3f}",
-                "yes" if ev.irrelevant_by_rule else "no",
-            )
-        console.print(table)
-
-
-@app.command()
-@guarded
-def fraction(
-    obj: Annotated[str, typer.Argument(metavar="OBJECT")],
-    task: Annotated[str, typer.Argument()],
-    kb: KbOption = "gxprob.sqlite",
-    create: CreateOption = False,
-) -> None:
-    """Where along its main axis to grasp OBJECT for TASK (the task constraint's admissible mode)."""
-    with _open(kb, create=create) as base:
-        value = base.infer_fraction(obj, task)
-        console.print(f"grasp {obj} at {value:.3f} of its main axis for {task}")
-
-
 @app.command("load-pack")
 @guarded
 def load_pack(
@@ -197,112 +119,13 @@ def load_pack(
         console.print(f"loaded {name}: {counts}")
 
 
-@app.command()
-@guarded
-def suggest(
-    kb: KbOption = "gxprob.sqlite",
-    create: CreateOption = False,
-    k: Annotated[int, typer.Option("-k", "--k", help="how many suggestions")] = 3,
-    task: Annotated[str | None, typer.Option(help="only questions about this task")] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="print JSON instead of a table")] = False,
-) -> None:
-    """What to teach next: the questions whose answers would reduce the uncertainty most, and why."""
-    import json
-
-    with _open(kb, create=create) as base:
-        found = base.suggest(k=k, task=task)
-    if as_json:
-        console.print_json(json.dumps([s.to_dict() for s in found]))
-        return
-    if not found:
-        console.print("nothing to suggest: teach a first demonstration, or observe more objects")
-        return
-    table = Table(title="what to teach next")
-    for col in ("#", "kind", "object", "task", "gain (nats)", "why"):
-        table.add_column(col)
-    for i, s in enumerate(found, start=1):
-        what = s.object or "-"
-        if s.prototype is not None:
-            what += f" (prototype {s.prototype})"
-        table.add_row(
-            str(i), s.kind, escape(what), escape(s.task), f"{s.gain:.3f}", escape(s.reason)
-        )
-    console.print(table)
-
-
-@app.command()
-@guarded
-def why(
-    obj: Annotated[str, typer.Argument(metavar="OBJECT")],
-    task: Annotated[str, typer.Argument()],
-    kb: KbOption = "gxprob.sqlite",
-    create: CreateOption = False,
-    plan: Annotated[bool, typer.Option(help="plan grasps and explain their prototypes")] = True,
-    k: Annotated[int, typer.Option("-k", "--k", help="grasps to plan")] = 3,
-    seed: Annotated[int, typer.Option(help="planner seed")] = 0,
-    as_json: Annotated[bool, typer.Option("--json", help="print JSON instead of tables")] = False,
-) -> None:
-    """What the answer for OBJECT and TASK rests on: examples, relevances, demonstrations, prototypes, trials."""
-    import json
-
-    with _open(kb, create=create) as base:
-        e = base.explain(obj, task, plan=plan, k=k, seed=seed)
-    if as_json:
-        console.print_json(json.dumps(e.to_dict()))
-        return
-    console.print(escape(e.lines()[0]))
-    table = Table(title="attributes")
-    for col in ("attribute", "value", "nearest +", "nearest -", "relevance", "irrelevant by rule"):
-        table.add_column(col)
-    for a in e.attributes:
-        near = [
-            "-" if r is None else f"{escape(r.object)} ({r.distance:.3f})"
-            for r in (a.nearest_positive, a.nearest_negative)
-        ]
-        value = ", ".join(f"{v:.3f}" for v in a.value)
-        table.add_row(
-            a.name, value, *near, f"{a.relevance:.3f}", "yes" if a.irrelevant_by_rule else "no"
-        )
-    console.print(table)
-    if e.constraint:
-        tc = Table(title=f"the {escape(task)} constraint (mode {e.constraint_mode:.3f})")
-        for col in ("demonstration", "object", "fraction", "l/l_g", "weight"):
-            tc.add_column(col)
-        for c in e.constraint:
-            tc.add_row(
-                str(c.demonstration),
-                escape(c.object),
-                f"{c.fraction:.3f}",
-                f"{c.length_ratio:.2f}",
-                f"{c.weight:.2f}",
-            )
-        console.print(tc)
-    if e.grasps:
-        tg = Table(title="top grasps and their prototypes")
-        for col in (
-            "rank",
-            "prototype",
-            "origin",
-            "fraction",
-            "score",
-            "made from",
-            "trials (ok/failed)",
-        ):
-            tg.add_column(col)
-        for g in e.grasps:
-            made = ", ".join(f"{d['object']} ({d['task']})" for d in g.demonstrations) or "-"
-            tg.add_row(
-                str(g.rank),
-                str(g.prototype),
-                g.origin,
-                f"{g.fraction:.3f}",
-                f"{g.score:.3g}",
-                escape(made),
-                f"{g.successes}/{g.failures}",
-            )
-        console.print(tg)
-    for note in e.notes:
-        console.print(f"[dim]{escape(note)}[/]")
+def _figure(value: object) -> str:
+    """A report's figure: floats (alone or in lists) to 3 significant digits."""
+    if isinstance(value, float):
+        return f"{value:.3g}"
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_figure(v) for v in value) + "]"
+    return str(value)
 
 
 def _print_step(step) -> None:
@@ -311,7 +134,7 @@ def _print_step(step) -> None:
         table = Table(show_header=True, box=None, padding=(0, 2))
         for key in step.values:
             table.add_column(key)
-        table.add_row(*(str(v) for v in step.values.values()))
+        table.add_row(*(_figure(v) for v in step.values.values()))
         console.print(table)
 
 
@@ -327,7 +150,8 @@ def session(
 ) -> None:
     """An incremental teaching session: observe, label, demonstrate, ask, and watch the posteriors move.
 
-    Commands: observe <name> <file> | observe <name> box <x> <y> <z> | observe <name> cylinder <d> <h>,
+    Commands: observe <name> <file> | observe <name> box <x> <y> <z> | observe <name> cylinder r=<radius> h=<height>
+    (m),
     label <object> <task> yes|no, demonstrate <object> <task> <fraction>, ask <object> <task>,
     where <object> <task>, suggest [k], pack <name> [scenario], expect <object> <task> affords|not;
     quit to end.
@@ -439,6 +263,12 @@ def demo(
     console.print(f"report written to [bold]{folder}[/] (report.json and PNG figures)")
 
 
+kb_app.command("info")(guarded(cli_queries.info))
+app.command("affords")(guarded(cli_queries.affords))
+app.command("fraction")(guarded(cli_queries.fraction))
+app.command("suggest")(guarded(cli_queries.suggest))
+app.command("why")(guarded(cli_queries.why))
+app.command("history")(guarded(cli_queries.history))
 app.command("observe")(guarded(cli_observe.observe))
 app.command("plan")(guarded(cli_planning.plan))
 app.command("decompose")(guarded(cli_planning.decompose))
@@ -452,8 +282,12 @@ app.command("studio")(guarded(cli_studio.studio))
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit code (2 with a message for gxprob errors)."""
+    if COMPLETE_VAR in os.environ:  # the shell's completion script asks for completions
+        from typer.completion import completion_init
+
+        completion_init()
     try:
-        code = app(args=argv, standalone_mode=False)
+        code = app(args=argv, prog_name="gxprob", standalone_mode=False)
     except GxprobError as exc:  # raised outside a command (guarded handles the commands' own)
         print_error(exc)
         return EXIT_ERROR

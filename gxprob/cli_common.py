@@ -7,7 +7,9 @@ through :func:`gxprob.cli.main`, the console script or typer's ``CliRunner``.
 
 from __future__ import annotations
 
+import enum
 import functools
+import re
 from collections.abc import Callable
 from typing import Annotated, Any, TypeVar
 
@@ -18,10 +20,14 @@ from rich.markup import escape
 from gxprob.errors import GxprobError
 
 __all__ = [
+    "COMPLETE_VAR",
     "EXIT_ERROR",
     "CreateOption",
     "KbOption",
+    "Shell",
+    "completion_script",
     "console",
+    "for_cli",
     "guarded",
     "open_kb",
     "print_error",
@@ -80,9 +86,42 @@ def open_kb(kb: str, *, create: bool = False, teaches: bool = False) -> Any:  # 
         ) from None
 
 
+_PHRASES = (
+    (re.compile(r"\(known objects: \[\]\)"),
+     "(the knowledge base holds no object yet: gxprob load-pack paper2014, or gxprob observe)"),
+    (re.compile(r"observe it first with kb\.observe\(cloud, name\)"),
+     "observe it first with gxprob observe CLOUD NAME (or NAME --sim SHAPE, --ycb NAME)"),
+    (re.compile(r"teach a gxprob\.Demonstration\(task=('[^']*'), \.\.\.\) first"),
+     r"teach it first with gxprob teach \1 OBJECT (--negative for an object that does not afford it)"),
+    (re.compile(r"teach a Demonstration with a grasp \(a fraction of the main axis or a pose\)"),
+     "teach one with a grasp: gxprob teach TASK OBJECT --fraction F (0 = the bottom, 1 = the top)"),
+    (re.compile(r"teach a demonstration with a grasp for this task first"),
+     "teach one with a grasp first: gxprob teach TASK OBJECT --fraction F"),
+    (re.compile(r"give it one with kb\.set_simulated\(obj, gxprob\.sim\.ObjectSpec\.\.\.\) or "
+                r"observe it with simulated="),
+     "observe a simulated object instead: gxprob observe NAME --sim SHAPE, or --ycb NAME"),
+    (re.compile(r"pass viewpoint= \(the sensor position\)"), "pass --viewpoint X,Y,Z (the sensor position)"),
+    (re.compile(r"\(?KnowledgeBase\.open\(path, create=True\);? \(?in the CLI --create\)\)?"),
+     "with --create"),
+    (re.compile(r"^proposals must"), "--proposals must"),
+)  # fmt: skip
+"""The knowledge base's advice phrased for its Python API, rephrased for the command line (as
+:func:`gxprob.service.app.for_http` does for the service)."""
+
+
+def for_cli(message: str) -> str:
+    """``message`` on one line, with the advice the knowledge base gives Python callers (``kb.
+    observe(...)``, ``create=True``) phrased as ``gxprob`` commands and flags."""
+    text = " ".join(message.split())
+    for pattern, replacement in _PHRASES:
+        text = pattern.sub(replacement, text)
+    return text
+
+
 def print_error(exc: BaseException) -> None:
-    """Show ``exc`` as one red line (its text escaped: messages hold brackets)."""
-    text = " ".join(str(exc).split())
+    """Show ``exc`` as one red line (its text escaped: messages hold brackets), its advice
+    phrased for the command line (:func:`for_cli`)."""
+    text = for_cli(str(exc))
     console.print(f"[red]error:[/] {escape(text)}", soft_wrap=True)
 
 
@@ -108,10 +147,61 @@ def _print_version(value: bool) -> None:
         raise typer.Exit()
 
 
+SHELLS = ("bash", "zsh", "fish", "powershell", "pwsh")
+"""The shells ``--show-completion`` and ``--install-completion`` write a script for."""
+
+PROG = "gxprob"
+COMPLETE_VAR = "_GXPROB_COMPLETE"
+"""The variable the completion script sets when it asks ``gxprob`` for completions."""
+
+
+def completion_script(shell: str) -> str:
+    """The script that completes ``gxprob``'s commands and options in ``shell`` (typer's)."""
+    from typer.completion import completion_init, get_completion_script
+
+    completion_init()
+    return get_completion_script(prog_name=PROG, complete_var=COMPLETE_VAR, shell=shell)
+
+
+def _show_completion(value: Shell | None) -> None:
+    if value:
+        typer.echo(completion_script(value.value))
+        raise typer.Exit()
+
+
+def _install_completion(value: Shell | None) -> None:
+    if value:
+        from typer.completion import completion_init, install
+
+        completion_init()
+        shell, path = install(shell=value.value, prog_name=PROG, complete_var=COMPLETE_VAR)
+        console.print(f"{shell} completion installed in {path}; it applies in new terminals")
+        raise typer.Exit()
+
+
+Shell = enum.Enum("Shell", {name: name for name in SHELLS}, type=str)
+"""The ``SHELL`` of ``--show-completion`` and ``--install-completion``."""
+
+
 def root_options(
     version: Annotated[
         bool,
         typer.Option("--version", callback=_print_version, is_eager=True, help="print the version"),
     ] = False,
-) -> None:
+    show_completion: Annotated[
+        Shell | None,
+        typer.Option(
+            "--show-completion", metavar="SHELL", is_eager=True, case_sensitive=False,
+            callback=_show_completion, help="print the completion script of SHELL (bash, zsh, "
+            "fish, powershell, pwsh): eval \"$(gxprob --show-completion bash)\"",
+        ),
+    ] = None,
+    install_completion: Annotated[
+        Shell | None,
+        typer.Option(
+            "--install-completion", metavar="SHELL", is_eager=True, case_sensitive=False,
+            callback=_install_completion, help="add the completion script to SHELL's startup file",
+        ),
+    ] = None,
+) -> None:  # fmt: skip
     """gxprob: task-oriented grasp transfer."""

@@ -19,6 +19,7 @@ from rich.progress import (
 from rich.table import Table
 
 from gxprob.cli_common import console
+from gxprob.cli_json import JsonOption, print_json
 
 __all__ = ["evaluate"]
 
@@ -52,6 +53,7 @@ def evaluate(
     elevation: Annotated[
         float | None, typer.Option(help="camera elevation (degrees; default: the usual rigs)")
     ] = None,
+    as_json: JsonOption = False,
 ) -> None:
     """Evaluate the decomposition or the task planner on object sets: one row per object, seed
     (and task), resumable after an interruption; writes results.csv, summary.json, results.md and
@@ -74,7 +76,7 @@ def evaluate(
         TimeElapsedColumn(),
         TimeRemainingColumn(),
     )
-    with Progress(*columns, console=console) as bar:
+    with Progress(*columns, console=console, disable=as_json) as bar:
         job = bar.add_task(f"evaluating the {escape(kind)}", total=None)
 
         def on_row(row: dict, done: int, total: int) -> None:
@@ -85,6 +87,10 @@ def evaluate(
             backend=backend, noise=noise, restart=restart, on_row=on_row,
             conditions=Conditions(depth_noise, elevation),
         )  # fmt: skip
+    if as_json:
+        print_json({"kind": kind, "rows": len(rows), "out": str(out),
+                    "report": str(out / "results.md"), **summary.to_dict()})  # fmt: skip
+        return
     table = Table(title=f"{escape(kind)}: {len(rows)} rows in {escape(str(out))}")
     for column in ("rate", "k / n", "Wilson 95 %"):
         table.add_column(column, justify="right")

@@ -13,6 +13,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemaining
 from rich.table import Table
 
 from gxprob.cli_common import CreateOption, KbOption, console, open_kb
+from gxprob.cli_json import JsonOption, print_json
 
 __all__ = ["practice", "prototypes"]
 
@@ -70,10 +71,15 @@ def _stem(name: str) -> str:
     return "".join(c if c.isalnum() else "_" for c in name).strip("_") or "object"
 
 
-def prototypes(kb: KbOption = "gxprob.sqlite", create: CreateOption = False) -> None:
+def prototypes(
+    kb: KbOption = "gxprob.sqlite", create: CreateOption = False, as_json: JsonOption = False
+) -> None:
     """The knowledge base's prototype dictionary: provenance, usage and trial record of each."""
     with open_kb(kb, create=create) as base:
         rows = base.prototypes()
+    if as_json:  # the kernels' points (a representative part) in the prototype's own frame
+        print_json(rows)
+        return
     table = Table(title=f"{len(rows)} prototypes")
     for column in ("id", "origin", "demonstrations", "parts", "usage", "trials (success / all)"):
         table.add_column(column, justify="right")

@@ -7,13 +7,14 @@ view of a simulated object. :mod:`gxprob.cli` registers it on the app."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.markup import escape
 
 from gxprob.cli_common import CreateOption, KbOption, console
 from gxprob.cli_common import open_kb as _open
+from gxprob.cli_json import JsonOption, print_json
 from gxprob.errors import ValidationError
 
 if TYPE_CHECKING:
@@ -150,7 +151,7 @@ def observe(
     sim: Annotated[
         str | None,
         typer.Option(
-            help="observe a simulated primitive: box:XxYxZ or cylinder:DIAMETERxHEIGHT (m)"
+            help="observe a simulated primitive: box:XxYxZ (extents) or cylinder:r=RADIUS,h=HEIGHT (m)"
         ),
     ] = None,
     ycb: Annotated[
@@ -178,6 +179,7 @@ def observe(
     depth: DepthOption = None,
     intrinsics: IntrinsicsOption = None,
     depth_scale: DepthScaleOption = None,
+    as_json: JsonOption = False,
 ) -> None:
     """Add a view of an object: a cloud file, a ROS bag's PointCloud2, a depth image, or a
     simulated Kinect view of a simulated object.
@@ -188,9 +190,9 @@ def observe(
     _check_sources(
         source, simulated, (rosbag is not None) + (depth is not None), segment, viewpoint
     )
-    sensor = _sensor_cloud(
-        rosbag, topic, index, time, frame, depth, intrinsics, depth_scale, viewpoint is None
-    )
+    sensor = _sensor_cloud(rosbag, topic, index, time, frame, depth, intrinsics, depth_scale,
+                           announce=viewpoint is None and not as_json)  # fmt: skip
+    warnings: list[str] = []
     with _open(kb, create=create, teaches=True) as base:
         if simulated:
             from gxprob import cli_sim
@@ -198,18 +200,36 @@ def observe(
             spec = cli_sim.parse_shape(sim) if sim is not None else cli_sim.ycb_spec(ycb, ycb_dir)
             record = cli_sim.observe_simulated(base, spec, source[0], seed=seed, azimuth=azimuth)
         else:
-            from gxprob.geometry.pointcloud import PointCloud
-            from gxprob.geometry.segmentation import support_warning
-
-            raw = PointCloud.from_file(Path(source[0])) if sensor is None else sensor
-            cloud = _with_viewpoint(raw, viewpoint)
-            warning = None if segment else support_warning(cloud)
-            record = base.observe(cloud, source[-1], segment=segment)
-            if warning is not None:
-                console.print(f"[yellow]warning:[/] {escape(warning)}; observe it again with "
-                              "--segment (under a new name) to remove the table", soft_wrap=True)  # fmt: skip
+            record = _observe_cloud(base, source, sensor, viewpoint, segment, warnings)
+        for warning in [] if as_json else warnings:
+            console.print(f"[yellow]warning:[/] {escape(warning)}", soft_wrap=True)
+        if as_json:
+            print_json({"id": record.id, "name": record.name, "views": record.n_views,
+                        "length": record.length, "attributes": record.attributes,
+                        "warnings": warnings})  # fmt: skip
+            return
         values = {k: [round(float(x), 3) for x in v] for k, v in record.attributes.items()}
         console.print(
             f"[bold]{escape(record.name)}[/] (id {record.id}, {record.n_views} views): "
             f"{escape(str(values))}"
         )
+
+
+def _observe_cloud(
+    base: Any, source: list[str], sensor: PointCloud | None, viewpoint: str | None,
+    segment: bool, warnings: list[str],
+) -> Any:  # fmt: skip
+    """Observe the cloud of a file (or ``sensor``'s); a view that looks like it holds its table
+    adds a warning to ``warnings`` naming the fix."""
+    from gxprob.geometry.pointcloud import PointCloud
+    from gxprob.geometry.segmentation import support_warning
+
+    raw = PointCloud.from_file(Path(source[0])) if sensor is None else sensor
+    cloud = _with_viewpoint(raw, viewpoint)
+    warning = None if segment else support_warning(cloud)
+    record = base.observe(cloud, source[-1], segment=segment)
+    if warning is not None:
+        warnings.append(
+            f"{warning}; observe it again with --segment (under a new name) to remove the table"
+        )
+    return record

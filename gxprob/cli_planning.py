@@ -14,9 +14,10 @@ from rich.markup import escape
 from rich.table import Table
 
 from gxprob.cli_common import CreateOption, KbOption, console, open_kb
+from gxprob.cli_json import FRAME_ID, JsonOption, pose_json, print_json
 from gxprob.errors import ValidationError
 
-__all__ = ["decompose", "plan", "plans_json", "trials"]
+__all__ = ["decompose", "decomposition_json", "plan", "plans_json", "trial_json", "trials"]
 
 ObjectArg = Annotated[str, typer.Argument(metavar="OBJECT", help="object name")]
 AcronymOption = Annotated[
@@ -65,13 +66,35 @@ def plans_json(
     return {
         "object": name,
         "task": task,
-        "frame_id": "world",
+        "frame_id": FRAME_ID,
         "knowledge_base": url,
         "ess": float(plans.ess),
         "log_normalizer": float(plans.log_normalizer),
         "proposals": int(plans.info.get("proposals", 0)),
         "grasps": grasps,
     }
+
+
+def decomposition_json(record: Any, d: Any) -> dict[str, Any]:
+    """The JSON form of ``gxprob decompose --json``: each region's cluster, probability, ellipse
+    and point counts and its grasp pose (position, xyzw quaternion, ``frame_id``); empty regions
+    with the ``reason``."""
+    regions = [
+        {"cluster": int(r.cluster), "probability": float(r.probability),
+         "ellipses": len(r.ellipses), "points": len(r.points), "grasp": pose_json(r.grasp.pose)}
+        for r in d.regions
+    ]  # fmt: skip
+    return {"object": record.name, "views": record.n_views, "frame_id": FRAME_ID,
+            "reason": d.reason or None, "regions": regions}  # fmt: skip
+
+
+def trial_json(row: dict[str, Any]) -> dict[str, Any]:
+    """A stored trial with its requested (``grasp``) and executed poses as position + xyzw
+    quaternion (``frame_id``) instead of (4, 4) matrices."""
+    out = dict(row)
+    out["grasp"] = pose_json(row.get("grasp"))
+    out["executed"] = pose_json(row.get("executed"))
+    return out
 
 
 def plan(
@@ -201,12 +224,15 @@ def decompose(
     plot: Annotated[
         Path | None, typer.Option(help="write a Fig. 2-style picture of the regions (PNG)")
     ] = None,
+    as_json: JsonOption = False,
 ) -> None:
     """Graspable regions of OBJECT from all its views (the decomposition paper), most probable first."""
     with open_kb(kb, create=create) as base:
         record = base.object(obj)
         d = base.decompose(record)
-        if d.is_empty:
+        if as_json:
+            print_json(decomposition_json(record, d))
+        elif d.is_empty:
             console.print(
                 f"[yellow]no graspable region[/] on {escape(record.name)}: {escape(d.reason)}"
             )
@@ -231,7 +257,8 @@ def decompose(
 
             title = f"{record.name}: {len(d)} regions"
             path = save(plot_decomposition(d, gripper=base.gripper, title=title), plot)
-            console.print(f"picture written to {escape(str(path))}")
+            if not as_json:
+                console.print(f"picture written to {escape(str(path))}")
 
 
 def trials(
@@ -241,11 +268,15 @@ def trials(
         str | None, typer.Option("--object", metavar="OBJECT", help="only this object's trials")
     ] = None,
     task: Annotated[str | None, typer.Option(help="only this task's trials")] = None,
+    as_json: JsonOption = False,
 ) -> None:
     """Grasp trials recorded in the knowledge base (by plan --execute or kb.record_trial)."""
     with open_kb(kb, create=create) as base:
         name = None if obj is None else base.object(obj).name
         rows = base.trials(task=task, object=name)
+        if as_json:
+            print_json([trial_json(r) for r in rows])
+            return
         if not rows:
             which = " / ".join(v for v in (name, task) if v)
             console.print(escape("no trials recorded" + (f" for {which}" if which else "")))

@@ -49,31 +49,48 @@ CAMERA_OFFSET = (0.65, 0.0, 0.39)
 SHAPE_MARGIN = 0.015
 #: Share of the stored points that must lie inside the pack shape's box.
 SHAPE_INSIDE = 0.95
-_SHAPE = re.compile(r"^\s*(box|cylinder)\s*:\s*([0-9eE.+\-x\s]+)$")
+_BOX = re.compile(r"^\s*box\s*:\s*(.+)$")
+_CYLINDER = re.compile(
+    r"^\s*cylinder\s*:\s*(?:r|radius)\s*=\s*([^,]+),\s*(?:h|height)\s*=\s*([^,]+)$"
+)
+SHAPE_USAGE = (
+    "write box:0.06x0.06x0.12 (x, y, z extents) or cylinder:r=0.033,h=0.12 (radius and height), "
+    "in metres"
+)
+"""How ``--sim`` names a primitive: a cylinder by its radius, named, never by a bare pair (whose
+first number earlier releases read as the diameter)."""
 
 
 def parse_shape(text: str) -> ObjectSpec:
-    """A primitive from ``box:XxYxZ`` (extents) or ``cylinder:DxH`` (diameter, height), in metres."""
+    """A primitive from ``box:XxYxZ`` (extents) or ``cylinder:r=R,h=H`` (radius, height), in
+    metres; a cylinder's bare ``AxB`` is refused (radius or diameter would be a guess)."""
     from gxprob.sim.jobs import ObjectSpec
 
-    match = _SHAPE.match(text or "")
-    usage = (
-        "write box:0.06x0.06x0.12 (x, y, z extents) or cylinder:0.066x0.12 (diameter x height) in m"
-    )
-    if match is None:
-        raise ValidationError(f"cannot read the simulated shape {text!r}; {usage}")
-    kind, numbers = match.group(1), match.group(2).split("x")
+    text = text or ""
+    box, cylinder = _BOX.match(text), _CYLINDER.match(text)
+    if box is None and cylinder is None:
+        hint = (
+            "; a cylinder takes its radius by name (cylinder:AxB is ambiguous: radius or diameter)"
+            if text.strip().startswith("cylinder")
+            else ""
+        )
+        raise ValidationError(f"cannot read the simulated shape {text!r}{hint}; {SHAPE_USAGE}")
+    numbers = box.group(1).split("x") if box is not None else cylinder.groups()  # type: ignore[union-attr]
     try:
         size = [float(v) for v in numbers]
     except ValueError:
-        raise ValidationError(f"the sizes of {text!r} are not numbers; {usage}") from None
-    if len(size) != (3 if kind == "box" else 2):
-        raise ValidationError(f"{text!r} has {len(size)} sizes; {usage}")
-    if not all(math.isfinite(s) and 0.005 <= s <= 1.0 for s in size):
+        raise ValidationError(f"the sizes of {text!r} are not numbers; {SHAPE_USAGE}") from None
+    if len(size) != 3 and box is not None:
+        raise ValidationError(f"{text!r} has {len(size)} sizes; {SHAPE_USAGE}")
+    widths = size if box is not None else [2.0 * size[0], size[1]]
+    if not all(math.isfinite(s) and 0.005 <= s <= 1.0 for s in widths):
         raise ValidationError(
-            f"the sizes of {text!r} must lie between 0.005 and 1 m (a graspable object); {usage}"
+            f"the sizes of {text!r} must give an object between 0.005 and 1 m across (a graspable "
+            f"object); {SHAPE_USAGE}"
         )
-    return ObjectSpec.from_shape({"kind": kind, "size": size})
+    if box is not None:
+        return ObjectSpec.box(size)
+    return ObjectSpec.cylinder(size[0], size[1])
 
 
 def _ycb_folder(name: str) -> str:

@@ -260,7 +260,7 @@ def test_suggest_and_why_refuse_bad_input(tmp_path, capsys):
 def test_practice_shows_its_curve_and_prototypes_their_record(tmp_path, capsys):
     kb = str(tmp_path / "kb.sqlite")
     assert main(["load-pack", "paper2014", "--kb", kb]) == 0
-    assert main(["observe", "bottle", "--sim", "cylinder:0.06x0.16", "--kb", kb]) == 0
+    assert main(["observe", "bottle", "--sim", "cylinder:r=0.03,h=0.16", "--kb", kb]) == 0
     png = tmp_path / "curve.png"
     capsys.readouterr()
     code = main(["practice", "bottle", "shake", "--kb", kb, "--trials", "2", "--curve", str(png)])

@@ -135,7 +135,7 @@ def test_observe_a_simulated_object(kb):
     assert np.median(a[:, 0]) > 0.01 and np.median(b[:, 0]) < -0.01
     cases = {
         ("carton", "--sim", "box:0.06x0.06x0.2"): "already has views of another simulated",
-        ("salt cylinder", "--sim", "cylinder:0.066x0.141"): "already has views of no simulated",
+        ("salt cylinder", "--sim", "cylinder:r=0.033,h=0.141"): "already has views of no simulated",
         ("x", "--sim", "box:0.06x0.06"): "has 2 sizes",
         ("x", "--sim", "sphere:0.1"): "cannot read the simulated shape",
         ("x", "--sim", "box:0.06x0.06x9"): "between 0.005 and 1 m",

@@ -5,7 +5,7 @@ A session reads one command a line; ``#`` starts a comment. Commands::
 
     observe <name> <file>                     a cloud file (.ply .pcd .xyz .npz)
     observe <name> box <x> <y> <z>            a simulated Kinect view of a primitive (m)
-    observe <name> cylinder <diameter> <height>
+    observe <name> cylinder r=<radius> h=<height>
     label <object> <task> yes|no              a positive or negative example (no grasp)
     demonstrate <object> <task> <fraction>    a positive example grasped at that fraction
     ask <object> <task>                       does it afford the task? (probability, rule)
@@ -41,7 +41,7 @@ __all__ = ["COMMANDS", "Session", "SessionError", "Step"]
 COMMANDS = {
     "observe": (
         "observe <name> <file> | observe <name> box <x> <y> <z> | "
-        "observe <name> cylinder <diameter> <height>",
+        "observe <name> cylinder r=<radius> h=<height>",
         "a cloud file (.ply .pcd .xyz .npz), or a simulated Kinect view of a primitive (m)",
     ),
     "label": ("label <object> <task> yes|no", "a positive or negative example (no grasp)"),
@@ -159,15 +159,14 @@ class Session:
 
     def _cmd_observe(self, args: list[str]) -> tuple[str, dict[str, Any]]:
         if len(args) < 2:
-            raise SessionError("usage: observe <name> <file> | box <x> <y> <z> | cylinder <d> <h>")
+            raise SessionError(
+                "usage: observe <name> <file> | box <x> <y> <z> | cylinder r=<radius> h=<height>"
+            )
         name, kind, rest = args[0], args[1], args[2:]
         if kind in ("box", "cylinder"):
             from gxprob.geometry.synthetic import Primitive, primitive_view
 
-            try:
-                size = tuple(float(v) for v in rest)
-            except ValueError as exc:
-                raise SessionError(f"sizes must be numbers in metres, got {rest}") from exc
+            size = _sizes(kind, rest)
             elevation = math.radians(25.0 if kind == "box" else 10.0)
             cloud = primitive_view(
                 Primitive(kind, size), elevation=elevation, seed=self.seed + self._views
@@ -272,3 +271,21 @@ class Session:
         return f"as expected: {obj} {'affords' if belief.decision else 'does not afford'} {task}", {
             "probability": round(belief.probability, 4)
         }
+
+
+def _sizes(kind: str, rest: list[str]) -> tuple[float, ...]:
+    """A box's extents, or a cylinder's ``r=R h=H`` as the (diameter, height) of a
+    :class:`~gxprob.geometry.synthetic.Primitive`; a bare cylinder pair is refused (radius or
+    diameter would be a guess)."""
+    if kind == "cylinder":
+        named = dict(part.split("=", 1) for part in rest if "=" in part)
+        if len(rest) != 2 or set(named) != {"r", "h"}:
+            raise SessionError(
+                f"a cylinder takes its radius and height by name, r=<radius> h=<height> (m), got {rest}"
+            )
+        rest = [named["r"], named["h"]]
+    try:
+        size = tuple(float(v) for v in rest)
+    except ValueError as exc:
+        raise SessionError(f"sizes must be numbers in metres, got {rest}") from exc
+    return (2.0 * size[0], size[1]) if kind == "cylinder" else size
