@@ -195,9 +195,9 @@ def _print_plans(
     for i in range(len(plans)):
         row = [
             str(i + 1),
-            f"{plans.scores[i]:.4g}",
-            f"{plans.f1[i]:.4g}",
-            f"{plans.f2[i]:.4g}",
+            f"{plans.scores[i]:.3g}",
+            f"{plans.f1[i]:.3g}",
+            f"{plans.f2[i]:.3g}",
             f"{plans.fractions[i]:.3f}",
             str(int(plans.prototypes[i])),
             _xyz(plans.poses[i][:3, 3]),

@@ -4,6 +4,7 @@ poses as position + xyzw quaternion with a frame id, the same answers as the Pyt
 from __future__ import annotations
 
 import json
+import re
 import shutil
 
 import numpy as np
@@ -137,3 +138,18 @@ def test_evaluate_json_is_the_summary(tmp_path, capsys):
     saved = json.loads((out / "summary.json").read_text())
     assert doc["rows"] == 1 and doc["overall"]["n"] == 1
     assert doc["overall"] == saved["summary"]["overall"]
+
+
+def test_tables_print_rounded_figures(kb, capsys):
+    """Without --json, the tables' figures have at most 3 decimals (3 significant digits for the
+    scores and attributes), never a float's 17 digits."""
+    long_number = re.compile(r"\d\.\d{4,}")
+    for args in (
+        ["kb", "info"], ["affords", "salt cylinder", "pour"], ["fraction", "salt cylinder", "pour"],
+        ["plan", "carton", "--task", "pour", "-k", "2", "--proposals", "64"], ["trials"],
+        ["history", "--limit", "5"], ["prototypes"], ["why", "salt cylinder", "pour", "--no-plan"],
+    ):  # fmt: skip
+        capsys.readouterr()
+        assert main([*args, "--kb", kb]) == 0
+        out = capsys.readouterr().out
+        assert out.strip() and not long_number.search(out), (args, long_number.findall(out))
