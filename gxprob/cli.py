@@ -82,8 +82,8 @@ def import_(
 @app.command()
 @guarded
 def teach(
-    task: Annotated[str, typer.Argument(help="task name")],
     obj: Annotated[str, typer.Argument(metavar="OBJECT", help="object name")],
+    task: Annotated[str, typer.Argument(metavar="TASK", help="task name")],
     kb: KbOption = "gxprob.sqlite",
     create: CreateOption = False,
     fraction: Annotated[
@@ -93,15 +93,22 @@ def teach(
         bool, typer.Option("--negative", help="the object does NOT afford the task")
     ] = False,
 ) -> None:
-    """Teach a demonstration (a positive example, optionally with its grasp fraction, or a negative)."""
+    """Teach that OBJECT affords TASK (optionally where to grasp it), or with --negative that it
+    does not. OBJECT comes first, as in affords, fraction, why and practice."""
     from gxprob.knowledge.records import Demonstration
 
     with _open(kb, create=create, teaches=True) as base:
+        names = {o.name for o in base.objects()}
+        if obj not in names and task in names:  # the order of earlier releases: TASK OBJECT
+            raise ValidationError(
+                f"gxprob teach takes OBJECT TASK (the order of affords, fraction and why); "
+                f"{task!r} is an object and {obj!r} is not: gxprob teach {task!r} {obj!r}"
+            )
         demo_id = base.teach(
             Demonstration(task=task, object=obj, grasp=fraction, afforded=not negative)
         )
         console.print(
-            f"demonstration {demo_id}: {task} / {obj} ({'negative' if negative else 'positive'})"
+            f"demonstration {demo_id}: {obj} / {task} ({'negative' if negative else 'positive'})"
         )
 
 

@@ -26,7 +26,7 @@ def test_pack_then_queries(tmp_path, capsys):
     assert "salt cylinder affords pour" in out and "elongation" in out
     assert main(["affords", "mashed potato cuboid", "pour", "--kb", kb]) == 0
     assert "does not afford" in capsys.readouterr().out
-    assert main(["teach", "pour", "mashed potato cuboid", "--kb", kb]) == 0
+    assert main(["teach", "mashed potato cuboid", "pour", "--kb", kb]) == 0
     assert main(["affords", "mashed potato cuboid", "pour", "--kb", kb]) == 0
     assert "rule: yes" in capsys.readouterr().out
     assert main(["fraction", "salt cylinder", "pour", "--kb", kb]) == 0
@@ -134,7 +134,7 @@ def test_errors_are_reported_with_exit_code_2(tmp_path, capsys):
     capsys.readouterr()
     assert main(["affords", "ghost", "pour", "--kb", kb]) == 2
     assert "observe it first" in capsys.readouterr().out
-    assert main(["teach", "pour", "x", "--fraction", "2", "--kb", kb]) == 2
+    assert main(["teach", "x", "pour", "--fraction", "2", "--kb", kb]) == 2
     assert main(["no-such-command"]) == 2
 
 

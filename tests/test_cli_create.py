@@ -34,7 +34,7 @@ def test_an_empty_file_needs_create_even_to_teach(tmp_path, capsys, make):
         con.commit()
         con.close()
     size = kb.stat().st_size
-    for command in (["kb", "info"], ["teach", "pour", "ghost"]):
+    for command in (["kb", "info"], ["teach", "ghost", "pour"]):
         assert main([*command, "--kb", str(kb)]) == 2
         said = " ".join(capsys.readouterr().out.split())
         assert "empty file" in said and "--create" in said and "create=True" not in said
@@ -45,7 +45,7 @@ def test_an_empty_file_needs_create_even_to_teach(tmp_path, capsys, make):
 
 def test_a_command_that_teaches_makes_a_missing_file(tmp_path, capsys):
     kb = tmp_path / "kb.sqlite"
-    assert main(["teach", "pour", "ghost", "--kb", str(kb)]) == 2  # unknown object: nothing taught
+    assert main(["teach", "ghost", "pour", "--kb", str(kb)]) == 2  # unknown object: nothing taught
     assert "unknown object 'ghost'" in capsys.readouterr().out
     with gx.KnowledgeBase.open(kb, create=False) as base:
         assert base.history() == []
@@ -58,7 +58,7 @@ def test_a_read_only_file_answers_queries_and_refuses_teaching(tmp_path, capsys)
     kb.chmod(0o444)
     try:
         assert main(["kb", "info", "--kb", str(kb)]) == 0
-        assert main(["teach", "pour", "ghost", "--kb", str(kb)]) == 2
+        assert main(["teach", "ghost", "pour", "--kb", str(kb)]) == 2
         said = " ".join(capsys.readouterr().out.split())
         assert "another process" not in said
     finally:

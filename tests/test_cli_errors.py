@@ -18,7 +18,7 @@ PYTHON = re.compile(r"kb\.\w+\(|create=True|gxprob\.Demonstration|Demonstration\
 def kb(tmp_path_factory):
     path = str(tmp_path_factory.mktemp("kb") / "kb.sqlite")
     assert main(["load-pack", "paper2014", "--kb", path, "--scenario", "fig4"]) == 0
-    assert main(["teach", "juggle", "salt cylinder", "--kb", path]) == 0  # no grasp
+    assert main(["teach", "salt cylinder", "juggle", "--kb", path]) == 0  # no grasp
     return path
 
 
@@ -36,7 +36,7 @@ def test_unknown_object_and_task(kb, capsys):
     out = error_of(capsys, "affords", "ghost", "pour", "--kb", kb)
     assert "unknown object 'ghost'; observe it first with gxprob observe CLOUD NAME" in out
     out = error_of(capsys, "why", "salt cylinder", "dance", "--kb", kb)
-    assert "teach it first with gxprob teach 'dance' OBJECT" in out
+    assert "teach it first with gxprob teach OBJECT 'dance'" in out
 
 
 def test_empty_knowledge_base(tmp_path, capsys):
@@ -51,7 +51,7 @@ def test_empty_knowledge_base(tmp_path, capsys):
 def test_no_demonstrated_grasp(kb, capsys):
     out = error_of(capsys, "plan", "salt cylinder", "--task", "juggle", "--kb", kb)
     assert (
-        "no demonstrated grasp yet; teach one with a grasp: gxprob teach TASK OBJECT --fraction"
+        "no demonstrated grasp yet; teach one with a grasp: gxprob teach OBJECT TASK --fraction"
         in out
     )
     out = error_of(capsys, "fraction", "salt cylinder", "juggle", "--kb", kb)
@@ -99,3 +99,18 @@ def test_a_session_cylinder_takes_its_radius_by_name(tmp_path, capsys):
     assert main(["session", "--script", str(script), "--kb", str(tmp_path / "kb.sqlite")]) == 0
     out = capsys.readouterr().out
     assert "observed can" in out and not re.search(r"\d\.\d{4}", out)  # 3 significant digits
+
+
+def test_teach_takes_object_then_task_like_the_queries(tmp_path, capsys):
+    kb = str(tmp_path / "kb.sqlite")
+    assert main(["load-pack", "paper2014", "--kb", kb, "--scenario", "fig4"]) == 0
+    out = error_of(capsys, "teach", "pour", "salt cuboid", "--kb", kb)  # the old order
+    assert "takes OBJECT TASK" in out and "gxprob teach 'salt cuboid' 'pour'" in out
+    from gxprob.knowledge.base import KnowledgeBase
+
+    with KnowledgeBase.open(kb) as base:
+        before = len(base.history(kind="teach"))
+    assert main(["teach", "salt cuboid", "pour", "--fraction", "0.6", "--kb", kb]) == 0
+    assert "salt cuboid / pour (positive)" in capsys.readouterr().out
+    with KnowledgeBase.open(kb) as base:
+        assert len(base.history(kind="teach")) == before + 1  # the refused one wrote nothing
