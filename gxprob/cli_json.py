@@ -14,7 +14,6 @@ import math
 import sys
 from typing import Annotated, Any
 
-import numpy as np
 import typer
 
 __all__ = ["FRAME_ID", "JsonOption", "plain", "pose_json", "print_json"]
@@ -34,9 +33,10 @@ def plain(value: Any) -> Any:
         return {str(k): plain(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
         return [plain(v) for v in value]
-    if isinstance(value, np.ndarray):
+    np = sys.modules.get("numpy")  # no numpy value without numpy imported: import it lazily
+    if np is not None and isinstance(value, np.ndarray):
         return plain(value.tolist())
-    if isinstance(value, np.generic):
+    if np is not None and isinstance(value, np.generic):
         return plain(value.item())
     if isinstance(value, float) and not math.isfinite(value):
         return None
@@ -48,6 +48,8 @@ def pose_json(T: Any, frame_id: str = FRAME_ID) -> dict[str, Any] | None:
     None for None."""
     if T is None:
         return None
+    import numpy as np
+
     from gxprob.geometry import se3
 
     p, q = se3.pos_quat_from_matrix(np.asarray(T, dtype=np.float64), check=False)
