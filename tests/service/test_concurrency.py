@@ -23,10 +23,19 @@ PLAN_EVERY = 3  # a plan after every third teach: small plans on a small view, q
 PLAN = {"k": 2, "proposals": 64}
 
 
+def _planner_refusal(r) -> bool:
+    """The planner's typed refusal (400 ValidationError: no grasp of the small search fits the
+    task constraint of the moment), which is an answer, not a lost request."""
+    if r.status_code != 400:
+        return False
+    body = r.json()
+    return body.get("error") == "ValidationError" and "grasp" in body.get("message", "")
+
+
 def _client_loop(server, worker: int, stop: threading.Event, out: dict) -> None:
     rng = np.random.default_rng(100 + worker)
     name = f"client {worker} object"
-    acked, plans, failures, last = [], 0, [], {}
+    acked, plans, refused, failures, last = [], 0, 0, [], {}
     with server.client(timeout=300.0) as c:
         r = c.post("/observe", params={"name": name}, content=view(seed=worker))
         if r.status_code != 200:
@@ -44,15 +53,26 @@ def _client_loop(server, worker: int, stop: threading.Event, out: dict) -> None:
                 break
             acked.append(r.json()["id"])
             last[(name, task)] = r.json()["id"]
+            # before the plan below: a label just taught may have replaced this object's only
+            # demonstrated grasp of the task (the other clients' objects may have none either)
+            out["graspable"][(name, task)] = afforded
             i += 1
             if i % PLAN_EVERY == 0:
                 plan_task = next((t for t in TASKS if out["graspable"].get((name, t))), None)
                 r = c.post("/plan", json={"object": name, "task": plan_task, **PLAN})
-                if r.status_code != 200 or not r.json()["grasps"]:
+                if _planner_refusal(r):  # a typed answer: no grasp fits this constraint
+                    refused += 1
+                elif r.status_code != 200 or not r.json()["grasps"]:
                     failures.append(r.text)
-                plans += 1
-            out["graspable"][(name, task)] = afforded
-    out[worker] = {"acked": acked, "plans": plans, "failures": failures, "last": last}
+                else:
+                    plans += 1
+    out[worker] = {
+        "acked": acked,
+        "plans": plans,
+        "refused": refused,
+        "failures": failures,
+        "last": last,
+    }
 
 
 @pytest.mark.slow
@@ -90,6 +110,7 @@ def test_four_clients_teach_and_plan_for_30_s_and_lose_nothing(tmp_path, request
     report(
         request.config,
         "service, 4 clients on one SQLite knowledge base",
-        f"{len(acked)} teaches and {sum(r['plans'] for r in results)} plans acknowledged in "
+        f"{len(acked)} teaches and {sum(r['plans'] for r in results)} plans acknowledged "
+        f"({sum(r['refused'] for r in results)} plans refused: no grasp fits) in "
         f"{elapsed:.1f} s, all in the knowledge base, verify() == []",
     )
