@@ -60,10 +60,21 @@ def export_pack(kb: KnowledgeBase, folder: str | Path, name: str = "exported") -
     Path
         The pack folder.
     """
+    if not isinstance(folder, str | Path) or not str(folder) or "\x00" in str(folder):
+        raise PackError(
+            f"export_pack needs a folder path (a non-empty str or Path), got {folder!r}"
+        )
+    if not isinstance(name, str) or not name.strip():
+        raise PackError(f"a pack's name must be a non-empty string, got {name!r}")
     root = Path(folder)
+    if root.exists() and not root.is_dir():
+        raise PackError(f"{root} is a file, not a folder; export into a new folder")
     if root.exists() and any(root.iterdir()):
         raise PackError(f"{root} is not empty; export into a new folder")
-    (root / "views").mkdir(parents=True, exist_ok=True)
+    try:
+        (root / "views").mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise PackError(f"cannot create the pack folder {root}: {exc}; choose another") from exc
     used: set[str] = set()
     objects = []
     for record in kb.objects():

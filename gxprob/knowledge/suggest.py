@@ -301,6 +301,10 @@ def _check_k(k: Any) -> int:
 def _check_kinds(kinds: Iterable[str] | str | None) -> tuple[str, ...]:
     if kinds is None:
         return KINDS
+    if not isinstance(kinds, str | Iterable):
+        raise ValidationError(
+            f"kinds must be a kind or a non-empty subset of {KINDS}, got {kinds!r}"
+        )
     chosen = (kinds,) if isinstance(kinds, str) else tuple(kinds)
     bad = [c for c in chosen if c not in KINDS]
     if bad or not chosen:

@@ -6,6 +6,7 @@ fractions and planned grasps out (Hjelm et al. 2014). A mixin of
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from typing import Any
 
 import sqlalchemy as sa
@@ -184,6 +185,11 @@ class TeachingMixin(KnowledgeBaseAccess):
         task : str
         """
         self._check_open()
+        if not isinstance(attributes, Mapping):
+            raise ValidationError(
+                "predict_affordance takes a dict of attribute name to value, got "
+                f"{type(attributes).__name__}; see kb.attribute_names for the names"
+            )
         missing = set(self._attribute_names) - set(attributes)
         if missing:
             raise ValidationError(

@@ -48,7 +48,13 @@ class TrialsMixin(KnowledgeBaseAccess):
             raise ValidationError(
                 "record_trial() takes a TrialResult (gxprob.sim), got " + type(result).__name__
             )
-        data = to_dict()
+        try:
+            data = to_dict()
+        except (TypeError, ValueError, AttributeError) as exc:
+            raise ValidationError(
+                f"the trial result cannot be stored: its to_dict() failed ({exc}); build it with "
+                "gxprob.sim (a grasp is a (4, 4) pose as nested tuples)"
+            ) from exc
         if not isinstance(data, dict):
             raise ValidationError(
                 f"record_trial() takes a result whose to_dict() is a dict, got "
@@ -73,6 +79,8 @@ class TrialsMixin(KnowledgeBaseAccess):
         name = getattr(result, "object_name", None)
         task = getattr(result, "task", None)
         info = data.get("info") or {}
+        if not isinstance(info, dict):
+            raise ValidationError(f"a trial's info must be a dict, got {type(info).__name__}")
         tag = info.get("decomposition")
         if tag is not None:
             from gxprob.decomposition.trials import check_tag
@@ -208,8 +216,16 @@ class TrialsMixin(KnowledgeBaseAccess):
         :class:`~gxprob.decomposition.decompose.Decomposition`; see
         :func:`~gxprob.decomposition.decompose.decompose` for the options.
         """
+        import inspect
+
         from gxprob.decomposition.decompose import decompose_views
 
+        known = set(inspect.signature(decompose_views).parameters) - {"views", "gripper"}
+        unknown = sorted(set(options) - known - {"model"})
+        if unknown:
+            raise ValidationError(
+                f"decompose() got unknown options {unknown}; it takes {sorted(known)}"
+            )
         model = self.ellipse_robustness_model(options.pop("model", None))
         record = self.object(obj)
         views = [self.view(record, i) for i in range(record.n_views)]

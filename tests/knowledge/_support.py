@@ -149,23 +149,42 @@ def posteriors_close(a: dict[str, Any], b: dict[str, Any], tol: float = 1e-9) ->
 class _Figures:
     def __init__(self) -> None:
         self.lines: dict[str, str] = {}
+        #: Inputs each fuzz test tried, by its report key (see :func:`fuzz_inputs`).
+        self.fuzz_inputs: dict[str, int] = {}
 
     def pytest_terminal_summary(self, terminalreporter: Any) -> None:
         if self.lines:
             terminalreporter.section("gxprob knowledge-base reliability figures")
             for key in sorted(self.lines):
                 terminalreporter.write_line(f"{key}: {self.lines[key]}")
+        if self.fuzz_inputs:
+            terminalreporter.write_line(
+                f"fuzz: {sum(self.fuzz_inputs.values())} inputs in all, "
+                f"by {len(self.fuzz_inputs)} fuzz runs"
+            )
 
 
-def report(config: pytest.Config, key: str, text: str) -> None:
-    """Show ``key: text`` in pytest's terminal summary (and log it); ``config``: ``pytestconfig``."""
+def _figures(config: pytest.Config) -> _Figures:
     manager = config.pluginmanager
     plugin = manager.get_plugin("gxprob-figures")
     if plugin is None:
         plugin = _Figures()
         manager.register(plugin, "gxprob-figures")
-    plugin.lines[key] = text
+    return plugin
+
+
+def report(config: pytest.Config, key: str, text: str) -> None:
+    """Show ``key: text`` in pytest's terminal summary (and log it); ``config``: ``pytestconfig``."""
+    _figures(config).lines[key] = text
     log.info("%s: %s", key, text)
+
+
+def fuzz_inputs(config: pytest.Config, key: str | None = None, tried: int = 0) -> dict[str, int]:
+    """Record that the fuzz run ``key`` tried ``tried`` inputs; the counts recorded so far."""
+    counts = _figures(config).fuzz_inputs
+    if key is not None:
+        counts[key] = tried
+    return counts
 
 
 # -- child processes ----------------------------------------------------------------------------------

@@ -34,7 +34,7 @@ from hypothesis.extra import numpy as hnp
 import gxprob as gx
 from gxprob.errors import GxprobError
 from gxprob.geometry import se3
-from tests.knowledge._support import BACKENDS, new_location, report, table_state
+from tests.knowledge._support import BACKENDS, fuzz_inputs, new_location, report, table_state
 
 SQL_NASTY = [
     "x'); DROP TABLE gx_events; --",
@@ -129,15 +129,23 @@ class Tally:
     def __init__(self) -> None:
         self.outcomes: Counter[str] = Counter()
 
+    @property
+    def tried(self) -> int:
+        return sum(self.outcomes.values())
+
     def summary(self, elapsed: float) -> str:
-        tried = self.outcomes["accepted"] + sum(
-            v for k, v in self.outcomes.items() if k != "accepted"
-        )
+        tried = self.tried
         refused = ", ".join(f"{k} {v}" for k, v in sorted(self.outcomes.items()) if k != "accepted")
         return (
             f"{tried} inputs tried in {elapsed:.1f} s: {self.outcomes['accepted']} accepted; "
             f"refused with {refused or 'nothing'}"
         )
+
+
+def finish(config: pytest.Config, key: str, tally: Tally, t0: float) -> None:
+    """Report what became of a fuzz test's inputs and count them towards the run's total."""
+    report(config, key, tally.summary(time.perf_counter() - t0))
+    fuzz_inputs(config, key, tally.tried)
 
 
 def attempt(kb: gx.KnowledgeBase, tally: Tally, call):
@@ -281,7 +289,7 @@ def test_fuzz_point_clouds_through_observe(kb, can, pytestconfig):
     t0 = time.perf_counter()
     run()
     assert kb.verify() == []
-    report(pytestconfig, "fuzz: point clouds -> observe", tally.summary(time.perf_counter() - t0))
+    finish(pytestconfig, "fuzz: point clouds -> observe", tally, t0)
 
 
 @pytest.mark.timeout(300)
@@ -410,7 +418,7 @@ def test_fuzz_cloud_files(kb, can, tmp_path, pytestconfig):
     run()
     assert not marker.exists(), "a file executed code"
     assert kb.verify() == []
-    report(pytestconfig, "fuzz: cloud files", tally.summary(time.perf_counter() - t0))
+    finish(pytestconfig, "fuzz: cloud files", tally, t0)
 
 
 # -- poses, fractions, labels and queries ----------------------------------------------------------
@@ -505,9 +513,7 @@ def test_fuzz_teaching_and_queries(kb_on, pytestconfig):
     t0 = time.perf_counter()
     run()
     assert kb.verify() == []
-    report(
-        pytestconfig, f"fuzz: teach + queries [{backend}]", tally.summary(time.perf_counter() - t0)
-    )
+    finish(pytestconfig, f"fuzz: teach + queries [{backend}]", tally, t0)
 
 
 def test_fuzz_object_and_task_names(kb_on, can, pytestconfig):
@@ -533,7 +539,7 @@ def test_fuzz_object_and_task_names(kb_on, can, pytestconfig):
     t0 = time.perf_counter()
     run()
     assert kb.verify() == []
-    report(pytestconfig, f"fuzz: names [{backend}]", tally.summary(time.perf_counter() - t0))
+    finish(pytestconfig, f"fuzz: names [{backend}]", tally, t0)
 
 
 # -- packs ----------------------------------------------------------------------------------------
@@ -664,7 +670,7 @@ def test_fuzz_pack_files(kb, can, carton, tmp_path, pytestconfig):
     run()
     assert not marker.exists(), "a pack executed code"
     assert kb.verify() == []
-    report(pytestconfig, "fuzz: pack files", tally.summary(time.perf_counter() - t0))
+    finish(pytestconfig, "fuzz: pack files", tally, t0)
 
 
 # -- reproducers of the known defects (strict xfail: a fix makes them fail until removed) --------
