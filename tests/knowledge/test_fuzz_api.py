@@ -28,7 +28,6 @@ from tests.knowledge.test_fuzz import (
     attempt,
     finish,
     fuzz_settings,
-    kb as _kb_fixture,  # noqa: F401 (the fixture "kb")
     poses,
 )
 
@@ -45,6 +44,17 @@ ODD = st.one_of(
     ANY,
 )
 INDEX = st.one_of(st.integers(-4, 4), ODD)
+
+
+@pytest.fixture
+def kb(tmp_path, can, carton):
+    """The fuzzed knowledge base of test_fuzz: two objects, a positive and a negative example."""
+    with gx.KnowledgeBase.open(tmp_path / "fuzz.sqlite") as kb:
+        kb.observe(can, "can")
+        kb.observe(carton, "carton")
+        kb.teach(gx.Demonstration(task="pour", object="can", grasp=0.8))
+        kb.teach(gx.Demonstration(task="pour", object="carton", afforded=False))
+        yield kb
 
 
 def _queries(kb: gx.KnowledgeBase) -> dict:
