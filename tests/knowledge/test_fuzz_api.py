@@ -102,37 +102,38 @@ def test_fuzz_queries_arguments(kb, pytestconfig):
 
 
 def test_fuzz_plan_and_decompose(kb, pytestconfig):
-    """Plans kept cheap: at most 64 proposals, the can's one view."""
+    """A cheap valid plan (48 proposals, the can's one view) with one or two arguments made odd."""
     tally = Tally()
+    valid = {"obj": "can", "task": "pour", "k": 2, "seed": 0, "proposals": 48, "options": {}}
+    odd = {
+        "obj": st.one_of(st.sampled_from(["carton", 1, 2]), OBJECTS),
+        "task": st.one_of(st.sampled_from([None, "shake"]), TASKS, ODD),
+        "k": st.one_of(st.integers(-2, 6), ODD),
+        "seed": st.one_of(st.integers(-3, 2**40), ODD),
+        "proposals": st.one_of(st.integers(-1, 64), ODD.filter(lambda v: not _big(v))),
+        "options": st.dictionaries(
+            st.sampled_from(["explore", "temperature", "nonsense", "width", "view"]),
+            ODD,
+            min_size=1,
+            max_size=2,
+        ),
+    }
 
-    @fuzz_settings(40)
+    @fuzz_settings(60)
     @given(
-        obj=st.one_of(st.sampled_from(["can", "can", "carton"]), OBJECTS),
-        task=st.one_of(st.sampled_from(["pour", None]), TASKS, ODD),
-        k=st.one_of(st.integers(-2, 6), st.integers(1, 3), ODD),
-        seed=st.one_of(st.integers(0, 3), st.integers(0, 3), ODD),
-        proposals=st.one_of(
-            st.integers(-1, 64), st.integers(48, 64), ODD.filter(lambda v: not _big(v))
-        ),
-        options=st.one_of(
-            st.just({}),
-            st.just({}),
-            st.dictionaries(
-                st.sampled_from(["explore", "temperature", "nonsense", "width"]), ODD, max_size=2
-            ),
-        ),
+        changed=st.lists(st.sampled_from(sorted(odd)), max_size=2, unique=True),
+        data=st.data(),
         what=st.sampled_from(["plan"] * 5 + ["decompose"]),
     )
-    def run(obj, task, k, seed, proposals, options, what):
+    def run(changed, data, what):
+        args = dict(valid, **{name: data.draw(odd[name], label=name) for name in changed})
+        options = args.pop("options")
         if what == "decompose":
-            out = attempt(kb, tally, lambda: kb.decompose(obj, **options))
+            attempt(kb, tally, lambda: kb.decompose(args["obj"], **options))
             return
-        out = attempt(
-            kb, tally, lambda: kb.plan(obj, task, k=k, seed=seed, proposals=proposals, **options)
-        )
-        for grasp in getattr(out, "grasps", None) or []:
-            pose = np.asarray(getattr(grasp, "pose", np.eye(4)))
-            assert np.isfinite(pose).all()
+        out = attempt(kb, tally, lambda: kb.plan(**{"obj": args.pop("obj")}, **args, **options))
+        if out is not None:
+            assert np.isfinite(out.poses).all() and len(out) <= max(int(args["k"]), 1)
 
     t0 = time.perf_counter()
     run()
