@@ -148,9 +148,12 @@ class PointCloud:
     # -- operations -------------------------------------------------------------------------------
     def select(self, index: ArrayLike) -> PointCloud:
         """Sub-cloud of the rows in ``index`` (a boolean mask (N,) or integer indices)."""
-        idx = np.asarray(index)
-        normals = None if self._normals is None else self._normals[idx]
-        return PointCloud(self._points[idx], normals=normals, viewpoint=self._viewpoint)
+        try:
+            idx = np.asarray(index)
+            pts, normals = self._points[idx], None if self._normals is None else self._normals[idx]
+        except (IndexError, TypeError, ValueError, OverflowError) as exc:
+            raise ValidationError(f"select() takes a mask (N,) or row indices: {exc}") from exc
+        return PointCloud(pts, normals=normals, viewpoint=self._viewpoint)
 
     def transformed(self, pose: ArrayLike) -> PointCloud:
         """The cloud moved by a rigid transform ``pose`` (4, 4): points, normals and viewpoint."""
@@ -166,6 +169,8 @@ class PointCloud:
 
     def require(self, n_min: int, what: str) -> None:
         """Raise :class:`CloudError` unless the cloud holds at least ``n_min`` points."""
+        if isinstance(n_min, bool) or not isinstance(n_min, int | np.integer):
+            raise ValidationError(f"require() takes a number of points, got {n_min!r}")
         if len(self) < n_min:
             raise CloudError(
                 f"{what} needs at least {n_min} points, the cloud has {len(self)}; "
@@ -222,7 +227,10 @@ class PointCloud:
                 "intrinsics must be a gxprob.geometry.camera.Intrinsics, got "
                 f"{type(intrinsics).__name__}"
             )
-        d = np.asarray(depth)
+        try:
+            d = np.asarray(depth)
+        except ValueError as exc:  # ragged nested lists
+            raise ShapeError(f"the depth image must be an (H, W) array: {exc}") from exc
         if d.shape != intrinsics.shape or d.dtype == bool or not np.issubdtype(d.dtype, np.number):
             raise ShapeError(
                 f"expected a numeric depth image of shape {intrinsics.shape} (H, W) for these "
@@ -240,11 +248,9 @@ class PointCloud:
             max_depth = _positive_number(max_depth, "max_depth (m)")
         T = np.eye(4) if extrinsics is None else se3.validate_pose(extrinsics)
         if T.shape != (4, 4):
-            raise ShapeError(
-                f"extrinsics must be one (4, 4) camera-to-world pose, actual shape = {T.shape}"
-            )
-        z_img = d.astype(np.float64) / float(depth_scale)
-        with np.errstate(invalid="ignore"):
+            raise ShapeError(f"extrinsics must be one (4, 4) pose, actual shape = {T.shape}")
+        with np.errstate(invalid="ignore", over="ignore"):  # overflowing depths are not finite
+            z_img = d.astype(np.float64) / float(depth_scale)
             valid = np.isfinite(z_img) & (z_img > 0.0)
             if max_depth is not None:
                 valid &= z_img <= max_depth
@@ -303,7 +309,7 @@ class PointCloud:
         CloudError
             Fewer than 3 points, or ``orient="viewpoint"`` with no viewpoint known.
         """
-        if orient not in ("viewpoint", "outward"):
+        if not isinstance(orient, str) or orient not in ("viewpoint", "outward"):
             raise ValidationError(f"orient must be 'viewpoint' or 'outward', got {orient!r}")
         if isinstance(max_nn, bool) or not isinstance(max_nn, int | np.integer) or max_nn < 3:
             raise ValidationError(f"max_nn must be an integer >= 3, got {max_nn!r}")
@@ -477,9 +483,7 @@ def _as_viewpoint(viewpoint: ArrayLike) -> FloatArray:
     try:
         v = np.asarray(viewpoint, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError) as exc:
-        raise ShapeError(
-            f"viewpoint must be a finite (3,) vector of metres, got {viewpoint!r}"
-        ) from exc
+        raise ShapeError(f"viewpoint must be a finite (3,) vector, got {viewpoint!r}") from exc
     if v.shape != (3,) or not np.all(np.isfinite(v)):
         raise ShapeError(f"viewpoint must be a finite (3,) vector, got {np.shape(viewpoint)}")
     return v
@@ -488,8 +492,8 @@ def _as_viewpoint(viewpoint: ArrayLike) -> FloatArray:
 def _positive_number(value: object, name: str) -> float:
     try:
         x = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError) as exc:
-        raise ValidationError(f"{name} must be a positive number, got {value!r}") from exc
+    except (TypeError, ValueError):
+        x = float("nan")  # refused below
     if not (np.isfinite(x) and x > 0.0):
         raise ValidationError(f"{name} must be a positive number, got {value!r}")
     return x

@@ -46,7 +46,10 @@ FloatArray = NDArray[np.float64]
 
 def _as_float(x: ArrayLike, name: str) -> FloatArray:
     try:
-        arr = np.asarray(x, dtype=np.float64)
+        raw = np.asarray(x)
+        if np.iscomplexobj(raw):
+            raise PoseError(f"{name} must be real numbers, got complex values")
+        arr = raw.astype(np.float64)
     except (TypeError, ValueError) as exc:
         raise PoseError(f"{name} must be a numeric array, got {type(x).__name__}: {exc}") from exc
     return arr

@@ -131,7 +131,9 @@ class Camera:
         self.noise = DepthNoise() if noise is None else noise
         if not isinstance(self.noise, DepthNoise):
             raise ValidationError(f"noise must be a DepthNoise, got {type(noise).__name__}")
-        if not (0.0 < near < far):
+        if not all(
+            isinstance(v, float | int) and not isinstance(v, bool) for v in (near, far)
+        ) or not (0.0 < near < far < float("inf")):
             raise ValidationError(f"need 0 < near < far (m), got near={near}, far={far}")
         self.near, self.far = float(near), float(far)
         self._pose = se3.identity()
@@ -235,6 +237,10 @@ class Camera:
         """
         if isinstance(body, str):
             body = self.scene.body(body)
+        elif body is not None:
+            from gxprob.sim.scene import body_id
+
+            body = body_id(body)
         return self.frame(seed, noise).cloud(body, max_depth)
 
     def capture_views(

@@ -63,9 +63,17 @@ __all__ = [
     "TIME_STEP",
     "Scene",
     "SceneObject",
+    "body_id",
 ]
 
 log = logging.getLogger(__name__)
+
+
+def body_id(body: object) -> int:
+    """``body`` as a PyBullet body id, or a ValidationError (ids are integers >= 0)."""
+    if isinstance(body, bool) or not isinstance(body, int | np.integer) or not 0 <= body < 2**31:
+        raise ValidationError(f"a body id is an integer >= 0 (see Scene.body(name)), got {body!r}")
+    return int(body)
 
 
 class Scene(SceneObjectsMixin):
@@ -219,6 +227,8 @@ class Scene(SceneObjectsMixin):
     # -- objects ------------------------------------------------------------------------------------
     def body(self, name: str) -> int:
         """Body id of the object or fixture called ``name``."""
+        if not isinstance(name, str):
+            raise ValidationError(f"body() takes an object's name (str), got {name!r}")
         found = self.objects.get(name) or self.fixtures.get(name)
         if found is None:
             raise ValidationError(
@@ -235,12 +245,12 @@ class Scene(SceneObjectsMixin):
 
     def pose(self, body: int) -> NDArray[np.float64]:
         """(4, 4) world pose of a body's base frame (its centre of mass frame in PyBullet)."""
-        pos, quat = self.client.call("getBasePositionAndOrientation", body)
+        pos, quat = self.client.call("getBasePositionAndOrientation", body_id(body))
         return self.client.matrix(pos, quat)
 
     def aabb(self, body: int) -> NDArray[np.float64]:
         """(2, 3) axis-aligned bounds (min, max) of a body (m)."""
-        lo, hi = self.client.call("getAABB", body)
+        lo, hi = self.client.call("getAABB", body_id(body))
         return np.array([lo, hi], dtype=np.float64)
 
     @property

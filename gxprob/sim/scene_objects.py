@@ -51,6 +51,21 @@ class SceneObject:
     mass: float
 
 
+def _check_path(path: Any, what: str) -> Path:
+    """``path`` as a Path, or a FileFormatError saying what was expected."""
+    if not isinstance(path, str | os.PathLike) or not str(path) or "\x00" in str(path):
+        raise FileFormatError(f"{what} takes a file path (str or Path), got {path!r}")
+    return Path(path)
+
+
+def _floats(value: Any, what: str) -> NDArray[np.float64]:
+    """``value`` as a float64 array, or a ValidationError naming ``what``."""
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValidationError(f"{what} must be numbers (SI units), got {value!r}") from exc
+
+
 def _check_positive(value: Any, name: str) -> float:
     try:
         f = float(value)
@@ -65,7 +80,7 @@ def _orientation(orientation: ArrayLike | None) -> NDArray[np.float64]:
     """xyzw quaternion from None, a quaternion (4,) or a rotation matrix (3, 3)."""
     if orientation is None:
         return np.array([0.0, 0.0, 0.0, 1.0])
-    arr = np.asarray(orientation, dtype=np.float64)
+    arr = _floats(orientation, "orientation")
     if arr.shape == (4,):
         se3.rotation_from_quat(arr)  # validates
         return arr / np.linalg.norm(arr)
@@ -111,9 +126,7 @@ class SceneObjectsMixin:
         ``body`` must still be where it was created: at the origin, with orientation ``quat``.
         """
         c = self.client
-        pos = (
-            np.zeros(2) if position is None else np.asarray(position, dtype=np.float64).reshape(-1)
-        )
+        pos = np.zeros(2) if position is None else _floats(position, "position").reshape(-1)
         if pos.shape not in ((2,), (3,)) or not np.all(np.isfinite(pos)):
             raise PoseError(
                 f"position must be a finite (3,) point or (2,) xy, got {np.shape(position)}"
@@ -214,7 +227,7 @@ class SceneObjectsMixin:
         int
             PyBullet body id.
         """
-        s = np.asarray(size, dtype=np.float64).reshape(-1)
+        s = _floats(size, "box size").reshape(-1)
         if s.shape != (3,):
             raise ValidationError(f"box size must be 3 extents (m), got shape {s.shape}")
         for k, v in enumerate(s):
@@ -269,7 +282,7 @@ class SceneObjectsMixin:
             A mesh without volume (a :class:`~gxprob.errors.ValidationError`).
         """
         s = _check_positive(scale, "mesh scale")
-        src = Path(path)
+        src = _check_path(path, "add_mesh")
         hulls = _mesh.convex_decomposition(src, self.cache)
         c = self.client
         name = self._name(name, "mesh", src.stem)
@@ -314,7 +327,7 @@ class SceneObjectsMixin:
         FileFormatError
             Missing file, not a ``.urdf``, or PyBullet cannot parse it.
         """
-        src = Path(path)
+        src = _check_path(path, "add_urdf")
         if not src.is_file():
             raise FileFormatError(f"URDF file {str(src)!r} does not exist")
         if src.suffix.lower() != ".urdf":

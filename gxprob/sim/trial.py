@@ -44,7 +44,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gxprob.errors import SimulationError, ValidationError
+from gxprob._validate import seed_value
+from gxprob.errors import PoseError, SimulationError, ValidationError
 from gxprob.geometry import se3
 from gxprob.grasp import PROVENANCE, Grasp, as_grasp
 from gxprob.sim.approach import APPROACH_REST, approach_motion, swept_clear
@@ -223,7 +224,10 @@ def run_trial(
     """
     if not scene.client.connected:
         raise SimulationError("this scene is closed; build a new Scene to run trials")
-    g = as_grasp(grasp, gripper=scene.spec)  # a bare pose opens to this hand's stroke
+    try:
+        g = as_grasp(grasp, gripper=scene.spec)  # a bare pose opens to this hand's stroke
+    except (TypeError, ValueError) as exc:  # not numbers: the Grasp checks the rest
+        raise PoseError(f"a trial's grasp is a Grasp or a (4, 4) pose, got {grasp!r}") from exc
     spec = scene.spec
     if g.width > spec.stroke + 1e-9:
         raise ValidationError(
@@ -234,7 +238,7 @@ def run_trial(
     sim_task.check_scene(scene)
     if noise is not None and not isinstance(noise, GraspNoise):
         raise ValidationError(f"noise must be a GraspNoise or None, got {type(noise).__name__}")
-    seed = scene.seed if seed is None else int(seed)
+    seed = scene.seed if seed is None else seed_value(seed)
     obj, name = _resolve_target(scene, target)
     try:
         result = _execute(scene, g, task, sim_task, obj, name, seed, noise)

@@ -46,6 +46,15 @@ ODD = st.one_of(
 INDEX = st.one_of(st.integers(-4, 4), ODD)
 
 
+def mutated(valid: dict, odd: dict, most: int = 2):
+    """A valid call's arguments with up to ``most`` of them drawn from ``odd`` instead."""
+    return st.lists(st.sampled_from(sorted(odd)), max_size=most, unique=True).flatmap(
+        lambda names: st.fixed_dictionaries(
+            {k: odd[k] if k in names else st.just(v) for k, v in valid.items()}
+        )
+    )
+
+
 @pytest.fixture
 def kb(tmp_path, can, carton):
     """The fuzzed knowledge base of test_fuzz: two objects, a positive and a negative example."""
@@ -80,7 +89,7 @@ def test_fuzz_queries_arguments(kb, pytestconfig):
     tally = Tally()
     queries = _queries(kb)
 
-    @fuzz_settings(1500)
+    @fuzz_settings(2000)
     @given(
         query=st.sampled_from(sorted(queries)),
         obj=st.one_of(OBJECTS, ODD),
