@@ -27,6 +27,41 @@ MAX_TRIAL_JSON = 1 << 20
 """The largest trial result (bytes of JSON) ``record_trial`` stores."""
 
 
+def _trial_data(result: Any) -> dict[str, Any]:
+    """The JSON dict of a trial result, or a ValidationError saying what is wrong with it."""
+    to_dict = getattr(result, "to_dict", None)
+    if to_dict is None or not hasattr(result, "success"):
+        raise ValidationError(
+            "record_trial() takes a TrialResult (gxprob.sim), got " + type(result).__name__
+        )
+    try:
+        data = to_dict()
+    except (TypeError, ValueError, AttributeError) as exc:
+        raise ValidationError(
+            f"the trial result cannot be stored: its to_dict() failed ({exc}); build it with "
+            "gxprob.sim (a grasp is a (4, 4) pose as nested tuples)"
+        ) from exc
+    if not isinstance(data, dict):
+        raise ValidationError(
+            f"record_trial() takes a result whose to_dict() is a dict, got {type(data).__name__}"
+        )
+    if not isinstance(result.success, bool | np.bool_):
+        raise ValidationError(f"a trial's success must be True or False, got {result.success!r}")
+    if getattr(result, "task", None) is not None and not isinstance(result.task, str):
+        raise ValidationError(f"a trial's task must be a task name, got {result.task!r}")
+    json_shape(data, "the trial result")
+    try:
+        size = len(json.dumps(data, allow_nan=False))
+    except (TypeError, ValueError) as exc:
+        raise ValidationError(f"the trial result is not JSON-serialisable: {exc}") from exc
+    if size > MAX_TRIAL_JSON:
+        raise ValidationError(
+            f"the trial result is {size} bytes of JSON; at most {MAX_TRIAL_JSON} (a trial "
+            "records its outcome, pose and provenance, not data)"
+        )
+    return data
+
+
 class TrialsMixin(KnowledgeBaseAccess):
     """``record_trial``, ``trials``, ``decompose`` and ``ellipse_robustness_model``."""
 
@@ -43,39 +78,7 @@ class TrialsMixin(KnowledgeBaseAccess):
             The trial's id.
         """
         self._check_open()
-        to_dict = getattr(result, "to_dict", None)
-        if to_dict is None or not hasattr(result, "success"):
-            raise ValidationError(
-                "record_trial() takes a TrialResult (gxprob.sim), got " + type(result).__name__
-            )
-        try:
-            data = to_dict()
-        except (TypeError, ValueError, AttributeError) as exc:
-            raise ValidationError(
-                f"the trial result cannot be stored: its to_dict() failed ({exc}); build it with "
-                "gxprob.sim (a grasp is a (4, 4) pose as nested tuples)"
-            ) from exc
-        if not isinstance(data, dict):
-            raise ValidationError(
-                f"record_trial() takes a result whose to_dict() is a dict, got "
-                f"{type(data).__name__}"
-            )
-        if not isinstance(result.success, bool | np.bool_):
-            raise ValidationError(
-                f"a trial's success must be True or False, got {result.success!r}"
-            )
-        if getattr(result, "task", None) is not None and not isinstance(result.task, str):
-            raise ValidationError(f"a trial's task must be a task name, got {result.task!r}")
-        json_shape(data, "the trial result")
-        try:
-            size = len(json.dumps(data, allow_nan=False))
-        except (TypeError, ValueError) as exc:
-            raise ValidationError(f"the trial result is not JSON-serialisable: {exc}") from exc
-        if size > MAX_TRIAL_JSON:
-            raise ValidationError(
-                f"the trial result is {size} bytes of JSON; at most {MAX_TRIAL_JSON} (a trial "
-                "records its outcome, pose and provenance, not data)"
-            )
+        data = _trial_data(result)
         name = getattr(result, "object_name", None)
         task = getattr(result, "task", None)
         info = data.get("info") or {}

@@ -45,7 +45,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gxprob._validate import seed_value
-from gxprob.errors import PoseError, SimulationError, ValidationError
+from gxprob.errors import GxprobError, PoseError, SimulationError, ValidationError
 from gxprob.geometry import se3
 from gxprob.grasp import PROVENANCE, Grasp, as_grasp
 from gxprob.sim.approach import APPROACH_REST, approach_motion, swept_clear
@@ -226,6 +226,8 @@ def run_trial(
         raise SimulationError("this scene is closed; build a new Scene to run trials")
     try:
         g = as_grasp(grasp, gripper=scene.spec)  # a bare pose opens to this hand's stroke
+    except GxprobError:
+        raise
     except (TypeError, ValueError) as exc:  # not numbers: the Grasp checks the rest
         raise PoseError(f"a trial's grasp is a Grasp or a (4, 4) pose, got {grasp!r}") from exc
     spec = scene.spec

@@ -22,7 +22,7 @@ FORMER_DEFECTS = {
         "predict_affordance",
     ),
     "K11 kinds not iterable": ("TypeError", "gxprob/knowledge/suggest.py", "_check_kinds"),
-    "K12 trial to_dict fails": ("TypeError", "gxprob/knowledge/trials.py", "record_trial"),
+    "K12 trial to_dict fails": ("TypeError", "gxprob/knowledge/trials.py", "_trial_data"),
     "K13 export into a file": ("NotADirectoryError", "gxprob/knowledge/export.py", "export_pack"),
     "K14 unknown decompose option": ("TypeError", "gxprob/knowledge/trials.py", "decompose"),
     "K15 mesh path None": ("TypeError", "gxprob/sim/scene_objects.py", "add_mesh"),
