@@ -323,11 +323,11 @@ class PointCloud:
             )
         self.require(3, "normal estimation")
         o3d = _lazy.open3d()
-        pcd = self.to_open3d()
+        pcd, nn = self.to_open3d(), int(min(max_nn, len(self)))  # more neighbours than points: slow
         if radius is None:
-            param = o3d.geometry.KDTreeSearchParamKNN(knn=int(max_nn))
+            param = o3d.geometry.KDTreeSearchParamKNN(knn=nn)
         else:
-            param = o3d.geometry.KDTreeSearchParamHybrid(radius=float(radius), max_nn=int(max_nn))
+            param = o3d.geometry.KDTreeSearchParamHybrid(radius=float(radius), max_nn=nn)
         pcd.estimate_normals(search_param=param)
         n = np.asarray(pcd.normals).copy()
         ref = (

@@ -1,8 +1,8 @@
 """Fuzzing the ``gxprob`` command: generated argument lists for the query commands, observe and teach.
 
 Each run goes through typer's CliRunner on :data:`gxprob.cli.app` against a real SQLite file and
-must end with exit code 0 (done) or 2 (a gxprob error or a usage error, a message and no
-traceback); exit code 1 or a traceback is a failure. A refused command leaves the file's bytes
+must end with exit code 0 (done) or 2 (a usage error, or a gxprob error as one line
+``error: ...``; no traceback); exit code 1 or a traceback is a failure. A refused command leaves the file's bytes
 as they were.
 """
 
@@ -87,6 +87,8 @@ def test_fuzz_cli_commands(can, carton, tmp_path, pytestconfig):
         if result.exit_code == 2:
             tally.outcomes["exit 2"] += 1
             assert out.strip(), f"{args}: refused without a message"
+            if not out.startswith("Usage:"):  # not typer's usage error: gxprob's one red line
+                assert out.startswith("error: ") and len(out.strip().splitlines()) == 1, out
             assert _digest(kb_path) == before, f"{args}: a refused command changed the file"
         else:
             tally.outcomes["accepted"] += 1

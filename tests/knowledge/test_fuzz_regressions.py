@@ -7,6 +7,8 @@ earlier ones.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -112,3 +114,13 @@ def _reproduce(key: str, tmp_path, can) -> None:
 def test_api_former_defects_raise_typed_errors(key, tmp_path, can):
     with pytest.raises(GxprobError):
         _reproduce(key, tmp_path, can)
+
+
+def test_k29_huge_max_nn_is_bounded_by_the_cloud(can):
+    """K29 (a hang, gxprob/geometry/pointcloud.py estimate_normals): max_nn=10**12 asked open3d
+    for 10**12 neighbours per point; it is now capped at the cloud's size, same normals."""
+    cloud = can.voxel_down_sample(0.01)
+    t0 = time.perf_counter()
+    huge = cloud.estimate_normals(None, 10**12)
+    assert time.perf_counter() - t0 < 5.0
+    np.testing.assert_allclose(huge.normals, cloud.estimate_normals(None, len(cloud)).normals)
