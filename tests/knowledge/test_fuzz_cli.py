@@ -44,11 +44,12 @@ def _digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def test_fuzz_cli_commands(can, carton, tmp_path, pytestconfig):
+def test_fuzz_cli_commands(can, carton, tmp_path, monkeypatch, pytestconfig):
     from typer.testing import CliRunner
 
     from gxprob.cli import app
 
+    monkeypatch.chdir(tmp_path)  # generated words such as "--kb --create" name files here
     kb_path = tmp_path / "cli.sqlite"
     with gx.KnowledgeBase.open(kb_path) as kb:
         kb.observe(can, "can")
