@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from gxprob.errors import ShapeError, ValidationError
 
-__all__ = ["DepthNoise", "Intrinsics", "incidence_from_depth"]
+__all__ = ["DepthNoise", "Intrinsics", "bool_image", "incidence_from_depth"]
 
 FloatArray = NDArray[np.float64]
 Seed = int | np.random.Generator | None
@@ -359,3 +359,17 @@ class DepthNoise:
                 f"{shape}, actual shape = {inc.shape}"
             )
         return np.where(np.isfinite(cos), np.abs(cos), 1.0)
+
+
+def bool_image(mask: object, shape: tuple[int, ...]) -> NDArray[np.bool_]:
+    """``mask`` as a boolean image of ``shape`` (H, W); a :class:`ShapeError` for anything else
+    (a ragged list, another shape, numbers)."""
+    try:
+        m = np.asarray(mask)
+    except (ValueError, TypeError) as exc:
+        raise ShapeError(
+            f"mask must be a boolean {shape} image, got {type(mask).__name__}"
+        ) from exc
+    if m.shape != tuple(shape) or m.dtype != bool:
+        raise ShapeError(f"mask must be a boolean {tuple(shape)} image, got {m.dtype} {m.shape}")
+    return m

@@ -23,7 +23,7 @@ from gxprob.errors import (
     ValidationError,
 )
 from gxprob.geometry import se3
-from gxprob.geometry.camera import Intrinsics
+from gxprob.geometry.camera import Intrinsics, bool_image
 
 __all__ = ["PointCloud"]
 
@@ -255,10 +255,7 @@ class PointCloud:
             if max_depth is not None:
                 valid &= z_img <= max_depth
         if mask is not None:
-            m = np.asarray(mask)
-            if m.shape != d.shape or m.dtype != bool:
-                raise ShapeError(f"mask must be a boolean {d.shape} image, got {m.dtype} {m.shape}")
-            valid &= m
+            valid &= bool_image(mask, d.shape)
         v, u = np.nonzero(valid)
         if v.size == 0:
             raise CloudError(

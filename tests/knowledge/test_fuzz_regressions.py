@@ -41,6 +41,8 @@ FORMER_DEFECTS = {
     "K26 trial grasp text": ("ValueError", "gxprob/grasp.py", "as_grasp (via sim/trial.py)"),
     "K27 trial seed text": ("ValueError", "gxprob/sim/trial.py", "run_trial"),
     "K28 depth scale overflow": ("RuntimeWarning", "gxprob/geometry/pointcloud.py", "from_depth"),
+    # found by the CI run of session 8 (derandomized examples there differed from the branch's)
+    "K30 ragged depth mask": ("ValueError", "gxprob/geometry/pointcloud.py", "from_depth"),
 }
 
 
@@ -108,6 +110,9 @@ def _reproduce(key: str, tmp_path, can) -> None:
     elif n == 28:
         depth = np.full((8, 10), 1000, dtype=np.uint16)
         gx.PointCloud.from_depth(depth, Intrinsics(10, 8, 9.0, 9.0, 5.0, 4.0), depth_scale=5e-324)
+    elif n == 30:
+        depth = np.full((8, 10), 1000, dtype=np.uint16)
+        gx.PointCloud.from_depth(depth, Intrinsics(10, 8, 9.0, 9.0, 5.0, 4.0), mask=[None, []])
 
 
 @pytest.mark.parametrize("key", sorted(FORMER_DEFECTS))
