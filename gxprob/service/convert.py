@@ -7,12 +7,12 @@ may be infinite) and numpy scalars and arrays into Python numbers and lists.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from gxprob.cli_json import plain
 from gxprob.errors import DependencyError, FileFormatError
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.knowledge.records import Event, ObjectRecord
@@ -32,24 +32,6 @@ CLOUD_FORMATS = ("npz", "pointcloud2")
 (n, 3) and ``viewpoint`` (3,), as ``PointCloud.to_bytes`` writes) and ``pointcloud2`` (a ROS 2
 CDR-serialised ``sensor_msgs/msg/PointCloud2``, the bytes of a ``rclpy.serialization``
 ``serialize_message``)."""
-
-
-def plain(value: Any) -> Any:
-    """``value`` as plain JSON: numpy scalars and arrays to numbers and lists, non-finite floats
-    to None, tuples to lists (recursively through dicts and lists)."""
-    if isinstance(value, dict):
-        return {str(k): plain(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return plain(value.tolist())
-    if isinstance(value, bool | np.bool_):
-        return bool(value)
-    if isinstance(value, int | np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        return float(value) if math.isfinite(value) else None
-    return value
 
 
 def decode_cloud(data: bytes, fmt: str) -> tuple[PointCloud, str | None]:
