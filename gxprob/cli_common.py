@@ -10,7 +10,7 @@ from __future__ import annotations
 import enum
 import functools
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Annotated, Any, TypeVar
 
 import typer
@@ -31,6 +31,7 @@ __all__ = [
     "guarded",
     "open_kb",
     "print_error",
+    "rephrase",
     "root_options",
 ]
 
@@ -109,13 +110,20 @@ _PHRASES = (
 :func:`gxprob.service.app.for_http` does for the service)."""
 
 
+def rephrase(message: str, phrases: Sequence[tuple[re.Pattern[str], str]]) -> str:
+    """``message`` on one line, each ``(pattern, replacement)`` of ``phrases`` applied in turn:
+    the knowledge base's advice to Python callers phrased for another interface (the CLI's
+    :func:`for_cli`, the service's ``for_http``)."""
+    text = " ".join(message.split())
+    for pattern, replacement in phrases:
+        text = pattern.sub(replacement, text)
+    return text
+
+
 def for_cli(message: str) -> str:
     """``message`` on one line, with the advice the knowledge base gives Python callers (``kb.
     observe(...)``, ``create=True``) phrased as ``gxprob`` commands and flags."""
-    text = " ".join(message.split())
-    for pattern, replacement in _PHRASES:
-        text = pattern.sub(replacement, text)
-    return text
+    return rephrase(message, _PHRASES)
 
 
 def print_error(exc: BaseException) -> None:

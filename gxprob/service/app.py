@@ -31,6 +31,7 @@ from fastapi_offline import FastAPIOffline
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from gxprob import __version__
+from gxprob.cli_common import rephrase
 from gxprob.errors import (
     DependencyError,
     GxprobError,
@@ -103,10 +104,7 @@ _PHRASES = (
 
 def for_http(message: str) -> str:
     """``message`` with the advice the knowledge base gives Python callers phrased for HTTP."""
-    text = " ".join(message.split())
-    for pattern, replacement in _PHRASES:
-        text = pattern.sub(replacement, text)
-    return text
+    return rephrase(message, _PHRASES)
 
 
 def _field(loc: Any) -> str:
