@@ -36,6 +36,7 @@ from gxprob.geometry.pointcloud import PointCloud
 from gxprob.geometry.synthetic import Primitive, primitive_view
 from gxprob.hand import DEFAULT_GRIPPER
 from gxprob.knowledge.base import VIEW_VOXEL
+from gxprob.knowledge.pack_shapes import PACK_FORMAT
 
 log = logging.getLogger("make_paper2014_pack")
 PACK = Path(__file__).resolve().parent.parent / "kb" / "paper2014"
@@ -102,8 +103,8 @@ def measured(cloud: PointCloud) -> tuple[np.ndarray, float]:
 def initial(t: Target) -> Primitive:
     a = t.size * DEFAULT_GRIPPER.palm_height
     if t.kind == "box":  # camera on +x: x is the depth seen on the top face, y the facing width
-        return Primitive("box", (t.elongation[1] * a, t.elongation[0] * a, a))
-    return Primitive("cylinder", (t.elongation[0] * a, a))
+        return Primitive.box((t.elongation[1] * a, t.elongation[0] * a, a))
+    return Primitive.cylinder(t.elongation[0] * a / 2.0, a)
 
 
 def fit_dimensions(t: Target, cap: Capture, rounds: int = 6) -> tuple[Primitive, np.ndarray, float]:
@@ -115,10 +116,11 @@ def fit_dimensions(t: Target, cap: Capture, rounds: int = 6) -> tuple[Primitive,
         if t.kind == "box":
             x, y, z = prim.size
             new = (x * t.elongation[1] / elong[1], y * t.elongation[0] / elong[0], z)
-        else:
-            d, z = prim.size
-            new = (d * t.elongation[0] / elong[0], z)
-        prim = replace(prim, size=tuple(float(s * a_scale) for s in new))
+            prim = Primitive.box(tuple(float(s * a_scale) for s in new))
+        else:  # the width b is the diameter: scale the radius as the paper's ratio asks
+            r, z = prim.radius, prim.height
+            new = (r * t.elongation[0] / elong[0], z)
+            prim = Primitive.cylinder(*(float(s * a_scale) for s in new))
     elong, size = measured(view(prim, cap))
     return prim, elong, size
 
@@ -147,6 +149,18 @@ def derive(t: Target) -> tuple[Primitive, Capture, np.ndarray, float]:
         cap = fit_grazing(t, prim, cap)
         prim, elong, size = fit_dimensions(t, cap)
     return prim, cap, elong, size
+
+
+def shape_entry(prim: Primitive) -> dict[str, object]:
+    """The pack's ``shape`` (format 2): a box's extents, a cylinder's radius and height (m), to
+    5 decimals (a cylinder's radius to half of its diameter's 5 decimals, as format 1 stored)."""
+    if prim.kind == "box":
+        return {"kind": "box", "size": [round(s, 5) for s in prim.size]}
+    return {
+        "kind": "cylinder",
+        "radius": round(2.0 * prim.radius, 5) / 2.0,
+        "height": round(prim.height, 5),
+    }
 
 
 DEMONSTRATIONS = {
@@ -189,7 +203,7 @@ def main() -> None:
             "%-24s %s %s -> elongation (%.3f, %.3f) [paper (%.2f, %.2f)], l_o/l_g %.3f [paper %.2f], %d points",
             t.name,
             prim.kind,
-            np.round(prim.size, 4).tolist(),
+            np.round(prim.size or (prim.radius, prim.height), 4).tolist(),
             *elong,
             *t.elongation,
             size,
@@ -200,7 +214,7 @@ def main() -> None:
             {
                 "name": t.name,
                 "views": [str(rel)],
-                "shape": {"kind": prim.kind, "size": [round(s, 5) for s in prim.size]},
+                "shape": shape_entry(prim),
                 "info": {
                     "capture": cap.to_dict(),
                     "paper_fig3": {"elongation": list(t.elongation), "size": t.size},
@@ -212,7 +226,7 @@ def main() -> None:
             }
         )
     doc = {
-        "format": "gxprob-pack/1",
+        "format": PACK_FORMAT,
         "name": "paper2014",
         "description": (
             "The objects, tasks and demonstrations of Hjelm, Detry, Ek and Kragic, 'Representations for "

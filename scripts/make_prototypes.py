@@ -165,8 +165,8 @@ def prune(dictionary: PrototypeDictionary, min_count: int) -> PrototypeDictionar
 
 def training_scenes(ycb: Path) -> list:
     """``(name, shape, ObjectSpec, box yaw or None)`` of every training object; a primitive's
-    shape is ``{"kind", "size"}`` as the paper2014 pack stores it (a cylinder's size is
-    ``[diameter, height]``)."""
+    shape is as a pack (format 2) stores it: a box's ``size``, a cylinder's ``radius`` and
+    ``height``."""
     from gxprob import sim
 
     out = []
@@ -179,9 +179,9 @@ def training_scenes(ycb: Path) -> list:
             spec = sim.ObjectSpec.box(size, orientation=quat)
             shape = {"kind": "box", "size": list(size), "yaw": yaw}
             out.append((f"box {label} m", shape, spec, yaw))
-        else:  # the size as a pack's shape stores it: [diameter, height]
+        else:
             spec = sim.ObjectSpec.cylinder(*size)
-            shape = {"kind": "cylinder", "size": [2.0 * size[0], size[1]]}
+            shape = {"kind": "cylinder", "radius": size[0], "height": size[1]}
             out.append((f"cylinder r x h {label} m", shape, spec, None))
     for n, name in enumerate(YCB_TRAINING):
         yaw = 0.5 * n

@@ -86,7 +86,7 @@ def test_observe_a_file_without_normals_needs_a_viewpoint(tmp_path, capsys):
     from gxprob.geometry.pointcloud import PointCloud
     from gxprob.geometry.synthetic import Primitive, primitive_view
 
-    seen = primitive_view(Primitive("cylinder", (0.07, 0.15)))
+    seen = primitive_view(Primitive.cylinder(0.035, 0.15))
     path = PointCloud(seen.points).to_file(tmp_path / "bare.ply")  # points only
     kb = str(tmp_path / "kb.sqlite")
     assert main(["observe", str(path), "can", "--kb", kb]) == 2

@@ -280,5 +280,9 @@ def test_a_plan_and_a_trial_with_the_panda_hand(panda):
 
 @pytest.mark.slow
 def test_a_plan_and_a_trial_with_the_wsg50(wsg50):
-    salt_cylinder = {"kind": "cylinder", "size": [0.07912, 0.14346]}  # too wide for the Panda
+    salt_cylinder = {
+        "kind": "cylinder",
+        "radius": 0.03956,
+        "height": 0.14346,
+    }  # too wide for the Panda
     assert _plan_and_trial(wsg50, salt_cylinder, "shake") == (True, "done")

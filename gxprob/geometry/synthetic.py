@@ -4,13 +4,17 @@ An object (a box or an upright cylinder) stands on the plane z = 0 at the origin
 camera on an orbit around it (distance, elevation, azimuth) looks at its centre. The view is
 ray-cast (:mod:`gxprob.geometry.raycast`), so only the visible surface appears, with the depth noise
 of :class:`~gxprob.geometry.camera.DepthNoise`.
+
+A cylinder is given by its radius, everywhere in gxprob (issue 19): ``Primitive.cylinder(radius,
+height)``, as ``sim.ObjectSpec.cylinder`` and a pack's ``{kind: cylinder, radius: R, height: H}``.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,32 +25,112 @@ from gxprob.geometry.camera import DepthNoise, Intrinsics
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.geometry.raycast import Mesh, box_mesh, capture, cylinder_mesh, plane_mesh
 
-__all__ = ["Primitive", "orbit_pose", "primitive_view"]
+__all__ = ["SHAPE_FORMS", "Primitive", "orbit_pose", "primitive_view"]
+
+SHAPE_FORMS = (
+    "{'kind': 'box', 'size': [x, y, z]} (extents) or {'kind': 'cylinder', 'radius': R, "
+    "'height': H}, in metres"
+)
+"""How a shape mapping (a pack's ``shape``, :meth:`Primitive.from_shape`) names a primitive."""
+
+
+def _positive(value: object, what: str) -> float:
+    """``value`` as a float, if it is a finite number > 0 (m)."""
+    number = isinstance(value, int | float | np.integer | np.floating) and not isinstance(
+        value, bool | np.bool_
+    )
+    if not number or not math.isfinite(value) or value <= 0:  # type: ignore[arg-type]
+        raise ValidationError(f"{what} must be a positive number of metres, got {value!r}")
+    return float(value)  # type: ignore[arg-type]
+
+
+def _short(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 120 else text[:117] + "..."
 
 
 @dataclass(frozen=True)
 class Primitive:
-    """A box (``size`` = x, y, z extents) or an upright cylinder (``size`` = diameter, height), in m.
+    """A box or an upright cylinder standing on z = 0, in metres.
 
-    ``yaw`` (rad) turns the object about the vertical axis.
+    Build one with :meth:`box` (``size`` = x, y, z extents) or :meth:`cylinder` (``radius``,
+    ``height``); ``Primitive("cylinder", radius=R, height=H)`` is the same. A cylinder has no
+    ``size``: earlier releases read a cylinder's ``size`` as (diameter, height), and such a call
+    is refused with the radius to write rather than read either way. A box's ``height`` is its
+    ``size[2]``. ``yaw`` (rad) turns the object about the vertical axis.
     """
 
     kind: Literal["box", "cylinder"]
-    size: tuple[float, ...]
+    size: tuple[float, ...] = ()
     yaw: float = 0.0
+    radius: float | None = None
+    height: float | None = None
 
     def __post_init__(self) -> None:
-        n = {"box": 3, "cylinder": 2}.get(self.kind)
-        if n is None:
+        if self.kind == "box":
+            if self.radius is not None:
+                raise ValidationError("a box has no radius; give its size (x, y, z extents, m)")
+            if not isinstance(self.size, Sequence) or len(self.size) != 3:
+                raise ValidationError(f"a box needs 3 sizes (x, y, z extents, m), got {self.size}")
+            size = tuple(_positive(s, "a box's size") for s in self.size)
+            if self.height is not None and self.height != size[2]:
+                raise ValidationError(
+                    f"a box's height is its size[2] ({size[2]}), got height={self.height}; "
+                    "give the size only"
+                )
+            object.__setattr__(self, "size", size)
+            object.__setattr__(self, "height", size[2])
+        elif self.kind == "cylinder":
+            if self.size:
+                raise ValidationError(_cylinder_size_refused(self.size, "Primitive"))
+            object.__setattr__(self, "radius", _positive(self.radius, "a cylinder's radius"))
+            object.__setattr__(self, "height", _positive(self.height, "a cylinder's height"))
+        else:
             raise ValidationError(f"a primitive is a 'box' or a 'cylinder', got {self.kind!r}")
-        if len(self.size) != n or not all(math.isfinite(s) and s > 0 for s in self.size):
-            raise ValidationError(
-                f"a {self.kind} needs {n} positive sizes in metres, got {self.size}"
-            )
 
-    @property
-    def height(self) -> float:
-        return float(self.size[-1])
+    @classmethod
+    def box(cls, size: Sequence[float], yaw: float = 0.0) -> Primitive:
+        """A box of extents ``size`` (3,) (m)."""
+        return cls("box", tuple(size), yaw)
+
+    @classmethod
+    def cylinder(cls, radius: float, height: float, yaw: float = 0.0) -> Primitive:
+        """An upright cylinder of ``radius`` and ``height`` (m)."""
+        return cls("cylinder", yaw=yaw, radius=radius, height=height)
+
+    @classmethod
+    def from_shape(cls, shape: Mapping[str, Any], yaw: float = 0.0) -> Primitive:
+        """The primitive of a shape mapping, :data:`SHAPE_FORMS` (a pack's ``shape`` as
+        :func:`gxprob.knowledge.packs.read_pack` gives it); other keys are ignored.
+
+        Raises
+        ------
+        ValidationError
+            Another kind, a missing or non-positive dimension, or a cylinder's ``size`` or
+            ``diameter`` (saying the radius to write instead).
+        """
+        if not isinstance(shape, Mapping):
+            raise ValidationError(f"a shape is {SHAPE_FORMS}, got {_short(shape)}")
+        kind = shape.get("kind")
+        if kind == "box":
+            if "radius" in shape:
+                raise ValidationError(f"a box has no radius; a shape is {SHAPE_FORMS}")
+            size = shape.get("size")
+            if not isinstance(size, Sequence) or isinstance(size, str) or len(size) != 3:
+                raise ValidationError(f"a box's size is [x, y, z] (m), got {_short(size)}")
+            return cls.box(tuple(size), yaw)
+        if kind == "cylinder":
+            if "size" in shape or "diameter" in shape:
+                given = shape.get("size", shape.get("diameter"))
+                raise ValidationError(_cylinder_size_refused(given, "shape"))
+            return cls.cylinder(shape.get("radius"), shape.get("height"), yaw)  # type: ignore[arg-type]
+        raise ValidationError(f"a shape is {SHAPE_FORMS}, got {_short(dict(shape))}")
+
+    def to_shape(self) -> dict[str, object]:
+        """The shape mapping of :meth:`from_shape` (without ``yaw``)."""
+        if self.kind == "box":
+            return {"kind": "box", "size": list(self.size)}
+        return {"kind": "cylinder", "radius": self.radius, "height": self.height}
 
     def mesh(self) -> Mesh:
         """Triangle mesh standing on z = 0."""
@@ -55,10 +139,27 @@ class Primitive:
         )
         if self.kind == "box":
             return box_mesh(self.size, pose)
-        return cylinder_mesh(self.size[0] / 2.0, self.size[1], pose, resolution=96)
+        return cylinder_mesh(self.radius, self.height, pose, resolution=96)  # type: ignore[arg-type]
 
     def to_dict(self) -> dict[str, object]:
-        return {"kind": self.kind, "size": list(self.size), "yaw": self.yaw}
+        return {**self.to_shape(), "yaw": self.yaw}
+
+
+def _cylinder_size_refused(given: object, where: str) -> str:
+    """What to write instead of a cylinder's ``size`` (or ``diameter``)."""
+    form = "radius={r}, height={h}" if where == "Primitive" else "'radius': {r}, 'height': {h}"
+    example = ""
+    if isinstance(given, Sequence) and not isinstance(given, str) and len(given) == 2:
+        try:
+            d, h = (float(v) for v in given)
+            example = f"; if {list(given)} is [diameter, height], write {form.format(r=f'{d / 2:g}', h=f'{h:g}')}"
+        except (TypeError, ValueError):
+            pass
+    return (
+        f"a cylinder is given by its radius and height ({form.format(r='R', h='H')}, m), never "
+        f"by a size or a diameter (earlier releases read a cylinder's size as [diameter, "
+        f"height]){example}"
+    )
 
 
 def orbit_pose(

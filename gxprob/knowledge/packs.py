@@ -6,12 +6,12 @@ pack's folder. Packs shipped with gxprob live in ``kb/`` and are installed as ``
 
 ``pack.yaml``::
 
-    format: gxprob-pack/1
+    format: gxprob-pack/2
     name: paper2014
     objects:
       - name: salt cylinder
         views: [views/salt_cylinder.npz]
-        shape: {kind: cylinder, radius: 0.033, height: 0.141}   # optional, for simulation
+        shape: {kind: cylinder, radius: 0.03956, height: 0.14346}  # optional; boxes size: [x, y, z]
         simulated: {kind: box, size: [0.06, 0.06, 0.12], ...}  # optional: kb.simulated(obj)
     scenarios:                      # named sets of demonstrations
       fig6:
@@ -20,7 +20,9 @@ pack's folder. Packs shipped with gxprob live in ``kb/`` and are installed as ``
           - {task: pour, object: mashed potato cuboid, afforded: false}
     default_scenario: fig6
 
-``simulated`` is the object's simulated counterpart as :meth:`KnowledgeBase.simulated
+``shape`` is a box's extents or a cylinder's radius and height (m); a ``format: gxprob-pack/1``
+pack gave a cylinder as ``size: [diameter, height]`` and is still read, converted
+(:mod:`gxprob.knowledge.pack_shapes`). ``simulated`` is the object's simulated counterpart as :meth:`KnowledgeBase.simulated
 <gxprob.knowledge.base.KnowledgeBase.simulated>` returns it (``kb export`` writes it); importing sets
 it. A ``path`` in it (a mesh or URDF) is relative to the pack's folder and stays in it, or absolute
 inside a declared asset root (:mod:`gxprob.knowledge.assets`); ``kb export`` writes the absolute
@@ -47,23 +49,24 @@ from gxprob.geometry.cloud_io import read_npz_arrays
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.knowledge.assets import asset_roots as asset_roots_of
 from gxprob.knowledge.assets import confined_asset
+from gxprob.knowledge.pack_shapes import PACK_FORMAT, pack_version, read_shape
 from gxprob.knowledge.records import Demonstration, validate_name, validate_simulated
 
 if TYPE_CHECKING:
     from gxprob.knowledge.base import KnowledgeBase
 
-__all__ = ["Pack", "PackObject", "available_packs", "load_pack", "read_pack"]
+__all__ = ["PACK_FORMAT", "Pack", "PackObject", "available_packs", "load_pack", "read_pack"]
 
 log = logging.getLogger(__name__)
 
-PACK_FORMAT = "gxprob-pack/1"
 #: Largest pack.yaml read (bytes); a pack description is small.
 MAX_PACK_YAML = 1 << 20
 
 
 @dataclass(frozen=True)
 class PackObject:
-    """One object of a pack: its name, view files, optional shape and simulated counterpart."""
+    """One object of a pack: its name, view files, optional shape (format 2's terms, whatever the
+    pack's format: :func:`~gxprob.knowledge.pack_shapes.read_shape`) and simulated counterpart."""
 
     name: str
     views: tuple[Path, ...]
@@ -83,6 +86,7 @@ class Pack:
     default_scenario: str | None
     description: str = ""
     trials: tuple[dict[str, Any], ...] = ()
+    version: int = 2  # of the file's format (its shapes are read into format 2's terms)
 
     def object(self, name: str) -> PackObject:
         for obj in self.objects:
@@ -138,7 +142,7 @@ def _mapping(value: object, what: str) -> dict[str, Any]:
     return value
 
 
-def _pack_object(root: Path, i: int, entry: object, roots: list[Path]) -> PackObject:
+def _pack_object(root: Path, i: int, entry: object, roots: list[Path], version: int) -> PackObject:
     """The ``i``-th entry of a pack's ``objects`` list, checked; a simulated counterpart's asset
     path confined to the pack or the asset ``roots`` (:mod:`~gxprob.knowledge.assets`)."""
     entry = _mapping(entry, f"objects[{i}]")
@@ -162,7 +166,7 @@ def _pack_object(root: Path, i: int, entry: object, roots: list[Path]) -> PackOb
     return PackObject(
         name=obj_name,
         views=paths,
-        shape=_mapping(entry.get("shape", {}), f"shape of {obj_name!r}"),
+        shape=read_shape(entry.get("shape", {}), version, obj_name),
         info=_mapping(entry.get("info", {}), f"info of {obj_name!r}"),
         simulated=simulated,
     )
@@ -374,20 +378,20 @@ def read_pack(
     Raises
     ------
     PackError
-        Malformed YAML, a wrong format tag, paths that leave the pack, unknown objects in a
-        scenario, or bad demonstration fields.
+        Malformed YAML, a wrong format tag, paths that leave the pack, a shape that is not
+        :data:`~gxprob.geometry.synthetic.SHAPE_FORMS` (a cylinder's ``size`` under format 2),
+        unknown objects in a scenario, or bad demonstration fields.
     """
     root = _resolve_root(name)
     doc = _read_pack_yaml(root)
     doc = _mapping(doc, "pack.yaml")
-    if doc.get("format") != PACK_FORMAT:
-        raise PackError(f"pack.yaml must declare format: {PACK_FORMAT}, got {doc.get('format')!r}")
+    version = pack_version(doc.get("format"))
     pack_name = validate_name(doc.get("name", root.name), "pack")
     raw_objects = doc.get("objects", [])
     if not isinstance(raw_objects, list):
         raise PackError("objects must be a list")
     roots = asset_roots_of(asset_roots)
-    objects = [_pack_object(root, i, entry, roots) for i, entry in enumerate(raw_objects)]
+    objects = [_pack_object(root, i, o, roots, version) for i, o in enumerate(raw_objects)]
     names = {o.name for o in objects}
     if len(names) != len(objects):
         raise PackError("object names in a pack must be unique")
@@ -404,6 +408,7 @@ def read_pack(
         default_scenario=default,
         description=str(doc.get("description", "")),
         trials=trials,
+        version=version,
     )
 
 

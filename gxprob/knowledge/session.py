@@ -167,10 +167,9 @@ class Session:
             from gxprob.geometry.synthetic import Primitive, primitive_view
 
             size = _sizes(kind, rest)
+            prim = Primitive.box(size) if kind == "box" else Primitive.cylinder(*size)
             elevation = math.radians(25.0 if kind == "box" else 10.0)
-            cloud = primitive_view(
-                Primitive(kind, size), elevation=elevation, seed=self.seed + self._views
-            )
+            cloud = primitive_view(prim, elevation=elevation, seed=self.seed + self._views)
         else:
             from gxprob.geometry.pointcloud import PointCloud
 
@@ -274,9 +273,8 @@ class Session:
 
 
 def _sizes(kind: str, rest: list[str]) -> tuple[float, ...]:
-    """A box's extents, or a cylinder's ``r=R h=H`` as the (diameter, height) of a
-    :class:`~gxprob.geometry.synthetic.Primitive`; a bare cylinder pair is refused (radius or
-    diameter would be a guess)."""
+    """A box's extents, or a cylinder's ``r=R h=H`` as its (radius, height); a bare cylinder pair
+    is refused (radius or diameter would be a guess)."""
     if kind == "cylinder":
         named = dict(part.split("=", 1) for part in rest if "=" in part)
         if len(rest) != 2 or set(named) != {"r", "h"}:
@@ -288,4 +286,4 @@ def _sizes(kind: str, rest: list[str]) -> tuple[float, ...]:
         size = tuple(float(v) for v in rest)
     except ValueError as exc:
         raise SessionError(f"sizes must be numbers in metres, got {rest}") from exc
-    return (2.0 * size[0], size[1]) if kind == "cylinder" else size
+    return size

@@ -73,16 +73,22 @@ class ObjectSpec:
     @classmethod
     def from_shape(cls, shape: Mapping[str, Any], **kw: Any) -> ObjectSpec:
         """A primitive from a pack's shape description: ``{"kind": "box", "size": [x, y, z]}`` or
-        ``{"kind": "cylinder", "size": [diameter, height]}`` (m), as ``kb/paper2014`` stores it."""
-        kind, size = shape.get("kind"), shape.get("size")
-        if kind == "box":
-            return cls.box(size, **kw)
-        if kind == "cylinder" and isinstance(size, list | tuple) and len(size) == 2:
-            return cls.cylinder(float(size[0]) / 2.0, float(size[1]), **kw)
-        raise ValidationError(
-            f"a shape is {{'kind': 'box', 'size': [x, y, z]}} or {{'kind': 'cylinder', 'size': "
-            f"[diameter, height]}} in metres, got {dict(shape)!r}"
-        )
+        ``{"kind": "cylinder", "radius": r, "height": h}`` (m), as ``kb/paper2014`` (pack format
+        2) stores it and :func:`~gxprob.knowledge.packs.read_pack` gives it for every format.
+
+        Raises
+        ------
+        ValidationError
+            Another kind, a missing or non-positive dimension, or a cylinder given by a ``size``
+            (format 1's ``[diameter, height]``: read such a pack with ``read_pack``, which
+            converts it).
+        """
+        from gxprob.geometry.synthetic import Primitive
+
+        prim = Primitive.from_shape(shape)
+        if prim.kind == "box":
+            return cls.box(prim.size, **kw)
+        return cls.cylinder(prim.radius, prim.height, **kw)  # type: ignore[arg-type]
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ObjectSpec:

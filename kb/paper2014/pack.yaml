@@ -1,4 +1,4 @@
-format: gxprob-pack/1
+format: gxprob-pack/2
 name: paper2014
 description: The objects, tasks and demonstrations of Hjelm, Detry, Ek and Kragic, 'Representations for
   cross-task, cross-object grasp transfer', ICRA 2014 (Fig. 2-6). Views are simulated Kinect captures
@@ -36,9 +36,8 @@ objects:
   - views/cleaning_spray_cylinder.npz
   shape:
     kind: cylinder
-    size:
-    - 0.07146
-    - 0.19451
+    radius: 0.03573
+    height: 0.19451
   info:
     capture:
       distance: 0.8
@@ -62,9 +61,8 @@ objects:
   - views/salt_cylinder.npz
   shape:
     kind: cylinder
-    size:
-    - 0.07912
-    - 0.14346
+    radius: 0.03956
+    height: 0.14346
   info:
     capture:
       distance: 0.8

@@ -85,9 +85,8 @@ metadata:
     parts: 24
   - name: cylinder r x h 0.025x0.160 m
     kind: cylinder
-    size:
-    - 0.05
-    - 0.16
+    radius: 0.025
+    height: 0.16
     candidates: 11
     trials: 33
     successes: 33
@@ -95,9 +94,8 @@ metadata:
     parts: 33
   - name: cylinder r x h 0.032x0.220 m
     kind: cylinder
-    size:
-    - 0.064
-    - 0.22
+    radius: 0.032
+    height: 0.22
     candidates: 11
     trials: 33
     successes: 33
@@ -105,9 +103,8 @@ metadata:
     parts: 33
   - name: cylinder r x h 0.038x0.120 m
     kind: cylinder
-    size:
-    - 0.076
-    - 0.12
+    radius: 0.038
+    height: 0.12
     candidates: 11
     trials: 33
     successes: 33
@@ -115,9 +112,8 @@ metadata:
     parts: 33
   - name: cylinder r x h 0.028x0.100 m
     kind: cylinder
-    size:
-    - 0.056
-    - 0.1
+    radius: 0.028
+    height: 0.1
     candidates: 11
     trials: 33
     successes: 32

@@ -30,7 +30,7 @@ def scratch_registry():
 @pytest.fixture(scope="module")
 def reference_view():
     cloud = primitive_view(
-        Primitive("cylinder", (0.065, 0.14)), distance=0.7, elevation=math.radians(20.0), seed=3
+        Primitive.cylinder(0.0325, 0.14), distance=0.7, elevation=math.radians(20.0), seed=3
     ).estimate_normals()
     return cloud, ObjectFrame.from_cloud(cloud)
 

@@ -25,7 +25,7 @@ from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
 UP = np.array([0.0, 0.0, 1.0])
 # the paper's salt cylinder and salt cuboid (Fig. 2), and a square cuboid of the cylinder's size
 SHAPES = {
-    "cylinder": Primitive("cylinder", (0.065, 0.14)),
+    "cylinder": Primitive.cylinder(0.0325, 0.14),
     "salt cuboid": Primitive("box", (0.035, 0.073, 0.135)),
     "square cuboid": Primitive("box", (0.065, 0.065, 0.14)),
 }

@@ -26,7 +26,7 @@ from gxprob.hand import DEFAULT_GRIPPER
 
 VIEWPOINTS = [(20, 0), (45, 15), (110, 30), (20, 45), (135, 0), (70, 30)]  # (azimuth, elevation)
 SHAPES = {
-    "cylinder": Primitive("cylinder", (0.065, 0.14)),
+    "cylinder": Primitive.cylinder(0.0325, 0.14),
     "salt cuboid": Primitive("box", (0.035, 0.073, 0.135)),
     "square cuboid": Primitive("box", (0.065, 0.065, 0.14)),
 }

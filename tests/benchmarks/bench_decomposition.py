@@ -39,9 +39,7 @@ def _time(fn: Callable[[], object], repeat: int = 7) -> float:
 
 
 def _view(azimuth: float, n: int, seed: int) -> PointCloud:
-    cloud = primitive_view(
-        Primitive("cylinder", (0.07, 0.2)), distance=0.5, azimuth=azimuth, seed=seed
-    )
+    cloud = primitive_view(Primitive.cylinder(0.035, 0.2), distance=0.5, azimuth=azimuth, seed=seed)
     idx = np.random.default_rng(seed).choice(len(cloud), size=min(n, len(cloud)), replace=False)
     return cloud.select(np.sort(idx))
 

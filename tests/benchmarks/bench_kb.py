@@ -78,7 +78,7 @@ def bench_observe() -> list[dict[str, object]]:
 def _populated(path: Path, n_demos: int, n_objects: int = 200) -> gx.KnowledgeBase:
     kb = gx.KnowledgeBase.open(path)
     views = [
-        primitive_view(Primitive("cylinder", (0.05 + 0.0002 * i, 0.10 + 0.0005 * i)), seed=i)
+        primitive_view(Primitive.cylinder((0.05 + 0.0002 * i) / 2, 0.10 + 0.0005 * i), seed=i)
         for i in range(8)
     ]
     for i in range(n_objects):

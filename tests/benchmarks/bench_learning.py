@@ -48,8 +48,8 @@ class _Trial:
 def _kb(path: Path, n_demos: int) -> gx.KnowledgeBase:
     kb = gx.KnowledgeBase.open(path)
     for i in range(10):
-        size = (0.05 + 0.004 * i, 0.12 + 0.01 * i)
-        kb.observe(primitive_view(Primitive("cylinder", size), elevation=math.radians(20)), f"c{i}")
+        can = Primitive.cylinder((0.05 + 0.004 * i) / 2, 0.12 + 0.01 * i)
+        kb.observe(primitive_view(can, elevation=math.radians(20)), f"c{i}")
     rng = np.random.default_rng(0)
     for j in range(n_demos):
         i = j % 10

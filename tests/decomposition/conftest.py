@@ -29,7 +29,7 @@ def two_kinect_view(primitive: Primitive, distance: float = 0.6, seed: int = 0) 
     )
 
 
-CYLINDER = Primitive("cylinder", (0.06, 0.2))
+CYLINDER = Primitive.cylinder(0.03, 0.2)
 BOX = Primitive("box", (0.05, 0.1, 0.2))
 
 

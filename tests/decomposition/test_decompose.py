@@ -155,7 +155,7 @@ def test_decompose_a_two_view_cylinder(cylinder_pair_view, model):
 
 def test_decompose_views_equals_decompose_of_the_merged_cloud(model):
     views = [
-        primitive_view(Primitive("cylinder", (0.06, 0.16)), distance=0.6, azimuth=az, seed=k)
+        primitive_view(Primitive.cylinder(0.03, 0.16), distance=0.6, azimuth=az, seed=k)
         for k, az in enumerate((0.0, math.pi))
     ]
     merged = merge_views(views)

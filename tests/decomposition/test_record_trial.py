@@ -32,7 +32,7 @@ def _result(success: bool, seed: int) -> TrialResult:
 def kb(tmp_path):
     kb = KnowledgeBase.open(tmp_path / "kb.gxkb")
     for k, az in enumerate((0.0, math.pi)):  # the paper's two cameras facing each other
-        cyl = Primitive("cylinder", (0.06, 0.16))
+        cyl = Primitive.cylinder(0.03, 0.16)
         kb.observe(primitive_view(cyl, distance=0.6, azimuth=az, seed=k), "can")
     yield kb
     kb.close()

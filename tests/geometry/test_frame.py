@@ -56,7 +56,7 @@ def view(kind: str, azimuth_deg: float, elevation_deg: float) -> PointCloud:
     prim = (
         Primitive("box", (0.035, 0.073, 0.135))
         if kind == "box"
-        else Primitive("cylinder", (0.065, 0.14))
+        else Primitive.cylinder(0.0325, 0.14)
     )
     return primitive_view(
         prim,

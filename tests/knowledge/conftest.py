@@ -14,12 +14,14 @@ from tests.knowledge._support import BACKENDS, new_location
 
 @cache
 def _view(kind: str, size: tuple[float, ...], elevation_deg: float, seed: int) -> PointCloud:
-    return primitive_view(Primitive(kind, size), elevation=math.radians(elevation_deg), seed=seed)
+    prim = Primitive.box(size) if kind == "box" else Primitive.cylinder(*size)
+    return primitive_view(prim, elevation=math.radians(elevation_deg), seed=seed)
 
 
 @pytest.fixture(scope="session")
 def views():
-    """``views(kind, size, elevation_deg=20, seed=0)`` -> a cached PointCloud of that primitive."""
+    """``views(kind, size, elevation_deg=20, seed=0)`` -> a cached PointCloud of that primitive;
+    ``size`` is a box's extents or a cylinder's (radius, height)."""
 
     def get(
         kind: str, size: tuple[float, ...], elevation_deg: float = 20.0, seed: int = 0
@@ -31,7 +33,7 @@ def views():
 
 @pytest.fixture(scope="session")
 def can(views):
-    return views("cylinder", (0.066, 0.12), 10.0)
+    return views("cylinder", (0.033, 0.12), 10.0)
 
 
 @pytest.fixture(scope="session")

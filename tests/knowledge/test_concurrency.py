@@ -41,11 +41,11 @@ TASKS = ("pour", "shake", "store")
 def clouds(views):
     """Five views as the workers read them (the byte form stores float32 points)."""
     made = [
-        views("cylinder", (0.066, 0.12), 10.0),
+        views("cylinder", (0.033, 0.12), 10.0),
         views("box", (0.06, 0.15, 0.2), 25.0),
-        views("cylinder", (0.08, 0.1), 15.0),
+        views("cylinder", (0.04, 0.1), 15.0),
         views("box", (0.05, 0.05, 0.25), 20.0),
-        views("cylinder", (0.04, 0.2), 30.0),
+        views("cylinder", (0.02, 0.2), 30.0),
     ]
     return [gx.PointCloud.from_bytes(c.to_bytes()) for c in made]
 

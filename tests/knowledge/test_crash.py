@@ -36,9 +36,9 @@ KILLS = {"sqlite": 20, "postgres": 8}
 @pytest.fixture(scope="module")
 def clouds(views):
     return {
-        "can": views("cylinder", (0.066, 0.12), 10.0),
+        "can": views("cylinder", (0.033, 0.12), 10.0),
         "carton": views("box", (0.06, 0.15, 0.2), 25.0),
-        "tin": views("cylinder", (0.08, 0.1), 15.0),
+        "tin": views("cylinder", (0.04, 0.1), 15.0),
         "bottle": views("box", (0.05, 0.05, 0.25), 20.0),
     }
 

@@ -42,9 +42,9 @@ def _tag(cluster: int, direction: str | None, step: int) -> dict[str, Any]:
 def every_event_kind(kb: gx.KnowledgeBase, views) -> None:
     """observe (with and without a counterpart), teach (grasp, negative, supersede, relabel),
     trial (plain, unmoved and moved decomposition trials) and simulated."""
-    can = views("cylinder", (0.066, 0.12), 10.0)
+    can = views("cylinder", (0.033, 0.12), 10.0)
     carton = views("box", (0.06, 0.15, 0.2), 25.0)
-    tin = views("cylinder", (0.08, 0.1), 15.0)
+    tin = views("cylinder", (0.04, 0.1), 15.0)
     kb.observe(can, "can", simulated={"kind": "cylinder", "size": [0.033, 0.12], "name": "can"})
     kb.observe(carton, "carton")
     kb.observe(tin, "tin")
@@ -54,7 +54,7 @@ def every_event_kind(kb: gx.KnowledgeBase, views) -> None:
     kb.teach(gx.Demonstration(task="pour", object="can", grasp=0.6))  # supersedes a grasp
     kb.teach(gx.Demonstration(task="pour", object="carton", grasp=0.3))  # a negative relabelled
     kb.teach(gx.Demonstration(task="shake", object="can"))  # a label without a grasp
-    kb.observe(views("cylinder", (0.066, 0.12), 10.0, seed=3), "can")  # moves a labelled belief
+    kb.observe(views("cylinder", (0.033, 0.12), 10.0, seed=3), "can")  # moves a labelled belief
     kb.set_simulated("carton", {"kind": "box", "size": [0.06, 0.15, 0.2], "name": "carton"})
     kb.record_trial(FakeTrial(True, "pour", "can"))
     kb.record_trial(FakeTrial(False, None, "carton", _tag(1, None, 0)))  # unmoved: no cell
@@ -161,7 +161,7 @@ def test_an_empty_or_untaught_kb_opens(tmp_path, views, caplog):
     kb, how = open_logged(url, caplog)
     with kb:
         assert "no snapshot head" in how and kb.objects() == []
-        kb.observe(views("cylinder", (0.066, 0.12), 10.0), "can")
+        kb.observe(views("cylinder", (0.033, 0.12), 10.0), "can")
     kb, how = open_logged(url, caplog)
     with kb:
         assert LOADED in how and [o.name for o in kb.objects()] == ["can"] and kb.tasks() == []
@@ -306,9 +306,9 @@ def test_open_after_a_writer_is_killed_mid_write_loads_a_consistent_state(
 ):
     backend, url = location
     clouds = [
-        views("cylinder", (0.066, 0.12), 10.0),
+        views("cylinder", (0.033, 0.12), 10.0),
         views("box", (0.06, 0.15, 0.2), 25.0),
-        views("cylinder", (0.08, 0.1), 15.0),
+        views("cylinder", (0.04, 0.1), 15.0),
     ]
     with gx.KnowledgeBase.open(url) as kb:
         for i, cloud in enumerate(clouds):

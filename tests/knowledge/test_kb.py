@@ -42,12 +42,12 @@ def kb(can, carton):
 
 def test_observe_measures_the_view_and_a_second_view_sharpens_the_belief(views):
     with gx.KnowledgeBase.open() as kb:
-        first = kb.observe(views("cylinder", (0.066, 0.12), 10.0, seed=1), "can")
+        first = kb.observe(views("cylinder", (0.033, 0.12), 10.0, seed=1), "can")
         assert first.n_views == 1 and first.name == "can"
         assert set(first.attributes) == set(kb.attribute_names)
         a = first.frame.extents[0]
         assert a == pytest.approx(0.12, abs=0.006)  # the height, within a few voxels
-        second = kb.observe(views("cylinder", (0.066, 0.12), 10.0, seed=2), "can")
+        second = kb.observe(views("cylinder", (0.033, 0.12), 10.0, seed=2), "can")
         assert second.id == first.id and second.n_views == 2
         for name in first.attributes:  # conjugate update: the posterior std shrinks with each view
             assert np.all(second.attribute_std[name] < first.attribute_std[name])
@@ -133,7 +133,7 @@ def test_teaching_order_does_not_change_the_posteriors(can, carton, views):
         gx.Demonstration(task="shake", object="can", grasp=0.5),
         gx.Demonstration(task="pour", object="can", grasp=0.75),
     ]
-    tin = views("cylinder", (0.08, 0.1), 15.0)
+    tin = views("cylinder", (0.04, 0.1), 15.0)
 
     def build(order):
         kb = gx.KnowledgeBase.open()
@@ -283,7 +283,7 @@ def test_a_record_from_another_knowledge_base_does_not_alias_an_object(kb, can):
 
 def test_views_are_indexed_in_observation_order(views):
     with gx.KnowledgeBase.open() as kb:
-        first = views("cylinder", (0.066, 0.12), 10.0, seed=1)
+        first = views("cylinder", (0.033, 0.12), 10.0, seed=1)
         second = views("box", (0.06, 0.15, 0.2), 25.0)
         kb.observe(first, "thing")
         kb.observe(second, "thing")

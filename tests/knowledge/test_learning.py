@@ -21,8 +21,8 @@ from gxprob.models.prototypes import PrototypeDictionary, extract_part
 from tests.knowledge._support import FakeTrial
 from tests.planning.conftest import side_grasp
 
-CAN = ("cylinder", (0.066, 0.12))
-BOTTLE = ("cylinder", (0.05, 0.19))
+CAN = ("cylinder", (0.033, 0.12))
+BOTTLE = ("cylinder", (0.025, 0.19))
 
 
 def _taught(kb: gx.KnowledgeBase, views, heights=(0.05, 0.07)) -> list[int]:

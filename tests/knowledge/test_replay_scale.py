@@ -123,7 +123,9 @@ def test_a_replayed_state_is_the_incremental_one_to_the_bit(tmp_path, views):
     state a write built event by event, one replayed and one loaded from the snapshots agree
     (the rule's irrelevance included, read after all the deferred rows)."""
     path = tmp_path / "kb.sqlite"
-    shapes = [views("cylinder", (0.05 + 0.01 * i, 0.1 + 0.02 * i), 10.0 + 5 * i) for i in range(5)]
+    shapes = [
+        views("cylinder", ((0.05 + 0.01 * i) / 2, 0.1 + 0.02 * i), 10.0 + 5 * i) for i in range(5)
+    ]
     rng = np.random.default_rng(5)
     with gx.KnowledgeBase.open(path) as kb:
         for i, cloud in enumerate(shapes):
@@ -156,7 +158,7 @@ def test_a_grasp_component_out_of_range_is_refused_at_open(tmp_path, views, capl
 
     path = tmp_path / "kb.sqlite"
     with gx.KnowledgeBase.open(path) as kb:
-        kb.observe(views("cylinder", (0.066, 0.12), 10.0), "can")
+        kb.observe(views("cylinder", (0.033, 0.12), 10.0), "can")
         kb.teach(gx.Demonstration(task="pour", object="can", grasp=0.7))
     engine = sa.create_engine(f"sqlite:///{path}")
     with engine.begin() as conn:
@@ -179,7 +181,7 @@ def test_opening_a_file_from_its_snapshots_imports_no_heavy_library(tmp_path, vi
 
     path = tmp_path / "kb.sqlite"
     with gx.KnowledgeBase.open(path) as kb:
-        kb.observe(views("cylinder", (0.066, 0.12), 10.0), "can")
+        kb.observe(views("cylinder", (0.033, 0.12), 10.0), "can")
         kb.teach(gx.Demonstration(task="pour", object="can", grasp=0.7))
     code = (
         "import logging, sys, gxprob as gx\n"

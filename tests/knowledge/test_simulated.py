@@ -26,7 +26,7 @@ def kb(tmp_path, can, carton, views):
         kb.observe(can, "can", simulated=CAN)
         kb.observe(carton, "carton")
         kb.set_simulated("carton", CARTON)
-        kb.observe(views("cylinder", (0.08, 0.1), 15.0), "tin")  # a real view: no counterpart
+        kb.observe(views("cylinder", (0.04, 0.1), 15.0), "tin")  # a real view: no counterpart
         kb.teach(gx.Demonstration(task="pour", object="can", grasp=0.7))
         yield kb
 

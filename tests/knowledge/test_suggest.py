@@ -141,7 +141,7 @@ def test_suggest_is_fast_on_thirty_objects_and_three_tasks(views):
             size = (
                 (0.04 + 0.004 * i, 0.08, 0.1 + 0.006 * i)
                 if kind == "box"
-                else (0.05 + 0.002 * i, 0.08 + 0.005 * i)
+                else ((0.05 + 0.002 * i) / 2, 0.08 + 0.005 * i)  # radius, height
             )
             base.observe(views(kind, size), name=f"o{i}")
         for i, task in enumerate(("pour", "shake", "store")):

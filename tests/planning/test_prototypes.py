@@ -12,6 +12,7 @@ from gxprob.errors import CloudError, FileFormatError, ValidationError
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.hand import DEFAULT_GRIPPER
 from gxprob.models.prototypes import PrototypeDictionary, extract_part, part_region, similarity
+from gxprob.sim.jobs import ObjectSpec
 from gxprob.sim.ycb import PLANNER_EVALUATION as EXECUTION_YCB
 from tests.conftest import ROOT
 from tests.planning.conftest import box_view, cylinder_view, side_grasp
@@ -120,12 +121,14 @@ def test_builtin_dictionary_is_learned_on_primitives_and_ycb_objects_apart_from_
     assert any(o["kind"] in ("box", "cylinder") and o["parts"] > 0 for o in meta["objects"])
     assert tried.isdisjoint(EXECUTION_YCB), tried & set(EXECUTION_YCB)
     assert set(meta["excluded_evaluation_objects"]) >= set(EXECUTION_YCB)
-    # nor is a primitive one of the paper2014 pack's (within 5 mm on every extent)
+    # nor is a primitive one of the paper2014 pack's (within 5 mm on every extent; a cylinder's
+    # radius and height, both files in the terms of pack format 2)
     pack = yaml.safe_load((ROOT / "kb" / "paper2014" / "pack.yaml").read_text())["objects"]
     for o in meta["objects"]:
         for p in pack:
             if o["kind"] == p["shape"]["kind"]:
-                gap = np.abs(np.subtract(o["size"], p["shape"]["size"])).max()
+                ours, theirs = (ObjectSpec.from_shape(s).size for s in (o, p["shape"]))
+                gap = np.abs(np.subtract(ours, theirs)).max()
                 assert gap > 0.005, (o["name"], p["name"])
     # every part the dictionary counts came from a successful simulated trial
     assert sum(o["parts"] for o in meta["objects"]) == meta["parts_taught"]

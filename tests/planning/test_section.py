@@ -16,14 +16,15 @@ from gxprob.planning.section import axis_point, normal_lines_meet, support_axis
 
 
 def view(kind: str, size: tuple[float, ...], azimuth: float = 0.0):
+    prim = Primitive.box(size) if kind == "box" else Primitive.cylinder(*size)
     cloud = primitive_view(
-        Primitive(kind, size), azimuth=azimuth, elevation=math.radians(30), noise=DepthNoise.off()
+        prim, azimuth=azimuth, elevation=math.radians(30), noise=DepthNoise.off()
     ).estimate_normals()
     return cloud, ObjectFrame.from_cloud(cloud.points)
 
 
 def test_a_cylinder_is_round_and_centred_on_its_axis() -> None:
-    cloud, frame = view("cylinder", (0.07, 0.19))
+    cloud, frame = view("cylinder", (0.035, 0.19))
     point, round_ = axis_point(cloud.points, cloud.normals, frame, cloud.viewpoint)
     assert round_  # the flank normals meet
     assert np.linalg.norm(point[:2]) < 0.002

@@ -32,9 +32,11 @@ START_TIMEOUT_S = 120.0
 
 
 @cache
-def view(kind: str = "cylinder", size: tuple[float, ...] = (0.066, 0.12), seed: int = 0) -> bytes:
-    """The npz bytes of a ray-cast Kinect view of a primitive (points and viewpoint, no normals)."""
-    cloud = primitive_view(Primitive(kind, size), elevation=math.radians(15.0), seed=seed)
+def view(kind: str = "cylinder", size: tuple[float, ...] = (0.033, 0.12), seed: int = 0) -> bytes:
+    """The npz bytes of a ray-cast Kinect view of a primitive (points and viewpoint, no normals);
+    ``size`` is a box's extents or a cylinder's (radius, height)."""
+    prim = Primitive.box(size) if kind == "box" else Primitive.cylinder(*size)
+    cloud = primitive_view(prim, elevation=math.radians(15.0), seed=seed)
     return cloud.to_bytes()
 
 

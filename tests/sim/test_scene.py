@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -188,7 +190,15 @@ def test_object_spec_from_a_pack_shape():
     from gxprob.errors import ValidationError
     from gxprob.sim.jobs import ObjectSpec
 
-    assert ObjectSpec.from_shape({"kind": "cylinder", "size": [0.07, 0.19]}).size == (0.035, 0.19)
+    cylinder = {"kind": "cylinder", "radius": 0.035, "height": 0.19}
+    assert ObjectSpec.from_shape(cylinder).size == (0.035, 0.19)  # (radius, height)
     assert ObjectSpec.from_shape({"kind": "box", "size": [0.05, 0.1, 0.2]}).size == (0.05, 0.1, 0.2)
-    with pytest.raises(ValidationError, match="diameter, height"):
+    with pytest.raises(ValidationError, match="'radius': R, 'height': H"):
         ObjectSpec.from_shape({"kind": "cone", "size": [0.1]})
+    # a pack format 1 cylinder's [diameter, height] is refused here, with the radius to write
+    # (read_pack converts such a pack), never read either way
+    with pytest.raises(ValidationError, match=re.escape("write 'radius': 0.035, 'height': 0.19")):
+        ObjectSpec.from_shape({"kind": "cylinder", "size": [0.07, 0.19]})
+    for bad in (0.0, -0.03, float("nan"), "0.03", True, None):
+        with pytest.raises(ValidationError, match="radius must be a positive number"):
+            ObjectSpec.from_shape({**cylinder, "radius": bad})

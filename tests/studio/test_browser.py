@@ -61,7 +61,7 @@ def studio(tmp_path: Path) -> Iterator[tuple[str, Path]]:
     path = tmp_path / "kb.sqlite"
     with gx.KnowledgeBase.open(path) as kb:
         kb.load_pack("paper2014")
-        kb.observe(primitive_view(Primitive("cylinder", (0.07, 0.12)), seed=0), "test mug")
+        kb.observe(primitive_view(Primitive.cylinder(0.035, 0.12), seed=0), "test mug")
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1", "COLUMNS": "300"}
     cmd = [sys.executable, "-m", "gxprob.cli", "studio", "--kb", str(path)]
     proc = subprocess.Popen(

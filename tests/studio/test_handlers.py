@@ -27,7 +27,7 @@ def template(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("studio") / "template.sqlite"
     with gx.KnowledgeBase.open(path) as kb:
         kb.load_pack("paper2014")
-        kb.observe(primitive_view(Primitive("cylinder", (0.07, 0.12)), seed=0), "test mug")
+        kb.observe(primitive_view(Primitive.cylinder(0.035, 0.12), seed=0), "test mug")
     return path
 
 
