@@ -20,7 +20,7 @@ from typing import Any
 from gxprob.errors import PackError, ValidationError
 from gxprob.geometry.synthetic import Primitive
 
-__all__ = ["FORMAT_1", "PACK_FORMAT", "PACK_FORMATS", "pack_version", "read_shape"]
+__all__ = ["FORMAT_1", "PACK_FORMAT", "PACK_FORMATS", "SHAPES", "pack_version", "read_shape"]
 
 FORMAT_1 = "gxprob-pack/1"
 """Earlier releases' packs: a cylinder's ``shape`` as ``size: [diameter, height]``."""
@@ -29,6 +29,8 @@ PACK_FORMAT = "gxprob-pack/2"
 PACK_FORMATS = {FORMAT_1: 1, PACK_FORMAT: 2}
 """The format tags read, and their version numbers."""
 _DIMENSIONS = ("size", "radius", "height", "diameter")
+SHAPES = "shape: {kind: box, size: [x, y, z]} or {kind: cylinder, radius: R, height: H} (m, > 0)"
+"""How a format-2 pack writes a primitive's shape (for messages)."""
 
 
 def pack_version(tag: object) -> int:
@@ -109,6 +111,6 @@ def read_shape(raw: object, version: int, name: str) -> dict[str, Any]:
     try:
         prim = Primitive.from_shape(shape)
     except ValidationError as exc:
-        raise PackError(f"{where}: {exc}") from None
+        raise PackError(f"{where}: {exc}; a pack writes {SHAPES}") from None
     rest = {k: v for k, v in shape.items() if k not in _DIMENSIONS}
     return {**rest, **prim.to_shape()}
