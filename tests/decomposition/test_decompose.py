@@ -137,8 +137,8 @@ def test_decompose_a_two_view_cylinder(cylinder_pair_view, model):
     assert len(best.points) > 0 and len(best.ellipses) >= 1
     # the grasp centres inside the cylinder, within its height, between contacts on its surface
     g = best.grasp
-    radius = CYLINDER.size[0] / 2
-    assert np.linalg.norm(g.position[:2]) < radius and 0.0 < g.position[2] < CYLINDER.size[1]
+    radius = CYLINDER.radius
+    assert np.linalg.norm(g.position[:2]) < radius and 0.0 < g.position[2] < CYLINDER.height
     c = best.ellipses.contacts[best.middle]
     np.testing.assert_allclose(np.linalg.norm(c[:, :2], axis=1), radius, atol=0.006)
     assert g.width <= 0.08 + 1e-9 and g.info["planner"] == "decomposition"
