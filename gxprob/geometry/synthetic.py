@@ -44,6 +44,15 @@ def _positive(value: object, what: str) -> float:
     return float(value)  # type: ignore[arg-type]
 
 
+def _items(value: object, n: int) -> tuple[object, ...] | None:
+    """The ``n`` items of a list, tuple or 1-d array ``value``; None for anything else."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist() if value.ndim == 1 else None
+    if isinstance(value, Sequence) and not isinstance(value, str | bytes) and len(value) == n:
+        return tuple(value)
+    return None
+
+
 def _short(value: object) -> str:
     text = repr(value)
     return text if len(text) <= 120 else text[:117] + "..."
@@ -70,9 +79,12 @@ class Primitive:
         if self.kind == "box":
             if self.radius is not None:
                 raise ValidationError("a box has no radius; give its size (x, y, z extents, m)")
-            if not isinstance(self.size, Sequence) or len(self.size) != 3:
-                raise ValidationError(f"a box needs 3 sizes (x, y, z extents, m), got {self.size}")
-            size = tuple(_positive(s, "a box's size") for s in self.size)
+            items = _items(self.size, 3)
+            if items is None:
+                raise ValidationError(
+                    f"a box needs 3 sizes (x, y, z extents, m), got {_short(self.size)}"
+                )
+            size = tuple(_positive(s, "a box's size") for s in items)
             if self.height is not None and self.height != size[2]:
                 raise ValidationError(
                     f"a box's height is its size[2] ({size[2]}), got height={self.height}; "
@@ -81,8 +93,9 @@ class Primitive:
             object.__setattr__(self, "size", size)
             object.__setattr__(self, "height", size[2])
         elif self.kind == "cylinder":
-            if self.size:
+            if self.size is not None and _items(self.size, 0) is None:
                 raise ValidationError(_cylinder_size_refused(self.size, "Primitive"))
+            object.__setattr__(self, "size", ())
             object.__setattr__(self, "radius", _positive(self.radius, "a cylinder's radius"))
             object.__setattr__(self, "height", _positive(self.height, "a cylinder's height"))
         else:
@@ -91,7 +104,7 @@ class Primitive:
     @classmethod
     def box(cls, size: Sequence[float], yaw: float = 0.0) -> Primitive:
         """A box of extents ``size`` (3,) (m)."""
-        return cls("box", tuple(size), yaw)
+        return cls("box", size, yaw)  # type: ignore[arg-type]
 
     @classmethod
     def cylinder(cls, radius: float, height: float, yaw: float = 0.0) -> Primitive:
@@ -115,10 +128,12 @@ class Primitive:
         if kind == "box":
             if "radius" in shape:
                 raise ValidationError(f"a box has no radius; a shape is {SHAPE_FORMS}")
-            size = shape.get("size")
-            if not isinstance(size, Sequence) or isinstance(size, str) or len(size) != 3:
-                raise ValidationError(f"a box's size is [x, y, z] (m), got {_short(size)}")
-            return cls.box(tuple(size), yaw)
+            size = _items(shape.get("size"), 3)
+            if size is None:
+                raise ValidationError(
+                    f"a box's size is [x, y, z] (m), got {_short(shape.get('size'))}"
+                )
+            return cls.box(size, yaw)  # type: ignore[arg-type]
         if kind == "cylinder":
             if "size" in shape or "diameter" in shape:
                 given = shape.get("size", shape.get("diameter"))
@@ -149,10 +164,11 @@ def _cylinder_size_refused(given: object, where: str) -> str:
     """What to write instead of a cylinder's ``size`` (or ``diameter``)."""
     form = "radius={r}, height={h}" if where == "Primitive" else "'radius': {r}, 'height': {h}"
     example = ""
-    if isinstance(given, Sequence) and not isinstance(given, str) and len(given) == 2:
+    pair = _items(given, 2)
+    if pair is not None:
         try:
-            d, h = (float(v) for v in given)
-            example = f"; if {list(given)} is [diameter, height], write {form.format(r=f'{d / 2:g}', h=f'{h:g}')}"
+            d, h = (float(v) for v in pair)  # type: ignore[arg-type]
+            example = f"; if {list(pair)} is [diameter, height], write {form.format(r=f'{d / 2:g}', h=f'{h:g}')}"
         except (TypeError, ValueError):
             pass
     return (

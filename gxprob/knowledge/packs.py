@@ -22,11 +22,12 @@ pack's folder. Packs shipped with gxprob live in ``kb/`` and are installed as ``
 
 ``shape`` is a box's extents or a cylinder's radius and height (m); a ``format: gxprob-pack/1``
 pack gave a cylinder as ``size: [diameter, height]`` and is still read, converted
-(:mod:`gxprob.knowledge.pack_shapes`). ``simulated`` is the object's simulated counterpart as :meth:`KnowledgeBase.simulated
-<gxprob.knowledge.base.KnowledgeBase.simulated>` returns it (``kb export`` writes it); importing sets
-it. A ``path`` in it (a mesh or URDF) is relative to the pack's folder and stays in it, or absolute
-inside a declared asset root (:mod:`gxprob.knowledge.assets`); ``kb export`` writes the absolute
-path of the exporting machine, so declare that folder on import.
+(:mod:`gxprob.knowledge.pack_shapes`). ``simulated`` is the object's simulated counterpart as
+:meth:`KnowledgeBase.simulated <gxprob.knowledge.base.KnowledgeBase.simulated>` returns it
+(``kb export`` writes it); importing sets it. A ``path`` in it (a mesh or URDF) is relative to the
+pack's folder and stays in it, or absolute inside a declared asset root
+(:mod:`gxprob.knowledge.assets`); ``kb export`` writes the absolute path of the exporting machine,
+so declare that folder on import.
 """
 
 from __future__ import annotations

@@ -68,3 +68,12 @@ def test_a_view_of_a_cylinder_spans_its_diameter():
     cloud = primitive_view(Primitive.cylinder(0.04, 0.15), noise=DepthNoise.off(), seed=0)
     width = np.ptp(cloud.points[:, 1])  # the camera looks along -x: y spans the visible width
     assert 0.075 < width <= 0.08 + 1e-9
+
+
+def test_arrays_are_read_as_their_items():
+    box = Primitive.box(np.array([0.05, 0.07, 0.12]))
+    assert box.size == (0.05, 0.07, 0.12) and all(type(s) is float for s in box.size)
+    with pytest.raises(ValidationError, match=re.escape("write radius=0.033, height=0.12")):
+        Primitive("cylinder", np.array([0.066, 0.12]))  # type: ignore[arg-type]
+    with pytest.raises(ValidationError, match="a box needs 3 sizes"):
+        Primitive.box(None)  # type: ignore[arg-type]
