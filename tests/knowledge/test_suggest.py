@@ -374,6 +374,17 @@ def test_suggest_needs_thirty_percent_fewer_answers_than_random_orders(clouds):
     separates (shake; the foam brick and the potted meat can among the boxes and cans), which
     no order of questions fixes. (Before the surface attribute, session 5: nothing was learned,
     0.50 -> 0.42.)
+
+    Session 9, over 16 splits (seeds 0-15, 10 orderings each): suggest needs 305 answers in all
+    against 341.8 (0.89); expected error reduction 0.95, predictive entropy alone 1.02, expected
+    decision flips 1.07, tasks in turn with the gain within each task 0.85 (0.84 on seeds 0-7,
+    0.85 on 8-15); a pool of three views per object (yaws 0, 120, 240 degrees), seeds 0-4, 0.92.
+    Per task the reason shows: on pour suggest reaches 0.71-0.73 by answer 11-13 where random
+    orders need 27; store it asks late and lags by about 7 answers; on shake held-out accuracy
+    falls with every order's answers (0.74 -> 0.57), because the pool's shake positives are two
+    boxes and a bottle and the model learns "low roundness and developable" (relevance 0.78 and
+    0.89), then calls the held-out cracker and gelatin boxes shakers (P = 0.93). The random
+    orders' final accuracy is thus a plateau with dips, reached late by every order.
     """
     tasks, truth = _truth()
     r = _compare(Teacher(clouds, tasks, truth, attributes=WITH_SURFACE))
