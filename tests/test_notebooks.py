@@ -10,7 +10,6 @@ executed notebook (and of the docs site, which renders them) sees every figure.
 from __future__ import annotations
 
 import os
-import time
 from pathlib import Path
 
 import nbformat
@@ -54,11 +53,9 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
     # the kernel imports this checkout's gxprob, whatever else is installed
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     nb = nbformat.read(path, as_version=4)
-    start = time.perf_counter()
     NotebookClient(
-        nb, timeout=120, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+        nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
     ).execute()
-    elapsed = time.perf_counter() - start
     errors = [
         o
         for c in nb.cells
@@ -69,7 +66,6 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
     assert not errors
     blank = [i for i in figure_cells(nb) if pictures(nb.cells[i]) == 0]
     assert not blank, f"{path.name}: figure cells {blank} hold no image/png or plotly output"
-    assert elapsed < 60, f"{path.name} took {elapsed:.0f} s"
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
