@@ -53,6 +53,10 @@ def approach_motion(scene: Scene, steps: int) -> dict[int, float]:
     -------
     dict of int to float
         Body id to the largest motion (m) over the steps, for the objects and the static bodies.
+        The simulation stops as soon as an object has moved by more than :data:`APPROACH_REST`:
+        the approach of every trial in this world is then simulated whatever the other values,
+        so they are only lower bounds (the largest of the values is above :data:`APPROACH_REST`
+        exactly when the full simulation's is).
     """
     objects = sorted(o.body for o in scene.objects.values())
     key = (scene.base_state(), steps, *objects)
@@ -79,6 +83,8 @@ def approach_motion(scene: Scene, steps: int) -> dict[int, float]:
             angle = float(se3.rotation_angle(np.trace(rel)))
             moved = float(np.linalg.norm(now[:3, 3] - start[b][:3, 3])) + reach[b] * angle
             motion[b] = max(motion[b], moved)
+        if max(motion.values()) > APPROACH_REST:  # decided: no trial of this world is kinematic
+            break
     scene.reset()  # parts every pair before restoring: no contact of this run survives it
     _MOTION[scene] = (key, motion)
     return motion

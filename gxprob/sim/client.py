@@ -90,6 +90,27 @@ class Client:
             dtype=np.float64,
         )
 
+    def handover(self) -> Client:
+        """Pass this client's physics server, emptied (``resetSimulation``), to a new Client.
+
+        This client is closed by it (its calls raise, :meth:`disconnect` does nothing) and the one
+        returned owns the server: a scene cache builds its next scene there instead of connecting a
+        new server (10 - 60 ms a connection and its disconnection, a third of a mesh scene's build).
+        ``resetSimulation`` deletes the dynamics world and creates an empty one, so a scene built in
+        it steps as one built in a new server (``tests/sim/test_jobs.py`` checks it to the bit).
+
+        Raises
+        ------
+        SimulationError
+            The client is closed.
+        """
+        self.call("resetSimulation")
+        out = Client.__new__(Client)
+        out.p, out.id = self.p, self.id
+        self.id = -1
+        log.debug("handed over PyBullet client %d", out.id)
+        return out
+
     def disconnect(self) -> None:
         """Disconnect from the server (idempotent)."""
         if self.id >= 0:

@@ -199,7 +199,12 @@ class Gripper:
         (pre-grasp, grasp and the path between them, the parking pose), and a conversion costs
         about 50 us.
         """
-        R = np.ascontiguousarray(pose[:3, :3], dtype=np.float64)
+        return np.asarray(pose[:3, 3], dtype=np.float64).tolist(), self.quaternion(pose[:3, :3])
+
+    def quaternion(self, rotation: NDArray[np.float64]) -> list[float]:
+        """The xyzw quaternion (4,) of ``rotation`` (3, 3), from the cache of the last few
+        rotations converted (:func:`gxprob.geometry.se3.quat_from_rotation`, about 50 us a call)."""
+        R = np.ascontiguousarray(rotation, dtype=np.float64)
         key = R.tobytes()
         quat = self._quats.get(key)
         if quat is None:
@@ -207,7 +212,7 @@ class Gripper:
             if len(self._quats) >= 8:
                 del self._quats[next(iter(self._quats))]
             self._quats[key] = quat
-        return np.asarray(pose[:3, 3], dtype=np.float64).tolist(), quat
+        return quat
 
     @classmethod
     def load(

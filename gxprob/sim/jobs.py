@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike
 from gxprob.errors import GxprobError, SimulationError, ValidationError
 from gxprob.grasp import Grasp, as_grasp
 from gxprob.hand import DEFAULT_GRIPPER, GripperSpec
+from gxprob.sim.client import Client
 from gxprob.sim.config import GraspNoise, TrialConfig
 from gxprob.sim.result import TrialResult
 from gxprob.sim.scene import DEFAULT_FRICTION, Scene
@@ -151,10 +152,16 @@ class SceneSpec:
     gripper: GripperSpec = DEFAULT_GRIPPER
     config: TrialConfig = field(default_factory=TrialConfig)
 
-    def build(self) -> Scene:
-        """A new scene of this description (without the object)."""
+    def build(self, client: Client | None = None) -> Scene:
+        """A new scene of this description (without the object), in ``client`` when given (the
+        emptied server of a closed scene, :meth:`Scene.release <gxprob.sim.scene.Scene.release>`)."""
         return Scene(
-            seed=0, table=self.table, shelf=self.shelf, gripper=self.gripper, config=self.config
+            seed=0,
+            table=self.table,
+            shelf=self.shelf,
+            gripper=self.gripper,
+            config=self.config,
+            client=client,
         )
 
 
@@ -238,16 +245,22 @@ class SceneCache:
         if key in self._scenes:
             self._scenes.move_to_end(key)
             return self._scenes[key]
-        built = scene.build()
+        client = None
+        while (
+            self._scenes and len(self._scenes) >= self.size
+        ):  # the oldest scene's server is emptied and reused
+            _, (old, _) = self._scenes.popitem(last=False)
+            if client is None:
+                client = old.release()
+            else:
+                old.close()
+        built = scene.build(client)
         try:
             body = obj.add_to(built)
         except GxprobError:
             built.close()
             raise
         self._scenes[key] = (built, body)
-        while len(self._scenes) > self.size:
-            _, (old, _) = self._scenes.popitem(last=False)
-            old.close()
         return built, body
 
     def close(self) -> None:

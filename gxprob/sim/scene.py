@@ -100,6 +100,9 @@ class Scene(SceneObjectsMixin):
     egl : bool
         Render camera images with PyBullet's EGL plugin (OpenGL through EGL, on a GPU where a driver
         exists) instead of the CPU TinyRenderer; raises DependencyError when the plugin cannot load.
+    client : Client, optional
+        The emptied physics server of a closed scene (:meth:`release`) to build this one in,
+        instead of connecting a new one; the scene then owns it.
 
     Examples
     --------
@@ -119,6 +122,7 @@ class Scene(SceneObjectsMixin):
         config: TrialConfig | None = None,
         cache: str | os.PathLike[str] | None = None,
         egl: bool = False,
+        client: Client | None = None,
     ) -> None:
         if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
             raise ValidationError(f"Scene seed must be an integer, got {seed!r}")
@@ -128,7 +132,12 @@ class Scene(SceneObjectsMixin):
         self.spec = gripper
         self.config = config if config is not None else TrialConfig()
         self.cache = Path(cache) if cache is not None else _mesh.cache_dir()
-        self.client = Client(gui=gui)
+        if client is not None and (gui or not isinstance(client, Client) or not client.connected):
+            raise ValidationError(
+                "Scene(client=...) takes a connected headless Client (Scene.release() of a "
+                "closed scene's), and not with gui=True"
+            )
+        self.client = Client(gui=gui) if client is None else client
         self.objects: dict[str, SceneObject] = {}
         self.fixtures: dict[str, SceneObject] = {}
         self._state: int | None = None
@@ -190,6 +199,15 @@ class Scene(SceneObjectsMixin):
     def close(self) -> None:
         """Disconnect the PyBullet client (idempotent)."""
         self.client.disconnect()
+
+    def release(self) -> Client:
+        """Close the scene and return its physics server, emptied, for another scene to be built
+        in (``Scene(client=...)``, :meth:`Client.handover <gxprob.sim.client.Client.handover>`);
+        a scene with the EGL plugin or the GUI is closed and a new headless client returned."""
+        if self.egl or not self.client.connected:
+            self.close()
+            return Client()
+        return self.client.handover()
 
     def __repr__(self) -> str:
         return f"Scene(seed={self.seed}, objects={sorted(self.objects)}, support={self.support_height})"

@@ -85,7 +85,8 @@ class _Run:
         R = T[:, :3, :3]
         if np.array_equal(R, np.broadcast_to(R[:1], R.shape)):  # a translation: one rotation
             pos = T[:, :3, 3]
-            quat = np.broadcast_to(se3.quat_from_rotation(R[:1]), (len(T), 4))
+            # the hand's cache of converted rotations: a trial's moves keep its grasp's rotation
+            quat = np.broadcast_to(self.grip.quaternion(R[0]), (len(T), 4))
         else:
             pos, quat = se3.pos_quat_from_matrix(T, check=False)  # batched: no scipy call per step
         p, cid, constraint = self.c.p, self.c.id, self.grip.constraint

@@ -27,8 +27,9 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[2]
 WORKER = Path(__file__).with_name("_mesh_trials_worker.py")
-BASELINE_COMMIT = "13884bef71e7f164e94f77c83ee337a5dbb94878"
-"""main's commit before issue 16 item 4 (session 8)."""
+BASELINE_COMMIT = "71a8c7d17fa63dadfb46f130e57fa652bba26a46"
+"""main's commit at the start of session 9 (with session 8's changes of issue 16 item 4; the
+commit before them is ``13884bef71e7f164e94f77c83ee337a5dbb94878``)."""
 YCB_OBJECTS = "ycb:YcbPear,YcbMustardBottle,YcbTomatoSoupCan,YcbScissors"
 PROCEDURAL = "procedural:0-19"
 SEEDS = (0, 1, 2, 3)

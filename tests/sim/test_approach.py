@@ -128,7 +128,12 @@ def test_an_object_that_moves_on_its_own_is_approached_in_simulation():
     assert not any("approach_kinematic" in r.info for r in fast)
     with Scene(seed=0) as scene:
         body = dropped(scene)
-        assert approach_motion(scene, 53)[body] > 0.005  # it falls about 1 cm
+        start = scene.pose(body)
+        # it falls about 1 cm in the 53 steps; the simulation stops once it has moved by more
+        # than APPROACH_REST (0.5 mm in about 3 steps), the answer then being decided
+        assert APPROACH_REST < approach_motion(scene, 53)[body] < 0.005
+        scene.reset()
+        np.testing.assert_array_equal(scene.pose(body), start)
 
 
 def test_kinematic_approach_settings_are_checked():

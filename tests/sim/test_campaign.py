@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from gxprob.errors import ValidationError
+from gxprob.errors import SimulationError, ValidationError
 from gxprob.sim.campaign import run_trials
 from gxprob.sim.config import GraspNoise
 from gxprob.sim.jobs import ObjectSpec, SceneCache, SceneSpec, TrialJob
@@ -143,6 +143,25 @@ def test_scene_cache_reuses_and_evicts_scenes():
     assert b is not a and len(cache) == 1 and not a.client.connected
     cache.close()
     assert not b.client.connected
+
+
+def test_a_scene_built_in_a_released_server_gives_the_trials_of_a_fresh_one(jobs, local_results):
+    """A scene cache builds its next scene in the emptied server of the scene it evicts
+    (``Scene.release``): its trials are those of a scene in a new server, to the bit."""
+    box, can = jobs[0], jobs[1]
+    used = Scene(seed=0, table=True)
+    body = CAN.add_to(used)
+    used.trial(can.grasp, "shake", target=body, seed=0, noise=NOISE)  # contacts, saved states
+    client = used.release()
+    with pytest.raises(SimulationError, match="closed scene"):
+        used.pose(body)
+    with Scene(seed=0, client=client) as scene:
+        body = BOX.add_to(scene)
+        assert scene.client is client and client.call("getNumBodies") == 3  # plane, hand, box
+        assert scene.trial(box.grasp, target=body, seed=box.seed, noise=NOISE) == local_results[0]
+    assert not client.connected
+    with pytest.raises(ValidationError, match="connected headless Client"):
+        Scene(client=client)
 
 
 # -- Ray ------------------------------------------------------------------------------------------
