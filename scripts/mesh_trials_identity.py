@@ -8,7 +8,8 @@ Each object is tried at the decomposition's top grasp (the paper's two cameras),
 the default execution noise (3 mm, 5 degrees) and seeds 10-11 with 1 cm, 10 degrees; both codes
 run the same jobs (``tests/benchmarks/_mesh_trials_worker.py``, one process each). Prints, per
 setting, the trials whose outcome differs, then those differing in any field. Session 8 (issue 16
-item 4): 0 outcomes of 696 differ; with the whole hold, 0 fields.
+item 4): 0 outcomes of 696 differ; with the whole hold, 0 fields. Session 9 (against main
+``71a8c7d``, the bench's baseline): 0 fields of 696 differ, with the predicted and the whole hold.
 """
 
 from __future__ import annotations

@@ -97,7 +97,7 @@ class Client:
         returned owns the server: a scene cache builds its next scene there instead of connecting a
         new server (10 - 60 ms a connection and its disconnection, a third of a mesh scene's build).
         ``resetSimulation`` deletes the dynamics world and creates an empty one, so a scene built in
-        it steps as one built in a new server (``tests/sim/test_jobs.py`` checks it to the bit).
+        it steps as one built in a new server (``tests/sim/test_campaign.py`` checks it to the bit).
 
         Raises
         ------

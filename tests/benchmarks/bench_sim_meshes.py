@@ -137,7 +137,8 @@ def _rows(backend: str, workers: int, n: int, objects: int, new: Any, old: Any) 
     label = (
         f"{backend}, {workers} worker{'s' if workers > 1 else ''}, {n} trials, {objects} objects"
     )
-    base = f"baseline {BASELINE_COMMIT[:7]}"
+    ref = os.environ.get("GXPROB_BENCH_BASELINE", BASELINE_COMMIT)
+    base = f"baseline {ref[:7] if not Path(ref).is_dir() else ref}"
     rows = [
         {
             "name": f"mesh trials per second ({label})",
