@@ -21,9 +21,8 @@ from typing import Any
 def _jobs(data: dict[str, Any]) -> list[Any]:
     import numpy as np
 
-    from gxprob.grasp import Grasp
     from gxprob.sim.config import GraspNoise, TrialConfig
-    from gxprob.sim.jobs import ObjectSpec, SceneSpec, TrialJob
+    from gxprob.sim.jobs import Grasp, ObjectSpec, SceneSpec, TrialJob  # Grasp: the jobs' own
 
     config = TrialConfig(**data.get("config", {}))
     noise = GraspNoise(*data["noise"]) if data.get("noise") else GraspNoise()

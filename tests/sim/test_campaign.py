@@ -90,8 +90,9 @@ def test_a_crashed_worker_a_hung_one_and_a_bad_job_become_error_results(
         jobs[2],
     ]
     start = time.monotonic()
-    results = run_trials(campaign, backend="process", workers=2, progress=False, timeout=3.0)
-    assert time.monotonic() - start < 30.0  # the hung job was killed at its 3 s timeout, not 60 s
+    # 10 s: a normal trial's first run (pybullet's import, the scene) took 5-6 s at load 8.5
+    results = run_trials(campaign, backend="process", workers=2, progress=False, timeout=10.0)
+    assert time.monotonic() - start < 45.0  # the hung job was killed at its timeout, not at 60 s
     assert results[0] == local_results[0] and results[4:] == local_results[1:3]
     crash, missing, hung = results[1], results[2], results[3]
     assert crash.stage == "error" and "exit code 7" in crash.error and not crash.success
