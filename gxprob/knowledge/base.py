@@ -88,6 +88,10 @@ class KnowledgeBase(
     Open one with :meth:`open`; use it as a context manager or call :meth:`close`.
     """
 
+    #: read each task's demonstrations when first needed after an open from the snapshots (False:
+    #: all of them at open, the eager load the benchmarks compare with)
+    _lazy_tasks = True
+
     def __init__(
         self,
         store: Store,
@@ -325,7 +329,11 @@ class KnowledgeBase(
         loaded = False
         if self._load_pending:
             self._load_pending = False
-            state, reason = loading.load_state(conn, self._new_state())
+            # a task's demonstrations are read when first needed, in a read transaction of their
+            # own (not in ":memory:", whose one connection is the one in use here)
+            lazy = self._lazy_tasks and (self._store.path is not None or not self._store.is_sqlite)
+            read = self._store.read if lazy else None
+            state, reason = loading.load_state(conn, self._new_state(), read)
             if state is not None:
                 self._state, loaded = state, True
             log.info("%s: %s", self._store.url, reason)

@@ -289,7 +289,7 @@ class ExplainMixin(KnowledgeBaseAccess):
             belief, attributes = _attribute_reasons(self, state, t, oid)
             constraint = _constraint(state, t)
             mode = float(t.constraint.get().mode()) if constraint else None
-            label = state.objects[oid].labels.get(t.name)
+            label = state.label(oid, t.name)
             taught = None if label is None else bool(t.demos[label][1])
             name = state.objects[oid].name
         notes: list[str] = []

@@ -6,8 +6,11 @@ replays the events other processes wrote before every query. Replaying the whole
 state is the rebuild that must reproduce the stored snapshots.
 
 A state can also be assembled from the stored snapshots and the record tables
-(:func:`gxprob.knowledge.loading.load_state`); a task's rule is then built from its examples only
-when first used (:attr:`TaskState.affordance`), so that opening stays O(objects + tasks).
+(:func:`gxprob.knowledge.loading.load_state`), so that opening stays O(objects + tasks): a task's
+current demonstrations are then read only when something first needs them (its
+:attr:`TaskState.demos`, :attr:`~TaskState.affordance` or :attr:`~TaskState.constraint`, an
+object's :attr:`ObjectState.labels`, an event that changes the task), as of the version of the
+database that was opened (:class:`TaskLoader`), and its rule is built from them on first use.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -29,7 +32,27 @@ from gxprob.models.ellipse_robustness import EllipseRobustness
 from gxprob.models.grasp_success import GraspSuccess
 from gxprob.models.task_constraint import TaskConstraintModel
 
-__all__ = ["KnowledgeState", "ObjectState", "PendingExample", "TaskState", "snapshot_close"]
+__all__ = [
+    "KnowledgeState",
+    "ObjectState",
+    "PendingExample",
+    "TaskLoader",
+    "TaskState",
+    "snapshot_close",
+]
+
+
+class TaskLoader(Protocol):
+    """Reads the current demonstrations of tasks not yet loaded
+    (:class:`gxprob.knowledge.loading.DemonstrationLoader`)."""
+
+    def load(self, names: Iterable[str]) -> None:
+        """Fill these tasks (and their objects' labels) as of the opened version."""
+        ...
+
+    def load_labelling(self, object_id: int) -> None:
+        """Fill every task not yet loaded that labels this object."""
+        ...
 
 
 @dataclass
@@ -41,10 +64,25 @@ class ObjectState:
     belief: AttributeBelief
     frame: ObjectFrame | None = None
     n_views: int = 0
-    #: task name -> demonstration id of the current label
-    labels: dict[str, int] = field(default_factory=dict)
+    #: task name -> demonstration id of the current label, for the loaded tasks (:attr:`labels`)
+    _labels: dict[str, int] = field(default_factory=dict, repr=False)
     #: the simulated object the views were taken of (a JSON object the sim layer reads), or None
     simulated: dict[str, Any] | None = None
+    #: the state it was loaded into, while that state has tasks whose labels are not read yet
+    _owner: KnowledgeState | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def labels(self) -> dict[str, int]:
+        """Task name -> demonstration id of the object's current label for it, for every task (the
+        tasks not loaded yet that label the object are loaded first; a caller that wants one
+        task's label reads :meth:`KnowledgeState.label`, which loads that task only)."""
+        owner = self._owner
+        if owner is not None:
+            if owner._loader is not None:
+                owner._loader.load_labelling(self.id)
+            if owner._loader is None:
+                self._owner = None
+        return self._labels
 
 
 #: A task's rule example waiting to be built: (object key, attribute values, afforded, ever negative)
@@ -62,27 +100,60 @@ class TaskState:
     A pending example's values are the object's belief mean when the state was loaded; that stays
     right until the task is built, because every event that moves the mean of a labelled object
     (an observe) or relabels one (a teach) uses the task's model first.
+
+    A task opened from the snapshots may not have read its demonstrations yet (``_loader`` set,
+    ``_demos`` None): :attr:`demos`, :attr:`constraint` and :attr:`affordance` read them first
+    (:meth:`load`); the summary (the running sums, the count and the relevance statistics) is
+    there from the start. No event that changes the task was applied before it is loaded, so what
+    the loader reads, the database as of the opened version, is the task's state.
     """
 
     name: str
     _constraint: TaskConstraintModel | None = field(default=None, repr=False)
     #: the constraint's components ``(object key, fraction, length ratio)`` not yet added
     _components: list[tuple[str, Any, Any]] | None = field(default=None, repr=False)
-    #: demonstration id -> (object id, afforded, fraction or None, length ratio or None)
-    demos: dict[int, tuple[int, bool, float | None, float | None]] = field(default_factory=dict)
+    #: demonstration id -> (object id, afforded, fraction or None, length ratio or None), or None
+    #: while not loaded (:attr:`demos`)
+    _demos: dict[int, tuple[int, bool, float | None, float | None]] | None = field(
+        default_factory=dict, repr=False
+    )
     #: running sums over the current grasp components (O(1) snapshot of the mixture)
     n_components: int = 0
     weight_total: float = 0.0
     weighted_fraction_total: float = 0.0
     _affordance: AffordanceModel | None = field(default=None, repr=False)
-    _pending: tuple[Mapping[str, Any], list[PendingExample], list[Attribute]] | None = field(
+    #: the relevance statistics, the rule's examples (None while not loaded) and the attributes
+    _pending: tuple[Mapping[str, Any], list[PendingExample] | None, list[Attribute]] | None = field(
         default=None, repr=False
     )
+    #: reads the demonstrations of a task not loaded yet; None once loaded
+    _loader: TaskLoader | None = field(default=None, repr=False, compare=False)
+    #: the number of current demonstrations while they are not loaded
+    _n_current: int = 0
+
+    @property
+    def loaded(self) -> bool:
+        """Whether the task's demonstrations are in memory."""
+        return self._loader is None
+
+    def load(self) -> None:
+        """Read the task's current demonstrations when they are not in memory yet."""
+        if self._loader is not None:
+            self._loader.load([self.name])
+
+    @property
+    def demos(self) -> dict[int, tuple[int, bool, float | None, float | None]]:
+        """Demonstration id -> (object id, afforded, fraction or None, length ratio or None) of
+        the task's current demonstrations."""
+        self.load()
+        assert self._demos is not None
+        return self._demos
 
     @property
     def constraint(self) -> TaskConstraintModel:
         """The task's constraint model (built from the loaded components on first access)."""
         if self._constraint is None:
+            self.load()
             self._constraint = TaskConstraintModel()
             for key, fraction, ratio in self._components or ():
                 self._constraint.update(key, fraction, ratio)
@@ -93,7 +164,8 @@ class TaskState:
     def affordance(self) -> AffordanceModel:
         """The task's affordance model (built from the pending snapshot on first access)."""
         if self._affordance is None:
-            if self._pending is None:
+            self.load()
+            if self._pending is None or self._pending[1] is None:
                 raise RuntimeError(f"task {self.name!r} has neither a model nor a snapshot")
             stats, examples, attributes = self._pending
             self._affordance = AffordanceModel.from_stats(
@@ -113,7 +185,7 @@ class TaskState:
             "n_components": self.n_components,
             "weight_total": self.weight_total,
             "weighted_fraction_total": self.weighted_fraction_total,
-            "n_current": len(self.demos),
+            "n_current": self._n_current if self._demos is None else len(self._demos),
         }
 
 
@@ -150,6 +222,16 @@ class KnowledgeState:
         #: decomposition-model key -> p(g | m_i, c) evidence of the recorded trials (the graspability paper)
         self.robustness: dict[str, EllipseRobustness] = {}
         self.head = 0
+        #: reads the demonstrations of the tasks not loaded yet (a state opened from snapshots)
+        self._loader: TaskLoader | None = None
+
+    def label(self, object_id: int, task: str) -> int | None:
+        """The demonstration id of the object's current label for ``task``, or None (loads that
+        task only)."""
+        found = self.tasks.get(task)
+        if found is not None:
+            found.load()
+        return self.objects[object_id]._labels.get(task)
 
     @property
     def book(self) -> PrototypeBook:
@@ -187,6 +269,7 @@ class KnowledgeState:
             obj = ObjectState(id=oid, name=str(p["name"]), belief=AttributeBelief(self.attributes))
             self.objects[oid] = obj
             self.names[obj.name] = oid
+        labels = obj.labels  # the tasks labelling it are loaded before its belief moves
         measurement = {k: np.asarray(v, dtype=np.float64) for k, v in p["measurement"].items()}
         obj.belief.update(measurement)
         obj.frame = ObjectFrame.from_dict(p["frame"])
@@ -196,7 +279,7 @@ class KnowledgeState:
             obj.simulated = copy.deepcopy(dict(p["simulated"]))
             changed.add(f"simulated/{oid}")
         mean = obj.belief.frozen_mean
-        for task_name, demo_id in obj.labels.items():
+        for task_name, demo_id in labels.items():
             task = self.tasks[task_name]
             afforded = task.demos[demo_id][1]
             task.affordance.update(str(oid), mean, afforded)  # supersedes, keeps "ever negative"
@@ -216,7 +299,7 @@ class KnowledgeState:
         oid = int(p["object_id"])
         obj = self.objects[oid]
         key = str(oid)
-        previous = obj.labels.get(name)
+        previous = self.label(oid, name)
         if previous is not None:
             _, _, old_fraction, old_ratio = task.demos.pop(previous)
             if old_fraction is not None:
@@ -227,7 +310,7 @@ class KnowledgeState:
         fraction = None if p.get("fraction") is None else float(p["fraction"])
         ratio = None if p.get("length_ratio") is None else float(p["length_ratio"])
         task.demos[demo_id] = (oid, afforded, fraction, ratio)
-        obj.labels[name] = demo_id
+        obj._labels[name] = demo_id
         # update() supersedes an earlier label of the key and remembers it was ever a negative
         task.affordance.update(key, obj.belief.frozen_mean, afforded)
         if fraction is not None:

@@ -73,7 +73,7 @@ class TeachingMixin(KnowledgeBaseAccess):
                 task_id = conn.execute(
                     schema.tasks.insert().values(name=d.task)
                 ).inserted_primary_key[0]
-            previous = obj.labels.get(d.task)
+            previous = state.label(oid, d.task)
             demo_id = int(
                 conn.execute(
                     schema.demonstrations.insert().values(
