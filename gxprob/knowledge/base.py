@@ -184,10 +184,11 @@ class KnowledgeBase(
             create is not None and not isinstance(create, bool)
         ):
             raise ValidationError("replay, read_only, check and create take True or False")
-        store = Store(path_or_url, create=create, read_only=read_only, synchronous=synchronous)
+        with loading.gc_paused():  # a few bounded queries (the replay, if any, is not paused)
+            store = Store(path_or_url, create=create, read_only=read_only, synchronous=synchronous)
         try:
             if check:
-                with store.read() as conn:
+                with store.read() as conn, loading.gc_paused():
                     problems = integrity.open_problems(conn)
                 if problems:
                     raise KnowledgeBaseError(

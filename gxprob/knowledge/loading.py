@@ -28,12 +28,13 @@ replay.
 from __future__ import annotations
 
 import contextlib
+import gc
 import hashlib
 import json
 import logging
 import sys
 from collections import defaultdict
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from typing import Any
 
 import numpy as np
@@ -51,6 +52,7 @@ __all__ = [
     "HEAD_KEY",
     "DemonstrationLoader",
     "event_digest",
+    "gc_paused",
     "load_state",
     "read_head",
     "write_head",
@@ -130,12 +132,27 @@ def load_state(
     if row is None or event_digest(at, row.kind, row.payload) != digest:
         return None, f"event {at} of the log is not the one the snapshots were taken after"
     try:
-        state = _assemble(conn, empty, at, read)
+        with gc_paused():
+            state = _assemble(conn, empty, at, read)
         return state, f"loaded from the snapshots at event {at}"
     except _StaleError as exc:
         return None, str(exc)
     except (GxprobError, KeyError, TypeError, ValueError, IndexError) as exc:
         return None, f"a snapshot could not be read ({type(exc).__name__}: {exc})"
+
+
+@contextlib.contextmanager
+def gc_paused() -> Iterator[None]:
+    """Pause the cyclic garbage collector during a load, which makes many small objects that form
+    no cycles (decoded snapshots, rows): each collection it triggers walks every object of the
+    process (the imported libraries' too), a third of a fresh process's open."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
 
 
 _SNAPSHOT_KINDS = {
@@ -352,7 +369,8 @@ class DemonstrationLoader:
         if not wanted:
             return
         try:
-            self.fill(wanted)
+            with gc_paused():
+                self.fill(wanted)
         except _StaleError as exc:
             raise KnowledgeBaseError(
                 f"the knowledge base is damaged: {exc}; open it with replay=True to rebuild the "

@@ -30,9 +30,9 @@ from gxprob.models.base import (
     StreamingPosterior,
     Values,
     as_values,
+    cached_specs,
     check_specs,
     normal_posterior,
-    specs_from_attributes,
 )
 
 if TYPE_CHECKING:
@@ -59,7 +59,7 @@ class AttributeBelief(StreamingPosterior):
 
     def __init__(self, attributes: Sequence[Attribute]) -> None:
         self._attributes = list(attributes)
-        self._specs = specs_from_attributes(self._attributes)
+        self._specs = cached_specs(self._attributes)[0]
         self._stats = {s.name: NormalStats(s.dim) for s in self._specs}
         self._n_views = 0
         #: the posterior of :meth:`get`, computed once per change of the statistics
@@ -153,7 +153,8 @@ class AttributeBelief(StreamingPosterior):
         if data.get("kind") != "attribute_belief":
             raise ValidationError(f"not an attribute-belief snapshot (kind={data.get('kind')!r})")
         out = cls(attributes)
-        check_specs(data["attributes"], out._specs, "attribute belief")
+        if list(data["attributes"]) != cached_specs(out._attributes)[1]:
+            check_specs(data["attributes"], out._specs, "attribute belief")  # raises
         out._stats = {
             s.name: NormalStats.from_dict(data["stats"][s.name], s.dim) for s in out._specs
         }

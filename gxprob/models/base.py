@@ -33,6 +33,7 @@ __all__ = [
     "NormalStats",
     "StreamingPosterior",
     "as_values",
+    "cached_specs",
     "check_key",
     "check_label",
     "check_specs",
@@ -159,6 +160,29 @@ def specs_from_attributes(attributes: Sequence[Attribute]) -> tuple[AttributeSpe
     if len(set(names)) != len(names):
         raise ValidationError(f"attribute names must be distinct, got {names}")
     return specs
+
+
+_SPECS: dict[tuple[Attribute, ...], tuple[tuple[AttributeSpec, ...], list[dict[str, Any]]]] = {}
+
+
+def cached_specs(
+    attributes: Sequence[Attribute],
+) -> tuple[tuple[AttributeSpec, ...], list[dict[str, Any]]]:
+    """The specs of ``attributes`` and their JSON forms, computed once per set of attributes (a
+    knowledge base restores one model per task and one belief per object at open); callers do
+    not mutate them."""
+    key = tuple(attributes)
+    try:
+        found = _SPECS.get(key)
+    except TypeError:  # an attribute with an unhashable field: no cache
+        specs = specs_from_attributes(key)
+        return specs, [s.to_dict() for s in specs]
+    if found is None:
+        specs = specs_from_attributes(key)
+        found = _SPECS[key] = (specs, [s.to_dict() for s in specs])
+        if len(_SPECS) > 64:
+            _SPECS.pop(next(iter(_SPECS)))
+    return found
 
 
 def check_specs(

@@ -23,11 +23,11 @@ from gxprob.models.base import (
     NormalStats,
     StreamingPosterior,
     as_values,
+    cached_specs,
     check_label,
     check_specs,
     normal_log_marginal,
     normal_log_predictive,
-    specs_from_attributes,
 )
 
 if TYPE_CHECKING:
@@ -88,7 +88,7 @@ class RelevanceModel(StreamingPosterior):
 
     def __init__(self, attributes: Sequence[Attribute], *, prior_relevance: float = 0.5) -> None:
         self._attributes = list(attributes)
-        self._specs = _specs_of(self._attributes)[0]
+        self._specs = cached_specs(self._attributes)[0]
         rho0 = float(prior_relevance)
         if not 0.0 < rho0 < 1.0:
             raise ValidationError(f"prior_relevance must lie in (0, 1), got {prior_relevance!r}")
@@ -206,7 +206,7 @@ class RelevanceModel(StreamingPosterior):
         if data.get("kind") != "relevance":
             raise ValidationError(f"not a relevance-model snapshot (kind={data.get('kind')!r})")
         out = cls(attributes, prior_relevance=data["prior_relevance"])
-        if list(data["attributes"]) != _specs_of(out._attributes)[1]:
+        if list(data["attributes"]) != cached_specs(out._attributes)[1]:
             check_specs(data["attributes"], out._specs, "relevance model")  # raises
         out._pos = {
             s.name: NormalStats.from_dict(data["positive"][s.name], s.dim) for s in out._specs
@@ -275,28 +275,6 @@ class RelevanceModel(StreamingPosterior):
 
 def _sigmoid(z: float) -> float:
     return 1.0 / (1.0 + math.exp(-z)) if z >= 0 else math.exp(z) / (1.0 + math.exp(z))
-
-
-_SPECS: dict[tuple[Attribute, ...], tuple[tuple[AttributeSpec, ...], list[dict[str, Any]]]] = {}
-
-
-def _specs_of(
-    attributes: Sequence[Attribute],
-) -> tuple[tuple[AttributeSpec, ...], list[dict[str, Any]]]:
-    """The specs of ``attributes`` and their JSON forms, computed once per set of attributes (a
-    knowledge base restores one model per task at open); callers do not mutate them."""
-    key = tuple(attributes)
-    try:
-        found = _SPECS.get(key)
-    except TypeError:  # an attribute with an unhashable field: no cache
-        specs = specs_from_attributes(key)
-        return specs, [s.to_dict() for s in specs]
-    if found is None:
-        specs = specs_from_attributes(key)
-        found = _SPECS[key] = (specs, [s.to_dict() for s in specs])
-        if len(_SPECS) > 64:
-            _SPECS.pop(next(iter(_SPECS)))
-    return found
 
 
 # -- many hypothetical example sets at once (active learning) ----------------------------------

@@ -235,63 +235,141 @@ def _scale_file(n: int) -> Path:
     return path
 
 
-def _fresh_open(path: Path) -> float:
-    """Best of three wall times of ``import gxprob`` plus an open from the snapshots, each in a new
-    Python process (what a command-line call pays)."""
+#: how many new processes each fresh-open figure is the median of
+FRESH_RUNS = 7
+
+
+def _fresh_env(code: Path, cache: Path | None) -> dict[str, str]:
+    """The environment of a fresh process importing gxprob from ``code``: with ``cache``, Python's
+    bytecode is written to and read from that folder (as an installed package, whose bytecode pip
+    compiled at install); None keeps this environment as it is (``PYTHONDONTWRITEBYTECODE=1``
+    here: gxprob's sources are compiled at every start)."""
+    import os
+
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(code))
+    if cache is not None:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = str(cache)
+    return env
+
+
+def _fresh_opens(
+    path: Path, variants: dict[str, tuple[Path, bool]], cache: Path | None, runs: int
+) -> dict[str, tuple[float, float]]:
+    """Median wall time of ``import gxprob`` plus an open from the snapshots (and its close),
+    and median CPU time of the whole process (the interpreter's start included, what a loaded
+    box inflates less), over ``runs`` new Python processes per variant, the variants taking
+    turns (after one warm-up each). A variant is ``(code folder, lazy)``: ``lazy=False`` reads
+    every task's demonstrations at open (``KnowledgeBase._lazy_tasks = False``; older code has
+    no such switch and ignores it)."""
+    import resource
     import subprocess
     import sys
 
-    code = (
-        "import time; t0 = time.perf_counter(); import gxprob as gx; "
-        f"gx.KnowledgeBase.open({str(path)!r}).close(); print(time.perf_counter() - t0)"
-    )
-    runs = [
-        subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
-        for _ in range(3)
-    ]
-    return min(float(r.stdout) for r in runs)
+    def one(code: Path, lazy: bool) -> tuple[float, float]:
+        script = (
+            "import time; t0 = time.perf_counter(); import gxprob as gx; "
+            f"gx.KnowledgeBase._lazy_tasks = {lazy}; "
+            f"gx.KnowledgeBase.open({str(path)!r}).close(); print(time.perf_counter() - t0)"
+        )
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        out = subprocess.run(
+            [sys.executable, "-c", script],
+            env=_fresh_env(code, cache),
+            cwd=path.parent,  # not a checkout: "" on sys.path must not shadow PYTHONPATH
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
+        return float(out), cpu
+
+    for code, lazy in variants.values():
+        one(code, lazy)  # warm-up: the page cache, and the bytecode cache when there is one
+    samples: dict[str, list[tuple[float, float]]] = {k: [] for k in variants}
+    for _ in range(runs):
+        for key, (code, lazy) in variants.items():
+            samples[key].append(one(code, lazy))
+    return {
+        key: (statistics.median(w for w, _ in got), statistics.median(c for _, c in got))
+        for key, got in samples.items()
+    }
 
 
 def bench_open_scale() -> list[dict[str, object]]:
     """Issue 18's scale targets: ``open(replay=True)`` and ``verify()`` at most 10 s each at 100k
-    events; ``open`` from the snapshots in a fresh process (imports included) under 1 s, at 10k
-    events and, reported beside it, at 100k. ``GXPROB_BENCH_SCALE_EVENTS`` sets another size
-    than 100k. Baselines: the figures before the work (:data:`SCALE_BEFORE`; the same run
-    against the older code is in docs/architecture.md, "Replay and open at scale")."""
+    events (``GXPROB_BENCH_SCALE_EVENTS`` sets another size). Baselines: the figures before the
+    work (:data:`SCALE_BEFORE`; the same run against the older code is in docs/architecture.md,
+    "Replay and open at scale"). The fresh-process open is :func:`bench_open_scale_fresh`."""
     import os
     import shutil
 
+    size = int(os.environ.get("GXPROB_BENCH_SCALE_EVENTS", "100000"))
+    before = SCALE_BEFORE.get(size, {})
+    base = "before issue 18's Scale work (session 8)"
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"scale{size}.sqlite"
+        shutil.copyfile(_scale_file(size), path)
+        t0 = time.perf_counter()
+        with gx.KnowledgeBase.open(path, replay=True) as kb:
+            replay = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            assert kb.verify() == []
+            verify = time.perf_counter() - t0
+    rows = []
+    for what, value in (("open(replay=True)", replay), ("verify()", verify)):
+        key = "replay" if what.startswith("open") else "verify"
+        rows.append(
+            {"name": f"{what}, {size} events", "value": value, "unit": "s",
+             "baseline_name": base if key in before else None,
+             "baseline_value": before.get(key), "target": "10 s",
+             "target_value": 10.0 if size >= 100_000 else None}
+        )  # fmt: skip
+    return rows
+
+
+def bench_open_scale_fresh() -> list[dict[str, object]]:
+    """Issue 18: an open from the snapshots in a fresh process, imports included, under 1 s at
+    100k events (``GXPROB_BENCH_SCALE_EVENTS``) and at 10k: the median of :data:`FRESH_RUNS`
+    processes, with the bytecode cached as in an installed package (at 100k also CPU time, and
+    the wall time with this environment as it is).
+
+    Baseline, in the same run on the same file: the eager open of the same code (every task's
+    demonstrations read at open, what every open did before session 9), or, with
+    ``GXPROB_BENCH_BASELINE=<folder of another checkout>`` (e.g. the main checkout before the
+    change), that code's default open."""
+    import os
+    import shutil
+
+    here = Path(__file__).resolve().parents[2]
+    other = os.environ.get("GXPROB_BENCH_BASELINE")
+    baseline = (Path(other), True) if other else (here, False)
+    base_name = f"gxprob in {other}" if other else "the eager open (every task read at open)"
     n = int(os.environ.get("GXPROB_BENCH_SCALE_EVENTS", "100000"))
+    variants = {"new": (here, True), "base": baseline}
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for size in sorted({n, 10_000}, reverse=True):
             path = Path(tmp) / f"scale{size}.sqlite"
             shutil.copyfile(_scale_file(size), path)
-            before = SCALE_BEFORE.get(size, {})
-            base = "before issue 18's Scale work (session 8)"
+            cached = _fresh_opens(path, variants, Path(tmp) / "pycache", FRESH_RUNS)
+            found = [("wall", "s", cached, "")]
             if size == n:
-                t0 = time.perf_counter()
-                with gx.KnowledgeBase.open(path, replay=True) as kb:
-                    replay = time.perf_counter() - t0
-                    t0 = time.perf_counter()
-                    assert kb.verify() == []
-                    verify = time.perf_counter() - t0
-                for what, value in (("open(replay=True)", replay), ("verify()", verify)):
-                    key = "replay" if what.startswith("open") else "verify"
-                    rows.append(
-                        {"name": f"{what}, {size} events", "value": value, "unit": "s",
-                         "baseline_name": base if key in before else None,
-                         "baseline_value": before.get(key), "target": "10 s",
-                         "target_value": 10.0 if size >= 100_000 else None}
-                    )  # fmt: skip
-            rows.append(
-                {"name": f"open from the snapshots in a fresh process, {size} events",
-                 "value": _fresh_open(path), "unit": "s",
-                 "baseline_name": base if "fresh" in before else None,
-                 "baseline_value": before.get("fresh"),
-                 "target": "1 s" if size == 10_000 else "1 s at 10k (reported)",
-                 "target_value": 1.0 if size == 10_000 else None}
-            )  # fmt: skip
+                found.append(("CPU", "s CPU", cached, ""))
+                if os.environ.get("PYTHONDONTWRITEBYTECODE"):
+                    as_is = _fresh_opens(path, variants, None, FRESH_RUNS)
+                    found.append(("wall", "s", as_is, ", no bytecode cache"))
+            for kind, unit, got, note in found:
+                i = 0 if kind == "wall" else 1
+                rows.append(
+                    {"name": f"open from the snapshots in a fresh process, {size} events "
+                             f"({kind}{note})",
+                     "value": got["new"][i], "unit": unit.split()[0],
+                     "baseline_name": base_name, "baseline_value": got["base"][i],
+                     "target": "1 s" if kind == "wall" and not note else "(reported)",
+                     "target_value": 1.0 if kind == "wall" and not note else None}
+                )  # fmt: skip
     return rows
 
 
