@@ -85,11 +85,12 @@ def test_a_task_read_after_another_writer_appended_is_the_opened_version(locatio
         assert reader.verify() == []
 
 
-def test_a_teach_after_the_open_reads_only_its_task(tmp_path, views):
-    path = tmp_path / "kb.sqlite"
-    with gx.KnowledgeBase.open(path) as kb:
+def test_a_teach_after_the_open_reads_only_its_task(location, views):
+    """A write reads the task it changes (in a read transaction of its own, beside the write's)."""
+    _, url = location
+    with gx.KnowledgeBase.open(url) as kb:
         every_event_kind(kb, views)
-    with gx.KnowledgeBase.open(path) as kb:
+    with gx.KnowledgeBase.open(url) as kb:
         kb.teach(gx.Demonstration(task="shake", object="can", grasp=0.3))  # relabels the can
         assert _loaded(kb) == {"pour": False, "shake": True, "store": False}
         kb.observe(views("box", (0.06, 0.15, 0.2), 25.0, seed=6), "carton")  # labelled for pour
