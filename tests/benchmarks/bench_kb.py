@@ -10,6 +10,10 @@
   observed, the rest teach events), loading the snapshots; target at 10,000 events at most a fifth
   of a full replay. Baseline: the same open replaying the whole log (``open(replay=True)``, what
   every open did before the snapshot head), measured on the same file in the same run.
+- Issue 18's scale (100k events, cached files): ``open(replay=True)`` and ``verify()``
+  (:func:`bench_open_scale`), and the open from the snapshots in a fresh process, imports included
+  (:func:`bench_open_scale_fresh`: ``python -m tests.benchmarks open_scale_fresh`` runs it alone,
+  ``GXPROB_BENCH_BASELINE=/path/to/other/checkout`` compares with that code).
 """
 
 from __future__ import annotations
