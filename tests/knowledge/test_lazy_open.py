@@ -141,3 +141,29 @@ def test_a_failed_write_in_memory_reloads_the_snapshots_at_once(views, monkeypat
         assert kb._load_pending
         assert kb.tasks() == ["pour", "shake", "store"] and all(_loaded(kb).values())
         assert describe(kb._state) == describe(replayed(kb))
+
+
+def test_the_garbage_collector_is_back_on_after_an_open_and_a_lazy_load(tmp_path, views):
+    """The loads pause the cyclic GC (:func:`gxprob.knowledge.loading.gc_paused`) and restore it,
+    also when a load fails; a GC the caller turned off stays off."""
+    import gc
+
+    path = tmp_path / "kb.sqlite"
+    with gx.KnowledgeBase.open(path) as kb:
+        every_event_kind(kb, views)
+    assert gc.isenabled()
+    with gx.KnowledgeBase.open(path) as kb:
+        assert gc.isenabled() and not kb._state.tasks["pour"].loaded
+        kb.affords("can", "pour")
+        assert gc.isenabled() and kb._state.tasks["pour"].loaded
+    with pytest.raises(RuntimeError), loading.gc_paused():
+        assert not gc.isenabled()
+        raise RuntimeError
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        with gx.KnowledgeBase.open(path) as kb:
+            kb.affords("can", "pour")
+        assert not gc.isenabled()
+    finally:
+        gc.enable()
