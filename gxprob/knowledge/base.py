@@ -88,6 +88,10 @@ class KnowledgeBase(
     Open one with :meth:`open`; use it as a context manager or call :meth:`close`.
     """
 
+    #: read each task's demonstrations when first needed after an open from the snapshots (False:
+    #: all of them at open, the eager load the benchmarks compare with)
+    _lazy_tasks = True
+
     def __init__(
         self,
         store: Store,
@@ -180,10 +184,11 @@ class KnowledgeBase(
             create is not None and not isinstance(create, bool)
         ):
             raise ValidationError("replay, read_only, check and create take True or False")
-        store = Store(path_or_url, create=create, read_only=read_only, synchronous=synchronous)
+        with loading.gc_paused():  # a few bounded queries (the replay, if any, is not paused)
+            store = Store(path_or_url, create=create, read_only=read_only, synchronous=synchronous)
         try:
             if check:
-                with store.read() as conn:
+                with store.read() as conn, loading.gc_paused():
                     problems = integrity.open_problems(conn)
                 if problems:
                     raise KnowledgeBaseError(
@@ -325,7 +330,11 @@ class KnowledgeBase(
         loaded = False
         if self._load_pending:
             self._load_pending = False
-            state, reason = loading.load_state(conn, self._new_state())
+            # a task's demonstrations are read when first needed, in a read transaction of their
+            # own (not in ":memory:", whose one connection is the one in use here)
+            lazy = self._lazy_tasks and (self._store.path is not None or not self._store.is_sqlite)
+            read = self._store.read if lazy else None
+            state, reason = loading.load_state(conn, self._new_state(), read)
             if state is not None:
                 self._state, loaded = state, True
             log.info("%s: %s", self._store.url, reason)
