@@ -21,9 +21,73 @@ from scipy.spatial import cKDTree
 from gxprob.errors import ShapeError
 from gxprob.hand import GripperSpec
 
-__all__ = ["antipodal_poses"]
+__all__ = ["WallIndex", "antipodal_poses"]
 
 FloatArray = NDArray[np.float64]
+
+_MAX_GRID_CELLS = 1 << 22
+"""The occupancy grid of :class:`WallIndex` never exceeds this many cells (4 MiB; coarser cells
+for a larger cloud)."""
+
+
+class WallIndex:
+    """The neighbour queries of the ray marching on one fixed cloud: its k-d tree and an
+    occupancy grid that rules most probes out before the tree is asked.
+
+    A cell of the grid is at least ``1.01 radius`` wide and marked when it or one of its 26
+    neighbours holds a cloud point; a point within ``radius`` of a probe lies within one cell of
+    the probe's cell along every axis (the 1 % covers the rounding of the cell coordinates), so
+    a probe in an unmarked cell has no point within ``radius``. The grid has a border of
+    unmarked cells, into which probes beyond it are clamped. Only the other probes are queried:
+    the answers are the tree's, to the bit.
+
+    Parameters
+    ----------
+    points : (P, 3) array
+        The cloud (m).
+    radius : float
+        The largest distance (m) the queries ask about.
+    """
+
+    def __init__(self, points: FloatArray, radius: float) -> None:
+        self.points = np.asarray(points, dtype=np.float64)
+        self.radius = float(radius)
+        self.tree = cKDTree(self.points)
+        self.grid: NDArray[np.bool_] | None = None
+        if self.points.shape[0] == 0 or not np.all(np.isfinite(self.points)):
+            return  # every probe goes to the tree
+        lo, hi = self.points.min(axis=0), self.points.max(axis=0)
+        cell = 1.01 * self.radius
+        while True:  # coarsen until the grid fits (a few rounds at most)
+            dims = np.floor((hi - lo) / cell).astype(np.int64) + 5
+            if int(np.prod(dims)) <= _MAX_GRID_CELLS:
+                break
+            cell *= 1.05 * (int(np.prod(dims)) / _MAX_GRID_CELLS) ** (1.0 / 3.0)
+        # the points fall in cells 2 .. dims - 3: their neighbours are inside, the border free
+        self.lo, self.cell, self.top = lo - 2.0 * cell, cell, (dims - 1).astype(np.float64)
+        self.strides = np.array([dims[1] * dims[2], dims[2], 1], dtype=np.float64)
+        keys = np.unique(self._keys(self.points))
+        o = np.stack(np.meshgrid(*[(-1.0, 0.0, 1.0)] * 3, indexing="ij"), -1).reshape(-1, 3)
+        grid = np.zeros(int(np.prod(dims)), dtype=bool)
+        grid[(keys[:, None] + (o @ self.strides).astype(np.int64)[None, :]).ravel()] = True
+        self.grid = grid
+
+    def _keys(self, x: FloatArray) -> NDArray[np.int64]:
+        """Flat cell numbers ``(Q,)`` of points ``x (Q, 3)``, clamped into the border."""
+        c = np.clip(np.floor((x - self.lo) / self.cell), 0.0, self.top)
+        return (c @ self.strides).astype(np.int64)  # exact: integers far below 2**53
+
+    def query(self, probes: FloatArray) -> tuple[FloatArray, NDArray[np.int64]]:
+        """``cKDTree.query(probes (Q, 3), distance_upper_bound=radius)``: distances ``(Q,)``
+        (``inf`` where no point is within ``radius``) and indices ``(Q,)`` (``P`` there)."""
+        if self.grid is None or not np.all(np.isfinite(probes)):
+            return self.tree.query(probes, distance_upper_bound=self.radius)
+        near = np.flatnonzero(self.grid[self._keys(probes)])
+        dist = np.full(probes.shape[0], np.inf)
+        idx = np.full(probes.shape[0], self.points.shape[0], dtype=np.int64)
+        if near.shape[0]:
+            dist[near], idx[near] = self.tree.query(probes[near], distance_upper_bound=self.radius)
+        return dist, idx
 
 
 def antipodal_poses(
@@ -38,6 +102,7 @@ def antipodal_poses(
     clearance: float = 0.003,
     step: float = 0.002,
     radius: float = 0.003,
+    index: WallIndex | None = None,
 ) -> FloatArray:
     """Up to ``n`` grasp poses ``(K, 4, 4)``, ``K <= n``, closing across antipodal point pairs.
 
@@ -58,6 +123,10 @@ def antipodal_poses(
     step, radius : float
         The ray is marched in steps of ``step`` (m); a cloud point within ``radius`` of a step
         counts as a wall there.
+    index : WallIndex, optional
+        The neighbour queries of ``points`` for ``radius``, built on that same float64 array (a
+        caller that marches the same cloud again keeps one); built here when not given or built
+        on another array or radius.
 
     Returns
     -------
@@ -77,7 +146,9 @@ def antipodal_poses(
     reach = gripper.stroke - 2.0 * clearance
     s = np.arange(1, int(reach / step) + 1) * step  # (S,) distances along each ray
     probe = p[:, None, :] + s[None, :, None] * d[:, None, :]  # (n, S, 3)
-    dist, idx = cKDTree(P).query(probe.reshape(-1, 3), distance_upper_bound=radius)
+    if index is None or index.points is not P or index.radius != float(radius):
+        index = WallIndex(P, radius)
+    dist, idx = index.query(probe.reshape(-1, 3))
     hit = np.isfinite(dist).reshape(probe.shape[:2])
     idx = np.where(hit.reshape(-1), idx, 0).reshape(hit.shape)
     cos = math.cos(math.atan(friction))

@@ -16,6 +16,10 @@ work below one such test per (pose, point) pair:
 
 The closing-region tests (:func:`closing_contacts`, :func:`closing_span`) reduce over the (pose,
 point) pairs in the thin slab the pads sweep (:func:`_slab_pairs`).
+
+Every test takes the cloud as an array or as a :class:`~gxprob.planning.hand_cloud.HandCloud`,
+which keeps what the tests derive from the points alone (their order along the principal axis,
+the nested subsets) for the next call on the same cloud; the answers are the same to the bit.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from gxprob import hand
 from gxprob._compat import moved_names
 from gxprob.errors import ShapeError, ValidationError
 from gxprob.hand import GripperSpec
+from gxprob.planning.hand_cloud import HandCloud, as_hand_cloud, largest_coordinate
 
 if TYPE_CHECKING:
     import torch
@@ -46,7 +51,6 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 _BLOCK = 1 << 17  # poses x points per block: (m, c) float32 planes of 512 KiB stay in cache
-_ROUNDS = 3  # collision_free tests one point in 4**3 = 64, then 16, 4 and all of them
 # window margin per metre of coordinate magnitude: 256 float32 units in the last place, many times
 # the rounding error of the float32 hand-frame coordinates
 _TOL = 2.0**-16
@@ -63,13 +67,6 @@ def _pose_tensors(T: FloatArray) -> tuple[torch.Tensor, torch.Tensor]:
     R = torch.from_numpy(np.ascontiguousarray(T[:, :3, :3], dtype=np.float32))
     t = torch.from_numpy(np.ascontiguousarray(T[:, :3, 3], dtype=np.float32))
     return R, t
-
-
-def _point_tensor(P: FloatArray) -> torch.Tensor:
-    """Points ``(P, 3)`` as a ``(3, P)`` float32 tensor, one contiguous row per axis."""
-    import torch
-
-    return torch.from_numpy(np.ascontiguousarray(P.T, dtype=np.float32))
 
 
 def _hand_planes(
@@ -99,33 +96,6 @@ def _pair_coordinate(
     return c.addcmul_(d[1], R[i, 1, axis]).addcmul_(d[2], R[i, 2, axis])
 
 
-def _nested_order(n: int, rounds: int) -> NDArray[np.int64]:
-    """A permutation of ``range(n)`` whose first ``n / 4**k`` entries are every ``4**k``-th index
-    (``k = rounds, ..., 0``): nested, evenly spread subsets of the points (bit-reversed offsets)."""
-    bits = 2 * rounds
-    r = np.arange(1 << bits)
-    rev = np.zeros_like(r)
-    for b in range(bits):  # the bits of an offset, reversed (a handful)
-        rev |= ((r >> b) & 1) << (bits - 1 - b)
-    i = np.arange(n)
-    return np.argsort(rev[i % (1 << bits)] * (n // (1 << bits) + 1) + i // (1 << bits))
-
-
-def _principal_axis(P: FloatArray) -> FloatArray:
-    """``(3,)`` unit direction of the largest spread of the finite points of ``P (P, 3)`` (z for
-    fewer than 2)."""
-    P = P[np.isfinite(P).all(axis=1)]
-    if P.shape[0] < 2:
-        return np.array([0.0, 0.0, 1.0])
-    _, v = np.linalg.eigh(np.cov(P.T))
-    return v[:, -1]
-
-
-def _scale(P: FloatArray) -> float:
-    """The largest finite absolute coordinate of points ``P (P, 3)`` (m), 0 for none."""
-    return float(np.abs(P[np.isfinite(P)]).max(initial=0.0))
-
-
 def _blocks(
     T: FloatArray,
     s: FloatArray,
@@ -139,7 +109,7 @@ def _blocks(
     ``rows`` (into ``T (M, 4, 4)``) whose point can lie in the box ``lo, hi (3,)`` (hand frame).
 
     ``s (P,)`` are the points' projections on the unit ``axis``, ascending (NaN last); ``scale``
-    (m) is the points' largest absolute coordinate (:func:`_scale`). A pose's window is the slice
+    (m) is the points' largest absolute coordinate (:func:`~gxprob.planning.hand_cloud.largest_coordinate`). A pose's window is the slice
     of points whose projection lies within that of the box, grown by twice ``_TOL`` times one
     metre plus the largest coordinate of the points and of the poses' origins: the float32
     coordinates of a point err by a few units in the last place of those magnitudes, so a point
@@ -147,7 +117,7 @@ def _blocks(
     start and the union of their windows.
     """
     X = T[rows]
-    big = max(scale, _scale(X[:, :3, 3]))
+    big = max(scale, largest_coordinate(X[:, :3, 3]))
     a = np.einsum("mji,j->mi", X[:, :3, :3], axis)  # the axis in each hand frame
     mid = a @ (0.5 * (lo + hi)) + X[:, :3, 3] @ axis
     half = np.abs(a) @ (0.5 * (hi - lo)) + 2.0 * _TOL * (1.0 + big)
@@ -165,34 +135,25 @@ def _blocks(
         b += step
 
 
-def _sorted_points(P: FloatArray, axis: FloatArray) -> tuple[NDArray[np.int64], FloatArray]:
-    """The order of points ``P (P, 3)`` along ``axis (3,)`` and their sorted projections."""
-    s = P @ axis
-    order = np.argsort(s, kind="stable")
-    return order, s[order]
-
-
 def _slab_pairs(
-    T: FloatArray, P: FloatArray, lo: FloatArray, hi: FloatArray
+    T: FloatArray, cloud: HandCloud, lo: FloatArray, hi: FloatArray
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The (pose, point) pairs with ``lo < R^T (p - t) < hi`` (float32, all three axes): pose
-    indices into ``T (M, 4, 4)``, point indices into ``P (P, 3)`` and the points' hand-frame x,
-    ``(K,)`` each (int64, int64, float32).
+    indices into ``T (M, 4, 4)``, point indices into ``cloud.points (P, 3)`` and the points'
+    hand-frame x, ``(K,)`` each (int64, int64, float32).
 
     In each block (:func:`_blocks`) the y and z slabs are tested on whole ``(m, c)`` planes, x
     only on the pairs inside them.
     """
     import torch
 
-    axis = _principal_axis(P)
-    order, s = _sorted_points(P, axis)
+    order, s, Pt = cloud.by_axis
     R, t = _pose_tensors(T)
-    Pt = _point_tensor(P[order])
     lo32, hi32 = lo.astype(np.float32), hi.astype(np.float32)
     empty = torch.zeros(0, dtype=torch.int64)
     poses, points, xs = [empty], [empty], [torch.zeros(0)]  # (nothing when no block meets)
-    scale = _scale(P)
-    for rows, cols in _blocks(T, s, axis, np.arange(T.shape[0]), lo, hi, scale):
+    rows_all = np.arange(T.shape[0])
+    for rows, cols in _blocks(T, s, cloud.axis, rows_all, lo, hi, cloud.scale):
         rt = torch.from_numpy(rows)
         Rb, tb, Pb = R[rt], t[rt], Pt[:, cols]
         y, z = _hand_planes(Rb, tb, Pb, (1, 2))
@@ -230,22 +191,20 @@ def _hand_hits(
 
 
 def _hit_counts(
-    T: FloatArray, P: FloatArray, lo: FloatArray, hi: FloatArray, min_hits: int
+    T: FloatArray, P: FloatArray | HandCloud, lo: FloatArray, hi: FloatArray, min_hits: int
 ) -> NDArray[np.int64]:
-    """``(M,)`` numbers of points ``P (P, 3)`` in the hand boxes ``lo, hi (3, 3)`` of the poses
-    ``T (M, 4, 4)`` (:func:`_hand_hits`): exact where below ``min_hits``, else some count of at
-    least ``min_hits``.
+    """``(M,)`` numbers of points ``P (P, 3)`` (or a :class:`HandCloud`) in the hand boxes
+    ``lo, hi (3, 3)`` of the poses ``T (M, 4, 4)`` (:func:`_hand_hits`): exact where below
+    ``min_hits``, else some count of at least ``min_hits``.
 
-    Every pose is tested on one point in ``4**_ROUNDS`` first (evenly spread over the cloud,
-    :func:`_nested_order`), then on the points that make one in ``4**(_ROUNDS - 1)``, and so on up
-    to all of them, each round on the poses with fewer than ``min_hits`` hits so far only, and
-    only on the points in their windows (:func:`_blocks`).
+    Every pose is tested on one point in ``4**ROUNDS`` first (evenly spread over the cloud,
+    :func:`~gxprob.planning.hand_cloud.nested_order`), then on the points that make one in
+    ``4**(ROUNDS - 1)``, and so on up to all of them, each round on the poses with fewer than
+    ``min_hits`` hits so far only, and only on the points in their windows (:func:`_blocks`).
     """
     import torch
 
-    n = P.shape[0]
-    nested = P[_nested_order(n, _ROUNDS)]
-    axis, scale = _principal_axis(P), _scale(P)
+    cloud = as_hand_cloud(P)
     R, t = _pose_tensors(T)
     # the bounding box of what _hand_hits tests (mirrored about x = 0 and y = 0)
     xm, ym = max(hi[0, 0], hi[1, 0]), max(hi[0, 1], hi[1, 1])
@@ -253,38 +212,36 @@ def _hit_counts(
     box_hi = np.array([xm, ym, max(hi[0, 2], hi[1, 2])])
     hits = np.zeros(T.shape[0], dtype=np.int64)
     active = np.arange(T.shape[0])
-    start = 0
-    for k in range(_ROUNDS, -1, -1):  # a few rounds, each vectorised over poses and points
-        stop = -(-n // 4**k)  # the first ceil(n / 4**k) points of the nested order
-        if stop > start and active.shape[0]:
-            order, s = _sorted_points(nested[start:stop], axis)
-            Pt = _point_tensor(nested[start:stop][order])
-            for rows, cols in _blocks(T, s, axis, active, box_lo, box_hi, scale):
+    for part in cloud.rounds:  # a few rounds, each vectorised over poses and points
+        if part is not None and active.shape[0]:
+            s, Pt = part
+            for rows, cols in _blocks(T, s, cloud.axis, active, box_lo, box_hi, cloud.scale):
                 rt = torch.from_numpy(rows)
                 x, y, z = _hand_planes(R[rt], t[rt], Pt[:, cols], (0, 1, 2))
                 hits[rows] += _hand_hits(x, y, z, lo, hi).sum(dim=1).numpy()
             active = active[hits[active] < min_hits]
-        start = stop
     return hits
 
 
 def _oriented_cloud(
-    poses: ArrayLike, points: ArrayLike, normals: ArrayLike
-) -> tuple[FloatArray, FloatArray, FloatArray]:
+    poses: ArrayLike, points: ArrayLike | HandCloud, normals: ArrayLike
+) -> tuple[FloatArray, HandCloud, FloatArray]:
     """``poses (M, 4, 4)``, ``points (P, 3)`` and one normal per point, checked, as float64."""
     T = np.asarray(poses, dtype=np.float64)
     if T.ndim != 3 or T.shape[1:] != (4, 4):
         raise ShapeError(f"expected poses of shape (M, 4, 4), actual shape = {T.shape}")
-    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    cloud = as_hand_cloud(points)
     N = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
-    if N.shape != P.shape:
-        raise ShapeError(f"expected one normal per point {P.shape}, actual shape = {N.shape}")
-    return T, P, N
+    if N.shape != cloud.points.shape:
+        raise ShapeError(
+            f"expected one normal per point {cloud.points.shape}, actual shape = {N.shape}"
+        )
+    return T, cloud, N
 
 
 def closing_contacts(
     poses: ArrayLike,
-    points: ArrayLike,
+    points: ArrayLike | HandCloud,
     normals: ArrayLike,
     gripper: GripperSpec,
     *,
@@ -301,7 +258,8 @@ def closing_contacts(
     within the friction cone (``cos >= cos(atan(mu))``, Nguyen 1988; the candidate test of grasp
     pose detection, ten Pas et al. 2017). Empty regions give cosines of -1.
     """
-    T, P, N = _oriented_cloud(poses, points, normals)
+    T, cloud, N = _oriented_cloud(poses, points, normals)
+    P = cloud.points
     M = T.shape[0]
     count = np.zeros(M, dtype=np.int64)
     out = [np.full(M, -1.0), np.full(M, -1.0)]
@@ -309,7 +267,7 @@ def closing_contacts(
         return count, out[0], out[1]
     import torch
 
-    i, j, x = _slab_pairs(T, P, *hand.closing_region(gripper, width))
+    i, j, x = _slab_pairs(T, cloud, *hand.closing_region(gripper, width))
     count = np.bincount(i.numpy(), minlength=M).astype(np.int64)
     nx = np.einsum("kd,kd->k", T[i.numpy(), :3, 0], N[j.numpy()])  # normals along closing axes
     for side, sign in enumerate((-1.0, 1.0)):  # the left finger (x < 0), then the right one
@@ -325,7 +283,7 @@ def closing_contacts(
 
 def closing_span(
     poses: ArrayLike,
-    points: ArrayLike,
+    points: ArrayLike | HandCloud,
     gripper: GripperSpec,
     *,
     width: float | None = None,
@@ -338,13 +296,13 @@ def closing_span(
     T = np.asarray(poses, dtype=np.float64)
     if T.ndim != 3 or T.shape[1:] != (4, 4):
         raise ShapeError(f"expected poses of shape (M, 4, 4), actual shape = {T.shape}")
-    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    M = T.shape[0]
+    cloud = as_hand_cloud(points)
+    P, M = cloud.points, T.shape[0]
     if P.shape[0] == 0 or M == 0:  # nothing to close on
         return np.full(M, np.nan), np.full(M, np.nan)
     import torch
 
-    i, _, x = _slab_pairs(T, P, *hand.closing_region(gripper, width))
+    i, _, x = _slab_pairs(T, cloud, *hand.closing_region(gripper, width))
     first = torch.full((M,), torch.inf).scatter_reduce_(0, i, x, "amin").double().numpy()
     last = torch.full((M,), -torch.inf).scatter_reduce_(0, i, x, "amax").double().numpy()
     empty = ~(np.isfinite(first) & np.isfinite(last))
@@ -354,7 +312,7 @@ def closing_span(
 
 def closing_normal(
     poses: ArrayLike,
-    points: ArrayLike,
+    points: ArrayLike | HandCloud,
     normals: ArrayLike,
     gripper: GripperSpec,
     *,
@@ -387,12 +345,13 @@ def closing_normal(
     (M, 3) float array
         Unit directions, in the sense of each pose's x axis; NaN rows where none.
     """
-    T, P, N = _oriented_cloud(poses, points, normals)
+    T, cloud, N = _oriented_cloud(poses, points, normals)
+    P = cloud.points
     M = T.shape[0]
     out = np.full((M, 3), np.nan)
     if P.shape[0] == 0 or M == 0:
         return out
-    i, j, _ = _slab_pairs(T, P, *hand.closing_region(gripper, width))
+    i, j, _ = _slab_pairs(T, cloud, *hand.closing_region(gripper, width))
     i, j = i.numpy(), j.numpy()
     c = np.einsum("ki,ki->k", N[j], T[i, :3, 0])  # n . x of each (pose, point) pair
     keep = np.abs(c) >= float(min_cos)
@@ -452,7 +411,7 @@ def lowest_corner_z(poses: FloatArray, boxes: NDArray[np.float64]) -> FloatArray
 
 def collision_free(
     poses: ArrayLike,
-    points: ArrayLike,
+    points: ArrayLike | HandCloud,
     plane_z: float | None,
     gripper: GripperSpec,
     *,
@@ -477,16 +436,16 @@ def collision_free(
     T = np.asarray(poses, dtype=np.float64)
     if T.ndim != 3 or T.shape[1:] != (4, 4):
         raise ShapeError(f"expected poses of shape (M, 4, 4), actual shape = {T.shape}")
-    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    cloud = as_hand_cloud(points)
     if not (np.isfinite(sweep) and sweep >= 0.0):
         raise ValidationError(f"sweep must be a finite distance >= 0 (m), got {sweep!r}")
     boxes = hand.hand_boxes(gripper, width, float(sweep))
     ok = np.ones(T.shape[0], dtype=bool)
     if plane_z is not None:
         ok &= lowest_corner_z(T, boxes) > float(plane_z) + clearance
-    if P.shape[0] and np.any(ok):  # only the poses that clear the plane need the cloud test
+    if cloud.points.shape[0] and np.any(ok):  # only poses that clear the plane: the cloud test
         lo, hi = boxes[:, 0] + margin, boxes[:, 1] - margin
         hi[2, 0] += margin + finger_clearance  # left finger (x < 0): its inner face moves inwards
         lo[1, 0] -= margin + finger_clearance  # right finger (x > 0)
-        ok[ok] = _hit_counts(T[ok], P, lo, hi, int(min_hits)) < int(min_hits)
+        ok[ok] = _hit_counts(T[ok], cloud, lo, hi, int(min_hits)) < int(min_hits)
     return ok

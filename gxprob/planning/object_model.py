@@ -24,6 +24,7 @@ from gxprob.geometry.frame import ObjectFrame
 from gxprob.geometry.pointcloud import PointCloud
 from gxprob.geometry.se3 import rotation_about_axis
 from gxprob.hand import GripperSpec
+from gxprob.planning.antipodal import WallIndex
 from gxprob.planning.collision import (
     closing_contacts,
     closing_normal,
@@ -33,6 +34,7 @@ from gxprob.planning.collision import (
 )
 from gxprob.planning.completion import occluded
 from gxprob.planning.config import PlannerConfig
+from gxprob.planning.hand_cloud import HandCloud
 from gxprob.planning.section import axis_point, slice_centres, support_axis
 
 __all__ = ["ObjectModel"]
@@ -111,6 +113,26 @@ class ObjectModel:
         if cfg.support_relief is not None:  # a guess mirrored below the support is not the support
             low = max(low, lowest_seen - cfg.support_relief)
         self.plane_z = low if plane_z is None else float(plane_z)
+        self._walls: dict[float, WallIndex] = {}
+        self._hand: tuple[FloatArray, HandCloud] | None = None
+
+    def wall_index(self, radius: float = 0.003) -> WallIndex:
+        """The antipodal sampler's neighbour queries on :attr:`points` within ``radius`` (m),
+        built on first use and kept (the escalated and relaxed searches march the same cloud;
+        rebuilt when :attr:`points` is replaced)."""
+        index = self._walls.get(float(radius))
+        if index is None or index.points is not self.points:
+            index = self._walls[float(radius)] = WallIndex(self.points, radius)
+        return index
+
+    @property
+    def _hand_cloud(self) -> HandCloud:
+        """:attr:`points` with what the collision tests derive from them alone (their order
+        along the principal axis, the nested subsets), kept for every test of this cloud
+        (rebuilt when :attr:`points` is replaced)."""
+        if self._hand is None or self._hand[0] is not self.points:
+            self._hand = (self.points, HandCloud(self.points))
+        return self._hand[1]
 
     def feasible(self, poses: FloatArray, *, relaxed: bool = False) -> NDArray[np.bool_]:
         """``(M,)`` True where the open hand clears the completed cloud at the grasp and at the
@@ -126,7 +148,7 @@ class ObjectModel:
         its straight approach from the pre-grasp (``pregrasp`` back) to the grasp."""
         return collision_free(
             poses,
-            self.points,
+            self._hand_cloud,
             self.plane_z,
             self.gripper,
             margin=-self.config.feasibility.hand_clearance,
@@ -142,12 +164,12 @@ class ObjectModel:
         closing region must still lie on both sides of the grasp centre
         (:func:`~gxprob.planning.collision.closing_span`): a hand whose centre is beyond the
         surface closes one pad on it and the other on air, and pushes the object away."""
-        count, left, right = closing_contacts(poses, self.points, self.normals, self.gripper)
+        count, left, right = closing_contacts(poses, self._hand_cloud, self.normals, self.gripper)
         closes = count >= self.config.feasibility.min_closing_points
         if relaxed:
             if not np.any(closes):
                 return closes
-            lo, hi = closing_span(poses[closes], self.points, self.gripper)
+            lo, hi = closing_span(poses[closes], self._hand_cloud, self.gripper)
             closes[closes] = (lo < 0.0) & (hi > 0.0)
             return closes
         cos = math.cos(math.atan(self.config.feasibility.friction))
@@ -189,7 +211,7 @@ class ObjectModel:
         if self.round_section or max_angle <= 0.0 or poses.shape[0] == 0:
             return out
         x = poses[:, :3, 0]
-        d = closing_normal(poses, self.points, self.normals, self.gripper)
+        d = closing_normal(poses, self._hand_cloud, self.normals, self.gripper)
         ok = np.isfinite(d).all(axis=1)
         d = np.where(ok[:, None], d, x)
         d = np.where((np.einsum("mi,mi->m", d, x) < 0.0)[:, None], -d, d)  # keep x's sense
@@ -256,7 +278,7 @@ class ObjectModel:
         completed surface they close on (:func:`~gxprob.planning.collision.closing_span`): the
         fingers then touch together, as a centred hand does, instead of the first one pushing
         the object (a thin box standing on edge topples). Poses that close on nothing stay."""
-        lo, hi = closing_span(poses, self.points, self.gripper)
+        lo, hi = closing_span(poses, self._hand_cloud, self.gripper)
         # only a surface on both sides of the centre is centred on, by at most the slack the open
         # pads leave it (one wall alone in the region would pull the hand onto it)
         both = np.isfinite(lo) & (lo < 0.0) & (hi > 0.0)

@@ -325,6 +325,7 @@ class PlanTarget:
             gripper=self.gripper,
             friction=fz.friction,
             clearance=fz.finger_clearance,
+            index=self.model.wall_index(),
         )
         ids = rng.choice(len(self.usage), a.shape[0], p=self.usage).astype(np.int64)
         return a, ids, np.broadcast_to(np.eye(4), a.shape).copy()
