@@ -115,7 +115,11 @@ def logsumexp_pairs(
     ``shape`` matrix that is ``-inf`` off the pairs ``n, m (K,)`` (distinct), reduced as
     :func:`logsumexp0` reduces its transpose; ``-inf`` for rows without a finite entry."""
     mx = np.full(shape[0], -np.inf)
-    np.maximum.at(mx, n, values)
+    if n.shape[0] and np.all(n[1:] >= n[:-1]):  # runs of rows (same_id_pairs): one max a run
+        starts = np.flatnonzero(np.r_[True, n[1:] != n[:-1]])
+        mx[n[starts]] = np.maximum.reduceat(values, starts)
+    else:
+        np.maximum.at(mx, n, values)
     safe = np.where(np.isfinite(mx), mx, 0.0)
     terms = np.zeros(shape[0] * shape[1])
     terms[n * shape[1] + m] = np.exp(values - safe[n])

@@ -15,7 +15,8 @@ and ``kb`` made with ``git archive`` under ``$GXPROB_CACHE/bench`` (``~/.cache/g
 on the first run. The thread variables (``OMP_NUM_THREADS``, ``MKL_NUM_THREADS``,
 ``OPENBLAS_NUM_THREADS``, ``GXPROB_THREADS``) are removed from their environment, so that each
 runs with its own default threads. The views are captured once by the current code and both read
-the same file. A process observes every view (not timed), plans once to warm up and times each
+the same file. ``GXPROB_BENCH_BASELINE=<commit>`` takes another commit as the baseline (session 9
+compared its planner with the commit before it so). A process observes every view (not timed), plans once to warm up and times each
 plan. Every process starts in a session of its own (``start_new_session``), as separate programs
 do: Linux's autogroup scheduler shares the CPU fairly between sessions, so processes of one
 session beside another session's load would share that session's part of the machine. The baseline's run stops starting queries after 150 s (60 s quick), so that a loaded
@@ -57,8 +58,15 @@ __all__ = ["baseline_checkout", "bench_plan_real_concurrent", "bench_plan_real_v
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 WORKER = HERE / "_plan_real_worker.py"
-BASELINE_COMMIT = "5943d35"
-BASELINE = f"before issue 15 ({BASELINE_COMMIT})"
+BASELINE_ENV = "GXPROB_BENCH_BASELINE"
+BASELINE_COMMIT = os.environ.get(BASELINE_ENV, "").strip() or "5943d35"
+"""The baseline's commit: 5943d35 (before issue 15), or any commit given in ``$GXPROB_BENCH_BASELINE``
+(the ratio of a change to the code before it, in the same run)."""
+BASELINE = (
+    f"before issue 15 ({BASELINE_COMMIT})"
+    if BASELINE_COMMIT == "5943d35"
+    else f"commit {BASELINE_COMMIT}"
+)
 QUICK_ENV = "GXPROB_BENCH_QUICK"
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "GXPROB_THREADS")
 DEADLINES = {"full": 150.0, "quick": 60.0, "concurrent": 30.0}
