@@ -8,6 +8,7 @@ the current one); it uses only gxprob's public API, which both have::
     python _plan_real_worker.py time VIEWS.npz OUT.jsonl [INDEX ...] [deadline=S] [barrier=DIR parties=N]
     python _plan_real_worker.py spin OUT.jsonl N [barrier=DIR parties=N]
     python _plan_real_worker.py memory VIEWS.npz OUT.json INDEX
+    python _plan_real_worker.py serve VIEWS.npz
     python _plan_real_worker.py busy SECONDS [READY_FILE]
 
 ``SET`` is ``full`` (4 pack objects and the 8 YCB evaluation objects, at 3 yaws each, for store,
@@ -20,7 +21,10 @@ counted: it reads the shipped dictionary), waits for the other processes of a co
 raised ``ValidationError`` (no plan); the first line holds the thread counts, the last the
 process's peak RSS. ``memory`` does one query
 in a fresh process: the process's peak RSS after it (MB, ``resource.getrusage``; imports, the
-knowledge base and the view included) and its rise above the RSS before the plan.
+knowledge base and the view included) and its rise above the RSS before the plan. ``serve``
+observes every view and warms up as ``time`` does, prints one JSON line when ready, then plans
+the view of each index it reads on stdin (one a line) and prints its wall and CPU time (s) as a
+JSON line: the interleaved comparison of ``bench_plan_interleaved`` drives two of them.
 """
 
 from __future__ import annotations
@@ -244,6 +248,22 @@ def memory(views: str, out: str, index: int) -> None:
     Path(out).write_text(json.dumps(result, indent=1))
 
 
+def serve(views: str) -> None:
+    """Plan the views whose indices come on stdin, one JSON line of times a query on stdout."""
+    import gxprob as gx
+
+    meta, clouds = _load(views)
+    kb, records = _knowledge_base(meta, clouds, list(range(len(meta))))
+    _plan(kb, records[0], meta[0]["task"])  # warm-up: reads the dictionary
+    print(json.dumps({"gxprob": gx.__file__, "threads": _threads()}), flush=True)
+    for line in sys.stdin:
+        i = int(line)
+        cpu = time.process_time()
+        seconds, error = _plan(kb, records[i], meta[i]["task"])
+        row = {"index": i, "seconds": seconds, "cpu": time.process_time() - cpu, "error": error}
+        print(json.dumps(row), flush=True)
+
+
 def busy(seconds: float, ready: str | None = None) -> None:
     """Run lift-and-hold trials of a box in PyBullet for ``seconds`` (a busy trial worker),
     touching the file ``ready`` once the first trial is done."""
@@ -275,6 +295,8 @@ def main(argv: list[str]) -> int:
         spin(args[0], int(args[1]), dict(a.split("=", 1) for a in args[2:] if "=" in a))
     elif mode == "memory":
         memory(args[0], args[1], int(args[2]))
+    elif mode == "serve":
+        serve(args[0])
     elif mode == "busy":
         busy(float(args[0]), args[1] if len(args) > 1 else None)
     else:
