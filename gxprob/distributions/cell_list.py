@@ -182,10 +182,10 @@ def indexed_log_sums(
     qt = torch.from_numpy(q - index.centre).to(dt)
     nt = torch.from_numpy(n).to(dt)
     row_t = torch.from_numpy(row)
-    cnt_t = torch.from_numpy(count_s)
     res = torch.empty(q.shape[0], dtype=dt)
     inv2h2 = 0.5 / (loc_h * loc_h)
     r2 = radius**2
+    r2_t = np.asarray(r2, dtype=qt.numpy().dtype)  # as torch casts a Python float to the dtype
     pad = index.flat.shape[0] - 1
     S = q.shape[0]
     a = 0
@@ -199,7 +199,8 @@ def indexed_log_sums(
         C = int(count_s[b - 1])
         slot = torch.arange(C)
         idx = index.row_start[row_t[a:b], None] + slot
-        idx.masked_fill_(slot >= cnt_t[a:b, None], pad)
+        # the comparisons in numpy (the same booleans; torch's are many times slower here)
+        idx.masked_fill_(torch.from_numpy(slot.numpy() >= count_s[a:b, None]), pad)
         # (7, m, C) gathered kernel table, one contiguous plane per field
         G = index.packed_t.index_select(1, index.flat[idx].view(-1)).view(7, b - a, C)
         qa, na = qt[a:b], nt[a:b]
@@ -209,7 +210,7 @@ def indexed_log_sums(
         t = G[3] * na[:, 0, None]
         t.addcmul_(G[4], na[:, 1, None]).addcmul_(G[5], na[:, 2, None]).abs_()
         e = torch.add(G[6], d2, alpha=-inv2h2).add_(t, alpha=kappa)
-        e.masked_fill_(d2 > r2, -math.inf)
+        e.masked_fill_(torch.from_numpy(d2.numpy() > r2_t), -math.inf)
         res[a:b] = log_kernel_sum(e, t, kappa, index.shift)
         a = b
     return res

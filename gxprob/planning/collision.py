@@ -156,12 +156,15 @@ def _slab_pairs(
     for rows, cols in _blocks(T, s, cloud.axis, rows_all, lo, hi, cloud.scale):
         rt = torch.from_numpy(rows)
         Rb, tb, Pb = R[rt], t[rt], Pt[:, cols]
-        y, z = _hand_planes(Rb, tb, Pb, (1, 2))
-        inside = (y > float(lo32[1])) & (y < float(hi32[1]))
-        inside &= (z > float(lo32[2])) & (z < float(hi32[2]))
-        i, j = inside.nonzero(as_tuple=True)
+        y, z = (c.numpy() for c in _hand_planes(Rb, tb, Pb, (1, 2)))
+        inside = y > lo32[1]  # numpy's float32 comparisons: torch's, many times faster
+        inside &= y < hi32[1]
+        inside &= z > lo32[2]
+        inside &= z < hi32[2]
+        i, j = torch.from_numpy(inside).nonzero(as_tuple=True)
         x = _pair_coordinate(Rb, tb, Pb, i, j, 0)
-        keep = (x > float(lo32[0])) & (x < float(hi32[0]))
+        xn = x.numpy()
+        keep = torch.from_numpy((xn > lo32[0]) & (xn < hi32[0]))
         poses.append(rt[i[keep]]), points.append(j[keep] + cols.start), xs.append(x[keep])
     j = torch.from_numpy(order)[torch.cat(points)]
     return torch.cat(poses), j, torch.cat(xs)
@@ -177,17 +180,23 @@ def _hand_hits(
     hand's x = 0 and y = 0 planes (the fingers mirror each other), so one pass over ``|x|`` and
     ``|y|`` tests both fingers; the palm's and the fingers' slabs along z are tested once each.
     """
-    ax, ay = x.abs_(), y.abs_()
-    palm = z > float(lo[0, 2])
-    palm &= z < float(hi[0, 2])
-    palm &= ax < float(hi[0, 0])
-    palm &= ay < float(hi[0, 1])
-    finger = z > float(lo[1, 2])
-    finger &= z < float(hi[1, 2])
-    finger &= ay < float(hi[1, 1])
-    finger &= ax > float(lo[1, 0])
-    finger &= ax < float(hi[1, 0])
-    return palm.logical_or_(finger)
+    import torch
+
+    ax, ay, z_ = x.abs_().numpy(), y.abs_().numpy(), z.numpy()
+    # float32 comparisons with the bounds rounded to float32, as torch compares a float32 tensor
+    # with a Python float, in numpy (many times faster than torch's on this hardware)
+    lo32, hi32 = np.asarray(lo, dtype=np.float32), np.asarray(hi, dtype=np.float32)
+    palm = z_ > lo32[0, 2]
+    palm &= z_ < hi32[0, 2]
+    palm &= ax < hi32[0, 0]
+    palm &= ay < hi32[0, 1]
+    finger = z_ > lo32[1, 2]
+    finger &= z_ < hi32[1, 2]
+    finger &= ay < hi32[1, 1]
+    finger &= ax > lo32[1, 0]
+    finger &= ax < hi32[1, 0]
+    palm |= finger
+    return torch.from_numpy(palm)
 
 
 def _hit_counts(
@@ -273,7 +282,7 @@ def closing_contacts(
     for side, sign in enumerate((-1.0, 1.0)):  # the left finger (x < 0), then the right one
         sx = sign * x
         edge = torch.full((M,), -torch.inf).scatter_reduce_(0, i, sx, "amax")
-        contact = (sx >= edge[i] - patch).numpy()
+        contact = sx.numpy() >= (edge[i] - patch).numpy()  # float32, as torch compares
         ic = i.numpy()[contact]
         k = np.bincount(ic, minlength=M)
         total = np.bincount(ic, weights=sign * nx[contact], minlength=M)
