@@ -187,6 +187,7 @@ def indexed_log_sums(
     r2 = radius**2
     r2_t = np.asarray(r2, dtype=qt.numpy().dtype)  # as torch casts a Python float to the dtype
     pad = index.flat.shape[0] - 1
+    flat = index.flat.numpy()
     S = q.shape[0]
     a = 0
     while a < S:  # blocks of queries with similar candidate counts
@@ -202,7 +203,8 @@ def indexed_log_sums(
         # the comparisons in numpy (the same booleans; torch's are many times slower here)
         idx.masked_fill_(torch.from_numpy(slot.numpy() >= count_s[a:b, None]), pad)
         # (7, m, C) gathered kernel table, one contiguous plane per field
-        G = index.packed_t.index_select(1, index.flat[idx].view(-1)).view(7, b - a, C)
+        ids = torch.from_numpy(np.take(flat, idx.numpy()).reshape(-1))  # numpy's gather: 3x
+        G = index.packed_t.index_select(1, ids).view(7, b - a, C)
         qa, na = qt[a:b], nt[a:b]
         d2 = (G[0] - qa[:, 0, None]).square_()
         d2 += (G[1] - qa[:, 1, None]).square_()

@@ -91,9 +91,19 @@ def _pair_coordinate(
 ) -> torch.Tensor:
     """Hand-frame coordinate ``axis`` of point ``j`` in the frame of pose ``i``, for index
     vectors ``i, j (K,)``: :func:`_hand_planes` for a list of (pose, point) pairs, ``(K,)``."""
-    d = [Pt[k, j] - t[i, k] for k in range(3)]
-    c = d[0] * R[i, 0, axis]
-    return c.addcmul_(d[1], R[i, 1, axis]).addcmul_(d[2], R[i, 2, axis])
+    import torch
+
+    # the gathers in numpy (the same values, several times faster), the maths in torch
+    i_, j_, P_, t_, R_ = i.numpy(), j.numpy(), Pt.numpy(), t.numpy(), R.numpy()
+
+    def gathered(a: np.ndarray, at: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(a.take(at))
+
+    d = [gathered(P_[k], j_) - gathered(t_[:, k], i_) for k in range(3)]
+    c = d[0] * gathered(R_[:, 0, axis], i_)
+    return c.addcmul_(d[1], gathered(R_[:, 1, axis], i_)).addcmul_(
+        d[2], gathered(R_[:, 2, axis], i_)
+    )
 
 
 def _blocks(
@@ -150,8 +160,9 @@ def _slab_pairs(
     order, s, Pt = cloud.by_axis
     R, t = _pose_tensors(T)
     lo32, hi32 = lo.astype(np.float32), hi.astype(np.float32)
-    empty = torch.zeros(0, dtype=torch.int64)
-    poses, points, xs = [empty], [empty], [torch.zeros(0)]  # (nothing when no block meets)
+    empty = np.zeros(0, dtype=np.int64)
+    poses, points = [empty], [empty]  # (nothing when no block meets)
+    xs = [np.zeros(0, dtype=np.float32)]
     rows_all = np.arange(T.shape[0])
     for rows, cols in _blocks(T, s, cloud.axis, rows_all, lo, hi, cloud.scale):
         rt = torch.from_numpy(rows)
@@ -162,12 +173,13 @@ def _slab_pairs(
         inside &= z > lo32[2]
         inside &= z < hi32[2]
         i, j = torch.from_numpy(inside).nonzero(as_tuple=True)
-        x = _pair_coordinate(Rb, tb, Pb, i, j, 0)
-        xn = x.numpy()
-        keep = torch.from_numpy((xn > lo32[0]) & (xn < hi32[0]))
-        poses.append(rt[i[keep]]), points.append(j[keep] + cols.start), xs.append(x[keep])
-    j = torch.from_numpy(order)[torch.cat(points)]
-    return torch.cat(poses), j, torch.cat(xs)
+        x = _pair_coordinate(Rb, tb, Pb, i, j, 0).numpy()
+        keep = (x > lo32[0]) & (x < hi32[0])
+        poses.append(rows[i.numpy()[keep]]), points.append(j.numpy()[keep] + cols.start)
+        xs.append(x[keep])
+    j = order[np.concatenate(points)]
+    pose_ids, x = np.concatenate(poses), np.concatenate(xs)
+    return torch.from_numpy(pose_ids), torch.from_numpy(j), torch.from_numpy(x)
 
 
 def _hand_hits(
