@@ -289,13 +289,16 @@ def closing_contacts(
     import torch
 
     i, j, x = _slab_pairs(T, cloud, *hand.closing_region(gripper, width))
-    count = np.bincount(i.numpy(), minlength=M).astype(np.int64)
-    nx = np.einsum("kd,kd->k", T[i.numpy(), :3, 0], N[j.numpy()])  # normals along closing axes
+    i_ = i.numpy()
+    count = np.bincount(i_, minlength=M).astype(np.int64)
+    # normals along closing axes (numpy's take: the same rows as fancy indexing, faster)
+    nx = np.einsum("kd,kd->k", np.ascontiguousarray(T[:, :3, 0]).take(i_, 0), N.take(j.numpy(), 0))
     for side, sign in enumerate((-1.0, 1.0)):  # the left finger (x < 0), then the right one
         sx = sign * x
         edge = torch.full((M,), -torch.inf).scatter_reduce_(0, i, sx, "amax")
-        contact = sx.numpy() >= (edge[i] - patch).numpy()  # float32, as torch compares
-        ic = i.numpy()[contact]
+        near = torch.from_numpy(edge.numpy().take(i_)) - patch  # float32, as edge[i] - patch
+        contact = sx.numpy() >= near.numpy()
+        ic = i_[contact]
         k = np.bincount(ic, minlength=M)
         total = np.bincount(ic, weights=sign * nx[contact], minlength=M)
         out[side] = np.where(k > 0, total / np.maximum(k, 1), -1.0)

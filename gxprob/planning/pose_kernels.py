@@ -104,8 +104,10 @@ def pair_distances(
     (:func:`pair_traces`) unless ``traces (N, M)`` (C-contiguous) holds them already."""
     tr = pair_traces(poses, centres) if traces is None else traces
     tp, tc = poses[:, :3, 3].T.copy(), centres[:, :3, 3].T.copy()  # one contiguous row per axis
-    dx, dy, dz = (tp[k][n] - tc[k][m] for k in range(3))
-    return se3.rotation_angle(tr.ravel()[n * centres.shape[0] + m]), dx * dx + dy * dy + dz * dz
+    dx, dy, dz = (tp[k].take(n) - tc[k].take(m) for k in range(3))  # take: fancy indexing, faster
+    return se3.rotation_angle(
+        tr.ravel().take(n * centres.shape[0] + m)
+    ), dx * dx + dy * dy + dz * dz
 
 
 def logsumexp_pairs(
@@ -122,7 +124,7 @@ def logsumexp_pairs(
         np.maximum.at(mx, n, values)
     safe = np.where(np.isfinite(mx), mx, 0.0)
     terms = np.zeros(shape[0] * shape[1])
-    terms[n * shape[1] + m] = np.exp(values - safe[n])
+    terms[n * shape[1] + m] = np.exp(values - safe.take(n))
     with np.errstate(divide="ignore"):
         return safe + np.log(terms.reshape(shape).sum(axis=1))
 
