@@ -181,14 +181,13 @@ def indexed_log_sums(
     """
     qt = torch.from_numpy(q - index.centre).to(dt)
     nt = torch.from_numpy(n).to(dt)
-    row_t = torch.from_numpy(row)
     res = torch.empty(q.shape[0], dtype=dt)
     inv2h2 = 0.5 / (loc_h * loc_h)
     r2 = radius**2
     r2_t = np.asarray(r2, dtype=qt.numpy().dtype)  # as torch casts a Python float to the dtype
     beyond = np.array([0.0, -np.inf], dtype=r2_t.dtype)
     pad = index.flat.shape[0] - 1
-    flat = index.flat.numpy()
+    flat, starts = index.flat.numpy(), index.row_start.numpy()
     S = q.shape[0]
     a = 0
     while a < S:  # blocks of queries with similar candidate counts
@@ -199,12 +198,13 @@ def indexed_log_sums(
         )
         b = min(S, a + max(_MIN_ROWS_PER_BLOCK, fit))
         C = int(count_s[b - 1])
-        slot = torch.arange(C)
-        idx = index.row_start[row_t[a:b], None] + slot
-        # the comparisons in numpy (the same booleans; torch's are many times slower here)
-        idx.masked_fill_(torch.from_numpy(slot.numpy() >= count_s[a:b, None]), pad)
+        # the candidates' places in ``flat`` (the padding kernel past each row's count), in
+        # numpy: the same integers, several times faster than torch's indexing and comparisons
+        slot = np.arange(C)
+        idx = starts.take(row[a:b])[:, None] + slot
+        np.putmask(idx, slot >= count_s[a:b, None], pad)
         # (7, m, C) gathered kernel table, one contiguous plane per field
-        ids = torch.from_numpy(np.take(flat, idx.numpy()).reshape(-1))  # numpy's gather: 3x
+        ids = torch.from_numpy(flat.take(idx).reshape(-1))
         G = index.packed_t.index_select(1, ids).view(7, b - a, C)
         qa, na = qt[a:b], nt[a:b]
         d2 = (G[0] - qa[:, 0, None]).square_()

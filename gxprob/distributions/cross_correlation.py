@@ -109,8 +109,9 @@ class CrossCorrelation:
         if ids.shape[0] != T.shape[0]:
             raise ShapeError(f"expected {T.shape[0]} prototype ids, got shape {ids.shape}")
         R, t = T[:, :3, :3], T[:, :3, 3]
-        v = np.einsum("mij,mlj->mli", R, self.points[ids]) + t[:, None, :]
-        n = np.einsum("mij,mlj->mli", R, self.normals[ids])
+        # take: the same rows as fancy indexing, faster
+        v = np.einsum("mij,mlj->mli", R, self.points.take(ids, 0)) + t[:, None, :]
+        n = np.einsum("mij,mlj->mli", R, self.normals.take(ids, 0))
         n /= np.linalg.norm(n, axis=-1, keepdims=True)
         lq = self.density.log_prob(v.reshape(-1, 3), n.reshape(-1, 3), validate=False)
         return logsumexp(lq.reshape(v.shape[:2]) + self.log_u[ids], axis=1)
