@@ -106,6 +106,16 @@ def _pair_coordinate(
     )
 
 
+def _axis_frames(
+    T: FloatArray, axis: FloatArray, scale: float
+) -> tuple[FloatArray, FloatArray, float]:
+    """The unit ``axis (3,)`` in the frame of each pose of ``T (M, 4, 4)`` ``(M, 3)``, the
+    projections of their origins on it ``(M,)``, and the largest of ``scale`` and their origins'
+    coordinates (m): what :func:`_blocks` places the poses' windows by."""
+    big = max(scale, largest_coordinate(T[:, :3, 3]))
+    return np.einsum("mji,j->mi", T[:, :3, :3], axis), T[:, :3, 3] @ axis, big
+
+
 def _blocks(
     T: FloatArray,
     s: FloatArray,
@@ -114,6 +124,7 @@ def _blocks(
     lo: FloatArray,
     hi: FloatArray,
     scale: float,
+    frames: tuple[FloatArray, FloatArray, float] | None = None,
 ) -> Iterator[tuple[NDArray[np.int64], slice]]:
     """Blocks ``(poses, points)`` of about ``_BLOCK`` pairs that cover every pair of the poses
     ``rows`` (into ``T (M, 4, 4)``) whose point can lie in the box ``lo, hi (3,)`` (hand frame).
@@ -124,12 +135,13 @@ def _blocks(
     metre plus the largest coordinate of the points and of the poses' origins: the float32
     coordinates of a point err by a few units in the last place of those magnitudes, so a point
     the float32 test puts in the box lies within its window. A block is a run of poses by window
-    start and the union of their windows.
+    start and the union of their windows. ``frames`` (:func:`_axis_frames` of all of ``T``)
+    saves recomputing them for each subset ``rows``: the windows grow by the largest origin of
+    all poses, which only adds points that the test then finds outside the box.
     """
-    X = T[rows]
-    big = max(scale, largest_coordinate(X[:, :3, 3]))
-    a = np.einsum("mji,j->mi", X[:, :3, :3], axis)  # the axis in each hand frame
-    mid = a @ (0.5 * (lo + hi)) + X[:, :3, 3] @ axis
+    a_all, o_all, big = _axis_frames(T[rows], axis, scale) if frames is None else frames
+    a, o = (a_all, o_all) if frames is None else (a_all[rows], o_all[rows])
+    mid = a @ (0.5 * (lo + hi)) + o
     half = np.abs(a) @ (0.5 * (hi - lo)) + 2.0 * _TOL * (1.0 + big)
     first = np.searchsorted(s, mid - half, side="left")
     stop = np.searchsorted(s, mid + half, side="right")
@@ -233,10 +245,12 @@ def _hit_counts(
     box_hi = np.array([xm, ym, max(hi[0, 2], hi[1, 2])])
     hits = np.zeros(T.shape[0], dtype=np.int64)
     active = np.arange(T.shape[0])
+    frames = _axis_frames(T, cloud.axis, cloud.scale)  # once for the rounds' windows
     for part in cloud.rounds:  # a few rounds, each vectorised over poses and points
         if part is not None and active.shape[0]:
             s, Pt = part
-            for rows, cols in _blocks(T, s, cloud.axis, active, box_lo, box_hi, cloud.scale):
+            blocks = _blocks(T, s, cloud.axis, active, box_lo, box_hi, cloud.scale, frames)
+            for rows, cols in blocks:
                 rt = torch.from_numpy(rows)
                 x, y, z = _hand_planes(R[rt], t[rt], Pt[:, cols], (0, 1, 2))
                 hits[rows] += _hand_hits(x, y, z, lo, hi).sum(dim=1).numpy()
