@@ -417,20 +417,22 @@ class SurfaceDensity:
         inside = np.all((u >= 0.0) & (u < dims), axis=1)  # False for NaN too
         cq = np.floor(np.where(inside[:, None], u, 0.0)).astype(np.int64)
         key = (cq[:, 0] * dims[1] + cq[:, 1]) * dims[2] + cq[:, 2]
-        row = np.where(inside, index.row_of_cell[key], -1)
+        # numpy's take below: the same entries as fancy indexing, faster
+        row = np.where(inside, index.row_of_cell.take(key), -1)
         row = np.where(row < 0, index.row_count.shape[0] - 1, row)  # the empty row
-        count = index.row_count[row]
+        count = index.row_count.take(row)
         order = np.argsort(count)
-        first = int(np.searchsorted(count[order], 1))
+        counts = count.take(order)
+        first = int(np.searchsorted(counts, 1))
         order = order[first:]
         if order.shape[0] == 0:
             return out.reshape(shape)
         res = indexed_log_sums(
             index,
-            q[order],
-            n[order],
-            row[order],
-            count[order],
+            q.take(order, 0),
+            n.take(order, 0),
+            row.take(order),
+            counts[first:],
             self._loc_h,
             self.radius,
             self.concentration,
