@@ -181,12 +181,13 @@ def indexed_log_sums(
     """
     qt = torch.from_numpy(q - index.centre).to(dt)
     nt = torch.from_numpy(n).to(dt)
-    row_t = torch.from_numpy(row)
-    cnt_t = torch.from_numpy(count_s)
     res = torch.empty(q.shape[0], dtype=dt)
     inv2h2 = 0.5 / (loc_h * loc_h)
     r2 = radius**2
+    r2_t = np.asarray(r2, dtype=qt.numpy().dtype)  # as torch casts a Python float to the dtype
+    beyond = np.array([0.0, -np.inf], dtype=r2_t.dtype)
     pad = index.flat.shape[0] - 1
+    flat, starts = index.flat.numpy(), index.row_start.numpy()
     S = q.shape[0]
     a = 0
     while a < S:  # blocks of queries with similar candidate counts
@@ -197,11 +198,14 @@ def indexed_log_sums(
         )
         b = min(S, a + max(_MIN_ROWS_PER_BLOCK, fit))
         C = int(count_s[b - 1])
-        slot = torch.arange(C)
-        idx = index.row_start[row_t[a:b], None] + slot
-        idx.masked_fill_(slot >= cnt_t[a:b, None], pad)
+        # the candidates' places in ``flat`` (the padding kernel past each row's count), in
+        # numpy: the same integers, several times faster than torch's indexing and comparisons
+        slot = np.arange(C)
+        idx = starts.take(row[a:b])[:, None] + slot
+        np.putmask(idx, slot >= count_s[a:b, None], pad)
         # (7, m, C) gathered kernel table, one contiguous plane per field
-        G = index.packed_t.index_select(1, index.flat[idx].view(-1)).view(7, b - a, C)
+        ids = torch.from_numpy(flat.take(idx).reshape(-1))
+        G = index.packed_t.index_select(1, ids).view(7, b - a, C)
         qa, na = qt[a:b], nt[a:b]
         d2 = (G[0] - qa[:, 0, None]).square_()
         d2 += (G[1] - qa[:, 1, None]).square_()
@@ -209,7 +213,10 @@ def indexed_log_sums(
         t = G[3] * na[:, 0, None]
         t.addcmul_(G[4], na[:, 1, None]).addcmul_(G[5], na[:, 2, None]).abs_()
         e = torch.add(G[6], d2, alpha=-inv2h2).add_(t, alpha=kappa)
-        e.masked_fill_(d2 > r2, -math.inf)
+        # -inf beyond the cut: added from a table (0 or -inf), branch-free, 4x faster than a
+        # masked fill; e is the same but for a -0.0 turned +0.0, which the sums treat alike
+        far = (d2.numpy() > r2_t).view(np.uint8)
+        np.add(e.numpy(), beyond.take(far), out=e.numpy())
         res[a:b] = log_kernel_sum(e, t, kappa, index.shift)
         a = b
     return res
