@@ -29,9 +29,10 @@ from multiprocessing.connection import Connection, wait
 from typing import Any, Protocol
 
 from gxprob.errors import DependencyError, SimulationError, ValidationError
+from gxprob.sim import worker_main
 from gxprob.sim.jobs import SceneCache, TrialJob
 from gxprob.sim.result import TrialResult
-from gxprob.sim.schedule import JobQueue
+from gxprob.sim.schedule import JobQueue, cache_key
 
 __all__ = [
     "BACKENDS",
@@ -73,6 +74,8 @@ def _run_one(job: CampaignJob, cache: SceneCache) -> Any:
 
 
 def _worker(conn: Connection) -> None:  # pragma: no cover - runs in the child process
+    """A process-pool worker's loop (started by :func:`gxprob.sim.worker_main.main`): run each
+    job received on ``conn``, send back its result, until ``None`` or the pipe's end."""
     cache = SceneCache()
     conn.send(("ready", None))  # imports done: the parent starts the job's clock now
     try:
@@ -83,8 +86,10 @@ def _worker(conn: Connection) -> None:  # pragma: no cover - runs in the child p
                 break
             if message is None:
                 break
-            index, job = message
+            index, job, last = message
             conn.send((index, _run_one(job, cache)))
+            if last:  # no other job needs its scene: its server serves the next one
+                cache.retire(cache_key(job))
     finally:
         cache.close()
 
@@ -95,7 +100,8 @@ class _Process:
     def __init__(self, ctx: Any) -> None:
         parent, child = ctx.Pipe(duplex=True)
         self.conn: Connection = parent
-        self.proc = ctx.Process(target=_worker, args=(child,), daemon=True)
+        # the target lives in a light module: the worker imports the simulator in it (faster)
+        self.proc = ctx.Process(target=worker_main.main, args=(child,), daemon=True)
         self.proc.start()
         child.close()
         self.index: int | None = None
@@ -103,9 +109,10 @@ class _Process:
         self.started = 0.0
         self.ready = False  # set once the worker has imported everything and said so
 
-    def submit(self, index: int, job: CampaignJob) -> None:
+    def submit(self, index: int, job: CampaignJob, last: bool = False) -> None:
+        """Send job ``index``; ``last``: no other pending job has its scene key."""
         self.index, self.started = index, time.monotonic()
-        self.conn.send((index, job))
+        self.conn.send((index, job, last))
 
     def stop(self, kill: bool = False) -> None:
         if kill:
@@ -215,7 +222,7 @@ def _process_backend(
         """Give ``w`` the next job of the scene it holds, else of a scene no other worker holds."""
         i = pending.take(w.key, {o.key for o in pool if o is not w})
         w.key = pending.keys[i]
-        w.submit(i, jobs[i])
+        w.submit(i, jobs[i], last=w.key is not None and not pending.pending(w.key))
 
     try:
         for w in pool:
@@ -456,9 +463,13 @@ def run_jobs(
         raise ValidationError(f"timeout must be a positive number of seconds, got {timeout!r}")
     if backend == "local":
         cache = SceneCache()
+        keys = [cache_key(j) for j in jobs]
+        final = {k: i for i, k in enumerate(keys) if k is not None}  # each key's last job
         try:
             for i, job in enumerate(jobs):
                 done(i, _run_one(job, cache))
+                if final.get(keys[i]) == i:  # its scene is not needed again: reuse its server
+                    cache.retire(keys[i])
         finally:
             cache.close()
     elif backend == "process":

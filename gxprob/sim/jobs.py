@@ -244,6 +244,7 @@ class SceneCache:
     def __init__(self, size: int = 8) -> None:
         self.size = size
         self._scenes: OrderedDict[tuple[SceneSpec, ObjectSpec], tuple[Scene, int]] = OrderedDict()
+        self._spare: Client | None = None  # the emptied server of a retired scene
 
     def get(self, scene: SceneSpec, obj: ObjectSpec) -> tuple[Scene, int]:
         """The scene and object body for this description, built on first use."""
@@ -251,7 +252,7 @@ class SceneCache:
         if key in self._scenes:
             self._scenes.move_to_end(key)
             return self._scenes[key]
-        client = None
+        client, self._spare = self._spare, None
         while (
             self._scenes and len(self._scenes) >= self.size
         ):  # the oldest scene's server is emptied and reused
@@ -269,11 +270,26 @@ class SceneCache:
         self._scenes[key] = (built, body)
         return built, body
 
+    def retire(self, key: Any) -> None:
+        """Close the scene of ``key`` (a job's ``cache_key``: (SceneSpec, ObjectSpec)) when no more
+        jobs need it, keeping its emptied server for the next scene to be built (a new server
+        costs about 20 ms of CPU); nothing happens for a key not held."""
+        entry = self._scenes.pop(key, None) if isinstance(key, tuple) else None
+        if entry is None:
+            return
+        if self._spare is None:
+            self._spare = entry[0].release()
+        else:
+            entry[0].close()
+
     def close(self) -> None:
-        """Close every cached scene."""
+        """Close every cached scene (and the spare server)."""
         for scene, _ in self._scenes.values():
             scene.close()
         self._scenes.clear()
+        if self._spare is not None:
+            self._spare.disconnect()
+            self._spare = None
 
     def __len__(self) -> int:
         return len(self._scenes)

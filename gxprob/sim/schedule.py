@@ -52,6 +52,10 @@ class JobQueue:
     def __len__(self) -> int:
         return sum(len(g) for g in self._groups.values())
 
+    def pending(self, key: Hashable) -> bool:
+        """Whether a job of scene key ``key`` is still pending (None: the jobs without a key)."""
+        return (_NONE if key is None else key) in self._groups
+
     def put_back(self, index: int) -> None:
         """Return job ``index`` to the front of its group (a worker died before starting it)."""
         key = self.keys[index]

@@ -165,6 +165,42 @@ def test_a_scene_built_in_a_released_server_gives_the_trials_of_a_fresh_one(jobs
         Scene(client=client)
 
 
+def test_a_retired_scene_gives_its_server_to_the_next_scene_and_the_same_trials(
+    jobs, local_results
+):
+    """A campaign retires a scene once no pending job needs it (``SceneCache.retire``): the next
+    scene is built in its emptied server instead of a new one (about 20 ms of CPU saved), and its
+    trials are those of a fresh scene, to the bit."""
+    box, can = jobs[0], jobs[1]
+    cache = SceneCache()
+    first, _ = cache.get(can.scene, can.object)
+    server = first.client.id
+    cache.retire(can.cache_key)
+    cache.retire(("not", "held"))  # nothing happens
+    assert len(cache) == 0 and not first.client.connected
+    second, _ = cache.get(box.scene, box.object)
+    assert second.client.id == server and second.client.connected
+    assert box.run(cache) == local_results[0]
+    cache.retire(box.cache_key)
+    cache.close()  # the spare server too
+    assert not second.client.connected
+    assert server not in _connected_servers()
+
+
+def _connected_servers() -> list[int]:
+    import pybullet
+
+    return [i for i in range(16) if pybullet.isConnected(physicsClientId=i)]
+
+
+def test_an_object_major_process_campaign_gives_the_local_results(jobs, local_results):
+    """All the jobs of a scene, then the next scene's: each worker retires a scene after the last
+    job of its key and builds the next in its server; the results are the local ones."""
+    order = sorted(range(len(jobs)), key=lambda i: (jobs[i].object.name, i))
+    results = run_trials([jobs[i] for i in order], backend="process", workers=1, progress=False)
+    assert results == [local_results[i] for i in order]
+
+
 # -- Ray ------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def ray_session():

@@ -57,3 +57,5 @@ def test_a_trial_jobs_key_is_its_scene_and_object():
     assert cache_key(c) != cache_key(a)
     queue = JobQueue([a, c, b])
     assert queue.take(None) == 0 and queue.take(cache_key(a)) == 2  # b before c: same scene
+    assert queue.pending(cache_key(c)) and not queue.pending(cache_key(a))  # a's jobs are taken
+    assert not queue.pending(None)  # no job without a key
