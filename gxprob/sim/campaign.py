@@ -29,7 +29,7 @@ from multiprocessing.connection import Connection, wait
 from typing import Any, Protocol
 
 from gxprob.errors import DependencyError, SimulationError, ValidationError
-from gxprob.sim import worker_main
+from gxprob.sim import _worker_main
 from gxprob.sim.jobs import SceneCache, TrialJob
 from gxprob.sim.result import TrialResult
 from gxprob.sim.schedule import JobQueue, cache_key
@@ -74,7 +74,7 @@ def _run_one(job: CampaignJob, cache: SceneCache) -> Any:
 
 
 def _worker(conn: Connection) -> None:  # pragma: no cover - runs in the child process
-    """A process-pool worker's loop (started by :func:`gxprob.sim.worker_main.main`): run each
+    """A process-pool worker's loop (started by ``gxprob.sim._worker_main.main``): run each
     job received on ``conn``, send back its result, until ``None`` or the pipe's end."""
     cache = SceneCache()
     conn.send(("ready", None))  # imports done: the parent starts the job's clock now
@@ -101,7 +101,7 @@ class _Process:
         parent, child = ctx.Pipe(duplex=True)
         self.conn: Connection = parent
         # the target lives in a light module: the worker imports the simulator in it (faster)
-        self.proc = ctx.Process(target=worker_main.main, args=(child,), daemon=True)
+        self.proc = ctx.Process(target=_worker_main.main, args=(child,), daemon=True)
         self.proc.start()
         child.close()
         self.index: int | None = None
