@@ -13,6 +13,7 @@ modules are listed in :data:`KNOWN_DEFECTS`, each with a strict-xfail reproducer
 
 from __future__ import annotations
 
+import contextlib
 import io
 import itertools
 import math
@@ -169,13 +170,20 @@ def attempt(kb: gx.KnowledgeBase, tally: Tally, call):
     return out
 
 
-@pytest.fixture
-def kb(tmp_path, can, carton):
-    with gx.KnowledgeBase.open(tmp_path / "fuzz.sqlite") as kb:
+@contextlib.contextmanager
+def fuzzed_kb(path, can, carton):
+    """The fuzzed knowledge base at ``path``: two objects, a positive and a negative example."""
+    with gx.KnowledgeBase.open(path) as kb:
         kb.observe(can, "can")
         kb.observe(carton, "carton")
         kb.teach(gx.Demonstration(task="pour", object="can", grasp=0.8))
         kb.teach(gx.Demonstration(task="pour", object="carton", afforded=False))
+        yield kb
+
+
+@pytest.fixture
+def kb(tmp_path, can, carton):
+    with fuzzed_kb(tmp_path / "fuzz.sqlite", can, carton) as kb:
         yield kb
 
 

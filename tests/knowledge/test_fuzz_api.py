@@ -28,6 +28,7 @@ from tests.knowledge.test_fuzz import (
     attempt,
     finish,
     fuzz_settings,
+    fuzzed_kb,
     poses,
 )
 
@@ -57,12 +58,8 @@ def mutated(valid: dict, odd: dict, most: int = 2):
 
 @pytest.fixture
 def kb(tmp_path, can, carton):
-    """The fuzzed knowledge base of test_fuzz: two objects, a positive and a negative example."""
-    with gx.KnowledgeBase.open(tmp_path / "fuzz.sqlite") as kb:
-        kb.observe(can, "can")
-        kb.observe(carton, "carton")
-        kb.teach(gx.Demonstration(task="pour", object="can", grasp=0.8))
-        kb.teach(gx.Demonstration(task="pour", object="carton", afforded=False))
+    """The fuzzed knowledge base of test_fuzz (:func:`fuzzed_kb`)."""
+    with fuzzed_kb(tmp_path / "fuzz.sqlite", can, carton) as kb:
         yield kb
 
 
