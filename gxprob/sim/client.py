@@ -36,6 +36,8 @@ class Client:
         The pybullet module.
     id : int
         This client's ``physicsClientId``.
+    gui : bool
+        Whether its server is a GUI one.
     """
 
     def __init__(self, gui: bool = False) -> None:
@@ -48,6 +50,7 @@ class Client:
                 + (" in GUI mode (is a display available? only one GUI per process)" if gui else "")
             )
         self.id: int = cid
+        self.gui = bool(gui)
         log.debug("connected PyBullet client %d (gui=%s)", cid, gui)
 
     @property
@@ -106,7 +109,7 @@ class Client:
         """
         self.call("resetSimulation")
         out = Client.__new__(Client)
-        out.p, out.id = self.p, self.id
+        out.p, out.id, out.gui = self.p, self.id, self.gui
         self.id = -1
         log.debug("handed over PyBullet client %d", out.id)
         return out

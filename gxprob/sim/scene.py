@@ -132,7 +132,9 @@ class Scene(SceneObjectsMixin):
         self.spec = gripper
         self.config = config if config is not None else TrialConfig()
         self.cache = Path(cache) if cache is not None else _mesh.cache_dir()
-        if client is not None and (gui or not isinstance(client, Client) or not client.connected):
+        if client is not None and (
+            gui or not isinstance(client, Client) or client.gui or not client.connected
+        ):
             raise ValidationError(
                 "Scene(client=...) takes a connected headless Client (Scene.release() of a "
                 "closed scene's), and not with gui=True"
@@ -204,7 +206,7 @@ class Scene(SceneObjectsMixin):
         """Close the scene and return its physics server, emptied, for another scene to be built
         in (``Scene(client=...)``, :meth:`Client.handover <gxprob.sim.client.Client.handover>`);
         a scene with the EGL plugin or the GUI is closed and a new headless client returned."""
-        if self.egl or not self.client.connected:
+        if self.egl or self.client.gui or not self.client.connected:
             self.close()
             return Client()
         return self.client.handover()

@@ -165,6 +165,23 @@ def test_a_scene_built_in_a_released_server_gives_the_trials_of_a_fresh_one(jobs
         Scene(client=client)
 
 
+def test_a_gui_server_is_never_handed_to_another_scene():
+    """A GUI server (no display here: a headless client marked as one) is not built in by a new
+    scene, and releasing a scene that holds one gives a new headless server instead."""
+    from gxprob.sim.client import Client
+
+    gui = Client()
+    gui.gui = True
+    with pytest.raises(ValidationError, match="connected headless Client"):
+        Scene(client=gui)
+    scene = Scene(seed=0)
+    scene.client.disconnect()
+    scene.client = gui
+    fresh = scene.release()
+    assert fresh is not gui and not fresh.gui and fresh.connected and not gui.connected
+    fresh.disconnect()
+
+
 def test_a_retired_scene_gives_its_server_to_the_next_scene_and_the_same_trials(
     jobs, local_results
 ):
