@@ -162,3 +162,14 @@ def test_closed_form_matches_pyro_model_by_importance_sampling(make_attribute, i
         # Tolerance: 5 Monte Carlo standard errors of a weighted mean (std / sqrt(ESS)).
         np.testing.assert_allclose(mean, cf_mean, atol=5 * cf_std.max() / np.sqrt(ess))
         np.testing.assert_allclose(std, cf_std, rtol=0.05)
+
+
+def test_the_specs_cache_gives_the_specs_of_the_attributes_once_per_set(attrs):
+    from gxprob.models.base import cached_specs, specs_from_attributes
+
+    specs, forms = cached_specs(attrs)
+    assert specs == specs_from_attributes(attrs)
+    assert forms == [s.to_dict() for s in specs]
+    assert cached_specs(list(attrs)) is cached_specs(tuple(attrs))  # one entry per set
+    other = cached_specs(attrs[:1])
+    assert other[0] == specs_from_attributes(attrs[:1]) and other is not cached_specs(attrs)
