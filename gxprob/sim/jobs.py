@@ -252,15 +252,9 @@ class SceneCache:
         if key in self._scenes:
             self._scenes.move_to_end(key)
             return self._scenes[key]
+        while self._scenes and len(self._scenes) >= self.size:  # the oldest makes room
+            self._park(self._scenes.popitem(last=False)[1][0])
         client, self._spare = self._spare, None
-        while (
-            self._scenes and len(self._scenes) >= self.size
-        ):  # the oldest scene's server is emptied and reused
-            _, (old, _) = self._scenes.popitem(last=False)
-            if client is None:
-                client = old.release()
-            else:
-                old.close()
         built = scene.build(client)
         try:
             body = obj.add_to(built)
@@ -275,12 +269,16 @@ class SceneCache:
         jobs need it, keeping its emptied server for the next scene to be built (a new server
         costs about 20 ms of CPU); nothing happens for a key not held."""
         entry = self._scenes.pop(key, None) if isinstance(key, tuple) else None
-        if entry is None:
-            return
+        if entry is not None:
+            self._park(entry[0])
+
+    def _park(self, scene: Scene) -> None:
+        """Close a scene no longer held, keeping its emptied server as the spare when there is
+        none yet (the next scene is built in it)."""
         if self._spare is None:
-            self._spare = entry[0].release()
+            self._spare = scene.release()
         else:
-            entry[0].close()
+            scene.close()
 
     def close(self) -> None:
         """Close every cached scene (and the spare server)."""
