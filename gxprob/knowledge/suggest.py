@@ -5,17 +5,22 @@ to reduce the knowledge base's uncertainty most. A mixin of
 Three kinds of question, each scored by an expected information gain in nats:
 
 ``"label"``
-    Does object ``o`` afford task ``T``? The uncertainty of ``T``'s affordance is the entropy of
-    the relevance posterior of :class:`~gxprob.models.relevance.RelevanceModel` (``rho_k`` per
-    attribute) plus the binary entropy of the predictive ``p_j = P(affords | x_j, D)`` of each
-    object j without a label (the set U), and the gain of asking about ``c`` in U is that
-    uncertainty minus its expectation after the answer::
+    Does object ``o`` afford task ``T``? What is uncertain about ``T``'s affordance is which
+    attributes decide it: the relevance indicators ``r = (r_1 .. r_K)`` of
+    :class:`~gxprob.models.relevance.RelevanceModel`, whose posterior the answers update. The gain
+    of asking about ``c`` is the mutual information between its answer ``y_c`` and ``r`` (the
+    expected information gain on the affordance posterior; "BALD", Houlsby et al. 2011)::
 
-        U(D) = sum_k h(rho_k | D) + sum_{j in U} h(p_j | D)
-        EIG(c) = U(D) - sum_{y in {0, 1}} P(y | x_c, D) U(D + (x_c, y))     (c known afterwards)
+        IG(c) = h(P(y_c = 1 | x_c, D)) - sum_r P(r | x_c, D) h(P(y_c = 1 | x_c, r, D))
 
-    Each hypothetical answer updates a copy of the task's relevance statistics; the predictions of
-    every object under every hypothesis are evaluated at once (:func:`predict_batch`).
+    with ``h`` the binary entropy; the joint ``P(r, y | x_c, D)`` is proportional to
+    ``prod_k P(r_k | D) * P(y | y_D) * prod_k p(x_k | y, r_k, D_k)`` (the model's own factors), so
+    its sum over ``r`` is the model's predictive. The ``2^K`` configurations are enumerated, as a
+    matrix product over the attributes, for every open question at once. An answer the model is
+    sure of tells nothing, and neither does one on which every likely configuration agrees.
+    Measured on the common-sense ground truth (docs/architecture.md, "Active learning that asks
+    about the relevance", session 10), this needs fewer answers than the expected reduction of
+    the summed prediction and relevance entropies that ``suggest`` used before.
 ``"demonstration"``
     Show a grasp on ``o`` for ``T``: ``o`` is labelled afforded without a grasp, or unlabelled and
     predicted afforded. The task constraint (Hjelm et al. 2014, eq. 3-5) places components of width
@@ -47,7 +52,7 @@ from gxprob.hand import GripperSpec
 from gxprob.knowledge.access import KnowledgeBaseAccess
 from gxprob.knowledge.state import KnowledgeState, TaskState
 from gxprob.models.base import FloatArray
-from gxprob.models.relevance import RelevanceModel, batch_posterior, predict_batch
+from gxprob.models.relevance import RelevanceModel, attribute_log_predictives, predict_batch
 
 __all__ = [
     "KINDS",
@@ -55,8 +60,8 @@ __all__ = [
     "SuggestMixin",
     "Suggestion",
     "beta_information_gain",
-    "label_information_gain",
     "predict_batch",
+    "relevance_information_gain",
 ]
 
 log = logging.getLogger(__name__)
@@ -112,18 +117,19 @@ def _entropy(p: FloatArray) -> FloatArray:
     return -(p * np.log(q) + (1.0 - p) * np.log(r))
 
 
-def _sigmoid(z: FloatArray) -> FloatArray:
-    return 0.5 * (1.0 + np.tanh(0.5 * np.asarray(z, dtype=np.float64)))
+def _log_sigmoid(z: FloatArray) -> FloatArray:
+    return -np.logaddexp(0.0, -np.asarray(z, dtype=np.float64))
 
 
-def label_information_gain(
+MAX_ATTRIBUTES = 16
+"""The label gain enumerates ``2^K`` relevance configurations; more attributes are refused."""
+
+
+def relevance_information_gain(
     model: RelevanceModel, X: Mapping[str, FloatArray]
 ) -> tuple[FloatArray, FloatArray]:
-    """Expected information gain of asking the label of each of M unlabelled objects.
-
-    The uncertainty of the task's affordance is the entropy of its relevance posterior (summed
-    over attributes) plus that of the M open predictions; the gain of asking ``c`` is its
-    expected reduction, the expectation over the answer under ``P(affords | x_c, D)``.
+    """Mutual information between the answer of each of M label questions and the relevance
+    configuration of the task's attributes (module docstring).
 
     Parameters
     ----------
@@ -135,23 +141,45 @@ def label_information_gain(
     Returns
     -------
     gain : (M,) float64
-        In nats (module docstring).
+        In nats, in ``[0, log 2]``.
     probability : (M,) float64
-        The current ``P(affords)`` of each object.
+        The current ``P(affords)`` of each object (the model's predictive).
+
+    Raises
+    ------
+    ValidationError
+        The model has more than :data:`MAX_ATTRIBUTES` attributes.
     """
-    M = len(next(iter(X.values())))
-    now, odds = batch_posterior(model, X)
-    p = now[0]
+    afforded, not_afforded, irrelevant, odds = attribute_log_predictives(model, X)  # (K, M)
+    K, M = afforded.shape
+    if K > MAX_ATTRIBUTES:
+        raise ValidationError(
+            f"the label gain enumerates 2^K relevance configurations; {K} attributes are more "
+            f"than {MAX_ATTRIBUTES}: open the knowledge base with fewer attributes"
+        )
     if M == 0:
-        return np.zeros(0), p
-    added = {k: np.concatenate([v, v]) for k, v in X.items()}  # candidate c answered 1, then 0
-    labels = np.concatenate([np.ones(M), np.zeros(M)])
-    predictions, odds_after = batch_posterior(model, X, added, labels)  # (2M, M), (2M, K)
-    after = _entropy(predictions)
-    after[np.arange(2 * M), np.tile(np.arange(M), 2)] = 0.0  # the asked object is then known
-    after = after.sum(1) + _entropy(_sigmoid(odds_after)).sum(1)
-    expected = p * after[:M] + (1.0 - p) * after[M:]
-    return _entropy(p).sum() + _entropy(_sigmoid(odds[0])).sum() - expected, p
+        return np.zeros(0), np.zeros(0)
+    C = ((np.arange(2**K)[:, None] >> np.arange(K)) & 1).astype(np.float64)  # (R, K)
+    prior = C @ _log_sigmoid(odds) + (1.0 - C) @ _log_sigmoid(-odds)  # (R,) log P(r | D)
+    shared = (1.0 - C) @ irrelevant  # (R, M)
+    log_joint = (
+        np.stack(
+            [
+                math.log(model.n_negative + 1.0) + C @ not_afforded + shared,
+                math.log(model.n_positive + 1.0) + C @ afforded + shared,
+            ],
+            axis=-1,
+        )
+        + prior[:, None, None]
+    )  # (R, M, 2) log P(r, y, x | D) up to a constant
+    top = log_joint.max(axis=(0, 2), keepdims=True)
+    joint = np.exp(log_joint - top)
+    joint /= joint.sum(axis=(0, 2), keepdims=True)  # P(r, y | x, D)
+    p = joint[..., 1].sum(0)
+    per_r = joint.sum(-1)  # (R, M) P(r | x, D)
+    given_r = joint[..., 1] / np.maximum(per_r, 1e-300)
+    gain = _entropy(p) - (per_r * _entropy(given_r)).sum(0)
+    return np.maximum(gain, 0.0), p
 
 
 def beta_information_gain(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -187,7 +215,7 @@ def label_questions(state: KnowledgeState, task: TaskState) -> list[Suggestion]:
     open_ = sorted(o for o in state.objects if o not in labelled)
     if not open_:
         return []
-    gain, p = label_information_gain(task.affordance.relevance, _values(state, open_))
+    gain, p = relevance_information_gain(task.affordance.relevance, _values(state, open_))
     return [
         Suggestion(
             "label",
@@ -195,8 +223,7 @@ def label_questions(state: KnowledgeState, task: TaskState) -> list[Suggestion]:
             task.name,
             float(g),
             f"P(affords {task.name}) = {pr:.2f} for {state.objects[o].name}; its answer is "
-            f"expected to remove {g:.2f} nats from the {task.name} predictions of the "
-            f"{len(open_)} unlabelled object(s).",
+            f"expected to tell {g:.2f} nats about which attributes decide {task.name}.",
             float(pr),
         )
         for o, g, pr in zip(open_, gain, p, strict=True)

@@ -33,7 +33,7 @@ from gxprob.models.base import (
 if TYPE_CHECKING:
     import torch
 
-__all__ = ["RelevanceModel", "batch_posterior", "predict_batch"]
+__all__ = ["RelevanceModel", "attribute_log_predictives", "batch_posterior", "predict_batch"]
 
 _LOG_2PI = math.log(2.0 * math.pi)
 
@@ -388,3 +388,38 @@ def batch_posterior(
 
 def _sigmoid(z: FloatArray) -> FloatArray:
     return 0.5 * (1.0 + np.tanh(0.5 * np.asarray(z, dtype=np.float64)))
+
+
+def attribute_log_predictives(
+    model: RelevanceModel, X: Mapping[str, FloatArray]
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The per-attribute terms of :meth:`RelevanceModel.predict` for M queries at once.
+
+    Parameters
+    ----------
+    model : RelevanceModel
+    X : dict name -> (M, dim) array
+        The queries' attribute values.
+
+    Returns
+    -------
+    afforded : (K, M) float64
+        ``log p(x_k | D_k^+, tau_{k,1})``: attribute k relevant, the query afforded.
+    not_afforded : (K, M) float64
+        ``log p(x_k | D_k^-, tau_{k,0})``: relevant, not afforded.
+    irrelevant : (K, M) float64
+        ``log p(x_k | D_k, sigma_pop)``: attribute k irrelevant (the same for both labels).
+    log_odds : (K,) float64
+        ``logit P(r_k = 1 | D)``, in the order of the model's attributes.
+    """
+    odds = model.log_odds()
+    rows: list[list[FloatArray]] = [[], [], []]
+    for s in model._specs:
+        m0, s0, tau, tau_neg, pop = model._hyper(s)
+        x = np.asarray(X[s.name], dtype=np.float64).reshape(-1, s.dim)
+        pos, neg = model._pos[s.name], model._neg[s.name]
+        rows[0].append(normal_log_predictive(x, pos, m0, s0, tau))
+        rows[1].append(normal_log_predictive(x, neg, m0, s0, tau_neg))
+        rows[2].append(normal_log_predictive(x, pos + neg, m0, s0, pop))
+    a, b, c = (np.stack(r) for r in rows)
+    return a, b, c, np.array([odds[s.name] for s in model._specs])

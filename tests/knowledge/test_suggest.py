@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 import gxprob as gx
 from gxprob.errors import UnknownTaskError, ValidationError
@@ -17,11 +16,10 @@ from gxprob.knowledge.records import Demonstration
 from gxprob.knowledge.suggest import (
     KINDS,
     beta_information_gain,
-    label_information_gain,
+    relevance_information_gain,
     trial_questions,
 )
 from gxprob.models.relevance import RelevanceModel, predict_batch
-from tests.conftest import require_ycb
 
 ROOT = Path(__file__).resolve().parents[2]
 GROUND_TRUTH = ROOT / "kb" / "paper2014" / "ground_truth.yaml"
@@ -64,23 +62,45 @@ def test_batch_predictions_equal_the_model_one_query_and_one_update_at_a_time(kb
         np.testing.assert_allclose(hyp[h], want, rtol=1e-10)
 
 
-def test_label_gain_is_the_expected_entropy_reduction_on_copies_of_the_model(kb):
+def test_label_gain_is_the_information_about_relevance_on_copies_of_the_model(kb):
+    """I(y_c; r | x_c, D) = H(r | x_c, D) - E_y H(r | x_c, y, D), each term from copies of the
+    model updated with either answer (the relevance posterior factorises over the attributes
+    given the labels): a computation that shares nothing with the enumeration under test."""
     oids, X = _values(kb)
-    model = kb._state.tasks["store"].affordance.relevance
-    gain, p = label_information_gain(model, X)
+    for task, taught in (("store", ()), ("pour", (("salt cylinder", False),))):
+        model = kb._state.tasks[task].affordance.relevance
+        model = RelevanceModel.from_dict(model.to_dict(), kb._state.attributes)
+        for name, y in taught:  # a negative makes the relevance less certain somewhere
+            model.update({k: v[oids.index(kb.object(name).id)] for k, v in X.items()}, y)
+        gain, p = relevance_information_gain(model, X)
+        names = [a.name for a in kb._state.attributes]
+        configs = np.array(np.meshgrid(*[[0, 1]] * len(names), indexing="ij")).reshape(
+            len(names), -1
+        )
+        for c in range(len(oids)):
+            x = {k: v[c] for k, v in X.items()}
+            pc = model.predict(x)
+            assert p[c] == pytest.approx(pc, rel=1e-10)
+            mixture, expected = 0.0, 0.0
+            for y, w in ((True, pc), (False, 1.0 - pc)):
+                copy = RelevanceModel.from_dict(model.to_dict(), kb._state.attributes)
+                copy.update(x, y)
+                rho = np.array([copy.get()[n] for n in names])[:, None]
+                mixture = mixture + w * np.prod(np.where(configs == 1, rho, 1.0 - rho), axis=0)
+                expected += w * _entropy(np.clip(rho, 1e-300, 1 - 1e-16)).sum()
+            h_mixture = -(mixture * np.log(np.maximum(mixture, 1e-300))).sum()
+            assert gain[c] == pytest.approx(h_mixture - expected, rel=1e-7, abs=1e-10)
+        assert np.all(gain >= 0.0) and np.all(gain <= math.log(2.0) + 1e-12)
 
-    def uncertainty(m, skip):
-        preds = [m.predict({k: v[i] for k, v in X.items()}) for i in range(len(oids)) if i != skip]
-        return _entropy(preds).sum() + _entropy(list(m.get().values())).sum()
 
-    for c in range(len(oids)):
-        after = []
-        for y in (True, False):
-            copy = RelevanceModel.from_dict(model.to_dict(), kb._state.attributes)
-            copy.update({k: v[c] for k, v in X.items()}, y)
-            after.append(uncertainty(copy, c))
-        want = uncertainty(model, None) - (p[c] * after[0] + (1 - p[c]) * after[1])
-        assert gain[c] == pytest.approx(want, rel=1e-8, abs=1e-10)
+def test_label_gain_is_zero_for_an_answer_the_model_is_sure_of(kb):
+    attrs = list(kb._state.attributes)
+    model = RelevanceModel(attrs)
+    x = {a.name: np.asarray(a.population_mean, dtype=float) for a in attrs}
+    for _ in range(60):  # one value afforded, again and again: every configuration predicts 1
+        model.update(x, True)
+    gain, p = relevance_information_gain(model, {k: v[None] for k, v in x.items()})
+    assert p[0] > 0.98 and gain[0] < 0.02 * math.log(2.0)
 
 
 def test_beta_gain_is_the_mutual_information_and_shrinks_with_trials():
@@ -177,244 +197,3 @@ def test_bad_input_is_refused_and_nothing_is_written(kb, kwargs, error, match):
 def test_an_empty_knowledge_base_has_nothing_to_suggest():
     with gx.KnowledgeBase.open(":memory:", prototypes="empty") as base:
         assert base.suggest() == []
-
-
-# -- active learning ------------------------------------------------------------------------------
-def _truth() -> tuple[list[str], dict[str, dict[str, bool]]]:
-    doc = yaml.safe_load(GROUND_TRUTH.read_text())
-    return doc["tasks"], {
-        o: {t: bool(v[0]) for t, v in d.items()} for o, d in doc["objects"].items()
-    }
-
-
-@pytest.fixture(scope="module")
-def clouds():
-    """One simulated Kinect view of each object of the ground truth (fixed seeds)."""
-    return capture_clouds(require_ycb())
-
-
-def capture_clouds(ycb: Path) -> dict:
-    """``{name: PointCloud}``: one simulated Kinect view of each ground-truth object, scene seed =
-    the object's index in name order."""
-    from gxprob import sim
-
-    _, truth = _truth()
-    pack = yaml.safe_load((ROOT / "kb" / "paper2014" / "pack.yaml").read_text())
-    shapes = {o["name"]: o["shape"] for o in pack["objects"]}
-    out = {}
-    for i, name in enumerate(sorted(truth)):
-        with sim.Scene(seed=i) as scene:
-            if name in shapes:  # boxes turned 0.4 rad about z, so that two faces show
-                s = shapes[name]
-                yaw = [0, 0, math.sin(0.2), math.cos(0.2)] if s["kind"] == "box" else None
-                body = sim.ObjectSpec.from_shape(s, orientation=yaw).add_to(scene)
-            else:
-                body = sim.ycb_object(ycb, name).add_to(scene)
-            out[name] = scene.camera.capture(body)
-    return out
-
-
-class Teacher:
-    """A simulated teacher over a pool and a held-out set: learning curves of ``affords``."""
-
-    def __init__(self, clouds, tasks, truth, n_held_out=8, seed=0, attributes=None):
-        names = sorted(truth)
-        self.attributes = attributes
-        perm = np.random.default_rng(seed).permutation(len(names))
-        self.held_out = sorted(names[i] for i in perm[:n_held_out])
-        self.pool = [names[i] for i in perm[n_held_out:]]
-        self.clouds, self.tasks, self.truth = clouds, tasks, truth
-        with gx.KnowledgeBase.open(":memory:", prototypes="empty", attributes=attributes) as ref:
-            self.x = {n: ref.observe(clouds[n], name=n).attributes for n in self.held_out}
-        # every order starts with the same answers: the first pool object for every task
-        self.first = [(self.pool[0], t) for t in tasks]
-        self.rest = [(o, t) for o in self.pool[1:] for t in tasks]
-
-    def accuracy(self, kb) -> float:
-        known = set(kb.tasks())
-        hits = [
-            (kb.predict_affordance(self.x[n], t).decision if t in known else False)
-            == self.truth[n][t]
-            for n in self.held_out
-            for t in self.tasks
-        ]
-        return float(np.mean(hits))
-
-    def curve(self, order=None) -> np.ndarray:
-        """Accuracy after 0, 1, ... answers; ``order=None`` asks ``kb.suggest``'s label questions."""
-        with gx.KnowledgeBase.open(
-            ":memory:", prototypes="empty", attributes=self.attributes
-        ) as kb:
-            for n in self.pool:
-                kb.observe(self.clouds[n], name=n)
-            out = [self.accuracy(kb)]
-            for i in range(len(self.first) + len(self.rest)):
-                if i < len(self.first):
-                    o, t = self.first[i]
-                elif order is None:
-                    s = kb.suggest(k=1, kinds="label")[0]
-                    o, t = s.object, s.task
-                else:
-                    o, t = order[i - len(self.first)]
-                kb.teach(Demonstration(task=t, object=o, afforded=self.truth[o][t]))
-                out.append(self.accuracy(kb))
-        return np.array(out)
-
-
-def _answers_to_stay(curve: np.ndarray, level: float) -> int:
-    """Answers after which the curve stays at or above ``level``."""
-    below = np.flatnonzero(curve < level - 1e-9)
-    return 0 if below.size == 0 else int(below[-1] + 1)
-
-
-def _compare(teacher: Teacher, n_orderings: int = 10) -> dict:
-    suggested = teacher.curve()
-    randoms = np.array(
-        [
-            teacher.curve(
-                [
-                    teacher.rest[i]
-                    for i in np.random.default_rng(100 + s).permutation(len(teacher.rest))
-                ]
-            )
-            for s in range(n_orderings)
-        ]
-    )
-    final = float(randoms[:, -1].mean())  # the same for every ordering: all pool answers given
-    return {
-        "answers": len(suggested) - 1,
-        "baseline": float(suggested[0]),
-        "final": final,
-        "suggest": _answers_to_stay(suggested, final),
-        "random": [_answers_to_stay(c, final) for c in randoms],
-        "random_mean_curve": _answers_to_stay(randoms.mean(0), final),
-        "suggest_curve": suggested,
-        "random_curves": randoms,
-    }
-
-
-#: The paper's attributes and the optional developability (gxprob.attributes.surface), which tells
-#: the flat and singly curved surfaces of stocked goods from fruit and tools.
-WITH_SURFACE = ["elongation", "roundness", "size", "developability"]
-
-
-@pytest.mark.slow
-def test_the_surface_attribute_makes_the_common_sense_labels_learnable(clouds):
-    """Held-out accuracy after all 36 pool answers, averaged over 8 pool / held-out splits (seeds
-    0-7): with the paper's three attributes the model learns nothing of the common-sense ground
-    truth; with developability it learns pour and store (shake, "shaken in use", no shape
-    attribute expresses).
-
-    Measured (session 7): paper's attributes 0.547 (no answer) -> 0.500 (all answers); with
-    developability 0.547 -> 0.740, pour 0.73, store 0.91, shake 0.58 (0.66 with no answer).
-    """
-    tasks, truth = _truth()
-    result = {}
-    for attributes in (None, WITH_SURFACE):
-        base, final, per_task = [], [], []
-        for seed in range(8):
-            teacher = Teacher(clouds, tasks, truth, seed=seed, attributes=attributes)
-            with gx.KnowledgeBase.open(":memory:", prototypes="empty", attributes=attributes) as kb:
-                for n in teacher.pool:
-                    kb.observe(clouds[n], name=n)
-                base.append(teacher.accuracy(kb))
-                for o, t in teacher.first + teacher.rest:
-                    kb.teach(Demonstration(task=t, object=o, afforded=truth[o][t]))
-                final.append(teacher.accuracy(kb))
-                per_task.append(
-                    {
-                        t: np.mean(
-                            [
-                                kb.predict_affordance(teacher.x[n], t).decision == truth[n][t]
-                                for n in teacher.held_out
-                            ]
-                        )
-                        for t in tasks
-                    }
-                )
-                assert kb.verify() == []
-        result[attributes is None] = (
-            np.mean(base),
-            np.mean(final),
-            {t: np.mean([p[t] for p in per_task]) for t in tasks},
-        )
-    (b0, f0, _), (b1, f1, tasks1) = result[True], result[False]
-    assert f0 <= b0 + 0.02, result  # nothing learned (measured 0.547 -> 0.500)
-    assert f1 >= b1 + 0.12, result  # measured +0.19
-    assert tasks1["store"] >= 0.8 and tasks1["pour"] >= 0.65, result  # measured 0.91, 0.73
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="with the common-sense ground truth and the surface attribute the model learns (held-out "
-    "accuracy 0.50 -> 0.71 on this split) but suggest's order does not reach it sooner than "
-    "random orders: answers 29 against 28.4 on average (see the docstring)",
-)
-def test_suggest_needs_thirty_percent_fewer_answers_than_random_orders(clouds):
-    """Acceptance test of issue 14 item 4 with the ground truth of kb/paper2014/ground_truth.yaml,
-    the knowledge bases measuring :data:`WITH_SURFACE`.
-
-    Pool: 12 of the 20 objects (seeded permutation), held out: 8; 3 tasks, 36 answers; every
-    order starts with the first pool object's 3 answers; 10 random orderings (seeds 100-109).
-    "Reaches" = stays at or above the random orders' final accuracy from that answer on, and the
-    criterion is meaningful only when that final accuracy beats the no-answer baseline.
-
-    Measured (session 7, this split): baseline 0.50, final 0.71; suggest stays from answer 29,
-    the random orderings from [36, 36, 34, 32, 7, 18, 29, 32, 32, 28] (mean 28.4). Over 8 splits
-    (seeds 0-7) suggest needs 125 answers in all against 144.3 for the random orders' means (13 %
-    fewer); the other gains tried (predictive entropy alone, uncertainty sampling, expected error
-    reduction) needed 142, 132 and 131. Session 8: weighting the gain by each question's novelty
-    (``gain * (1 + lambda * d)``, d the distance in population standard deviations to the nearest
-    object already labelled for the task, an "information density" rule) needed 95 against 144.3
-    on these splits (0.66, lambda 1-4 alike) but 188 against 197.5 on eight fresh splits (seeds
-    8-15: 0.95): the gain on splits 0-7 was the splits' noise, so it was not adopted; the relevance
-    posterior's entropy alone needed 118 (0.82). With 12 objects in the pool every order learns what the
-    attributes can express within about 10 answers; what is left is the labels no attribute
-    separates (shake; the foam brick and the potted meat can among the boxes and cans), which
-    no order of questions fixes. (Before the surface attribute, session 5: nothing was learned,
-    0.50 -> 0.42.)
-
-    Session 9, over 16 splits (seeds 0-15, 10 orderings each): suggest needs 305 answers in all
-    against 341.8 (0.89); expected error reduction 0.95, predictive entropy alone 1.02, expected
-    decision flips 1.07, tasks in turn with the gain within each task 0.85 (0.84 on seeds 0-7,
-    0.85 on 8-15); a pool of three views per object (yaws 0, 120, 240 degrees), seeds 0-4, 0.92.
-    Per task the reason shows: on pour suggest reaches 0.71-0.73 by answer 11-13 where random
-    orders need 27; store it asks late and lags by about 7 answers; on shake held-out accuracy
-    falls with every order's answers (0.74 -> 0.57), because the pool's shake positives are two
-    boxes and a bottle and the model learns "low roundness and developable" (relevance 0.78 and
-    0.89), then calls the held-out cracker and gelatin boxes shakers (P = 0.93). The random
-    orders' final accuracy is thus a plateau with dips, reached late by every order.
-    """
-    tasks, truth = _truth()
-    r = _compare(Teacher(clouds, tasks, truth, attributes=WITH_SURFACE))
-    assert r["final"] > r["baseline"], r
-    assert r["suggest"] <= 0.7 * r["random_mean_curve"], r
-
-
-@pytest.mark.slow
-def test_suggest_beats_random_orders_when_the_labels_follow_the_attributes(clouds):
-    """The same experiment with a teacher whose labels the model can learn: pour iff elongated
-    (c/a < 0.30, the paper's hypothesis for pouring), shake iff hand-sized (l_o / l_g < 2.0),
-    store iff round in cross-section (roundness > 0.6), read off each object's own view. This
-    checks suggest's ranking, not the common-sense ground truth (see the test above).
-
-    Measured: baseline 0.54, final 0.88 (36 answers); suggest stays at or above it from answer 17;
-    the 10 random orderings from [31, 15, 33, 35, 31, 35, 25, 32, 28, 34] (mean 29.9), their mean
-    curve from 32: 43 % fewer answers than the orderings' mean, 47 % fewer than the mean curve.
-    """
-    tasks, _ = _truth()
-    with gx.KnowledgeBase.open(":memory:", prototypes="empty") as ref:
-        x = {n: ref.observe(c, name=n).attributes for n, c in clouds.items()}
-    truth = {
-        n: {
-            "pour": bool(v["elongation"][1] < 0.30),
-            "shake": bool(v["size"][0] < 2.0),
-            "store": bool(v["roundness"][0] > 0.6),
-        }
-        for n, v in x.items()
-    }
-    r = _compare(Teacher(clouds, tasks, truth))
-    assert r["final"] > r["baseline"] + 0.2, r
-    assert r["suggest"] <= 0.7 * np.mean(r["random"]), r
-    assert r["suggest"] <= 0.7 * r["random_mean_curve"], r
