@@ -121,8 +121,32 @@ def _log_sigmoid(z: FloatArray) -> FloatArray:
     return -np.logaddexp(0.0, -np.asarray(z, dtype=np.float64))
 
 
-MAX_ATTRIBUTES = 16
+MAX_ATTRIBUTES = 12
 """The label gain enumerates ``2^K`` relevance configurations; more attributes are refused."""
+
+ENTRIES_PER_BLOCK = 1 << 18
+"""(configuration, query) pairs of one block of the label gain: bounds its memory (about 20 MB)."""
+
+
+def _block_gain(
+    C: FloatArray, prior: FloatArray, log_n: tuple[float, float], terms: Sequence[FloatArray]
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`relevance_information_gain` of one block of queries: ``C`` (R, K) configurations,
+    ``prior`` (R,) their log posterior, ``log_n`` the log label counts plus one (not afforded,
+    afforded), ``terms`` the (K, m) per-attribute log predictives (afforded, not afforded,
+    irrelevant)."""
+    afforded, not_afforded, irrelevant = terms
+    shared = (1.0 - C) @ irrelevant  # (R, m)
+    log_joint = (
+        np.stack([log_n[0] + C @ not_afforded + shared, log_n[1] + C @ afforded + shared], axis=-1)
+        + prior[:, None, None]
+    )  # (R, m, 2) log P(r, y, x | D) up to a constant
+    joint = np.exp(log_joint - log_joint.max(axis=(0, 2), keepdims=True))
+    joint /= joint.sum(axis=(0, 2), keepdims=True)  # P(r, y | x, D)
+    p = joint[..., 1].sum(0)
+    per_r = joint.sum(-1)  # (R, m) P(r | x, D)
+    given_r = joint[..., 1] / np.maximum(per_r, 1e-300)
+    return np.maximum(_entropy(p) - (per_r * _entropy(given_r)).sum(0), 0.0), p
 
 
 def relevance_information_gain(
@@ -157,29 +181,16 @@ def relevance_information_gain(
             f"the label gain enumerates 2^K relevance configurations; {K} attributes are more "
             f"than {MAX_ATTRIBUTES}: open the knowledge base with fewer attributes"
         )
-    if M == 0:
-        return np.zeros(0), np.zeros(0)
     C = ((np.arange(2**K)[:, None] >> np.arange(K)) & 1).astype(np.float64)  # (R, K)
     prior = C @ _log_sigmoid(odds) + (1.0 - C) @ _log_sigmoid(-odds)  # (R,) log P(r | D)
-    shared = (1.0 - C) @ irrelevant  # (R, M)
-    log_joint = (
-        np.stack(
-            [
-                math.log(model.n_negative + 1.0) + C @ not_afforded + shared,
-                math.log(model.n_positive + 1.0) + C @ afforded + shared,
-            ],
-            axis=-1,
-        )
-        + prior[:, None, None]
-    )  # (R, M, 2) log P(r, y, x | D) up to a constant
-    top = log_joint.max(axis=(0, 2), keepdims=True)
-    joint = np.exp(log_joint - top)
-    joint /= joint.sum(axis=(0, 2), keepdims=True)  # P(r, y | x, D)
-    p = joint[..., 1].sum(0)
-    per_r = joint.sum(-1)  # (R, M) P(r | x, D)
-    given_r = joint[..., 1] / np.maximum(per_r, 1e-300)
-    gain = _entropy(p) - (per_r * _entropy(given_r)).sum(0)
-    return np.maximum(gain, 0.0), p
+    log_n = (math.log(model.n_negative + 1.0), math.log(model.n_positive + 1.0))
+    step = max(1, ENTRIES_PER_BLOCK // len(C))
+    gain, p = np.zeros(M), np.zeros(M)
+    for start in range(0, M, step):  # blocks of queries: bounded memory for many objects
+        block = slice(start, start + step)
+        terms = (afforded[:, block], not_afforded[:, block], irrelevant[:, block])
+        gain[block], p[block] = _block_gain(C, prior, log_n, terms)
+    return gain, p
 
 
 def beta_information_gain(a: FloatArray, b: FloatArray) -> FloatArray:

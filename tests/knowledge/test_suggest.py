@@ -197,3 +197,27 @@ def test_bad_input_is_refused_and_nothing_is_written(kb, kwargs, error, match):
 def test_an_empty_knowledge_base_has_nothing_to_suggest():
     with gx.KnowledgeBase.open(":memory:", prototypes="empty") as base:
         assert base.suggest() == []
+
+
+def test_label_gain_in_blocks_of_queries_equals_one_block(kb, monkeypatch):
+    from gxprob.knowledge import suggest
+
+    _, X = _values(kb)
+    model = kb._state.tasks["pour"].affordance.relevance
+    whole = relevance_information_gain(model, X)
+    monkeypatch.setattr(suggest, "ENTRIES_PER_BLOCK", 2 ** len(X))  # one query a block
+    for a, b in zip(relevance_information_gain(model, X), whole, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)  # BLAS sums by block width
+
+
+def test_label_gain_refuses_more_attributes_than_it_enumerates(kb):
+    import dataclasses
+
+    from gxprob.knowledge.suggest import MAX_ATTRIBUTES
+
+    base = kb._state.attributes[0]
+    attrs = [dataclasses.replace(base, name=f"a{i}") for i in range(MAX_ATTRIBUTES + 1)]
+    model = RelevanceModel(attrs)
+    x = {a.name: np.zeros((1, a.dim)) for a in attrs}
+    with pytest.raises(ValidationError, match="fewer attributes"):
+        relevance_information_gain(model, x)
