@@ -9,7 +9,7 @@ Three kinds of question, each scored by an expected information gain in nats:
     attributes decide it: the relevance indicators ``r = (r_1 .. r_K)`` of
     :class:`~gxprob.models.relevance.RelevanceModel`, whose posterior the answers update. The gain
     of asking about ``c`` is the mutual information between its answer ``y_c`` and ``r`` (the
-    expected information gain on the affordance posterior; "BALD", Houlsby et al. 2011)::
+    expected information gain on the relevance posterior; "BALD", Houlsby et al. 2011)::
 
         IG(c) = h(P(y_c = 1 | x_c, D)) - sum_r P(r | x_c, D) h(P(y_c = 1 | x_c, r, D))
 
@@ -17,7 +17,10 @@ Three kinds of question, each scored by an expected information gain in nats:
     ``prod_k P(r_k | D) * P(y | y_D) * prod_k p(x_k | y, r_k, D_k)`` (the model's own factors), so
     its sum over ``r`` is the model's predictive. The ``2^K`` configurations are enumerated, as a
     matrix product over the attributes, for every open question at once. An answer the model is
-    sure of tells nothing, and neither does one on which every likely configuration agrees.
+    sure of tells nothing, and neither does one on which every likely configuration agrees: the
+    class centres are integrated out, so once a task's relevance is certain every label gain is
+    0 and the demonstrations and grasp trials come first. A knowledge base measuring more than
+    :data:`MAX_ATTRIBUTES` attributes gets no label questions (a warning says why).
     Measured on the common-sense ground truth (docs/architecture.md, "Active learning that asks
     about the relevance", session 10), this needs fewer answers than the expected reduction of
     the summed prediction and relevance entropies that ``suggest`` used before.
@@ -225,6 +228,14 @@ def label_questions(state: KnowledgeState, task: TaskState) -> list[Suggestion]:
     labelled = _labels(state, task)
     open_ = sorted(o for o in state.objects if o not in labelled)
     if not open_:
+        return []
+    if len(state.attributes) > MAX_ATTRIBUTES:
+        log.warning(
+            "no label questions: the label gain enumerates 2^K relevance configurations and the "
+            "knowledge base measures %d attributes (at most %d)",
+            len(state.attributes),
+            MAX_ATTRIBUTES,
+        )
         return []
     gain, p = relevance_information_gain(task.affordance.relevance, _values(state, open_))
     return [

@@ -350,8 +350,7 @@ def batch_posterior(
     labels: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """``(H, M)`` predictions and ``(H, K)`` relevance log-odds (one per attribute) of
-    :func:`predict_batch`: the expected information gain of :mod:`gxprob.knowledge.suggest`
-    reads both."""
+    :func:`predict_batch` (the relevance posterior under each hypothesis)."""
     H = 1 if added is None else len(np.asarray(labels))
     y = np.zeros(H) if labels is None else np.asarray(labels, dtype=np.float64)
     rho0 = model.prior_relevance

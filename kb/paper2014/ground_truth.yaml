@@ -1,5 +1,5 @@
 # Ground-truth affordances for the simulated teacher of the active-learning test and notebook
-# (tests/knowledge/test_suggest.py, notebooks/07_active_learning.ipynb). Not part of the pack's
+# (tests/knowledge/test_active_learning.py, notebooks/07_active_learning.ipynb). Not part of the pack's
 # demonstrations: load_pack never reads this file.
 #
 # Written down by common sense before any experiment was run, and not tuned to its result. The

@@ -18,8 +18,11 @@ from tests.knowledge.active_learning import (
     over_splits,
 )
 
-#: The splits of the acceptance test: pool / held-out permutations with these seeds.
-SPLITS = range(16)
+#: The splits of the acceptance test: pool / held-out permutations with these seeds. The label
+#: gain was chosen on 0-15; 16-47 were not looked at before it was.
+SPLITS = range(48)
+#: The splits of the test with the labels that follow the attributes.
+FOLLOWS_SPLITS = range(16)
 
 
 @pytest.fixture(scope="module")
@@ -33,10 +36,30 @@ def test_replayed_random_orders_give_the_knowledge_base_curves(clouds):
     """The random orders' curves are replayed on the task models (``Teacher.replay``); a
     knowledge base taught the same answers gives the same accuracies, to the bit."""
     tasks, truth = ground_truth()
-    for seed in (0, 5):
-        teacher = Teacher(clouds, tasks, truth, seed=seed, attributes=WITH_SURFACE)
+    for seed, attributes, labels in (
+        (0, WITH_SURFACE, truth),
+        (5, WITH_SURFACE, truth),
+        (0, None, follows_the_attributes(clouds)),  # the paper's attributes, the second truth
+    ):
+        teacher = Teacher(clouds, tasks, labels, seed=seed, attributes=attributes)
         for order in teacher.random_orders(2):
             np.testing.assert_array_equal(teacher.replay(order), teacher.curve(order))
+
+
+def follows_the_attributes(clouds) -> dict[str, dict[str, bool]]:
+    """Labels the paper's attributes express, read off each object's own view: pour iff elongated
+    (c/a < 0.30, the paper's hypothesis for pouring), shake iff hand-sized (l_o / l_g < 2.0),
+    store iff round in cross-section (roundness > 0.6)."""
+    with gx.KnowledgeBase.open(":memory:", prototypes="empty") as ref:
+        x = {n: ref.observe(c, name=n).attributes for n, c in clouds.items()}
+    return {
+        n: {
+            "pour": bool(v["elongation"][1] < 0.30),
+            "shake": bool(v["size"][0] < 2.0),
+            "store": bool(v["roundness"][0] > 0.6),
+        }
+        for n, v in x.items()
+    }
 
 
 @pytest.mark.slow
@@ -94,19 +117,24 @@ def test_suggest_needs_thirty_percent_fewer_answers_than_random_orders(clouds):
     answers; every order starts with the first pool object's 3 answers; 10 random orderings
     (seeds 100-109). "Reaches" = stays at or above the random orders' final accuracy from that
     answer on. A split counts when that final accuracy beats the no-answer baseline (else there
-    is nothing to reach). Over the splits :data:`SPLITS` that count (14 of 16):
+    is nothing to reach). Over the splits :data:`SPLITS` that count (43 of 48):
 
     - the learning curves averaged over the splits (suggest's, and the random orders' mean):
-      suggest stays at or above the final accuracy (0.753, from 0.560 with no answer) from
-      answer 15, the random orders from 32 (0.47); it first reaches it at 15, they at 24 (0.63);
-    - per split against the random orders' mean curve, summed: 214 answers against 352 (0.61);
-    - per split against each random ordering's own answers (their mean), summed: 214 against
-      296.9 (0.72; reported, not asserted: on 48 splits 0.70, and 0.60-0.77 by blocks of 16; see
-      docs/architecture.md, "Active learning that asks about the relevance").
+      suggest stays at or above the final accuracy (0.766, from 0.552 with no answer) from
+      answer 19, the random orders from 34 (0.56), and first reaches it at 19 against 34;
+    - per split against the random orders' mean curve, summed: 708 answers against 1190 (0.59);
+    - per split against each random ordering's own answers (their mean), summed: 708 against
+      1016.4 (0.70; reported, not asserted).
+
+    By blocks of 16 splits: 0-15 (the gain was chosen on these; 14 count) averaged 15 against
+    32, summed 214 against 352 and 296.9; 16-31 (14 count) 15 against 34, 209 against 405 and
+    349.6; 32-47 (15 count) 36 against 35 (first reach 21 against 35), 285 against 433 and
+    369.9. See docs/architecture.md, "Active learning that asks about the relevance".
 
     Before session 10 the gain was the expected reduction of the summed entropies of the
-    predictions and the relevance marginals; on the same splits it needed 305 answers against
-    387 for the mean curves (0.79) and 341.8 for the orderings (0.89); the other rules tried
+    predictions and the relevance marginals; over all 16 splits 0-15 (the two that do not count
+    included) it needed 305 answers against 387 for the mean curves (0.79) and 341.8 for the
+    orderings (0.89), where the new gain needs 237 (0.61, 0.69); the other rules tried
     (sessions 7-10: predictive entropy, uncertainty sampling, expected error reduction, decision
     flips, tasks in turn, information density, typicality, a tempered predictive, a
     learnability weight) gave 0.82-1.07 of the orderings' answers.
@@ -114,10 +142,10 @@ def test_suggest_needs_thirty_percent_fewer_answers_than_random_orders(clouds):
     tasks, truth = ground_truth()
     r = over_splits(clouds, tasks, truth, SPLITS, attributes=WITH_SURFACE)
     report = {k: r[k] for k in ("splits", "averaged", "reached", "summed", "final", "baseline")}
-    assert r["splits"] >= 12 and r["final"] > r["baseline"] + 0.1, report
-    assert r["averaged"][0] <= 0.7 * r["averaged"][1], report  # measured 15 against 32
-    assert r["reached"][0] <= 0.7 * r["reached"][1], report  # measured 15 against 24
-    assert r["summed"][0] <= 0.7 * r["summed"][1], report  # measured 214 against 352
+    assert r["splits"] >= 40 and r["final"] > r["baseline"] + 0.1, report
+    assert r["averaged"][0] <= 0.7 * r["averaged"][1], report  # measured 19 against 34
+    assert r["reached"][0] <= 0.7 * r["reached"][1], report  # measured 19 against 34
+    assert r["summed"][0] <= 0.7 * r["summed"][1], report  # measured 708 against 1190
 
 
 @pytest.mark.slow
@@ -137,17 +165,8 @@ def test_suggest_beats_random_orders_when_the_labels_follow_the_attributes(cloud
     29.9) and an unlucky one for the new (35): one split says little.
     """
     tasks, _ = ground_truth()
-    with gx.KnowledgeBase.open(":memory:", prototypes="empty") as ref:
-        x = {n: ref.observe(c, name=n).attributes for n, c in clouds.items()}
-    truth = {
-        n: {
-            "pour": bool(v["elongation"][1] < 0.30),
-            "shake": bool(v["size"][0] < 2.0),
-            "store": bool(v["roundness"][0] > 0.6),
-        }
-        for n, v in x.items()
-    }
-    r = over_splits(clouds, tasks, truth, SPLITS)
+    truth = follows_the_attributes(clouds)
+    r = over_splits(clouds, tasks, truth, FOLLOWS_SPLITS)
     report = {k: r[k] for k in ("splits", "averaged", "reached", "summed", "final", "baseline")}
     assert r["splits"] >= 12 and r["final"] > r["baseline"] + 0.2, report
     assert r["reached"][0] <= 0.8 * r["reached"][1], report  # measured 26 against 36

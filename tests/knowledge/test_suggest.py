@@ -1,11 +1,10 @@
-"""kb.suggest: the expected information gains, the questions, bad input, and active learning
-against random orderings with a simulated teacher."""
+"""kb.suggest: the expected information gains, the questions and bad input (active learning
+against random orders with a simulated teacher: tests/knowledge/test_active_learning.py)."""
 
 from __future__ import annotations
 
 import math
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,9 +19,6 @@ from gxprob.knowledge.suggest import (
     trial_questions,
 )
 from gxprob.models.relevance import RelevanceModel, predict_batch
-
-ROOT = Path(__file__).resolve().parents[2]
-GROUND_TRUTH = ROOT / "kb" / "paper2014" / "ground_truth.yaml"
 
 
 @pytest.fixture
@@ -221,3 +217,14 @@ def test_label_gain_refuses_more_attributes_than_it_enumerates(kb):
     x = {a.name: np.zeros((1, a.dim)) for a in attrs}
     with pytest.raises(ValidationError, match="fewer attributes"):
         relevance_information_gain(model, x)
+
+
+def test_too_many_attributes_for_the_label_gain_leave_the_other_questions(kb, monkeypatch, caplog):
+    from gxprob.knowledge import suggest
+
+    monkeypatch.setattr(suggest, "MAX_ATTRIBUTES", 2)  # the pack measures 3
+    with caplog.at_level("WARNING", logger="gxprob.knowledge.suggest"):
+        assert kb.suggest(k=5, kinds="label") == []
+    assert "no label questions" in caplog.text
+    found = kb.suggest(k=5)
+    assert found and all(s.kind != "label" for s in found)
