@@ -3,7 +3,8 @@ test_active_learning.py): a ground truth, one simulated Kinect view per object, 
 splits, and learning curves of ``affords`` for ``kb.suggest``'s order and for random orders.
 
 A curve is the held-out accuracy after 0, 1, ... answers. ``Teacher.curve`` runs a knowledge base
-(observe, teach, suggest, predict_affordance); ``Teacher.replay`` computes the curve of a *given*
+(observe, teach, suggest, predict_affordance); ``Teacher.suggested_order`` the questions
+``kb.suggest`` asks, in a knowledge base; ``Teacher.replay`` computes the curve of a *given*
 order from the task models alone (:class:`~gxprob.models.relevance.RelevanceModel`, updated with
 the pool objects' observed attributes as ``teach`` does), about 40 times faster, so that many
 random orders over many splits fit in the suite. A test checks that both give the same curve.
@@ -70,6 +71,21 @@ def capture_clouds(ycb: Path) -> dict:
     return out
 
 
+_OBSERVED: dict[tuple[int, tuple[str, ...] | None], tuple[dict, dict, list]] = {}
+
+
+def _observed(clouds: dict, attributes) -> tuple[dict, list]:
+    """Each cloud's observed attributes and the attributes themselves, as a knowledge base
+    measuring ``attributes`` gives them (observing is deterministic: computed once per set of
+    clouds and attributes)."""
+    key = (id(clouds), None if attributes is None else tuple(attributes))
+    if key not in _OBSERVED or _OBSERVED[key][0] is not clouds:  # an id can be reused
+        with gx.KnowledgeBase.open(":memory:", prototypes="empty", attributes=attributes) as ref:
+            seen = {n: ref.observe(c, name=n).attributes for n, c in clouds.items()}
+            _OBSERVED[key] = clouds, seen, list(ref._state.attributes)
+    return _OBSERVED[key][1:]
+
+
 class Teacher:
     """A simulated teacher over a pool and a held-out set: learning curves of ``affords``."""
 
@@ -80,9 +96,7 @@ class Teacher:
         self.held_out = sorted(names[i] for i in perm[:n_held_out])
         self.pool = [names[i] for i in perm[n_held_out:]]
         self.clouds, self.tasks, self.truth = clouds, tasks, truth
-        with gx.KnowledgeBase.open(":memory:", prototypes="empty", attributes=attributes) as ref:
-            seen = {n: ref.observe(clouds[n], name=n).attributes for n in names}
-            self._models = list(ref._state.attributes)
+        seen, self._models = _observed(clouds, attributes)
         self.x = {n: seen[n] for n in self.held_out}
         self._pool_x = {n: seen[n] for n in self.pool}
         self._held_x = {
@@ -123,6 +137,27 @@ class Teacher:
                 kb.teach(Demonstration(task=t, object=o, afforded=self.truth[o][t]))
                 out.append(self.accuracy(kb))
         return np.array(out)
+
+    def suggested_order(self) -> list[tuple[str, str]]:
+        """The questions ``kb.suggest`` asks after the first answers, in order, each answered from
+        the ground truth (:meth:`curve` without the accuracies, which :meth:`replay` gives)."""
+        order = []
+        with gx.KnowledgeBase.open(
+            ":memory:", prototypes="empty", attributes=self.attributes
+        ) as kb:
+            for n in self.pool:
+                kb.observe(self.clouds[n], name=n)
+            for o, t in self.first:
+                kb.teach(Demonstration(task=t, object=o, afforded=self.truth[o][t]))
+            for _ in self.rest:
+                s = kb.suggest(k=1, kinds="label")[0]
+                order.append((s.object, s.task))
+                kb.teach(
+                    Demonstration(
+                        task=s.task, object=s.object, afforded=self.truth[s.object][s.task]
+                    )
+                )
+        return order
 
     def replay(self, order) -> np.ndarray:
         """:meth:`curve` of a given order from the task models alone (module docstring)."""
@@ -205,7 +240,7 @@ def over_splits(clouds, tasks, truth, splits, attributes=None, n_orderings: int 
         final = float(curves[:, -1].mean())
         if not final > curves[0, 0] + 1e-9:
             continue
-        s = teacher.curve()
+        s = teacher.replay(teacher.suggested_order())  # = teacher.curve(), faster (a test)
         suggested.append(s)
         randoms.append(curves.mean(0))
         rows.append(

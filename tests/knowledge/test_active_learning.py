@@ -33,8 +33,9 @@ def clouds():
 
 @pytest.mark.slow
 def test_replayed_random_orders_give_the_knowledge_base_curves(clouds):
-    """The random orders' curves are replayed on the task models (``Teacher.replay``); a
-    knowledge base taught the same answers gives the same accuracies, to the bit."""
+    """The curves are replayed on the task models (``Teacher.replay``): of random orders, and of
+    the order ``kb.suggest`` asks in; a knowledge base taught the same answers gives the same
+    accuracies, to the bit."""
     tasks, truth = ground_truth()
     for seed, attributes, labels in (
         (0, WITH_SURFACE, truth),
@@ -44,6 +45,9 @@ def test_replayed_random_orders_give_the_knowledge_base_curves(clouds):
         teacher = Teacher(clouds, tasks, labels, seed=seed, attributes=attributes)
         for order in teacher.random_orders(2):
             np.testing.assert_array_equal(teacher.replay(order), teacher.curve(order))
+        order = teacher.suggested_order()
+        assert sorted(order) == sorted(teacher.rest)  # every question once
+        np.testing.assert_array_equal(teacher.replay(order), teacher.curve())
 
 
 def follows_the_attributes(clouds) -> dict[str, dict[str, bool]]:
