@@ -29,7 +29,6 @@ __all__ = [
     "answers_to_reach",
     "answers_to_stay",
     "capture_clouds",
-    "compare",
     "ground_truth",
     "over_splits",
 ]
@@ -118,14 +117,18 @@ class Teacher:
         ]
         return float(np.mean(hits))
 
-    def curve(self, order=None) -> np.ndarray:
-        """Accuracy after 0, 1, ... answers; ``order=None`` asks ``kb.suggest``'s label questions."""
+    def _run(self, order, measure: bool) -> tuple[list[tuple[str, str]], np.ndarray]:
+        """Teach a knowledge base the first answers, then ``order`` (``None``: the label question
+        ``kb.suggest`` ranks first, each time), every answer from the ground truth: the
+        questions after the first answers, and the accuracies when ``measure``."""
+        asked, out = [], []
         with gx.KnowledgeBase.open(
             ":memory:", prototypes="empty", attributes=self.attributes
         ) as kb:
             for n in self.pool:
                 kb.observe(self.clouds[n], name=n)
-            out = [self.accuracy(kb)]
+            if measure:
+                out.append(self.accuracy(kb))
             for i in range(len(self.first) + len(self.rest)):
                 if i < len(self.first):
                     o, t = self.first[i]
@@ -134,30 +137,21 @@ class Teacher:
                     o, t = s.object, s.task
                 else:
                     o, t = order[i - len(self.first)]
+                if i >= len(self.first):
+                    asked.append((o, t))
                 kb.teach(Demonstration(task=t, object=o, afforded=self.truth[o][t]))
-                out.append(self.accuracy(kb))
-        return np.array(out)
+                if measure:
+                    out.append(self.accuracy(kb))
+        return asked, np.array(out)
+
+    def curve(self, order=None) -> np.ndarray:
+        """Accuracy after 0, 1, ... answers; ``order=None`` asks ``kb.suggest``'s label questions."""
+        return self._run(order, measure=True)[1]
 
     def suggested_order(self) -> list[tuple[str, str]]:
-        """The questions ``kb.suggest`` asks after the first answers, in order, each answered from
-        the ground truth (:meth:`curve` without the accuracies, which :meth:`replay` gives)."""
-        order = []
-        with gx.KnowledgeBase.open(
-            ":memory:", prototypes="empty", attributes=self.attributes
-        ) as kb:
-            for n in self.pool:
-                kb.observe(self.clouds[n], name=n)
-            for o, t in self.first:
-                kb.teach(Demonstration(task=t, object=o, afforded=self.truth[o][t]))
-            for _ in self.rest:
-                s = kb.suggest(k=1, kinds="label")[0]
-                order.append((s.object, s.task))
-                kb.teach(
-                    Demonstration(
-                        task=s.task, object=s.object, afforded=self.truth[s.object][s.task]
-                    )
-                )
-        return order
+        """The questions ``kb.suggest`` asks after the first answers, in order (:meth:`curve`
+        without the accuracies, which :meth:`replay` gives)."""
+        return self._run(None, measure=False)[0]
 
     def replay(self, order) -> np.ndarray:
         """:meth:`curve` of a given order from the task models alone (module docstring)."""
@@ -201,23 +195,6 @@ def answers_to_reach(curve: np.ndarray, level: float) -> int:
     """Answers after which the curve first reaches ``level`` (its length if it never does)."""
     above = np.flatnonzero(curve >= level - 1e-9)
     return int(above[0]) if above.size else len(curve)
-
-
-def compare(teacher: Teacher, n_orderings: int = 10) -> dict:
-    """``suggest``'s curve against ``n_orderings`` random orders on one split."""
-    suggested = teacher.curve()
-    randoms = np.array([teacher.replay(order) for order in teacher.random_orders(n_orderings)])
-    final = float(randoms[:, -1].mean())  # the same for every ordering: all pool answers given
-    return {
-        "answers": len(suggested) - 1,
-        "baseline": float(suggested[0]),
-        "final": final,
-        "suggest": answers_to_stay(suggested, final),
-        "random": [answers_to_stay(c, final) for c in randoms],
-        "random_mean_curve": answers_to_stay(randoms.mean(0), final),
-        "suggest_curve": suggested,
-        "random_curves": randoms,
-    }
 
 
 def over_splits(clouds, tasks, truth, splits, attributes=None, n_orderings: int = 10) -> dict:
