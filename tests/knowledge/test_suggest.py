@@ -228,3 +228,19 @@ def test_too_many_attributes_for_the_label_gain_leave_the_other_questions(kb, mo
     assert "no label questions" in caplog.text
     found = kb.suggest(k=5)
     assert found and all(s.kind != "label" for s in found)
+
+
+def test_attribute_terms_recombine_into_the_model_prediction(kb):
+    """predict's own formula from attribute_log_predictives' (K, M) terms: per attribute the
+    relevance-weighted mixture for each label, the label counts, then the normalisation."""
+    from gxprob.models.relevance import attribute_log_predictives
+
+    oids, X = _values(kb)
+    model = kb._state.tasks["pour"].affordance.relevance
+    afforded, not_afforded, irrelevant, odds = attribute_log_predictives(model, X)
+    assert afforded.shape == (len(kb._state.attributes), len(oids)) == irrelevant.shape
+    r1, r0 = -np.logaddexp(0, -odds)[:, None], -np.logaddexp(0, odds)[:, None]
+    log1 = math.log(model.n_positive + 1) + np.logaddexp(r1 + afforded, r0 + irrelevant).sum(0)
+    log0 = math.log(model.n_negative + 1) + np.logaddexp(r1 + not_afforded, r0 + irrelevant).sum(0)
+    want = [model.predict({k: v[i] for k, v in X.items()}) for i in range(len(oids))]
+    np.testing.assert_allclose(1.0 / (1.0 + np.exp(log0 - log1)), want, rtol=1e-10)
